@@ -1,0 +1,205 @@
+//! Velocity Jacobians (eq 3–4), the acceleration bias `J̇_0 Ẋ` (eq 5–6), the
+//! forward Jacobian `J_f = J_0⁺` (eq 7, left inverse per SPEC §3) and the
+//! conditioning of `J_0`.
+//!
+//! ## Conventions
+//! * `J_p = [J_vp; J_wp]` (6×3) maps `Ẋ` to the platform twist
+//!   `[v_p; ω_p]` at A, base frame.
+//! * `J_q` (4×6), row i = `[s_iᵀ, (a_i × s_i)ᵀ]`, maps that twist to `q̇`.
+//! * `J_0 = J_q J_p` (4×3): `q̇ = J_0 Ẋ`. Its columns have mixed units
+//!   (m/m for z, m/rad for α, β), so its singular values and condition number
+//!   are those of this particular scaling; they are a singularity *indicator*,
+//!   not a unit-free dexterity index.
+//! * `J_0` has full column rank away from singularities, so
+//!   `J_0⁺ = (J_0ᵀ J_0)⁻¹ J_0ᵀ` and `J_0⁺ J_0 = I₃` (SPEC §3; the paper's
+//!   right-inverse formula and `J_0 J_0⁺ = I` cannot hold for a 4×3 matrix).
+
+use crate::error::KinematicsError;
+use crate::inverse_kinematics::LimbGeometry;
+use crate::pose::Pose;
+use crate::{JointVector, LIMBS, Mat3, Real, TaskVector};
+use nalgebra::{Cholesky, Matrix3x4, Matrix4x3, SMatrix, SymmetricEigen};
+
+/// `J_0` (4×3): `q̇ = J_0 Ẋ` (eq 3).
+pub type InverseJacobian = Matrix4x3<Real>;
+/// `J_f = J_0⁺` (3×4): `Ẋ = J_f q̇` for consistent `q̇` (eq 7).
+pub type ForwardJacobian = Matrix3x4<Real>;
+/// `J_p` (6×3), `J_q` (4×6) as stacked matrices.
+pub type PlatformJacobianMatrix = SMatrix<Real, 6, 3>;
+/// `J_q` (4×6).
+pub type JointJacobian = SMatrix<Real, 4, 6>;
+
+/// `J_vp` and `J_wp` (eq 4): platform linear velocity of A and angular
+/// velocity, both in the base frame, per unit `Ẋ`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlatformJacobian {
+    /// `J_vp = [[0,0,0], [−tan α, −z sec²α, 0], [1,0,0]]`: `v_p = J_vp Ẋ`.
+    pub linear: Mat3,
+    /// `J_wp = [[0,1,0], [0,0,cos α], [0,0,sin α]]`: `ω_p = J_wp Ẋ`.
+    pub angular: Mat3,
+}
+
+impl PlatformJacobian {
+    /// The stacked 6×3 `J_p = [J_vp; J_wp]`.
+    #[must_use]
+    pub fn stacked(&self) -> PlatformJacobianMatrix {
+        let mut j = PlatformJacobianMatrix::zeros();
+        j.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.linear);
+        j.fixed_view_mut::<3, 3>(3, 0).copy_from(&self.angular);
+        j
+    }
+}
+
+/// `J_vp`, `J_wp` of a pose (eq 4).
+#[must_use]
+pub fn platform_jacobian(pose: &Pose) -> PlatformJacobian {
+    let (z, alpha) = (pose.task[0], pose.task[1]);
+    let (sa, ca) = libm::sincos(alpha);
+    let sec2 = 1.0 / (ca * ca);
+    #[rustfmt::skip]
+    let linear = Mat3::new(
+        0.0,      0.0,        0.0,
+        -sa / ca, -z * sec2,  0.0,
+        1.0,      0.0,        0.0,
+    );
+    #[rustfmt::skip]
+    let angular = Mat3::new(
+        0.0, 1.0, 0.0,
+        0.0, 0.0, ca,
+        0.0, 0.0, sa,
+    );
+    PlatformJacobian { linear, angular }
+}
+
+/// Time derivatives of the platform Jacobians along `ẋ`: `(J̇_vp, J̇_wp)`
+/// (the lower block of eq 6's middle factor).
+#[must_use]
+pub fn platform_jacobian_rate(pose: &Pose, xdot: &TaskVector) -> PlatformJacobian {
+    let (z, alpha) = (pose.task[0], pose.task[1]);
+    let (zd, ad) = (xdot[0], xdot[1]);
+    let (sa, ca) = libm::sincos(alpha);
+    let sec2 = 1.0 / (ca * ca);
+    let tan = sa / ca;
+    let mut linear = Mat3::zeros();
+    linear[(1, 0)] = -sec2 * ad;
+    linear[(1, 1)] = -(zd * sec2 + 2.0 * z * sec2 * tan * ad);
+    let mut angular = Mat3::zeros();
+    angular[(1, 2)] = -sa * ad;
+    angular[(2, 2)] = ca * ad;
+    PlatformJacobian { linear, angular }
+}
+
+/// `J_q` (eq 3): row i = `[s_iᵀ, (a_i × s_i)ᵀ]`.
+#[must_use]
+pub fn joint_jacobian(limbs: &LimbGeometry) -> JointJacobian {
+    let mut j = JointJacobian::zeros();
+    for i in 0..LIMBS {
+        let s = limbs.directions[i];
+        let m = limbs.platform_offsets[i].cross(&s);
+        j.fixed_view_mut::<1, 3>(i, 0).copy_from(&s.transpose());
+        j.fixed_view_mut::<1, 3>(i, 3).copy_from(&m.transpose());
+    }
+    j
+}
+
+/// Jacobian of platform joint i's velocity: `v_ai = J_ai Ẋ` with
+/// `J_ai = J_vp − [a_i]× J_wp` (eq 12–13 with eq 4 folded in).
+#[must_use]
+pub fn platform_joint_jacobian(limbs: &LimbGeometry, jp: &PlatformJacobian, limb: usize) -> Mat3 {
+    let a = limbs.platform_offsets[limb];
+    jp.linear - a.cross_matrix() * jp.angular
+}
+
+/// `J_0 = J_q J_p` (4×3, eq 3–4): `q̇ = J_0 Ẋ`. Row i is `s_iᵀ J_ai`, which
+/// is how it is computed (same result, fewer flops).
+#[must_use]
+pub fn inverse_jacobian(limbs: &LimbGeometry) -> InverseJacobian {
+    let jp = platform_jacobian(&limbs.pose);
+    let mut j0 = InverseJacobian::zeros();
+    for i in 0..LIMBS {
+        let row = limbs.directions[i].transpose() * platform_joint_jacobian(limbs, &jp, i);
+        j0.set_row(i, &row);
+    }
+    j0
+}
+
+/// The acceleration bias `J̇_0 Ẋ` (eq 5–6), so that `q̈ = J_0 Ẍ + J̇_0 Ẋ`.
+///
+/// Computed from `d̈_i = ṡ_i·v_ai + s_i·v̇_ai` with `Ẍ = 0`:
+/// `(|v_ai|² − ḋ_i²)/d_i + s_i·(J̇_vp Ẋ + (J̇_wp Ẋ) × a_i + ω_p × (ω_p × a_i))`
+/// (eq 18). A non-finite `xdot` gives a non-finite result.
+#[must_use]
+pub fn acceleration_bias(limbs: &LimbGeometry, xdot: &TaskVector) -> JointVector {
+    let jp = platform_jacobian(&limbs.pose);
+    let jpd = platform_jacobian_rate(&limbs.pose, xdot);
+    let v_p = jp.linear * xdot;
+    let w_p = jp.angular * xdot;
+    let a_p_bias = jpd.linear * xdot;
+    let alpha_p_bias = jpd.angular * xdot;
+    let mut bias = JointVector::zeros();
+    for i in 0..LIMBS {
+        let a = limbs.platform_offsets[i];
+        let s = limbs.directions[i];
+        let v_a = v_p + w_p.cross(&a);
+        let d_dot = s.dot(&v_a);
+        let acc_a = a_p_bias + alpha_p_bias.cross(&a) + w_p.cross(&w_p.cross(&a));
+        bias[i] = (v_a.norm_squared() - d_dot * d_dot) / limbs.lengths[i] + s.dot(&acc_a);
+    }
+    bias
+}
+
+/// Singular values of `J_0` that matter for singularity checks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Conditioning {
+    /// Smallest singular value of `J_0` (zero at a singularity).
+    pub sigma_min: Real,
+    /// Largest singular value of `J_0`.
+    pub sigma_max: Real,
+}
+
+impl Conditioning {
+    /// `σ_max / σ_min` (∞ at a singularity).
+    #[must_use]
+    pub fn condition_number(&self) -> Real {
+        if self.sigma_min > 0.0 {
+            self.sigma_max / self.sigma_min
+        } else {
+            Real::INFINITY
+        }
+    }
+}
+
+/// Singular values of `J_0` from the eigenvalues of `J_0ᵀ J_0` (3×3).
+#[must_use]
+pub fn conditioning(j0: &InverseJacobian) -> Conditioning {
+    let eig = SymmetricEigen::new(j0.transpose() * j0).eigenvalues;
+    let sv = |l: Real| libm::sqrt(l.max(0.0));
+    Conditioning {
+        sigma_min: sv(eig.min()),
+        sigma_max: sv(eig.max()),
+    }
+}
+
+/// Smallest `σ_min(J_0)` below which [`forward_jacobian`] reports a
+/// singularity. Along the paper trajectory `σ_min` stays above 0.21.
+pub const SIGMA_MIN_SINGULAR: Real = 1e-9;
+
+/// `J_f = J_0⁺ = (J_0ᵀ J_0)⁻¹ J_0ᵀ` (eq 7 with SPEC §3's left inverse), so
+/// that `J_f J_0 = I₃` and `Ẋ = J_f q̇` for every consistent `q̇ = J_0 Ẋ`.
+///
+/// # Errors
+/// [`KinematicsError::SingularJacobian`] if `σ_min(J_0) <`
+/// [`SIGMA_MIN_SINGULAR`] or `J_0ᵀ J_0` is not numerically positive definite.
+pub fn forward_jacobian(j0: &InverseJacobian) -> Result<ForwardJacobian, KinematicsError> {
+    let gram = j0.transpose() * j0;
+    let cond = conditioning(j0);
+    if !(cond.sigma_min >= SIGMA_MIN_SINGULAR) {
+        return Err(KinematicsError::SingularJacobian {
+            sigma_min: cond.sigma_min,
+        });
+    }
+    let chol = Cholesky::new(gram).ok_or(KinematicsError::SingularJacobian {
+        sigma_min: cond.sigma_min,
+    })?;
+    Ok(chol.solve(&j0.transpose()))
+}

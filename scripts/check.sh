@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# Every test and check of the repository. Installs what it needs by itself.
+# Usage: bash scripts/check.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+echo "== cargo fmt --check"
+cargo fmt --all -- --check
+echo "== cargo clippy"
+cargo clippy --workspace --all-targets --locked -- -D warnings
+echo "== cargo test"
+cargo test --workspace --locked
+echo "== cargo doc (warnings are errors)"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked --quiet
+echo "== no_std build of pm-core (no std, no alloc in the dependency graph)"
+bash scripts/check-no-std.sh
+echo "all checks passed"
