@@ -177,3 +177,109 @@ impl fmt::Display for KinematicsError {
 }
 
 impl core::error::Error for KinematicsError {}
+
+/// Failure of a dynamics computation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum DynamicsError {
+    /// The kinematics underneath failed (pose, limb geometry, `J_0`).
+    Kinematics(KinematicsError),
+    /// An input (velocity, acceleration, force, wrench) is NaN or infinite.
+    NotFinite,
+    /// The task-space mass matrix `M(X)` is not numerically positive definite.
+    MassMatrixNotPositiveDefinite,
+}
+
+impl From<KinematicsError> for DynamicsError {
+    fn from(e: KinematicsError) -> Self {
+        Self::Kinematics(e)
+    }
+}
+
+impl fmt::Display for DynamicsError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Kinematics(e) => write!(f, "kinematics: {e}"),
+            Self::NotFinite => write!(f, "input is not finite"),
+            Self::MassMatrixNotPositiveDefinite => {
+                write!(f, "mass matrix M(X) is not positive definite")
+            }
+        }
+    }
+}
+
+impl core::error::Error for DynamicsError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            Self::Kinematics(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+/// Failure of a force distribution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum DistributionError {
+    /// The task force or a bound is NaN or infinite.
+    NotFinite,
+    /// A limb's bounds are empty (`min > max`).
+    EmptyBounds {
+        /// Limb number, 1–4.
+        limb: usize,
+    },
+    /// `J_0` is singular, so the task force has no (unique) minimum-norm
+    /// distribution.
+    Kinematics(KinematicsError),
+    /// No internal preload puts every limb inside its bounds. `lower_limb` is
+    /// the limb whose bound requires the largest preload λ, `upper_limb` the
+    /// one whose bound allows the smallest; they collide (`lower > upper`).
+    /// Equal limbs mean that limb alone cannot be satisfied (it does not
+    /// take part in the internal preload and its force is out of bounds).
+    Infeasible {
+        /// Limb (1–4) setting the binding lower limit on λ.
+        lower_limb: usize,
+        /// Limb (1–4) setting the binding upper limit on λ.
+        upper_limb: usize,
+        /// Required λ ≥ this (N).
+        lambda_min: f64,
+        /// Allowed λ ≤ this (N).
+        lambda_max: f64,
+    },
+}
+
+impl From<KinematicsError> for DistributionError {
+    fn from(e: KinematicsError) -> Self {
+        Self::Kinematics(e)
+    }
+}
+
+impl fmt::Display for DistributionError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::NotFinite => write!(f, "task force or bounds not finite"),
+            Self::EmptyBounds { limb } => write!(f, "limb {limb} has min > max"),
+            Self::Kinematics(e) => write!(f, "kinematics: {e}"),
+            Self::Infeasible {
+                lower_limb,
+                upper_limb,
+                lambda_min,
+                lambda_max,
+            } => {
+                if lower_limb == upper_limb {
+                    write!(
+                        f,
+                        "limb {lower_limb}'s force limits cannot be met by any internal preload"
+                    )
+                } else {
+                    write!(
+                        f,
+                        "limits of limb {lower_limb} (preload >= {lambda_min} N) and limb {upper_limb} (preload <= {lambda_max} N) collide"
+                    )
+                }
+            }
+        }
+    }
+}
+
+impl core::error::Error for DistributionError {}

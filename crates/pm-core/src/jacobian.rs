@@ -203,3 +203,30 @@ pub fn forward_jacobian(j0: &InverseJacobian) -> Result<ForwardJacobian, Kinemat
     })?;
     Ok(chol.solve(&j0.transpose()))
 }
+
+/// `J̇_0` as a matrix along `xdot` (eq 6): row i is
+/// `ṡ_iᵀ J_ai + s_iᵀ J̇_ai`, with `J̇_ai = J̇_vp − [ȧ_i]× J_wp − [a_i]× J̇_wp`,
+/// `ȧ_i = ω_p × a_i` and `ṡ_i = (v_ai − ḋ_i s_i)/d_i`. `J̇_0 · xdot`
+/// equals [`acceleration_bias`]; needed where `J̇_0` multiplies something
+/// else (the joint-space dynamics, eq 28).
+#[must_use]
+pub fn inverse_jacobian_rate(limbs: &LimbGeometry, xdot: &TaskVector) -> InverseJacobian {
+    let jp = platform_jacobian(&limbs.pose);
+    let jpd = platform_jacobian_rate(&limbs.pose, xdot);
+    let w_p = jp.angular * xdot;
+    let mut rate = InverseJacobian::zeros();
+    for i in 0..LIMBS {
+        let (a, s, d) = (
+            limbs.platform_offsets[i],
+            limbs.directions[i],
+            limbs.lengths[i],
+        );
+        let ja = platform_joint_jacobian(limbs, &jp, i);
+        let ja_dot =
+            jpd.linear - w_p.cross(&a).cross_matrix() * jp.angular - a.cross_matrix() * jpd.angular;
+        let v_a = ja * xdot;
+        let s_dot = (v_a - s * s.dot(&v_a)) / d;
+        rate.set_row(i, &(s_dot.transpose() * ja + s.transpose() * ja_dot));
+    }
+    rate
+}

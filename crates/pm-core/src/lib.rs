@@ -36,6 +36,8 @@
 #![no_std]
 #![deny(missing_docs)]
 
+pub mod distribution;
+pub mod dynamics;
 pub mod error;
 pub mod forward_kinematics;
 pub mod inverse_kinematics;
@@ -43,7 +45,7 @@ pub mod jacobian;
 pub mod params;
 pub mod pose;
 
-pub use error::{KinematicsError, ParamsError};
+pub use error::{DistributionError, DynamicsError, KinematicsError, ParamsError};
 pub use params::{ParamValues, Params};
 
 /// The one floating-point type of the crate.
