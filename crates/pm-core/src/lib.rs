@@ -44,6 +44,7 @@ pub mod inverse_kinematics;
 pub mod jacobian;
 pub mod params;
 pub mod pose;
+pub mod trajectory;
 
 pub use error::{DistributionError, DynamicsError, KinematicsError, ParamsError};
 pub use params::{ParamValues, Params};
