@@ -36,6 +36,7 @@
 #![no_std]
 #![deny(missing_docs)]
 
+pub mod control;
 pub mod distribution;
 pub mod dynamics;
 pub mod error;
