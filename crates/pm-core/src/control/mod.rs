@@ -22,6 +22,9 @@ use crate::Real;
 use core::fmt;
 
 pub mod bp_network;
+pub mod force;
+pub mod gains;
+pub mod hybrid;
 pub mod pid;
 pub mod rng;
 

@@ -103,9 +103,10 @@ impl<const N: usize> PidGains<N> {
     }
 }
 
-impl PidGains<4> {
+impl<const N: usize> PidGains<N> {
     /// The paper's joint-space baseline (eq 45): `Kp = 1100` N/m,
-    /// `Ki = 20` N/(m·s), `Kd = 20` N·s/m on each of the four limbs.
+    /// `Ki = 20` N/(m·s), `Kd = 20` N·s/m on every limb (eq 45 lists four;
+    /// the hybrid controller uses the three position-controlled ones).
     #[must_use]
     pub fn paper_joint() -> Self {
         Self::uniform(1100.0, 20.0, 20.0)

@@ -1,0 +1,112 @@
+//! Default gain design: pole placement per decoupled axis from the
+//! mass-matrix diagonal, and the paper's gains (eq 45, §6) for comparison.
+//!
+//! ## Why not the paper's numbers by default
+//! * Eq 45's joint gains `Kp = 1100 N/m`, `Kd = 20 N·s/m` act on limbs whose
+//!   effective masses at the home pose (diagonal of
+//!   `J_123⁻ᵀ M J_123⁻¹`) are 57, 3.2 and 57 kg: `ω = √(Kp/m) ≈ 4.4 rad/s`
+//!   and a damping ratio `Kd/(2√(Kp m)) ≈ 0.04` on limbs 1 and 3.
+//! * The literal BP-PID law `Δu = K (Kp Δe + Ki e + Kd Δ²e)` with network
+//!   outputs near 0.5 and `K = 8700` on z (17.1 kg) amounts to continuous
+//!   gains `k_p = 4350 N/m`, `k_i = 4.35·10⁶ N/(m·s)`, `k_d = 4.35 N·s/m`:
+//!   `m s³ + k_d s² + k_p s + k_i` has `k_d k_p < m k_i`, so it is unstable
+//!   (Routh), by a factor of about 4000.
+//!
+//! ## The design used instead
+//! For an axis of mass `m` under PID, `m s³ + k_d s² + k_p s + k_i = 0`;
+//! placing the three poles at `−ω` gives `k_d = 3mω`, `k_p = 3mω²`,
+//! `k_i = mω³` ([`triple_pole`]); Routh's margin is then
+//! `k_d k_p / (m k_i) = 9`, so the loop stays stable when the true mass is
+//! up to nine times the design mass. The masses are the diagonal of the
+//! paper model's `M(X)` (task space) or of `J_123⁻ᵀ M J_123⁻¹` (joint
+//! space, limbs 1–3) at the home pose `[0.7, 0, 0]`. Default bandwidth
+//! [`DEFAULT_BANDWIDTH`] = 40 rad/s: a 25th of the 1 kHz sampling rate, so
+//! the zero-order hold and a one-sample delay cost little phase.
+
+use super::ControlError;
+use super::pid::PidGains;
+use crate::dynamics::{Model, body_jacobians, mass_matrix};
+use crate::inverse_kinematics::inverse_kinematics;
+use crate::{Mat3, Params, Real, TaskVector};
+use nalgebra::Vector3;
+
+/// Default closed-loop bandwidth ω of the pole-placement design (rad/s).
+pub const DEFAULT_BANDWIDTH: Real = 40.0;
+
+/// The pose the design linearises about: the centre of the paper trajectory.
+pub const DESIGN_POSE: [Real; 3] = [0.7, 0.0, 0.0];
+
+/// Continuous PID gains of one axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisGains {
+    /// Proportional gain (force per unit error).
+    pub kp: Real,
+    /// Integral gain (force per unit error per second).
+    pub ki: Real,
+    /// Derivative gain (force·s per unit error).
+    pub kd: Real,
+}
+
+/// Triple pole at `−omega` for an axis of mass `mass` (module docs).
+#[must_use]
+pub fn triple_pole(mass: Real, omega: Real) -> AxisGains {
+    AxisGains {
+        kp: 3.0 * mass * omega * omega,
+        ki: mass * omega * omega * omega,
+        kd: 3.0 * mass * omega,
+    }
+}
+
+fn check_bandwidth(omega: Real) -> Result<(), ControlError> {
+    if omega.is_finite() && omega > 0.0 {
+        Ok(())
+    } else {
+        Err(ControlError::InvalidConfig { name: "bandwidth" })
+    }
+}
+
+/// Task-space mass matrix of the paper model at [`DESIGN_POSE`].
+fn design_mass_matrix(
+    params: &Params,
+) -> Result<(Mat3, crate::jacobian::InverseJacobian), ControlError> {
+    let limbs = inverse_kinematics(params, &TaskVector::from(DESIGN_POSE))
+        .map_err(|_| ControlError::InvalidConfig { name: "params" })?;
+    let bj = body_jacobians(params, &limbs, Model::Paper);
+    Ok((mass_matrix(&bj), bj.inverse_jacobian))
+}
+
+/// Per task coordinate (z, α, β): [`triple_pole`] on the diagonal of `M`.
+///
+/// # Errors
+/// [`ControlError::InvalidConfig`] for a non-positive bandwidth (`bandwidth`)
+/// or parameters whose design pose is degenerate (`params`).
+pub fn task_space_design(params: &Params, omega: Real) -> Result<[AxisGains; 3], ControlError> {
+    check_bandwidth(omega)?;
+    let (m, _) = design_mass_matrix(params)?;
+    Ok([
+        triple_pole(m[(0, 0)], omega),
+        triple_pole(m[(1, 1)], omega),
+        triple_pole(m[(2, 2)], omega),
+    ])
+}
+
+/// Per position-controlled limb (1–3): [`triple_pole`] on the diagonal of
+/// the joint-space mass `J_123⁻ᵀ M J_123⁻¹` (`J_123`: rows 1–3 of `J_0`).
+///
+/// # Errors
+/// As [`task_space_design`]; also `params` if `J_123` is singular there.
+pub fn joint_space_design(params: &Params, omega: Real) -> Result<PidGains<3>, ControlError> {
+    check_bandwidth(omega)?;
+    let (m, j0) = design_mass_matrix(params)?;
+    let j123: Mat3 = j0.fixed_rows::<3>(0).into_owned();
+    let inv = j123
+        .try_inverse()
+        .ok_or(ControlError::InvalidConfig { name: "params" })?;
+    let mq = inv.transpose() * m * inv;
+    let g = [0, 1, 2].map(|i| triple_pole(mq[(i, i)], omega));
+    Ok(PidGains {
+        kp: Vector3::new(g[0].kp, g[1].kp, g[2].kp),
+        ki: Vector3::new(g[0].ki, g[1].ki, g[2].ki),
+        kd: Vector3::new(g[0].kd, g[1].kd, g[2].kd),
+    })
+}

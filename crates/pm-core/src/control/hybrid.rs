@@ -1,0 +1,665 @@
+//! The hybrid force/position controller (paper §5, eq 33–39, Fig 4), with
+//! the BP-network PID of the paper or the conventional fixed-gain PID.
+//!
+//! ## One sample ([`HybridController::step`])
+//! 1. **State.** `X` from the four measured lengths by forward kinematics,
+//!    warm-started at the previous sample's `X` (or from the vision sensor's
+//!    rotation and height, eq 2, [`PoseSource::Vision`]); `Ẋ = J_f ḋ`
+//!    (eq 7).
+//! 2. **Position law** (eq 33) in task space:
+//!    `u_p = M(X) Ẍ_d + C(X, Ẋ) Ẋ_d + N(X) + u_fb`, with the controller's own
+//!    model ([`HybridConfig::model`], the paper's by default) and its own
+//!    parameter copy ([`HybridConfig::params`]). The feedback `u_fb` is
+//!    * [`PositionLaw::BpNetwork`]: three BP-network PIDs (eq 36), one per
+//!      task coordinate, on `e = X_d − X`;
+//!    * [`PositionLaw::JointPid`]: the conventional baseline, a PID on the
+//!      length errors `d_d − d` of limbs 1–3 (`d_d` from the inverse
+//!      kinematics of `X_d`, the error rate from `J_0(X_d) Ẋ_d − ḋ`),
+//!      entering as the task wrench `J_123ᵀ u_joint` those limbs exert.
+//! 3. **Desired forces** `τ_d` from `u_p` by the force distribution
+//!    ([`DesiredForces`]): minimum norm (the paper's) or bounded. If the
+//!    bounds cannot be met, the minimum-norm forces are used and
+//!    [`Status::distribution_infeasible`] is set (the command saturation
+//!    then limits them).
+//! 4. **Force law** of limb 4 (eq 37, made stable: [`super::force`]):
+//!    `u_f = τ_d4 + K_v e_f + K_i ∫ e_f`.
+//! 5. **Combination** (eq 38–39, [`HybridMode`]):
+//!    * `PaperSelection`: `Γ = S_rm (J_0⁺)ᵀ u_p + S_rf u_f` with
+//!      `S_rm = diag(1, 1, 1, 0)`, `S_rf = e_4` (SPEC §5): limbs 1–3 take
+//!      their share of the minimum-norm distribution, limb 4 takes `u_f`.
+//!      Whenever `u_f ≠ τ_d4`, `J_0ᵀ Γ ≠ u_p`: the task force is wrong by
+//!      `(u_f − τ_d4)` times limb 4's column.
+//!    * `WrenchConsistent` (default): limb 4 takes `u_f` and limbs 1–3 solve
+//!      `J_123ᵀ Γ_123 = u_p − j_4 u_f`, so `J_0ᵀ Γ = u_p` exactly.
+//! 6. **Limits.** An optional slew-rate limit, then saturation to
+//!    `±force_limit` per limb.
+//!
+//! Anti-windup: the BP-PID's incremental output is clamped to its
+//! configured range; the joint PID integrates conditionally; the force
+//! law's integral is clamped.
+//!
+//! ## Failure
+//! Any non-finite input, a measured length out of stroke, forward
+//! kinematics that fails or finds inconsistent lengths, an unreachable
+//! reference or a singular `J_0` gives a [`Fault`] and **no command**, and
+//! leaves the controller's state as it was. The checks all run before any
+//! state changes; the one fault that can follow (a non-finite command from
+//! floating-point overflow, [`Fault::NonFiniteCommand`]) leaves the
+//! tuners advanced by that sample, and a fault should be followed by
+//! [`HybridController::reset`] anyway.
+//!
+//! Deterministic: [`HybridController::reset`] restores the state right
+//! after construction, so two runs from a reset are bit-identical.
+
+use super::bp_network::{Amplification, BpPid, BpPidConfig, PAPER_AMPLIFICATION, WeightInit};
+use super::force::{ForceLaw, ForceLawConfig};
+use super::gains::{DEFAULT_BANDWIDTH, joint_space_design, task_space_design};
+use super::pid::{Pid, PidConfig, PidGains};
+use super::{ControlError, saturate};
+use crate::distribution::{ForceBounds, bounded, minimum_norm};
+use crate::dynamics::{
+    Model, Wrench, body_jacobians, coriolis_matrix, generalized_gravity, mass_matrix,
+};
+use crate::error::{DistributionError, KinematicsError};
+use crate::forward_kinematics::{FkOptions, forward_kinematics};
+use crate::inverse_kinematics::{check_stroke, inverse_kinematics};
+use crate::jacobian::{forward_jacobian, inverse_jacobian};
+use crate::pose::task_from_rotation_height;
+use crate::trajectory::Reference;
+use crate::{JointVector, Mat3, Params, Real, TaskVector};
+use core::fmt;
+use nalgebra::Vector3;
+
+/// A vision sensor's platform pose (paper §5): rotation `R` (base from
+/// platform) and height z.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VisionPose {
+    /// Measured rotation.
+    pub rotation: Mat3,
+    /// Measured height z (m).
+    pub height: Real,
+}
+
+/// What the machine delivers each sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    /// Limb lengths `d` from the encoders (m).
+    pub lengths: JointVector,
+    /// Limb rates `ḋ` (m/s).
+    pub rates: JointVector,
+    /// Measured force of the force-controlled limb 4 (N, positive pushes).
+    pub force: Real,
+    /// Optional vision measurement of the platform pose.
+    pub vision: Option<VisionPose>,
+}
+
+/// How `Γ` is assembled from the position and force laws (eq 38–39).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HybridMode {
+    /// The paper's literal selection `S_rm = diag(1,1,1,0)`, `S_rf = e_4`.
+    PaperSelection,
+    /// Limb 4 gets `u_f`; limbs 1–3 make `J_0ᵀ Γ = u_p` exactly. Default.
+    #[default]
+    WrenchConsistent,
+}
+
+/// Where the task coordinates `X` come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PoseSource {
+    /// Forward kinematics from the four lengths (default).
+    #[default]
+    ForwardKinematics,
+    /// The vision sensor's rotation and height (eq 2); a sample without a
+    /// vision measurement is a [`Fault::VisionMissing`].
+    Vision,
+}
+
+/// Source of the desired actuator forces `τ_d`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DesiredForces {
+    /// `(J_0ᵀ)⁺ u_p`, the paper's Moore–Penrose choice (default).
+    MinimumNorm,
+    /// The minimum-norm forces inside per-limb bounds.
+    Bounded(ForceBounds),
+}
+
+/// The position law's feedback (module docs, step 2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "no allocator to box with; built once, never moved in the loop"
+)]
+pub enum PositionLaw {
+    /// BP-network PID per task coordinate (z, α, β), the paper's proposal.
+    BpNetwork([BpPidConfig; 3]),
+    /// Fixed-gain PID on the lengths of limbs 1–3, the conventional baseline.
+    JointPid(PidConfig<3>),
+}
+
+/// Configuration of a [`HybridController`]; validated by
+/// [`HybridController::new`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HybridConfig {
+    /// The controller's own parameter copy (may differ from the plant's).
+    pub params: Params,
+    /// The controller's dynamic model (default [`Model::Paper`]).
+    pub model: Model,
+    /// Sample period `T_s` (s; the paper: 1 ms).
+    pub sample_time: Real,
+    /// Combination of the two laws.
+    pub mode: HybridMode,
+    /// Position feedback.
+    pub position: PositionLaw,
+    /// Model feed-forward `M Ẍ_d + C Ẋ_d + N` on (default) or off.
+    pub feed_forward: bool,
+    /// Force law of limb 4.
+    pub force_law: ForceLawConfig,
+    /// Desired-force distribution.
+    pub desired_forces: DesiredForces,
+    /// Command saturation `|Γ_i| ≤ force_limit_i` (N, > 0).
+    pub force_limit: JointVector,
+    /// Optional slew-rate limit `|Γ(k) − Γ(k−1)| ≤ slew_rate T_s` (N/s, > 0).
+    pub slew_rate: Option<Real>,
+    /// Where `X` comes from.
+    pub pose_source: PoseSource,
+    /// Forward-kinematics settings (tolerances, residual check).
+    pub fk: FkOptions,
+    /// Tolerance of the vision rotation check (see
+    /// [`crate::pose::task_from_rotation_height`]).
+    pub vision_tolerance: Real,
+    /// Warm start of the first forward kinematics after `new`/`reset`.
+    pub initial_pose: TaskVector,
+}
+
+/// Learning rate η of the proposed controller's networks. The textbook's
+/// 0.25 ([`super::bp_network::DEFAULT_LEARNING_RATE`]) is far too fast here:
+/// the error is in metres and radians and the increment in newtons, so the
+/// training steps are large, and on the paper trajectory it drives z's
+/// `Kd` to 6·10⁻⁴ and `Kp`, `Ki` to 1 within 0.4 s, then the loop diverges.
+/// 0.05 still tracks (joint RMS 3.9·10⁻⁷ m over [1, 5] s in the pm-core
+/// closed-loop test); 0.01 keeps a factor five of margin.
+pub const NETWORK_LEARNING_RATE: Real = 0.01;
+/// Half-width of the proposed controller's seeded initial weights: small,
+/// so the networks start near the neutral output 0.5, i.e. near the
+/// pole-placement design (the textbook's ±0.5 starts the gains anywhere in
+/// 0.3–0.7 of their range, and the start-up transient saturates the drives).
+pub const NETWORK_INIT_HALF_WIDTH: Real = 0.1;
+
+/// Default command saturation per limb (N).
+pub const DEFAULT_FORCE_LIMIT: Real = 2000.0;
+/// Default sample time (s): the paper's 1 ms.
+pub const DEFAULT_SAMPLE_TIME: Real = 1e-3;
+
+impl HybridConfig {
+    fn base(params: Params, position: PositionLaw) -> Self {
+        Self {
+            params,
+            model: Model::Paper,
+            sample_time: DEFAULT_SAMPLE_TIME,
+            mode: HybridMode::WrenchConsistent,
+            position,
+            feed_forward: true,
+            force_law: ForceLawConfig::default(),
+            desired_forces: DesiredForces::MinimumNorm,
+            force_limit: JointVector::repeat(DEFAULT_FORCE_LIMIT),
+            slew_rate: None,
+            pose_source: PoseSource::ForwardKinematics,
+            fk: FkOptions::default(),
+            vision_tolerance: 1e-3,
+            initial_pose: TaskVector::from(super::gains::DESIGN_POSE),
+        }
+    }
+
+    /// The proposed controller with the default design: BP-network PIDs
+    /// with per-term amplification twice the pole-placement gains
+    /// ([`super::gains`], ω = 40 rad/s), so a network output of 0.5 gives the
+    /// designed gain and its range (0, 1) spans zero to twice it; seeded
+    /// random weights within ±[`NETWORK_INIT_HALF_WIDTH`] (a different seed
+    /// per coordinate); learning rate [`NETWORK_LEARNING_RATE`]; output
+    /// clamps at ±[`task_force_limit`]; force law [`ForceLawConfig::default`].
+    ///
+    /// # Errors
+    /// [`ControlError::InvalidConfig`] (`params`) if the design pose is
+    /// degenerate for `params`.
+    pub fn proposed(params: Params) -> Result<Self, ControlError> {
+        let design = task_space_design(&params, DEFAULT_BANDWIDTH)?;
+        let limit = task_force_limit(&params, DEFAULT_FORCE_LIMIT)?;
+        let networks = [0, 1, 2].map(|j| {
+            let g = design[j];
+            let mut c = BpPidConfig::new(Amplification::PerTerm {
+                k_p: 2.0 * g.kp,
+                k_i: 2.0 * g.ki,
+                k_d: 2.0 * g.kd,
+            });
+            c.learning_rate = NETWORK_LEARNING_RATE;
+            if let WeightInit::SeededUniform { seed, .. } = c.init {
+                c.init = WeightInit::SeededUniform {
+                    seed: seed + j as u64,
+                    half_width: NETWORK_INIT_HALF_WIDTH,
+                };
+            }
+            c.output_min = -limit[j];
+            c.output_max = limit[j];
+            c
+        });
+        Ok(Self::base(params, PositionLaw::BpNetwork(networks)))
+    }
+
+    /// The conventional baseline with the default design: joint PID from
+    /// [`joint_space_design`] (ω = 40 rad/s), output clamps at
+    /// ±[`DEFAULT_FORCE_LIMIT`].
+    ///
+    /// # Errors
+    /// As [`Self::proposed`].
+    pub fn conventional(params: Params) -> Result<Self, ControlError> {
+        let mut pid = PidConfig::new(joint_space_design(&params, DEFAULT_BANDWIDTH)?);
+        pid.output_min = Vector3::repeat(-DEFAULT_FORCE_LIMIT);
+        pid.output_max = Vector3::repeat(DEFAULT_FORCE_LIMIT);
+        Ok(Self::base(params, PositionLaw::JointPid(pid)))
+    }
+
+    /// The proposed controller with the paper's numbers (§6): literal
+    /// amplification `K = diag(8700, 300, 70)`, zero initial weights, eq 37
+    /// with `K_v = 120`. Unstable on this model (see [`super::gains`] and
+    /// [`super::force`]); kept so that it can be shown.
+    #[must_use]
+    pub fn paper_proposed(params: Params) -> Self {
+        let networks = PAPER_AMPLIFICATION.map(BpPidConfig::paper);
+        Self {
+            force_law: ForceLawConfig::paper(),
+            ..Self::base(params, PositionLaw::BpNetwork(networks))
+        }
+    }
+
+    /// The conventional baseline with the paper's numbers (eq 45): joint PID
+    /// `Kp = 1100`, `Ki = 20`, `Kd = 20`, `K_v = 120`.
+    #[must_use]
+    pub fn paper_conventional(params: Params) -> Self {
+        Self {
+            force_law: ForceLawConfig::paper(),
+            ..Self::base(
+                params,
+                PositionLaw::JointPid(PidConfig::new(PidGains::paper_joint())),
+            )
+        }
+    }
+}
+
+/// Task-force capability used as the BP-PID output clamp: at the design
+/// pose, `Σ_i |J_0|_ij · limit` per task coordinate (N, N·m, N·m).
+///
+/// # Errors
+/// [`ControlError::InvalidConfig`] (`params`) if the design pose is degenerate.
+pub fn task_force_limit(params: &Params, limit: Real) -> Result<TaskVector, ControlError> {
+    let limbs = inverse_kinematics(params, &TaskVector::from(super::gains::DESIGN_POSE))
+        .map_err(|_| ControlError::InvalidConfig { name: "params" })?;
+    let j0 = inverse_jacobian(&limbs);
+    Ok(TaskVector::from_fn(|j, _| j0.column(j).abs().sum() * limit))
+}
+
+/// Why a sample produced no command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum Fault {
+    /// A measured length, rate, force or vision value is NaN or infinite.
+    NonFiniteMeasurement,
+    /// The reference contains a NaN or infinity.
+    NonFiniteReference,
+    /// The measurement's kinematics failed: a length out of stroke, forward
+    /// kinematics not converging, inconsistent lengths, a singular `J_0`.
+    Measurement(KinematicsError),
+    /// [`PoseSource::Vision`] is configured but the sample has no vision pose.
+    VisionMissing,
+    /// The vision rotation failed its check.
+    Vision(KinematicsError),
+    /// The reference pose is unreachable (its inverse kinematics failed).
+    Reference(KinematicsError),
+    /// Limbs 1–3 are singular, so `WrenchConsistent` cannot solve for them.
+    SingularPositionLimbs,
+    /// A building block rejected its input.
+    Control(ControlError),
+    /// The command came out non-finite (floating-point overflow).
+    NonFiniteCommand,
+}
+
+impl fmt::Display for Fault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::NonFiniteMeasurement => write!(f, "measurement is not finite"),
+            Self::NonFiniteReference => write!(f, "reference is not finite"),
+            Self::Measurement(e) => write!(f, "measurement rejected: {e}"),
+            Self::VisionMissing => write!(f, "vision pose required but missing"),
+            Self::Vision(e) => write!(f, "vision pose rejected: {e}"),
+            Self::Reference(e) => write!(f, "reference rejected: {e}"),
+            Self::SingularPositionLimbs => write!(f, "limbs 1-3 are singular"),
+            Self::Control(e) => write!(f, "controller: {e}"),
+            Self::NonFiniteCommand => write!(f, "command is not finite"),
+        }
+    }
+}
+
+impl core::error::Error for Fault {}
+
+impl From<ControlError> for Fault {
+    fn from(e: ControlError) -> Self {
+        Self::Control(e)
+    }
+}
+
+/// Everything a sample computed, for logging.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Status {
+    /// Estimated task coordinates `X`.
+    pub task: TaskVector,
+    /// Estimated task velocity `Ẋ = J_f ḋ`.
+    pub task_rate: TaskVector,
+    /// Tracking error `X_d − X`.
+    pub task_error: TaskVector,
+    /// Forward-kinematics iterations (0 with vision).
+    pub fk_iterations: usize,
+    /// Forward-kinematics length residual norm (m).
+    pub fk_residual: Real,
+    /// Model feed-forward `M Ẍ_d + C Ẋ_d + N` (task force).
+    pub feed_forward: TaskVector,
+    /// Feedback task force `u_fb`.
+    pub feedback: TaskVector,
+    /// The position law's task force `u_p` (eq 33).
+    pub position_force: TaskVector,
+    /// Desired actuator forces `τ_d` (N).
+    pub desired_forces: JointVector,
+    /// Internal preload of the bounded distribution (N; 0 for minimum norm).
+    pub preload: Real,
+    /// The bounded distribution was infeasible; minimum norm was used.
+    pub distribution_infeasible: bool,
+    /// The force law's output `u_f` (N).
+    pub force_law: Real,
+    /// The force law's error `e_f` (N).
+    pub force_error: Real,
+    /// BP-network gains `[Kp, Ki, Kd]` per coordinate (zero for the PID).
+    pub network_gains: [Vector3<Real>; 3],
+    /// Limbs whose command was saturated.
+    pub saturated: [bool; 4],
+    /// The slew-rate limit changed the command.
+    pub slew_limited: bool,
+}
+
+/// Actuator forces for the four drives, with the sample's status.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// `Γ` (N), limbs 1–4; always finite.
+    pub forces: JointVector,
+    /// What produced it.
+    pub status: Status,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "no allocator to box with; built once, never moved in the loop"
+)]
+enum Feedback {
+    Networks([BpPid; 3]),
+    Joint(Pid<3>),
+}
+
+/// The hybrid force/position controller (module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HybridController {
+    config: HybridConfig,
+    feedback: Feedback,
+    force_law: ForceLaw,
+    last_task: TaskVector,
+    last_command: Option<JointVector>,
+}
+
+fn all_finite(values: &[Real]) -> bool {
+    values.iter().all(|v| v.is_finite())
+}
+
+impl HybridController {
+    /// A controller in its initial state.
+    ///
+    /// # Errors
+    /// [`ControlError::InvalidConfig`] naming the first invalid field.
+    pub fn new(config: HybridConfig) -> Result<Self, ControlError> {
+        let invalid = |name| Err(ControlError::InvalidConfig { name });
+        if !(config.sample_time.is_finite() && config.sample_time > 0.0) {
+            return invalid("sample_time");
+        }
+        if !config.force_limit.iter().all(|l| l.is_finite() && *l > 0.0) {
+            return invalid("force_limit");
+        }
+        if let Some(rate) = config.slew_rate
+            && !(rate.is_finite() && rate > 0.0)
+        {
+            return invalid("slew_rate");
+        }
+        if !(config.vision_tolerance.is_finite() && config.vision_tolerance > 0.0) {
+            return invalid("vision_tolerance");
+        }
+        let fk = &config.fk;
+        if !(fk.step_tolerance > 0.0
+            && fk.residual_tolerance > 0.0
+            && fk.initial_damping >= 0.0
+            && fk.max_iterations > 0)
+        {
+            return invalid("fk");
+        }
+        if crate::pose::pose(&config.initial_pose).is_err() {
+            return invalid("initial_pose");
+        }
+        if let DesiredForces::Bounded(b) = config.desired_forces
+            && !(0..4).all(|i| b.min[i].is_finite() && b.max[i].is_finite() && b.min[i] <= b.max[i])
+        {
+            return invalid("desired_forces");
+        }
+        let feedback = match config.position {
+            PositionLaw::BpNetwork(c) => {
+                Feedback::Networks([BpPid::new(c[0])?, BpPid::new(c[1])?, BpPid::new(c[2])?])
+            }
+            PositionLaw::JointPid(c) => Feedback::Joint(Pid::new(c)?),
+        };
+        Ok(Self {
+            feedback,
+            force_law: ForceLaw::new(config.force_law)?,
+            last_task: config.initial_pose,
+            last_command: None,
+            config,
+        })
+    }
+
+    /// The validated configuration.
+    #[must_use]
+    pub fn config(&self) -> &HybridConfig {
+        &self.config
+    }
+
+    /// Back to the state right after [`Self::new`], bit for bit.
+    pub fn reset(&mut self) {
+        match &mut self.feedback {
+            Feedback::Networks(n) => n.iter_mut().for_each(BpPid::reset),
+            Feedback::Joint(p) => p.reset(),
+        }
+        self.force_law.reset();
+        self.last_task = self.config.initial_pose;
+        self.last_command = None;
+    }
+
+    /// One sample period (module docs): `measurement` taken at this sample,
+    /// `reference` `(X_d, Ẋ_d, Ẍ_d)` for it.
+    ///
+    /// # Errors
+    /// A [`Fault`], and then no command (module docs, *Failure*).
+    pub fn step(
+        &mut self,
+        measurement: &Measurement,
+        reference: &Reference,
+    ) -> Result<Command, Fault> {
+        let c = &self.config;
+        let ts = c.sample_time;
+        let m = measurement;
+        if !all_finite(m.lengths.as_slice())
+            || !all_finite(m.rates.as_slice())
+            || !m.force.is_finite()
+        {
+            return Err(Fault::NonFiniteMeasurement);
+        }
+        if let Some(v) = &m.vision
+            && (!v.height.is_finite() || !all_finite(v.rotation.as_slice()))
+        {
+            return Err(Fault::NonFiniteMeasurement);
+        }
+        let r = reference;
+        if !all_finite(r.position.as_slice())
+            || !all_finite(r.velocity.as_slice())
+            || !all_finite(r.acceleration.as_slice())
+        {
+            return Err(Fault::NonFiniteReference);
+        }
+
+        // 1. State.
+        let (limbs, fk_iterations, fk_residual) = match c.pose_source {
+            PoseSource::ForwardKinematics => {
+                let fk = forward_kinematics(&c.params, &m.lengths, &self.last_task, &c.fk)
+                    .map_err(Fault::Measurement)?;
+                (fk.limbs, fk.iterations, fk.residual_norm())
+            }
+            PoseSource::Vision => {
+                check_stroke(&c.params, &m.lengths).map_err(Fault::Measurement)?;
+                let v = m.vision.ok_or(Fault::VisionMissing)?;
+                let x = task_from_rotation_height(&v.rotation, v.height, c.vision_tolerance)
+                    .map_err(Fault::Vision)?;
+                let limbs = inverse_kinematics(&c.params, &x).map_err(Fault::Vision)?;
+                (limbs, 0, (limbs.lengths - m.lengths).norm())
+            }
+        };
+        let x = limbs.pose.task;
+        let bj = body_jacobians(&c.params, &limbs, c.model);
+        let j0 = bj.inverse_jacobian;
+        let jf = forward_jacobian(&j0).map_err(Fault::Measurement)?;
+        let xdot = jf * m.rates;
+
+        // 2a. Feed-forward (eq 33).
+        let feed_forward = if c.feed_forward {
+            mass_matrix(&bj) * r.acceleration
+                + coriolis_matrix(&bj, &xdot) * r.velocity
+                + generalized_gravity(&bj, &Wrench::zero())
+        } else {
+            TaskVector::zeros()
+        };
+        // Limbs 1–3's part of J_0ᵀ (3×3) and limb 4's column.
+        let j123t: Mat3 = j0.fixed_rows::<3>(0).transpose();
+        let j4: TaskVector = j0.row(3).transpose();
+        let j123t_lu = j123t.lu();
+        if c.mode == HybridMode::WrenchConsistent && !j123t_lu.is_invertible() {
+            return Err(Fault::SingularPositionLimbs);
+        }
+        // The joint PID's references, checked before any state changes.
+        let joint_reference = match self.feedback {
+            Feedback::Joint(_) => {
+                let desired =
+                    inverse_kinematics(&c.params, &r.position).map_err(Fault::Reference)?;
+                let rates = inverse_jacobian(&desired) * r.velocity;
+                Some((desired.lengths, rates))
+            }
+            Feedback::Networks(_) => None,
+        };
+
+        // 2b. Feedback (state changes from here on).
+        let mut network_gains = [Vector3::zeros(); 3];
+        let feedback = match (&mut self.feedback, joint_reference) {
+            (Feedback::Networks(networks), _) => {
+                let mut u = TaskVector::zeros();
+                for (j, network) in networks.iter_mut().enumerate() {
+                    let out = network.step(r.position[j], x[j], ts)?;
+                    u[j] = out.output;
+                    network_gains[j] = Vector3::new(out.kp, out.ki, out.kd);
+                }
+                u
+            }
+            (Feedback::Joint(pid), Some((d_d, v_d))) => {
+                let d = m.lengths.fixed_rows::<3>(0).into_owned();
+                let d_ref = d_d.fixed_rows::<3>(0).into_owned();
+                let rate_error = (v_d - m.rates).fixed_rows::<3>(0).into_owned();
+                let out = pid.step_with_rate(&d_ref, &d, &rate_error, ts)?;
+                j123t * out.output
+            }
+            (Feedback::Joint(_), None) => return Err(Fault::NonFiniteReference),
+        };
+        let position_force = feed_forward + feedback;
+
+        // 3. Desired forces.
+        let minimum = minimum_norm(&j0, &position_force).map_err(|e| match e {
+            DistributionError::Kinematics(k) => Fault::Measurement(k),
+            _ => Fault::NonFiniteCommand,
+        })?;
+        let (desired_forces, preload, distribution_infeasible) = match c.desired_forces {
+            DesiredForces::MinimumNorm => (minimum, 0.0, false),
+            DesiredForces::Bounded(b) => match bounded(&j0, &position_force, &b) {
+                Ok(d) => (d.forces, d.preload, false),
+                Err(_) => (minimum, 0.0, true),
+            },
+        };
+
+        // 4. Force law of limb 4.
+        let force = self.force_law.step(desired_forces[3], m.force, ts)?;
+
+        // 5. Combination.
+        let mut forces = match c.mode {
+            HybridMode::PaperSelection => {
+                let mut g = desired_forces;
+                g[3] = force.output;
+                g
+            }
+            HybridMode::WrenchConsistent => {
+                let g123 = j123t_lu
+                    .solve(&(position_force - j4 * force.output))
+                    .ok_or(Fault::SingularPositionLimbs)?;
+                JointVector::new(g123[0], g123[1], g123[2], force.output)
+            }
+        };
+
+        // 6. Limits.
+        let mut slew_limited = false;
+        if let (Some(rate), Some(previous)) = (c.slew_rate, self.last_command) {
+            let step = rate * ts;
+            for i in 0..4 {
+                let limited = saturate(forces[i], previous[i] - step, previous[i] + step);
+                slew_limited |= limited != forces[i];
+                forces[i] = limited;
+            }
+        }
+        let mut saturated = [false; 4];
+        for i in 0..4 {
+            let limited = saturate(forces[i], -c.force_limit[i], c.force_limit[i]);
+            saturated[i] = limited != forces[i];
+            forces[i] = limited;
+        }
+        if !all_finite(forces.as_slice()) {
+            return Err(Fault::NonFiniteCommand);
+        }
+        self.last_task = x;
+        self.last_command = Some(forces);
+        Ok(Command {
+            forces,
+            status: Status {
+                task: x,
+                task_rate: xdot,
+                task_error: r.position - x,
+                fk_iterations,
+                fk_residual,
+                feed_forward,
+                feedback,
+                position_force,
+                desired_forces,
+                preload,
+                distribution_infeasible,
+                force_law: force.output,
+                force_error: force.error,
+                network_gains,
+                saturated,
+                slew_limited,
+            },
+        })
+    }
+}
