@@ -1,1 +1,31 @@
-//! pm-sim: the plant, integrators and scenarios. Not yet implemented (issue 5); this crate is an empty placeholder so the workspace layout exists.
+//! # pm-sim: the simulator of the 2RPU-2SPR mechanism
+//!
+//! The simulated counterpart of the machine that pm-core controls (issue 5):
+//! numerical integration of the plant, and recording of a run for Foxglove
+//! and for the daemon's live recordings, which share its schemas.
+//!
+//! * [`integrators`]: explicit Runge–Kutta methods over a small
+//!   [`integrators::System`] trait — fixed-step Bogacki–Shampine 3(2) (the
+//!   paper's ode3 at 1 ms), RK4, Dormand–Prince 5 and the adaptive
+//!   Dormand–Prince 5(4) pair with error control, on fixed-size `nalgebra`
+//!   vectors, allocation-free.
+//! * [`plant`]: the exact model driven through lagged, friction-loaded
+//!   drives, with seeded sensors and an optional cutting load.
+//! * [`scenario`]: the paper's 5 s run (eq 43–45) on the `ideal` or
+//!   `realistic` preset, either controller and hybrid mode; [`metrics`]: its
+//!   figures of merit.
+//! * [`recording`]: the recorded message types and their JSON Schemas (one
+//!   definition each), an MCAP [`recording::Recorder`] and a reader
+//!   ([`recording::Recording`]).
+//!
+//! Units are SI (m, rad, N, s) and frames those of the project's SPEC; times
+//! in recordings are seconds since the start of a run (`t`) or nanoseconds
+//! (MCAP log times).
+#![deny(missing_docs)]
+
+pub mod integrators;
+pub mod metrics;
+pub mod plant;
+pub mod record;
+pub mod recording;
+pub mod scenario;

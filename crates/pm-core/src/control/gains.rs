@@ -3,7 +3,7 @@
 //!
 //! ## Why not the paper's numbers by default
 //! * Eq 45's joint gains `Kp = 1100 N/m`, `Kd = 20 N·s/m` act on limbs whose
-//!   effective masses at the home pose (diagonal of
+//!   joint-space masses at the home pose (diagonal of
 //!   `J_123⁻ᵀ M J_123⁻¹`) are 57, 3.2 and 57 kg: `ω = √(Kp/m) ≈ 4.4 rad/s`
 //!   and a damping ratio `Kd/(2√(Kp m)) ≈ 0.04` on limbs 1 and 3.
 //! * The literal BP-PID law `Δu = K (Kp Δe + Ki e + Kd Δ²e)` with network
@@ -18,8 +18,9 @@
 //! `k_i = mω³` ([`triple_pole`]); Routh's margin is then
 //! `k_d k_p / (m k_i) = 9`, so the loop stays stable when the true mass is
 //! up to nine times the design mass. The masses are the diagonal of the
-//! paper model's `M(X)` (task space) or of `J_123⁻ᵀ M J_123⁻¹` (joint
-//! space, limbs 1–3) at the home pose `[0.7, 0, 0]`. Default bandwidth
+//! paper model's `M(X)` (task space; diagonal at the home pose) or the
+//! limbs' apparent masses ([`joint_space_design`]) at the home pose
+//! `[0.7, 0, 0]`. Default bandwidth
 //! [`DEFAULT_BANDWIDTH`] = 40 rad/s: a 25th of the 1 kHz sampling rate, so
 //! the zero-order hold and a one-sample delay cost little phase.
 
@@ -30,8 +31,17 @@ use crate::inverse_kinematics::inverse_kinematics;
 use crate::{Mat3, Params, Real, TaskVector};
 use nalgebra::Vector3;
 
-/// Default closed-loop bandwidth ω of the pole-placement design (rad/s).
+/// Default closed-loop bandwidth ω of the task-space design (rad/s).
 pub const DEFAULT_BANDWIDTH: Real = 40.0;
+
+/// Default bandwidth of the joint-space design (rad/s). Lower than the
+/// task-space one because the per-limb design ignores the coupling of limbs
+/// 1 and 3 ([`joint_space_design`]): their common mode has a fifth of the
+/// design mass, so its derivative loop crosses over near `15.5 ω`, which must
+/// stay below `(π/2)/(3 ms) ≈ 520 rad/s` for a one-sample delay plus a 2 ms
+/// drive lag. At 40 rad/s the realistic preset oscillates at 78 Hz; at 30 it
+/// does not.
+pub const JOINT_BANDWIDTH: Real = 30.0;
 
 /// The pose the design linearises about: the centre of the paper trajectory.
 pub const DESIGN_POSE: [Real; 3] = [0.7, 0.0, 0.0];
@@ -91,7 +101,13 @@ pub fn task_space_design(params: &Params, omega: Real) -> Result<[AxisGains; 3],
 }
 
 /// Per position-controlled limb (1–3): [`triple_pole`] on the diagonal of
-/// the joint-space mass `J_123⁻ᵀ M J_123⁻¹` (`J_123`: rows 1–3 of `J_0`).
+/// the joint-space mass `J_123⁻ᵀ M J_123⁻¹` (`J_123`: rows 1–3 of `J_0`;
+/// 57, 3.2 and 57 kg at home). Limbs 1 and 3 are strongly coupled
+/// (off-diagonal −46 kg): their common (z) mode has 11 kg and their
+/// differential (α) mode 103 kg, so the decoupled design is 5× stiff on the
+/// first and 2× soft on the second; hence [`JOINT_BANDWIDTH`]. (Designing
+/// on the apparent masses `1/(J_123 M⁻¹ J_123ᵀ)_ii` instead, 19.9 kg, makes
+/// the α mode too soft: millimetre errors even on the ideal plant.)
 ///
 /// # Errors
 /// As [`task_space_design`]; also `params` if `J_123` is singular there.

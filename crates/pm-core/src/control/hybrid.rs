@@ -53,7 +53,7 @@
 
 use super::bp_network::{Amplification, BpPid, BpPidConfig, PAPER_AMPLIFICATION, WeightInit};
 use super::force::{ForceLaw, ForceLawConfig};
-use super::gains::{DEFAULT_BANDWIDTH, joint_space_design, task_space_design};
+use super::gains::{DEFAULT_BANDWIDTH, JOINT_BANDWIDTH, joint_space_design, task_space_design};
 use super::pid::{Pid, PidConfig, PidGains};
 use super::{ControlError, saturate};
 use crate::distribution::{ForceBounds, bounded, minimum_norm};
@@ -246,13 +246,13 @@ impl HybridConfig {
     }
 
     /// The conventional baseline with the default design: joint PID from
-    /// [`joint_space_design`] (ω = 40 rad/s), output clamps at
+    /// [`joint_space_design`] at [`JOINT_BANDWIDTH`] (30 rad/s), output clamps at
     /// ±[`DEFAULT_FORCE_LIMIT`].
     ///
     /// # Errors
     /// As [`Self::proposed`].
     pub fn conventional(params: Params) -> Result<Self, ControlError> {
-        let mut pid = PidConfig::new(joint_space_design(&params, DEFAULT_BANDWIDTH)?);
+        let mut pid = PidConfig::new(joint_space_design(&params, JOINT_BANDWIDTH)?);
         pid.output_min = Vector3::repeat(-DEFAULT_FORCE_LIMIT);
         pid.output_max = Vector3::repeat(DEFAULT_FORCE_LIMIT);
         Ok(Self::base(params, PositionLaw::JointPid(pid)))

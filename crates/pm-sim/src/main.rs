@@ -1,0 +1,308 @@
+//! `pm-sim`: run the paper's scenario from the command line.
+//!
+//! ```text
+//! cargo run --release -p pm-sim -- paper --controller bpnn --out run.mcap
+//! cargo run --release -p pm-sim -- table
+//! ```
+
+use clap::{Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use pm_core::control::hybrid::HybridMode;
+use pm_core::{ParamValues, Params};
+use pm_sim::metrics::Metrics;
+use pm_sim::plant::CuttingLoad;
+use pm_sim::record::{RunRecorder, write_figure_csv};
+use pm_sim::scenario::{
+    ControllerKind, GainSet, Preset, RunResult, Scenario, Stop, paper_scenario, run,
+};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "pm-sim",
+    version,
+    about = "Simulator of the 2RPU-2SPR tilting head (the paper's §6 and beyond)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// The paper's scenario: trajectory eq 44, 5 s at 1 ms, one controller.
+    Paper(PaperArgs),
+    /// Every controller × mode × preset, plus a +20 % payload case: a
+    /// markdown table of the metrics.
+    Table {
+        /// Gain set for every run.
+        #[arg(long, value_enum, default_value_t = Gains::Default)]
+        gains: Gains,
+        /// Seed of the sensor noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Controller {
+    /// The paper's proposal: BP-network PID in task space with inertia feed-forward.
+    Bpnn,
+    /// The conventional baseline: fixed-gain PID on limbs 1-3's lengths.
+    Pid,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Mode {
+    /// Limb 4 force-controlled, limbs 1-3 keep J_0ᵀΓ equal to the position law (default).
+    WrenchConsistent,
+    /// The paper's literal selection matrices (eq 39).
+    PaperSelection,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum PresetArg {
+    /// The paper's simulation: ideal drives, no friction, exact sensors.
+    Ideal,
+    /// Drive lag, friction, encoder/rate/force noise, one-sample delay.
+    Realistic,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum Gains {
+    /// The documented pole-placement design and the stable force law.
+    Default,
+    /// The paper's numbers as printed (eq 45, K = diag(8700, 300, 70), K_v = 120).
+    Paper,
+}
+
+#[derive(clap::Args)]
+struct PaperArgs {
+    /// Which controller.
+    #[arg(long, value_enum, default_value_t = Controller::Bpnn)]
+    controller: Controller,
+    /// How the position and force laws are combined.
+    #[arg(long, value_enum, default_value_t = Mode::WrenchConsistent)]
+    mode: Mode,
+    /// Plant preset.
+    #[arg(long, value_enum, default_value_t = PresetArg::Ideal)]
+    preset: PresetArg,
+    /// Gain set.
+    #[arg(long, value_enum, default_value_t = Gains::Default)]
+    gains: Gains,
+    /// Simulated time (s).
+    #[arg(long, default_value_t = 5.0)]
+    duration: f64,
+    /// Seed of the sensor noise (same seed, same run, bit for bit).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Plant platform mass as a multiple of the controller's (1.2 = +20 % payload).
+    #[arg(long, default_value_t = 1.0)]
+    payload: f64,
+    /// Apply a finishing-cut milling load (150 N thrust, 60 N feed, 400 Hz tooth harmonic).
+    #[arg(long)]
+    cutting: bool,
+    /// Write the run to this MCAP file (Foxglove-ready).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Write the metrics as JSON to this file.
+    #[arg(long)]
+    metrics_json: Option<PathBuf>,
+    /// Write the data of the paper's Figs 6-17 as CSV to this file.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+}
+
+fn plant_params(payload: f64) -> Result<Params, String> {
+    let mut v = ParamValues::paper();
+    v.platform_mass *= payload;
+    v.platform_inertia *= payload;
+    Params::new(v).map_err(|e| format!("--payload {payload}: {e}"))
+}
+
+fn build(
+    kind: ControllerKind,
+    mode: HybridMode,
+    preset: Preset,
+    gains: GainSet,
+    payload: f64,
+    seed: u64,
+) -> Result<Scenario, String> {
+    paper_scenario(kind, mode, preset, gains, plant_params(payload)?, seed)
+        .map_err(|e| e.to_string())
+}
+
+fn describe_stop(result: &RunResult) -> Option<String> {
+    result.stopped.map(|s| match s {
+        Stop::Fault(t, f) => format!("stopped at t = {t:.3} s: controller fault: {f}"),
+        Stop::Plant(t, e) => format!("stopped at t = {t:.3} s: {e}"),
+    })
+}
+
+fn print_metrics(m: &Metrics) {
+    let mm = |v: &[f64; 4]| {
+        v.iter()
+            .map(|x| format!("{:10.3e}", x))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    println!(
+        "controller {} | mode {} | preset {} | {:.3} s, {} samples",
+        m.controller, m.mode, m.preset, m.duration, m.samples
+    );
+    println!("                          limb 1     limb 2     limb 3     limb 4");
+    println!("joint RMS [0,T] (m)    {}", mm(&m.joint_rms_0_5));
+    println!("joint RMS [1,T] (m)    {}", mm(&m.joint_rms_1_5));
+    println!("joint max [1,T] (m)    {}", mm(&m.joint_max_1_5));
+    println!("force err RMS [1,T] (N){}", mm(&m.force_err_rms_1_5));
+    println!("peak |Γ| (N)           {}", mm(&m.peak_force));
+    println!(
+        "task RMS [1,T]: z {:.3e} m, alpha {:.3e} rad, beta {:.3e} rad",
+        m.task_rms_1_5[0], m.task_rms_1_5[1], m.task_rms_1_5[2]
+    );
+    println!(
+        "settling (10 µm): {} | saturated samples: {} | stable: {}",
+        m.settling_time
+            .map_or("never".into(), |t| format!("{t:.3} s")),
+        m.saturated_samples,
+        m.stable
+    );
+}
+
+fn paper(args: &PaperArgs) -> Result<(), String> {
+    let kind = match args.controller {
+        Controller::Bpnn => ControllerKind::BpNetwork,
+        Controller::Pid => ControllerKind::Pid,
+    };
+    let mode = match args.mode {
+        Mode::WrenchConsistent => HybridMode::WrenchConsistent,
+        Mode::PaperSelection => HybridMode::PaperSelection,
+    };
+    let preset = match args.preset {
+        PresetArg::Ideal => Preset::Ideal,
+        PresetArg::Realistic => Preset::Realistic,
+    };
+    let gains = if args.gains == Gains::Paper {
+        GainSet::Paper
+    } else {
+        GainSet::Default
+    };
+    let mut scenario = build(kind, mode, preset, gains, args.payload, args.seed)?;
+    scenario.duration = args.duration;
+    if args.cutting {
+        scenario.plant.cutting = Some(CuttingLoad::finishing());
+    }
+    let mut recorder = match &args.out {
+        Some(p) => {
+            Some(RunRecorder::create(p, &scenario).map_err(|e| format!("{}: {e}", p.display()))?)
+        }
+        None => None,
+    };
+    let steps = (scenario.duration / scenario.controller.sample_time).round() as u64;
+    let bar = ProgressBar::new(steps);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} samples ({elapsed})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let started = std::time::Instant::now();
+    let result = run(&scenario, |s| {
+        if let Some(r) = recorder.as_mut() {
+            r.record(s);
+        }
+        // Shown only for runs longer than a second of wall time.
+        if started.elapsed().as_secs_f64() > 1.0 {
+            bar.set_position((s.t / scenario.controller.sample_time) as u64);
+        }
+    })
+    .map_err(|e| e.to_string())?;
+    bar.finish_and_clear();
+    if let Some(r) = recorder {
+        let summary = r.finish(&result.metrics).map_err(|e| e.to_string())?;
+        if let Some(p) = &args.out {
+            println!("wrote {} ({} messages)", p.display(), summary.messages);
+        }
+    }
+    if let Some(p) = &args.metrics_json {
+        let json = serde_json::to_string_pretty(&result.metrics).map_err(|e| e.to_string())?;
+        std::fs::write(p, json + "\n").map_err(|e| format!("{}: {e}", p.display()))?;
+    }
+    if let Some(p) = &args.csv {
+        let mut f = std::io::BufWriter::new(
+            std::fs::File::create(p).map_err(|e| format!("{}: {e}", p.display()))?,
+        );
+        write_figure_csv(&mut f, &result.samples).map_err(|e| format!("{}: {e}", p.display()))?;
+    }
+    print_metrics(&result.metrics);
+    if let Some(why) = describe_stop(&result) {
+        println!("{why}");
+    }
+    Ok(())
+}
+
+fn table(gains: Gains, seed: u64) -> Result<(), String> {
+    let gains = if gains == Gains::Paper {
+        GainSet::Paper
+    } else {
+        GainSet::Default
+    };
+    println!(
+        "| controller | mode | preset | payload | worst joint RMS [1,5] (m) | worst joint max [1,5] (m) | worst force err RMS 1-3 (N) | peak abs(Γ) (N) | saturated | stable |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    let mut cases = Vec::new();
+    for preset in [Preset::Ideal, Preset::Realistic] {
+        for kind in [ControllerKind::BpNetwork, ControllerKind::Pid] {
+            for mode in [HybridMode::WrenchConsistent, HybridMode::PaperSelection] {
+                cases.push((kind, mode, preset, 1.0));
+            }
+        }
+    }
+    for preset in [Preset::Ideal, Preset::Realistic] {
+        for kind in [ControllerKind::BpNetwork, ControllerKind::Pid] {
+            cases.push((kind, HybridMode::WrenchConsistent, preset, 1.2));
+        }
+    }
+    for (kind, mode, preset, payload) in cases {
+        let scenario = build(kind, mode, preset, gains, payload, seed)?;
+        let result = run(&scenario, |_| {}).map_err(|e| e.to_string())?;
+        let m = &result.metrics;
+        let worst = |v: &[f64]| v.iter().fold(0.0_f64, |a, b| a.max(*b));
+        println!(
+            "| {} | {} | {} | {:+.0} % | {:.3e} | {:.3e} | {:.3e} | {:.1} | {} | {} |",
+            m.controller,
+            m.mode,
+            m.preset,
+            (payload - 1.0) * 100.0,
+            worst(&m.joint_rms_1_5),
+            worst(&m.joint_max_1_5),
+            worst(&m.force_err_rms_1_5[..3]),
+            worst(&m.peak_force),
+            m.saturated_samples,
+            if m.stable {
+                "yes".to_string()
+            } else {
+                format!(
+                    "no ({})",
+                    describe_stop(&result).unwrap_or_else(|| "diverged".into())
+                )
+            }
+        );
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let outcome = match &cli.command {
+        Command::Paper(args) => paper(args),
+        Command::Table { gains, seed } => table(*gains, *seed),
+    };
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

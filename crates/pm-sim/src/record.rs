@@ -1,0 +1,158 @@
+//! A run as an MCAP recording (the [`crate::recording`] schemas) and as CSV
+//! figure data.
+//!
+//! Per sample: `/task`, `/joints` (true lengths and rates against `IK(X_d)`),
+//! `/forces` (commanded `Γ`, desired `τ_d`, and as "measured" the forces
+//! transmitted to limbs 1–3 with limb 4's load-cell reading), `/controller`
+//! (the BP-network gains) and `/tf` (the platform pose); at the end a
+//! `metrics` metadata record holding the metrics JSON.
+
+use crate::metrics::Metrics;
+use crate::recording::{
+    ControllerSample, FileSummary, ForceSample, FrameTransform, JointSample, Recorder,
+    RecordingError, TaskSample, Time,
+};
+use crate::scenario::{Sample, Scenario};
+use pm_core::pose::pose;
+use std::io::Write;
+use std::path::Path;
+
+/// Streams samples into an MCAP file as a run produces them.
+pub struct RunRecorder {
+    recorder: Recorder,
+    controller: String,
+    mode: String,
+    error: Option<RecordingError>,
+}
+
+impl RunRecorder {
+    /// Creates the file at `path` for `scenario`.
+    ///
+    /// # Errors
+    /// [`RecordingError`] if the file cannot be created.
+    pub fn create(path: impl AsRef<Path>, scenario: &Scenario) -> Result<Self, RecordingError> {
+        Ok(Self {
+            recorder: Recorder::create(path)?,
+            controller: scenario.labels.controller.into(),
+            mode: scenario.labels.mode.into(),
+            error: None,
+        })
+    }
+
+    /// Records one sample. The first write error is kept and returned by
+    /// [`Self::finish`]; later samples are then skipped.
+    pub fn record(&mut self, s: &Sample) {
+        if self.error.is_some() {
+            return;
+        }
+        if let Err(e) = self.write(s) {
+            self.error = Some(e);
+        }
+    }
+
+    fn write(&mut self, s: &Sample) -> Result<(), RecordingError> {
+        let ns = Time::from_secs_f64(s.t).as_nanos();
+        let r = &mut self.recorder;
+        r.write(
+            ns,
+            &TaskSample::new(s.t, &s.task, &s.reference.position, &s.task_rate),
+        )?;
+        r.write(
+            ns,
+            &JointSample::new(s.t, &s.lengths, &s.lengths_d, &s.rates),
+        )?;
+        let mut measured = s.transmitted;
+        measured[3] = s.measured_force;
+        r.write(
+            ns,
+            &ForceSample::new(s.t, &s.command, &s.desired_forces, &measured),
+        )?;
+        let g = &s.status.network_gains;
+        let adaptive = self.controller == "bpnn";
+        let gain = |j: usize, k: usize| if adaptive { g[j][k] } else { f64::NAN };
+        r.write(
+            ns,
+            &ControllerSample {
+                t: s.t,
+                controller: self.controller.clone(),
+                mode: self.mode.clone(),
+                state: "running".into(),
+                kp_z: gain(0, 0),
+                ki_z: gain(0, 1),
+                kd_z: gain(0, 2),
+                kp_alpha: gain(1, 0),
+                ki_alpha: gain(1, 1),
+                kd_alpha: gain(1, 2),
+                kp_beta: gain(2, 0),
+                ki_beta: gain(2, 1),
+                kd_beta: gain(2, 2),
+            },
+        )?;
+        if let Ok(p) = pose(&s.task) {
+            r.write(
+                ns,
+                &FrameTransform::platform_in_base(Time::from_nanos(ns), &p),
+            )?;
+        }
+        Ok(())
+    }
+
+    /// Writes the metrics as a `metrics` metadata record and finishes the file.
+    ///
+    /// # Errors
+    /// The first recording error of the run, or of finishing.
+    pub fn finish(mut self, metrics: &Metrics) -> Result<FileSummary, RecordingError> {
+        if let Some(e) = self.error.take() {
+            return Err(e);
+        }
+        let json = serde_json::to_string(metrics).unwrap_or_default();
+        self.recorder.write_metadata("metrics", [("json", json)])?;
+        self.recorder.finish()
+    }
+}
+
+/// The data of the paper's Figs 6–17 for one run as CSV: time, joint
+/// errors (Figs 6–9), force errors `Γ − τ_d` of limbs 1–3 (Figs 10–12),
+/// desired lengths (Fig 13) and forces (Fig 14), and actual against desired
+/// z, α, β (Figs 15–17).
+///
+/// # Errors
+/// I/O errors of `out`.
+pub fn write_figure_csv(out: &mut impl Write, samples: &[Sample]) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "t,e1,e2,e3,e4,force_err1,force_err2,force_err3,d1_d,d2_d,d3_d,d4_d,tau1_d,tau2_d,tau3_d,tau4_d,z,z_d,alpha,alpha_d,beta,beta_d"
+    )?;
+    for s in samples {
+        let e = s.lengths_d - s.lengths;
+        let fe = s.command - s.desired_forces;
+        let (x, xd) = (s.task, s.reference.position);
+        writeln!(
+            out,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            s.t,
+            e[0],
+            e[1],
+            e[2],
+            e[3],
+            fe[0],
+            fe[1],
+            fe[2],
+            s.lengths_d[0],
+            s.lengths_d[1],
+            s.lengths_d[2],
+            s.lengths_d[3],
+            s.desired_forces[0],
+            s.desired_forces[1],
+            s.desired_forces[2],
+            s.desired_forces[3],
+            x[0],
+            xd[0],
+            x[1],
+            xd[1],
+            x[2],
+            xd[2]
+        )?;
+    }
+    Ok(())
+}

@@ -1,0 +1,565 @@
+//! The recorded message types: one Rust struct per channel, from which the
+//! channel's JSON Schema is derived ([`json_schema`]), so the schema, the
+//! writer and the reader cannot disagree.
+//!
+//! All scalar fields are named (no arrays: Foxglove's plot panel draws arrays
+//! poorly), SI units, frames as in SPEC §1–2.
+//!
+//! ## Non-finite values
+//! JSON has no NaN or infinity. A non-finite `f64` (a diverged run, a NaN in a
+//! feedback frame) is written as `null`, which the schema (`"type": "number"`)
+//! does not admit, and read back as NaN (an infinity's sign is lost).
+//! Foxglove shows `null` as a gap in a plot.
+
+use pm_core::{JointVector, TaskVector, pose::Pose};
+use schemars::{JsonSchema, generate::SchemaSettings};
+use serde::{Deserialize, Deserializer, Serialize, de::DeserializeOwned};
+
+/// Name of the base frame `B-xyz` in [`FrameTransform`]s (SPEC §1).
+pub const BASE_FRAME: &str = "base";
+/// Name of the moving platform's frame `A-uvw` in [`FrameTransform`]s (SPEC §1).
+pub const PLATFORM_FRAME: &str = "platform";
+
+/// The channels of a recording, one per message type.
+///
+/// | topic | schema name | message |
+/// |---|---|---|
+/// | `/task` | `pm.Task` | [`TaskSample`] |
+/// | `/joints` | `pm.Joints` | [`JointSample`] |
+/// | `/forces` | `pm.Forces` | [`ForceSample`] |
+/// | `/controller` | `pm.Controller` | [`ControllerSample`] |
+/// | `/loop` | `pm.Loop` | [`LoopSample`] |
+/// | `/tf` | `foxglove.FrameTransform` | [`FrameTransform`] |
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Topic {
+    /// Task-space pose, reference and error.
+    Task,
+    /// Limb lengths, references, errors and rates.
+    Joints,
+    /// Actuator forces: commanded, desired, measured.
+    Forces,
+    /// Controller identity, state and adaptive gains.
+    Controller,
+    /// Real-time loop statistics (the daemon).
+    Loop,
+    /// Platform pose for Foxglove's 3D panel.
+    Tf,
+}
+
+impl Topic {
+    /// Number of topics.
+    pub const COUNT: usize = 6;
+    /// Every topic, in channel-registration order.
+    pub const ALL: [Self; Self::COUNT] = [
+        Self::Task,
+        Self::Joints,
+        Self::Forces,
+        Self::Controller,
+        Self::Loop,
+        Self::Tf,
+    ];
+
+    /// The MCAP channel topic, e.g. `"/task"`.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Task => "/task",
+            Self::Joints => "/joints",
+            Self::Forces => "/forces",
+            Self::Controller => "/controller",
+            Self::Loop => "/loop",
+            Self::Tf => "/tf",
+        }
+    }
+
+    /// The MCAP schema name, e.g. `"pm.Task"`; Foxglove recognises
+    /// `"foxglove.FrameTransform"` by this name.
+    #[must_use]
+    pub const fn schema_name(self) -> &'static str {
+        match self {
+            Self::Task => "pm.Task",
+            Self::Joints => "pm.Joints",
+            Self::Forces => "pm.Forces",
+            Self::Controller => "pm.Controller",
+            Self::Loop => "pm.Loop",
+            Self::Tf => "foxglove.FrameTransform",
+        }
+    }
+
+    /// The topic with this channel name, if any.
+    #[must_use]
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|t| t.name() == name)
+    }
+
+    /// The JSON Schema of this topic's message type ([`json_schema`]).
+    #[must_use]
+    pub fn json_schema(self) -> serde_json::Value {
+        match self {
+            Self::Task => json_schema::<TaskSample>(),
+            Self::Joints => json_schema::<JointSample>(),
+            Self::Forces => json_schema::<ForceSample>(),
+            Self::Controller => json_schema::<ControllerSample>(),
+            Self::Loop => json_schema::<LoopSample>(),
+            Self::Tf => json_schema::<FrameTransform>(),
+        }
+    }
+
+    /// Position in [`Topic::ALL`].
+    pub(crate) const fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// A message type recorded on one channel.
+pub trait Message: Serialize + DeserializeOwned + JsonSchema {
+    /// The channel it is recorded on.
+    const TOPIC: Topic;
+}
+
+/// The JSON Schema (draft 7) of message type `M`, as registered in MCAP files:
+/// derived from the Rust struct, field docs as `description`s, every field
+/// required, nested objects inlined (no `$ref`: Foxglove's JSON Schema parser
+/// resolves none), `title` set to the schema name.
+#[must_use]
+pub fn json_schema<M: Message>() -> serde_json::Value {
+    let generator = SchemaSettings::draft07()
+        .with(|s| s.inline_subschemas = true)
+        .into_generator();
+    let mut schema = generator.into_root_schema_for::<M>();
+    schema.insert("title".into(), M::TOPIC.schema_name().into());
+    schema.to_value()
+}
+
+/// How one field is read back from JSON: like `Deserialize`, except that an
+/// `f64` also accepts `null` (a non-finite value, see the module docs).
+trait ReadField: Sized {
+    fn read<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error>;
+}
+
+impl ReadField for f64 {
+    fn read<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        Ok(Option::<Self>::deserialize(deserializer)?.unwrap_or(Self::NAN))
+    }
+}
+
+macro_rules! read_field_as_deserialize {
+    ($($ty:ty),*) => {$(
+        impl ReadField for $ty {
+            fn read<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+                <Self as Deserialize>::deserialize(deserializer)
+            }
+        }
+    )*};
+}
+read_field_as_deserialize!(u32, u64, i64, String);
+
+/// The `deserialize_with` of every message field.
+fn read_field<'de, D: Deserializer<'de>, T: ReadField>(deserializer: D) -> Result<T, D::Error> {
+    T::read(deserializer)
+}
+
+/// A message struct: serde and schemars derives, every field read with
+/// [`ReadField`], and the struct itself a [`ReadField`] so it can nest.
+macro_rules! json_struct {
+    (
+        $(#[$meta:meta])*
+        pub struct $name:ident {
+            $( $(#[$field_meta:meta])* pub $field:ident : $ty:ty ),* $(,)?
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+        pub struct $name {
+            $(
+                $(#[$field_meta])*
+                #[serde(deserialize_with = "read_field")]
+                pub $field: $ty,
+            )*
+        }
+
+        impl ReadField for $name {
+            fn read<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+                <Self as Deserialize>::deserialize(deserializer)
+            }
+        }
+    };
+}
+
+json_struct! {
+    /// `/task` (`pm.Task`): task coordinates `X = [z, α, β]` (SPEC §1), their
+    /// reference and the tracking error.
+    pub struct TaskSample {
+        /// Time since the start of the run (s).
+        pub t: f64,
+        /// Platform height z (m).
+        pub z: f64,
+        /// Platform angle α about x (rad).
+        pub alpha: f64,
+        /// Platform angle β about v (rad).
+        pub beta: f64,
+        /// Desired height z_d (m).
+        pub z_d: f64,
+        /// Desired angle α_d (rad).
+        pub alpha_d: f64,
+        /// Desired angle β_d (rad).
+        pub beta_d: f64,
+        /// Height error z_d − z (m).
+        pub e_z: f64,
+        /// Angle error α_d − α (rad).
+        pub e_alpha: f64,
+        /// Angle error β_d − β (rad).
+        pub e_beta: f64,
+        /// Height rate ż (m/s).
+        pub z_dot: f64,
+        /// Angle rate α̇ (rad/s).
+        pub alpha_dot: f64,
+        /// Angle rate β̇ (rad/s).
+        pub beta_dot: f64,
+    }
+}
+
+impl TaskSample {
+    /// The sample at time `t` (s) of pose `x`, reference `x_d` and velocity
+    /// `x_dot` (`[z, α, β]` in m and rad, rates per s); errors `x_d − x`.
+    #[must_use]
+    pub fn new(t: f64, x: &TaskVector, x_d: &TaskVector, x_dot: &TaskVector) -> Self {
+        let e = x_d - x;
+        Self {
+            t,
+            z: x[0],
+            alpha: x[1],
+            beta: x[2],
+            z_d: x_d[0],
+            alpha_d: x_d[1],
+            beta_d: x_d[2],
+            e_z: e[0],
+            e_alpha: e[1],
+            e_beta: e[2],
+            z_dot: x_dot[0],
+            alpha_dot: x_dot[1],
+            beta_dot: x_dot[2],
+        }
+    }
+}
+
+impl Message for TaskSample {
+    const TOPIC: Topic = Topic::Task;
+}
+
+json_struct! {
+    /// `/joints` (`pm.Joints`): limb lengths `d_i` (limb numbering of SPEC §2),
+    /// their references, errors and rates.
+    pub struct JointSample {
+        /// Time since the start of the run (s).
+        pub t: f64,
+        /// Measured length of limb 1 (m).
+        pub d1: f64,
+        /// Measured length of limb 2 (m).
+        pub d2: f64,
+        /// Measured length of limb 3 (m).
+        pub d3: f64,
+        /// Measured length of limb 4 (m).
+        pub d4: f64,
+        /// Desired length of limb 1 (m).
+        pub d1_d: f64,
+        /// Desired length of limb 2 (m).
+        pub d2_d: f64,
+        /// Desired length of limb 3 (m).
+        pub d3_d: f64,
+        /// Desired length of limb 4 (m).
+        pub d4_d: f64,
+        /// Length error d1_d − d1 (m).
+        pub e1: f64,
+        /// Length error d2_d − d2 (m).
+        pub e2: f64,
+        /// Length error d3_d − d3 (m).
+        pub e3: f64,
+        /// Length error d4_d − d4 (m).
+        pub e4: f64,
+        /// Measured extension rate of limb 1 (m/s).
+        pub v1: f64,
+        /// Measured extension rate of limb 2 (m/s).
+        pub v2: f64,
+        /// Measured extension rate of limb 3 (m/s).
+        pub v3: f64,
+        /// Measured extension rate of limb 4 (m/s).
+        pub v4: f64,
+    }
+}
+
+impl JointSample {
+    /// The sample at time `t` (s) of measured lengths `d`, desired lengths
+    /// `d_d` (m) and rates `d_dot` (m/s), limbs 1–4; errors `d_d − d`.
+    #[must_use]
+    pub fn new(t: f64, d: &JointVector, d_d: &JointVector, d_dot: &JointVector) -> Self {
+        let e = d_d - d;
+        Self {
+            t,
+            d1: d[0],
+            d2: d[1],
+            d3: d[2],
+            d4: d[3],
+            d1_d: d_d[0],
+            d2_d: d_d[1],
+            d3_d: d_d[2],
+            d4_d: d_d[3],
+            e1: e[0],
+            e2: e[1],
+            e3: e[2],
+            e4: e[3],
+            v1: d_dot[0],
+            v2: d_dot[1],
+            v3: d_dot[2],
+            v4: d_dot[3],
+        }
+    }
+}
+
+impl Message for JointSample {
+    const TOPIC: Topic = Topic::Joints;
+}
+
+json_struct! {
+    /// `/forces` (`pm.Forces`): actuator forces along each limb's unit
+    /// direction `s_i`, positive pushing the platform away from the base
+    /// (SPEC §2).
+    pub struct ForceSample {
+        /// Time since the start of the run (s).
+        pub t: f64,
+        /// Commanded force Γ of limb 1 (N).
+        pub f1: f64,
+        /// Commanded force Γ of limb 2 (N).
+        pub f2: f64,
+        /// Commanded force Γ of limb 3 (N).
+        pub f3: f64,
+        /// Commanded force Γ of limb 4 (N).
+        pub f4: f64,
+        /// Desired force τ_d of limb 1 (N).
+        pub f1_d: f64,
+        /// Desired force τ_d of limb 2 (N).
+        pub f2_d: f64,
+        /// Desired force τ_d of limb 3 (N).
+        pub f3_d: f64,
+        /// Desired force τ_d of limb 4 (N).
+        pub f4_d: f64,
+        /// Measured (simulated: delivered) force of limb 1 (N).
+        pub f1_meas: f64,
+        /// Measured (simulated: delivered) force of limb 2 (N).
+        pub f2_meas: f64,
+        /// Measured (simulated: delivered) force of limb 3 (N).
+        pub f3_meas: f64,
+        /// Measured force of limb 4, the force-controlled limb's sensor (N).
+        pub f4_meas: f64,
+    }
+}
+
+impl ForceSample {
+    /// The sample at time `t` (s) of commanded forces Γ, desired forces τ_d
+    /// and measured forces (N), limbs 1–4.
+    #[must_use]
+    pub fn new(
+        t: f64,
+        commanded: &JointVector,
+        desired: &JointVector,
+        measured: &JointVector,
+    ) -> Self {
+        Self {
+            t,
+            f1: commanded[0],
+            f2: commanded[1],
+            f3: commanded[2],
+            f4: commanded[3],
+            f1_d: desired[0],
+            f2_d: desired[1],
+            f3_d: desired[2],
+            f4_d: desired[3],
+            f1_meas: measured[0],
+            f2_meas: measured[1],
+            f3_meas: measured[2],
+            f4_meas: measured[3],
+        }
+    }
+}
+
+impl Message for ForceSample {
+    const TOPIC: Topic = Topic::Forces;
+}
+
+json_struct! {
+    /// `/controller` (`pm.Controller`): which controller runs, in which state,
+    /// and the BP network's current PID gains over (z, α, β) (paper eq 36),
+    /// as the controller reports them; `null` (NaN) for a controller without
+    /// adaptive gains.
+    pub struct ControllerSample {
+        /// Time since the start of the run (s).
+        pub t: f64,
+        /// Controller name, e.g. `"bpnn"` or `"pid"`.
+        pub controller: String,
+        /// Hybrid position/force mode name.
+        pub mode: String,
+        /// Run state, e.g. `"running"`, or the daemon's state machine state.
+        pub state: String,
+        /// Proportional gain on z.
+        pub kp_z: f64,
+        /// Integral gain on z.
+        pub ki_z: f64,
+        /// Derivative gain on z.
+        pub kd_z: f64,
+        /// Proportional gain on α.
+        pub kp_alpha: f64,
+        /// Integral gain on α.
+        pub ki_alpha: f64,
+        /// Derivative gain on α.
+        pub kd_alpha: f64,
+        /// Proportional gain on β.
+        pub kp_beta: f64,
+        /// Integral gain on β.
+        pub ki_beta: f64,
+        /// Derivative gain on β.
+        pub kd_beta: f64,
+    }
+}
+
+impl Message for ControllerSample {
+    const TOPIC: Topic = Topic::Controller;
+}
+
+json_struct! {
+    /// `/loop` (`pm.Loop`): statistics of one cycle of a real-time loop.
+    pub struct LoopSample {
+        /// Time since the start of the run (s).
+        pub t: f64,
+        /// Cycle number, from 0.
+        pub cycle: u64,
+        /// Time since the previous cycle's wake-up (ns).
+        pub period_ns: u64,
+        /// Period minus the nominal period (ns, signed).
+        pub jitter_ns: i64,
+        /// Time spent computing this cycle (ns).
+        pub compute_ns: u64,
+        /// Time from the feedback frame's arrival to the command it caused (ns).
+        pub latency_ns: u64,
+        /// Overruns so far (cycles that missed their deadline), cumulative.
+        pub overruns: u64,
+    }
+}
+
+impl Message for LoopSample {
+    const TOPIC: Topic = Topic::Loop;
+}
+
+json_struct! {
+    /// A time stamp as Foxglove's `time` type: `sec` + `nsec` since the
+    /// recording's time origin.
+    pub struct Time {
+        /// Whole seconds (s).
+        pub sec: u32,
+        /// Nanoseconds within the second, 0 to 999 999 999 (ns).
+        #[schemars(range(max = 999_999_999))]
+        pub nsec: u32,
+    }
+}
+
+impl Time {
+    /// Nanoseconds per second.
+    const NANOS: u64 = 1_000_000_000;
+
+    /// The time `nanos` ns after the origin (seconds saturate at `u32::MAX`).
+    #[must_use]
+    pub fn from_nanos(nanos: u64) -> Self {
+        Self {
+            sec: u32::try_from(nanos / Self::NANOS).unwrap_or(u32::MAX),
+            nsec: u32::try_from(nanos % Self::NANOS).unwrap_or(0),
+        }
+    }
+
+    /// The time `seconds` s after the origin, rounded to the nearest ns;
+    /// negative or NaN gives 0, too large saturates.
+    #[must_use]
+    pub fn from_secs_f64(seconds: f64) -> Self {
+        // `as` saturates and maps NaN to 0.
+        Self::from_nanos((seconds * 1e9).round() as u64)
+    }
+
+    /// Nanoseconds since the origin (an MCAP log time).
+    #[must_use]
+    pub fn as_nanos(&self) -> u64 {
+        u64::from(self.sec) * Self::NANOS + u64::from(self.nsec)
+    }
+}
+
+json_struct! {
+    /// Foxglove's `foxglove.Vector3`.
+    pub struct Vector3 {
+        /// x component.
+        pub x: f64,
+        /// y component.
+        pub y: f64,
+        /// z component.
+        pub z: f64,
+    }
+}
+
+json_struct! {
+    /// Foxglove's `foxglove.Quaternion`, a unit quaternion `w + x i + y j + z k`.
+    pub struct Quaternion {
+        /// x (i) component.
+        pub x: f64,
+        /// y (j) component.
+        pub y: f64,
+        /// z (k) component.
+        pub z: f64,
+        /// w (real) component.
+        pub w: f64,
+    }
+}
+
+json_struct! {
+    /// `/tf` (`foxglove.FrameTransform`, Foxglove's well-known schema): the
+    /// pose of a child frame in a parent frame, so a 3D panel shows the
+    /// platform moving. A point `p_c` in the child frame is
+    /// `translation + rotation · p_c` in the parent frame.
+    pub struct FrameTransform {
+        /// Time of the transform.
+        pub timestamp: Time,
+        /// Name of the parent frame.
+        pub parent_frame_id: String,
+        /// Name of the child frame.
+        pub child_frame_id: String,
+        /// Position of the child frame's origin in the parent frame (m).
+        pub translation: Vector3,
+        /// Orientation of the child frame in the parent frame.
+        pub rotation: Quaternion,
+    }
+}
+
+impl FrameTransform {
+    /// The platform frame [`PLATFORM_FRAME`] in the base frame [`BASE_FRAME`]:
+    /// translation `p`, rotation `R` of `pose` (SPEC §1, eq 1).
+    #[must_use]
+    pub fn platform_in_base(timestamp: Time, pose: &Pose) -> Self {
+        let rotation = nalgebra::Rotation3::from_matrix_unchecked(pose.rotation);
+        let q = nalgebra::UnitQuaternion::from_rotation_matrix(&rotation);
+        Self {
+            timestamp,
+            parent_frame_id: BASE_FRAME.into(),
+            child_frame_id: PLATFORM_FRAME.into(),
+            translation: Vector3 {
+                x: pose.position[0],
+                y: pose.position[1],
+                z: pose.position[2],
+            },
+            rotation: Quaternion {
+                x: q.i,
+                y: q.j,
+                z: q.k,
+                w: q.w,
+            },
+        }
+    }
+}
+
+impl Message for FrameTransform {
+    const TOPIC: Topic = Topic::Tf;
+}

@@ -1,0 +1,49 @@
+//! MCAP recording for Foxglove, with the message schemas defined once.
+//!
+//! A recording is an [MCAP](https://mcap.dev) file with one channel per
+//! signal group. Messages are JSON (`json` message encoding) described by a
+//! JSON Schema (`jsonschema` schema encoding) derived from the Rust message
+//! struct ([`json_schema`]), so Foxglove plots every field without plug-ins
+//! and the simulator and the daemon, which both record through this module,
+//! write files that read the same.
+//!
+//! | topic | schema | message | fields |
+//! |---|---|---|---|
+//! | `/task` | `pm.Task` | [`TaskSample`] | `t`, `z`, `alpha`, `beta`, `*_d`, `e_*`, `*_dot` |
+//! | `/joints` | `pm.Joints` | [`JointSample`] | `t`, `d1`…`d4`, `d1_d`…`d4_d`, `e1`…`e4`, `v1`…`v4` |
+//! | `/forces` | `pm.Forces` | [`ForceSample`] | `t`, `f1`…`f4` (Γ), `f1_d`…`f4_d` (τ_d), `f1_meas`…`f4_meas` |
+//! | `/controller` | `pm.Controller` | [`ControllerSample`] | `t`, `controller`, `mode`, `state`, `kp_z` … `kd_beta` |
+//! | `/loop` | `pm.Loop` | [`LoopSample`] | `t`, `cycle`, `period_ns`, `jitter_ns`, `compute_ns`, `latency_ns`, `overruns` |
+//! | `/tf` | `foxglove.FrameTransform` | [`FrameTransform`] | `base` → `platform` pose |
+//!
+//! * Every message carries its time: `t` (s since the start of the run) or,
+//!   for `/tf`, Foxglove's `timestamp {sec, nsec}`. The MCAP log time of a
+//!   message is chosen by the writer (simulation time in ns in pm-sim; the
+//!   daemon's clock there).
+//! * Fields are named scalars, never arrays (Foxglove's plot panel draws
+//!   arrays poorly); units are SI and documented on each field, and appear as
+//!   the schema's `description`s.
+//! * `/tf` uses Foxglove's well-known `foxglove.FrameTransform` schema name
+//!   and layout, so a 3D panel shows the platform frame moving in the base
+//!   frame.
+//! * Run-level facts (parameters, final metrics) go into MCAP metadata
+//!   records ([`Recorder::write_metadata`]).
+//! * Non-finite numbers are recorded as JSON `null` and read back as NaN (see
+//!   [`messages`]).
+//!
+//! [`Recorder`] writes (chunked, flushed regularly, finished on drop);
+//! [`Recording`] reads a file back into per-channel vectors, and
+//! [`Recording::salvage`] reads what a killed writer left.
+
+mod error;
+pub mod messages;
+mod reader;
+mod recorder;
+
+pub use error::RecordingError;
+pub use messages::{
+    BASE_FRAME, ControllerSample, ForceSample, FrameTransform, JointSample, LoopSample, Message,
+    PLATFORM_FRAME, Quaternion, TaskSample, Time, Topic, Vector3, json_schema,
+};
+pub use reader::{MetadataRecord, Recording, Salvaged};
+pub use recorder::{Compression, FileSummary, Recorder, RecorderOptions};

@@ -1,0 +1,382 @@
+//! The paper's simulation (§6): trajectory eq 44, parameters eq 43, 5 s at
+//! 1 ms, either controller, either hybrid mode, on the `ideal` or the
+//! `realistic` plant.
+//!
+//! ## Presets
+//! * **ideal** — the paper's Simulink model: ideal drives (the command is the
+//!   force), no friction, exact sensors, exact parameters in the controller,
+//!   no computation delay, Bogacki–Shampine 3 at 1 ms (ode3). The drive
+//!   limit is 2000 N, the controller's saturation.
+//! * **realistic** — values a machine-tool lab would measure, each a round
+//!   figure of its class:
+//!   drive force loop `T_a = 2 ms` (a servo drive's current loop closes in
+//!   well under 1 ms; the screw and coupling compliance make the force at
+//!   the limb lag by a few ms); viscous friction 40 N·s/m and Coulomb 15 N
+//!   per limb (a preloaded ball screw and the passive joints), smoothed over
+//!   1 mm/s; a 1 µm linear-scale encoder; 0.1 mm/s rate noise (a drive's
+//!   velocity estimate); a 2 kN load cell with 1 N noise and 2 N offset
+//!   (0.05 % and 0.1 % of range); vision noise 0.1 mrad and 20 µm; a
+//!   one-sample computation delay; integration by Bogacki–Shampine 3 with
+//!   four substeps (the drive lag makes the right-hand side stiffer).
+//!
+//! ## Delay and hold
+//! The command computed from the measurement at `t_k` is held over
+//! `[t_k, t_k + T_s)` (zero-order hold), or with the computation delay over
+//! `[t_{k+1}, t_{k+2})`; before the first command the drives hold the
+//! static forces of the initial pose.
+
+use crate::integrators::FixedStep;
+use crate::metrics::{Metrics, compute_metrics};
+use crate::plant::{
+    DriveConfig, FrictionConfig, Integration, Plant, PlantConfig, PlantError, SensorConfig,
+};
+use core::num::NonZeroUsize;
+use pm_core::control::hybrid::{Fault, HybridConfig, HybridController, HybridMode};
+use pm_core::distribution::minimum_norm;
+use pm_core::dynamics::{Model, Wrench, body_jacobians, generalized_gravity};
+use pm_core::inverse_kinematics::inverse_kinematics;
+use pm_core::trajectory::{Reference, paper_trajectory};
+use pm_core::{JointVector, Params, Real, TaskVector};
+
+/// Plant preset (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Preset {
+    /// The paper's idealised simulation.
+    Ideal,
+    /// Drive lag, friction, sensor noise, computation delay.
+    Realistic,
+}
+
+impl Preset {
+    /// `"ideal"` or `"realistic"`.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Ideal => "ideal",
+            Self::Realistic => "realistic",
+        }
+    }
+}
+
+/// Which controller runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ControllerKind {
+    /// The paper's proposal: BP-network PID in task space.
+    BpNetwork,
+    /// The conventional baseline: joint PID.
+    Pid,
+}
+
+impl ControllerKind {
+    /// `"bpnn"` or `"pid"`.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::BpNetwork => "bpnn",
+            Self::Pid => "pid",
+        }
+    }
+}
+
+/// Which gain set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum GainSet {
+    /// The documented defaults (pm-core `control::gains`, `control::force`).
+    Default,
+    /// The paper's numbers (eq 45, §6), as printed.
+    Paper,
+}
+
+/// One run's complete description.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scenario {
+    /// Run length (s).
+    pub duration: Real,
+    /// The controller, with its own parameter copy and sample time.
+    pub controller: HybridConfig,
+    /// The plant.
+    pub plant: PlantConfig,
+    /// One-sample computation delay.
+    pub delay: bool,
+    /// Start at rest at this pose instead of at `X_d(0)`.
+    pub initial: Option<TaskVector>,
+    /// Labels for the metrics.
+    pub labels: Labels,
+}
+
+/// Names that identify a run in its metrics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Labels {
+    /// Controller name.
+    pub controller: &'static str,
+    /// Hybrid mode name.
+    pub mode: &'static str,
+    /// Preset name.
+    pub preset: &'static str,
+}
+
+/// `"wrench-consistent"` or `"paper-selection"`.
+#[must_use]
+pub const fn mode_name(mode: HybridMode) -> &'static str {
+    match mode {
+        HybridMode::WrenchConsistent => "wrench-consistent",
+        HybridMode::PaperSelection => "paper-selection",
+    }
+}
+
+/// The plant of a preset with parameters `params`.
+#[must_use]
+pub fn plant_preset(preset: Preset, params: Params, seed: u64) -> PlantConfig {
+    match preset {
+        Preset::Ideal => PlantConfig {
+            params,
+            drive: DriveConfig {
+                time_constant: 0.0,
+                force_limit: 2000.0,
+            },
+            friction: FrictionConfig {
+                viscous: 0.0,
+                coulomb: 0.0,
+                smoothing_velocity: 1e-3,
+            },
+            sensors: SensorConfig {
+                encoder_resolution: 0.0,
+                rate_noise: 0.0,
+                force_noise: 0.0,
+                force_offset: 0.0,
+                vision_angle_noise: 0.0,
+                vision_height_noise: 0.0,
+                seed,
+            },
+            cutting: None,
+            integration: Integration::Fixed {
+                method: FixedStep::BogackiShampine3,
+                substeps: NonZeroUsize::MIN,
+            },
+        },
+        Preset::Realistic => PlantConfig {
+            params,
+            drive: DriveConfig {
+                time_constant: 2e-3,
+                force_limit: 2000.0,
+            },
+            friction: FrictionConfig {
+                viscous: 40.0,
+                coulomb: 15.0,
+                smoothing_velocity: 1e-3,
+            },
+            sensors: SensorConfig {
+                encoder_resolution: 1e-6,
+                rate_noise: 1e-4,
+                force_noise: 1.0,
+                force_offset: 2.0,
+                vision_angle_noise: 1e-4,
+                vision_height_noise: 2e-5,
+                seed,
+            },
+            cutting: None,
+            integration: Integration::Fixed {
+                method: FixedStep::BogackiShampine3,
+                substeps: NonZeroUsize::new(4).unwrap_or(NonZeroUsize::MIN),
+            },
+        },
+    }
+}
+
+/// The paper's scenario (module docs) for a controller, mode, preset and
+/// gain set; the controller knows the paper's parameters, the plant has
+/// `plant_params` (pass `Params::paper()` for no payload error).
+///
+/// # Errors
+/// [`SimError::Config`] if the default gain design fails for the parameters.
+pub fn paper_scenario(
+    kind: ControllerKind,
+    mode: HybridMode,
+    preset: Preset,
+    gains: GainSet,
+    plant_params: Params,
+    seed: u64,
+) -> Result<Scenario, SimError> {
+    let params = Params::paper();
+    let base = match (kind, gains) {
+        (ControllerKind::BpNetwork, GainSet::Default) => {
+            HybridConfig::proposed(params).map_err(SimError::Config)?
+        }
+        (ControllerKind::Pid, GainSet::Default) => {
+            HybridConfig::conventional(params).map_err(SimError::Config)?
+        }
+        (ControllerKind::BpNetwork, GainSet::Paper) => HybridConfig::paper_proposed(params),
+        (ControllerKind::Pid, GainSet::Paper) => HybridConfig::paper_conventional(params),
+    };
+    Ok(Scenario {
+        duration: 5.0,
+        controller: HybridConfig { mode, ..base },
+        plant: plant_preset(preset, plant_params, seed),
+        delay: preset == Preset::Realistic,
+        initial: None,
+        labels: Labels {
+            controller: kind.name(),
+            mode: mode_name(mode),
+            preset: preset.name(),
+        },
+    })
+}
+
+/// Why a run could not start (a run that goes unstable still returns a
+/// result, with `stable = false`).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// The controller configuration is invalid.
+    #[error("controller configuration: {0}")]
+    Config(pm_core::control::ControlError),
+    /// The plant configuration or initial state is invalid.
+    #[error("plant: {0}")]
+    Plant(PlantError),
+    /// The duration is not finite and positive.
+    #[error("duration {0} s is not finite and positive")]
+    Duration(Real),
+}
+
+/// One sample of a run: what the figures and the recording need.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Time (s).
+    pub t: Real,
+    /// True task coordinates `X`.
+    pub task: TaskVector,
+    /// True task rates `Ẋ`.
+    pub task_rate: TaskVector,
+    /// The reference.
+    pub reference: Reference,
+    /// True limb lengths `d` (m).
+    pub lengths: JointVector,
+    /// True limb rates `ḋ` (m/s).
+    pub rates: JointVector,
+    /// Desired lengths `d_d = IK(X_d)` (m).
+    pub lengths_d: JointVector,
+    /// Command `Γ` computed at this sample (N).
+    pub command: JointVector,
+    /// Desired forces `τ_d` (N).
+    pub desired_forces: JointVector,
+    /// Forces transmitted to the mechanism (N).
+    pub transmitted: JointVector,
+    /// Limb 4's force reading (N).
+    pub measured_force: Real,
+    /// The controller's status.
+    pub status: pm_core::control::hybrid::Status,
+}
+
+/// A finished run.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// Every sample, one per controller period.
+    pub samples: Vec<Sample>,
+    /// The metrics.
+    pub metrics: Metrics,
+    /// Why the run stopped early, if it did.
+    pub stopped: Option<Stop>,
+}
+
+/// Why a run stopped before its end.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Stop {
+    /// The controller faulted at this time.
+    Fault(Real, Fault),
+    /// The plant left its valid state at this time.
+    Plant(Real, PlantError),
+}
+
+/// Static forces holding `x` at rest on the plant (minimum norm).
+fn static_forces(params: &Params, x: &TaskVector) -> Result<JointVector, PlantError> {
+    let limbs = inverse_kinematics(params, x).map_err(|e| PlantError::Dynamics(e.into()))?;
+    let bj = body_jacobians(params, &limbs, Model::Exact);
+    minimum_norm(
+        &bj.inverse_jacobian,
+        &generalized_gravity(&bj, &Wrench::zero()),
+    )
+    .map_err(|_| PlantError::Dynamics(pm_core::DynamicsError::NotFinite))
+}
+
+/// Runs a scenario. `observe` sees every sample as it is produced (a
+/// recorder, a progress bar).
+///
+/// # Errors
+/// [`SimError`] if the run cannot start; instability is reported in the
+/// result, not as an error.
+pub fn run(scenario: &Scenario, mut observe: impl FnMut(&Sample)) -> Result<RunResult, SimError> {
+    if !(scenario.duration.is_finite() && scenario.duration > 0.0) {
+        return Err(SimError::Duration(scenario.duration));
+    }
+    let mut controller = HybridController::new(scenario.controller).map_err(SimError::Config)?;
+    let ts = scenario.controller.sample_time;
+    let start = scenario.initial.unwrap_or(paper_trajectory(0.0).position);
+    let plant_params = scenario.plant.params;
+    let hold = static_forces(&plant_params, &start).map_err(SimError::Plant)?;
+    let mut plant = Plant::new(scenario.plant, &start, &hold).map_err(SimError::Plant)?;
+    let steps = (scenario.duration / ts).round() as usize;
+    let mut samples = Vec::with_capacity(steps);
+    let mut pending = hold;
+    let mut stopped = None;
+    for k in 0..steps {
+        let t = k as Real * ts;
+        let reference = paper_trajectory(t);
+        let measurement = match plant.measure() {
+            Ok(m) => m,
+            Err(e) => {
+                stopped = Some(Stop::Plant(t, e));
+                break;
+            }
+        };
+        let command = match controller.step(&measurement, &reference) {
+            Ok(c) => c,
+            Err(f) => {
+                stopped = Some(Stop::Fault(t, f));
+                break;
+            }
+        };
+        let (Ok((lengths, rates)), Ok(transmitted), Ok(desired)) = (
+            plant.joints(),
+            plant.transmitted_forces(),
+            inverse_kinematics(&scenario.controller.params, &reference.position),
+        ) else {
+            stopped = Some(Stop::Plant(t, PlantError::InvalidConfig("state")));
+            break;
+        };
+        let sample = Sample {
+            t,
+            task: plant.task(),
+            task_rate: plant.task_rate(),
+            reference,
+            lengths,
+            rates,
+            lengths_d: desired.lengths,
+            command: command.forces,
+            desired_forces: command.status.desired_forces,
+            transmitted,
+            measured_force: measurement.force,
+            status: command.status,
+        };
+        observe(&sample);
+        samples.push(sample);
+        let applied = if scenario.delay {
+            pending
+        } else {
+            command.forces
+        };
+        pending = command.forces;
+        if let Err(e) = plant.advance(&applied, ts) {
+            stopped = Some(Stop::Plant(t + ts, e));
+            break;
+        }
+    }
+    let metrics = compute_metrics(
+        &samples,
+        scenario,
+        stopped.is_none() && samples.len() == steps,
+    );
+    Ok(RunResult {
+        samples,
+        metrics,
+        stopped,
+    })
+}

@@ -1,0 +1,152 @@
+"""Reads an MCAP file written by pm-sim's Recorder with the independent Python
+`mcap` package and checks it against expectations; used by
+crates/pm-sim/tests/recording.rs.
+
+Usage: python read_mcap.py FILE EXPECT.json
+
+EXPECT.json:
+  complete     true for a finished file; false for a truncated one (read
+               linearly up to the first damaged record)
+  topics       {topic: {"schema": name, "count": n, "messages":
+               [{"log_time": ns, "data": {...}}, ...]}}: the messages written,
+               of which the first `count` must be read back, equal
+  metadata     {name: {key: value}} (complete files)
+  check_pose   compare /tf with /task by SPEC section 1 (same count)
+
+Prints a JSON report: counts per topic, messages validated against their
+channel's JSON Schema, fields that were null, and the error that ended a
+truncated file. Exits non-zero on the first failed check.
+"""
+
+import json
+import math
+import sys
+
+import jsonschema
+from mcap.reader import NonSeekingReader, make_reader
+
+# The field types Foxglove's JSON Schema parser accepts for plain fields
+# (@foxglove/mcap-support parseJsonSchema): anything else, a missing "type"
+# (e.g. a "$ref") or a list of types, makes it reject the channel.
+FOXGLOVE_TYPES = {"boolean", "string", "number", "integer", "object"}
+
+
+def check_foxglove_schema(schema, where):
+    assert schema.get("type") == "object", f"{where}: not an object schema"
+    for name, field in schema["properties"].items():
+        path = f"{where}.{name}"
+        kind = field.get("type")
+        assert isinstance(kind, str) and kind in FOXGLOVE_TYPES, f"{path}: type {kind!r}"
+        assert "description" in field, f"{path}: no description (units)"
+        if kind == "object":
+            check_foxglove_schema(field, path)
+    assert sorted(schema["required"]) == sorted(schema["properties"]), f"{where}: optional fields"
+
+
+def nulls_to_zero(value, counter):
+    """A copy with every null replaced by 0.0 (non-finite numbers are written
+    as null, which the number schema does not admit), counting them."""
+    if value is None:
+        counter[0] += 1
+        return 0.0
+    if isinstance(value, dict):
+        return {k: nulls_to_zero(v, counter) for k, v in value.items()}
+    return value
+
+
+def check_pose(task, tf):
+    """/tf against /task: p = [0, -z tan(alpha), z] and R = Rot(x, alpha) Rot(y, beta),
+    i.e. q = (cos a/2 + sin a/2 i)(cos b/2 + sin b/2 j)."""
+    assert len(task) == len(tf), "check_pose needs as many /tf as /task messages"
+    for (_, _, x), (log_time, _, f) in zip(task, tf):
+        z, a, b = x["z"], x["alpha"], x["beta"]
+        assert f["parent_frame_id"] == "base" and f["child_frame_id"] == "platform"
+        stamp = f["timestamp"]
+        assert stamp["sec"] * 1_000_000_000 + stamp["nsec"] == log_time
+        assert abs(stamp["sec"] + stamp["nsec"] * 1e-9 - x["t"]) < 1e-9
+        p = f["translation"]
+        assert abs(p["x"]) < 1e-15 and abs(p["y"] + z * math.tan(a)) < 1e-12 and abs(p["z"] - z) < 1e-12, p
+        q = f["rotation"]
+        ca, sa, cb, sb = math.cos(a / 2), math.sin(a / 2), math.cos(b / 2), math.sin(b / 2)
+        want = {"w": ca * cb, "x": sa * cb, "y": ca * sb, "z": sa * sb}
+        sign = 1.0 if q["w"] * want["w"] >= 0 else -1.0
+        for k in "wxyz":
+            assert abs(q[k] - sign * want[k]) < 1e-12, (q, want)
+        # Errors are desired minus actual, computed in the same double arithmetic.
+        for e, d, v in (("e_z", "z_d", "z"), ("e_alpha", "alpha_d", "alpha"), ("e_beta", "beta_d", "beta")):
+            assert x[e] == x[d] - x[v], (e, x)
+
+
+def main():
+    path, expect_path = sys.argv[1], sys.argv[2]
+    with open(expect_path, encoding="utf-8") as f:
+        expect = json.load(f)
+    topics = expect["topics"]
+    report = {"counts": {}, "validated": 0, "nulls": 0, "error": None}
+    seen = {topic: [] for topic in topics}
+    validators = {}
+
+    with open(path, "rb") as f:
+        if expect["complete"]:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            assert summary is not None, "no summary section"
+            assert sorted(c.topic for c in summary.channels.values()) == sorted(topics)
+            for channel in summary.channels.values():
+                schema = summary.schemas[channel.schema_id]
+                assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
+                assert schema.name == topics[channel.topic]["schema"], (channel.topic, schema.name)
+            total = sum(t["count"] for t in topics.values())
+            assert summary.statistics.message_count == total, summary.statistics
+            metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+            assert metadata == expect["metadata"], metadata
+        else:
+            # Without a footer the seeking reader cannot find the summary ...
+            try:
+                make_reader(f).get_summary()
+                report["seeking_reader"] = "read a summary"
+            except Exception as e:  # noqa: BLE001 - report whatever it raises
+                report["seeking_reader"] = type(e).__name__
+            f.seek(0)
+            # ... so read the data section linearly, as far as it goes.
+            reader = NonSeekingReader(f)
+
+        try:
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
+                assert schema is not None and schema.encoding == "jsonschema", channel.topic
+                assert channel.message_encoding == "json", channel.topic
+                assert schema.name == topics[channel.topic]["schema"], (channel.topic, schema.name)
+                if channel.topic not in validators:
+                    schema_json = json.loads(schema.data)
+                    jsonschema.Draft7Validator.check_schema(schema_json)
+                    check_foxglove_schema(schema_json, channel.topic)
+                    assert schema_json["title"] == schema.name
+                    validators[channel.topic] = jsonschema.Draft7Validator(schema_json)
+                data = json.loads(message.data)
+                counter = [0]
+                validators[channel.topic].validate(nulls_to_zero(data, counter))
+                report["validated"] += 1
+                report["nulls"] += counter[0]
+                seen[channel.topic].append((message.log_time, message.sequence, data))
+        except Exception as e:  # noqa: BLE001
+            if expect["complete"] or isinstance(e, AssertionError):
+                raise
+            report["error"] = type(e).__name__
+    if not expect["complete"]:
+        assert report["error"] is not None, "a truncated file read to its end"
+
+    for topic, want in topics.items():
+        got = seen[topic]
+        report["counts"][topic] = len(got)
+        assert len(got) == want["count"], (topic, len(got), want["count"])
+        for i, ((log_time, sequence, data), w) in enumerate(zip(got, want["messages"])):
+            assert sequence == i, (topic, i, sequence)
+            assert log_time == w["log_time"], (topic, i, log_time, w["log_time"])
+            assert data == w["data"], (topic, i, data, w["data"])
+    if expect.get("check_pose"):
+        check_pose(seen["/task"], seen["/tf"])
+    print(json.dumps(report))
+
+
+if __name__ == "__main__":
+    main()

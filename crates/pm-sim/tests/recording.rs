@@ -1,0 +1,767 @@
+//! MCAP recording: Rust write → Rust read, the same file through the
+//! independent Python `mcap` package (tests/read_mcap.py, with JSON Schema
+//! validation), files cut short by a killed writer or by truncation, and the
+//! schemas against Foxglove's rules and its well-known FrameTransform.
+
+mod common;
+
+use common::python;
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+use pm_core::inverse_kinematics::inverse_kinematics;
+use pm_core::pose::pose;
+use pm_core::{JointVector, Params, TaskVector};
+use pm_sim::recording::{
+    ControllerSample, ForceSample, FrameTransform, JointSample, LoopSample, Message, Recorder,
+    RecorderOptions, Recording, RecordingError, TaskSample, Time, Topic, json_schema,
+};
+use serde_json::{Value, json};
+
+/// Everything a test run writes, per channel, with log times.
+#[derive(Debug, Default)]
+struct Written {
+    task: Vec<(u64, TaskSample)>,
+    joints: Vec<(u64, JointSample)>,
+    forces: Vec<(u64, ForceSample)>,
+    controller: Vec<(u64, ControllerSample)>,
+    loop_stats: Vec<(u64, LoopSample)>,
+    tf: Vec<(u64, FrameTransform)>,
+}
+
+impl Written {
+    fn messages<M: Clone>(v: &[(u64, M)]) -> Vec<M> {
+        v.iter().map(|(_, m)| m.clone()).collect()
+    }
+}
+
+/// Step `k` (1 ms steps) of the paper's trajectory (eq 44) as if tracked with
+/// a small error: every channel's message at that step.
+struct Step {
+    log_time: u64,
+    task: TaskSample,
+    joints: JointSample,
+    forces: ForceSample,
+    controller: ControllerSample,
+    loop_stats: LoopSample,
+    tf: FrameTransform,
+}
+
+fn step(params: &Params, k: u64) -> Step {
+    let t = k as f64 * 1e-3;
+    let (s, c) = (2.0 * t).sin_cos();
+    let third = core::f64::consts::FRAC_PI_6;
+    let x_d = TaskVector::new(0.7 + 0.02 * s, third * s, third * c);
+    let x = x_d + TaskVector::new(1e-5 * c, -2e-4 * s, 3e-4 * c);
+    let x_dot = TaskVector::new(0.04 * c, 2.0 * third * c, -2.0 * third * s);
+    let limbs = inverse_kinematics(params, &x).expect("reachable pose");
+    let limbs_d = inverse_kinematics(params, &x_d).expect("reachable pose");
+    let rates = JointVector::new(0.01 * c, -0.02 * s, 0.03 * c, -0.04 * s);
+    let tau = JointVector::new(40.0 + s, 45.0 - c, 41.0 + 2.0 * s, 44.0);
+    let gamma = tau + JointVector::repeat(0.5 * c);
+    let measured = gamma * 0.99;
+    let log_time = Time::from_secs_f64(t).as_nanos();
+    Step {
+        log_time,
+        task: TaskSample::new(t, &x, &x_d, &x_dot),
+        joints: JointSample::new(t, &limbs.lengths, &limbs_d.lengths, &rates),
+        forces: ForceSample::new(t, &gamma, &tau, &measured),
+        controller: ControllerSample {
+            t,
+            controller: "bpnn".into(),
+            mode: "wrench_consistent".into(),
+            state: if k == 0 { "starting" } else { "running" }.into(),
+            kp_z: 8700.0 * (0.5 + 0.1 * s),
+            ki_z: 8700.0 * 0.01,
+            kd_z: 8700.0 * 0.02,
+            kp_alpha: 300.0 * 0.4,
+            ki_alpha: 300.0 * 0.02,
+            kd_alpha: 300.0 * (0.1 + 0.01 * c),
+            kp_beta: 70.0 * 0.3,
+            ki_beta: 70.0 * 0.05,
+            kd_beta: 70.0 * 0.2,
+        },
+        loop_stats: LoopSample {
+            t,
+            cycle: k,
+            period_ns: 1_000_000 + (k % 7) * 1000,
+            jitter_ns: (k % 7) as i64 * 1000 - 3000,
+            compute_ns: 20_000 + k % 13,
+            latency_ns: 35_000 + k % 11,
+            overruns: k / 500,
+        },
+        tf: FrameTransform::platform_in_base(Time::from_nanos(log_time), &pose(&x).expect("pose")),
+    }
+}
+
+/// Steps `range` of [`step`], per channel (`/controller` every 10th step).
+fn generate(range: core::ops::Range<u64>) -> Written {
+    let params = Params::paper();
+    let mut written = Written::default();
+    for k in range {
+        let s = step(&params, k);
+        let t = s.log_time;
+        if k % 10 == 0 {
+            written.controller.push((t, s.controller));
+        }
+        written.task.push((t, s.task));
+        written.joints.push((t, s.joints));
+        written.forces.push((t, s.forces));
+        written.loop_stats.push((t, s.loop_stats));
+        written.tf.push((t, s.tf));
+    }
+    written
+}
+
+/// Writes the steps of `written` (generated from step 0) through `recorder`
+/// in time order, calling `after_step` with the step number after each.
+fn write_steps(
+    recorder: &mut Recorder,
+    written: &Written,
+    mut after_step: impl FnMut(&mut Recorder, usize),
+) {
+    for k in 0..written.task.len() {
+        let (t, task) = &written.task[k];
+        recorder.write(*t, task).expect("write");
+        recorder.write(*t, &written.joints[k].1).expect("write");
+        recorder.write(*t, &written.forces[k].1).expect("write");
+        if k % 10 == 0 {
+            recorder
+                .write(*t, &written.controller[k / 10].1)
+                .expect("write");
+        }
+        recorder.write(*t, &written.loop_stats[k].1).expect("write");
+        recorder.write(*t, &written.tf[k].1).expect("write");
+        after_step(recorder, k);
+    }
+}
+
+fn metrics() -> BTreeMap<String, String> {
+    BTreeMap::from([
+        (
+            "joint_rms_1_5".to_string(),
+            "[1e-6, 2e-6, 3e-6, 4e-6]".to_string(),
+        ),
+        ("stable".to_string(), "true".to_string()),
+    ])
+}
+
+fn assert_recording_equals(recording: &Recording, written: &Written) {
+    assert_eq!(recording.task, Written::messages(&written.task));
+    assert_eq!(recording.joints, Written::messages(&written.joints));
+    assert_eq!(recording.forces, Written::messages(&written.forces));
+    assert_eq!(recording.controller, Written::messages(&written.controller));
+    assert_eq!(recording.loop_stats, Written::messages(&written.loop_stats));
+    assert_eq!(recording.tf, Written::messages(&written.tf));
+}
+
+#[test]
+fn rust_round_trip_keeps_every_value() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("run.mcap");
+    let options = RecorderOptions {
+        chunk_size: 64 * 1024,
+        ..RecorderOptions::default()
+    };
+    let mut recorder = Recorder::create_with_options(&path, &options).expect("create");
+    let written = generate(0..2000);
+    write_steps(&mut recorder, &written, |_, _| {});
+    recorder
+        .write_metadata("metrics", metrics())
+        .expect("metadata");
+    let summary = recorder.finish().expect("finish");
+
+    let recording = Recording::read(&path).expect("read");
+    assert_recording_equals(&recording, &written);
+    assert_eq!(recording.metadata.len(), 1);
+    assert_eq!(recording.metadata[0].name, "metrics");
+    assert_eq!(recording.metadata[0].entries, metrics());
+    assert!(recording.other_topics.is_empty());
+    for topic in Topic::ALL {
+        assert_eq!(
+            summary.messages_per_topic[topic as usize],
+            recording.len(topic) as u64,
+            "{topic:?}"
+        );
+    }
+    assert_eq!(summary.messages, 2000 * 5 + 200);
+    assert!(summary.chunks > 3, "{summary:?}");
+    assert_eq!(summary.metadata, 1);
+}
+
+fn topic_expectation<M: Message>(messages: &[(u64, M)], count: usize) -> (String, Value) {
+    let messages: Vec<Value> = messages
+        .iter()
+        .map(|(log_time, m)| json!({"log_time": log_time, "data": m}))
+        .collect();
+    (
+        M::TOPIC.name().to_string(),
+        json!({"schema": M::TOPIC.schema_name(), "count": count, "messages": messages}),
+    )
+}
+
+/// What tests/read_mcap.py is to expect besides the messages.
+struct Expect {
+    /// A finished file (else read linearly up to the damage).
+    complete: bool,
+    /// The metadata records of a finished file.
+    metadata: Value,
+    /// Compare `/tf` with `/task` (both written every step).
+    check_pose: bool,
+}
+
+/// Runs tests/read_mcap.py on `file`, expecting the first
+/// `counts(topic, written)` messages written per topic; returns its report.
+fn read_with_python(
+    file: &Path,
+    written: &Written,
+    counts: impl Fn(Topic, usize) -> usize,
+    expect: &Expect,
+) -> Value {
+    let topics: serde_json::Map<String, Value> = [
+        topic_expectation(&written.task, counts(Topic::Task, written.task.len())),
+        topic_expectation(&written.joints, counts(Topic::Joints, written.joints.len())),
+        topic_expectation(&written.forces, counts(Topic::Forces, written.forces.len())),
+        topic_expectation(
+            &written.controller,
+            counts(Topic::Controller, written.controller.len()),
+        ),
+        topic_expectation(
+            &written.loop_stats,
+            counts(Topic::Loop, written.loop_stats.len()),
+        ),
+        topic_expectation(&written.tf, counts(Topic::Tf, written.tf.len())),
+    ]
+    .into_iter()
+    .collect();
+    let expect = json!({
+        "complete": expect.complete,
+        "topics": topics,
+        "metadata": expect.metadata,
+        "check_pose": expect.check_pose,
+    });
+    let expect_path = file.with_extension("expect.json");
+    std::fs::write(&expect_path, serde_json::to_vec(&expect).expect("json")).expect("write");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/read_mcap.py");
+    let out = Command::new(python())
+        .arg(&script)
+        .arg(file)
+        .arg(&expect_path)
+        .output()
+        .expect("run python");
+    assert!(
+        out.status.success(),
+        "read_mcap.py failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).expect("report");
+    println!("python report: {report}");
+    report
+}
+
+/// Expectations for a file cut short.
+const TRUNCATED: Expect = Expect {
+    complete: false,
+    metadata: Value::Null,
+    check_pose: true,
+};
+
+#[test]
+fn python_mcap_reads_and_validates_the_file() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("run.mcap");
+    let mut recorder = Recorder::create(&path).expect("create");
+    let written = generate(0..1500);
+    write_steps(&mut recorder, &written, |_, _| {});
+    recorder
+        .write_metadata("metrics", metrics())
+        .expect("metadata");
+    recorder.finish().expect("finish");
+    let expect = Expect {
+        complete: true,
+        metadata: json!({"metrics": metrics()}),
+        check_pose: true,
+    };
+    let report = read_with_python(&path, &written, |_, n| n, &expect);
+    assert_eq!(report["validated"], json!(1500 * 5 + 150));
+    assert_eq!(report["nulls"], json!(0));
+    assert_eq!(report["counts"]["/controller"], json!(150));
+}
+
+/// JSON has no NaN: non-finite values are written as null, read back as NaN
+/// by the Rust reader and as None by Python.
+#[test]
+fn non_finite_values_are_null_in_json_and_nan_when_read() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("nan.mcap");
+    let mut recorder = Recorder::create(&path).expect("create");
+    let diverged = TaskSample {
+        t: 0.25,
+        z: f64::NAN,
+        alpha: f64::INFINITY,
+        beta: f64::NEG_INFINITY,
+        ..TaskSample::default()
+    };
+    recorder.write(250_000_000, &diverged).expect("write");
+    recorder.finish().expect("finish");
+
+    let read = Recording::read(&path).expect("read");
+    let back = &read.task[0];
+    assert!(back.z.is_nan() && back.alpha.is_nan() && back.beta.is_nan());
+    assert_eq!(back.t, 0.25);
+    assert_eq!(back.e_z, 0.0);
+    let raw = serde_json::to_value(&diverged).expect("json");
+    assert_eq!(raw["z"], Value::Null);
+
+    let written = Written {
+        task: vec![(250_000_000, diverged)],
+        ..Written::default()
+    };
+    let expect = Expect {
+        complete: true,
+        metadata: json!({}),
+        check_pose: false,
+    };
+    let report = read_with_python(&path, &written, |_, n| n, &expect);
+    assert_eq!(report["nulls"], json!(3));
+}
+
+/// The child half of `killed_writer_leaves_a_file_readable_to_its_last_chunk`:
+/// runs only when started by it (with `PM_SIM_KILL_TEST_FILE` set).
+#[test]
+#[ignore = "helper process, started by killed_writer_leaves_a_file_readable_to_its_last_chunk"]
+fn kill_test_child_writer() {
+    let Some(path) = std::env::var_os("PM_SIM_KILL_TEST_FILE") else {
+        return;
+    };
+    // Chunks reach the file only on flush(): 3 flushed batches of 100 steps,
+    // then 50 steps that are still in memory when the process is killed.
+    let options = RecorderOptions {
+        chunk_size: 1 << 30,
+        flush_interval_ns: u64::MAX,
+        ..RecorderOptions::default()
+    };
+    let mut recorder = Recorder::create_with_options(&path, &options).expect("create");
+    write_steps(&mut recorder, &generate(0..350), |recorder, k| {
+        if (k + 1) % 100 == 0 && k < 300 {
+            recorder.flush().expect("flush");
+        }
+    });
+    println!("PM_SIM_CHILD_READY");
+    // Wait, without a timer, to be killed; the parent never closes stdin.
+    let _ = std::io::stdin().lines().next();
+}
+
+#[test]
+fn killed_writer_leaves_a_file_readable_to_its_last_chunk() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("killed.mcap");
+    let mut child = Command::new(std::env::current_exe().expect("test binary"))
+        .args([
+            "--exact",
+            "kill_test_child_writer",
+            "--ignored",
+            "--nocapture",
+        ])
+        .env("PM_SIM_KILL_TEST_FILE", &path)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("spawn child");
+    let stdout = child.stdout.take().expect("child stdout");
+    let ready = BufReader::new(stdout)
+        .lines()
+        .map_while(Result::ok)
+        .any(|line| line.contains("PM_SIM_CHILD_READY"));
+    assert!(ready, "the child did not get ready");
+    child.kill().expect("kill the child"); // SIGKILL: no destructor runs
+    let status = child.wait().expect("wait");
+    assert!(!status.success());
+
+    // The strict reader refuses the file; salvage recovers the flushed steps.
+    assert!(matches!(
+        Recording::read(&path),
+        Err(RecordingError::Mcap(_))
+    ));
+    let salvaged = Recording::salvage(&path).expect("salvage");
+    let recording = &salvaged.recording;
+    println!(
+        "killed writer: {} of 350 steps survive ({} /task, {} /controller), damage: {:?}",
+        recording.task.len(),
+        recording.task.len(),
+        recording.controller.len(),
+        salvaged.damage
+    );
+    assert!(salvaged.damage.is_some());
+    assert_recording_equals(recording, &generate(0..300));
+
+    let report = read_with_python(
+        &path,
+        &generate(0..350),
+        |topic, _| if topic == Topic::Controller { 30 } else { 300 },
+        &TRUNCATED,
+    );
+    assert_eq!(report["counts"]["/task"], json!(300));
+    assert!(report["error"].is_string());
+}
+
+/// Cutting a finished file anywhere loses exactly the chunks not wholly
+/// before the cut: checked against the chunk boundaries in the file's own
+/// summary (an index independent of the linear reading).
+#[test]
+fn truncated_copies_yield_every_complete_chunk() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("full.mcap");
+    let options = RecorderOptions {
+        chunk_size: 1 << 30,
+        flush_interval_ns: u64::MAX,
+        ..RecorderOptions::default()
+    };
+    let steps_per_chunk = 40;
+    let mut recorder = Recorder::create_with_options(&path, &options).expect("create");
+    let written = generate(0..400);
+    write_steps(&mut recorder, &written, |recorder, k| {
+        if (k + 1) % steps_per_chunk == 0 {
+            recorder.flush().expect("flush");
+        }
+    });
+    let summary = recorder.finish().expect("finish");
+    let bytes = std::fs::read(&path).expect("read");
+    let index = mcap::Summary::read(&bytes)
+        .expect("summary")
+        .expect("has one");
+    let chunk_ends: Vec<usize> = index
+        .chunk_indexes
+        .iter()
+        .map(|c| (c.chunk_start_offset + c.chunk_length) as usize)
+        .collect();
+    // The first chunk holds the schemas and channels only.
+    assert_eq!(chunk_ends.len() as u32, summary.chunks);
+    assert_eq!(chunk_ends.len(), 1 + 400 / steps_per_chunk);
+
+    let mut cuts = Vec::new();
+    for pair in chunk_ends.windows(2) {
+        let (end, next_end) = (pair[0], pair[1]);
+        cuts.extend([end - 1, end, end + 1, (end + next_end) / 2, next_end - 1]);
+    }
+    for cut in cuts {
+        let complete_chunks = chunk_ends.iter().filter(|&&end| end <= cut).count();
+        let steps = steps_per_chunk * complete_chunks.saturating_sub(1);
+        let salvaged = Recording::salvage_bytes(&bytes[..cut]).expect("salvage");
+        assert!(salvaged.damage.is_some(), "cut at {cut}");
+        assert_eq!(salvaged.recording.task.len(), steps, "cut at {cut}");
+        assert_eq!(
+            salvaged.recording.task,
+            Written::messages(&written.task[..steps]),
+            "cut at {cut}"
+        );
+        assert_eq!(salvaged.recording.controller.len(), steps.div_ceil(10));
+    }
+
+    // The same for Python at a cut in the middle of the sixth data chunk.
+    let cut = (chunk_ends[5] + chunk_ends[6]) / 2;
+    let truncated = dir.path().join("truncated.mcap");
+    std::fs::write(&truncated, &bytes[..cut]).expect("write");
+    let steps = 5 * steps_per_chunk;
+    let report = read_with_python(
+        &truncated,
+        &written,
+        |topic, _| {
+            if topic == Topic::Controller {
+                steps / 10
+            } else {
+                steps
+            }
+        },
+        &TRUNCATED,
+    );
+    println!(
+        "truncated at byte {cut} of {}: {} of 400 steps survive",
+        bytes.len(),
+        report["counts"]["/task"]
+    );
+}
+
+#[test]
+fn dropping_an_unfinished_recorder_finishes_the_file() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("dropped.mcap");
+    {
+        let mut recorder = Recorder::create(&path).expect("create");
+        write_steps(&mut recorder, &generate(0..10), |_, _| {});
+    }
+    let bytes = std::fs::read(&path).expect("read");
+    assert!(mcap::Summary::read(&bytes).expect("summary").is_some());
+    assert_eq!(
+        Recording::from_bytes(&bytes).expect("complete").task.len(),
+        10
+    );
+}
+
+#[test]
+fn creating_in_a_missing_directory_names_the_path() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("missing/run.mcap");
+    match Recorder::create(&path) {
+        Err(RecordingError::Io { path: p, .. }) => assert_eq!(p, path),
+        other => panic!("expected an I/O error, got {other:?}"),
+    }
+}
+
+/// A file of another writer: a known topic with a foreign schema is refused,
+/// an unknown topic is counted and skipped.
+#[test]
+fn foreign_channels_are_refused_or_skipped() {
+    let write = |topic: &str, schema: &str| {
+        let mut out = std::io::Cursor::new(Vec::new());
+        {
+            let mut writer = mcap::Writer::new(&mut out).expect("writer");
+            let schema_id = writer
+                .add_schema(schema, "jsonschema", b"{}")
+                .expect("schema");
+            let channel = writer
+                .add_channel(schema_id, topic, "json", &BTreeMap::new())
+                .expect("channel");
+            let header = mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: 0,
+                log_time: 0,
+                publish_time: 0,
+            };
+            writer
+                .write_to_known_channel(&header, b"{\"x\": 1}")
+                .expect("write");
+            writer.finish().expect("finish");
+        }
+        out.into_inner()
+    };
+    match Recording::from_bytes(&write("/task", "other.Task")) {
+        Err(RecordingError::ChannelMismatch {
+            topic,
+            expected,
+            schema,
+            ..
+        }) => {
+            assert_eq!(
+                (topic.as_str(), expected, schema.as_str()),
+                ("/task", "pm.Task", "other.Task")
+            );
+        }
+        other => panic!("expected ChannelMismatch, got {other:?}"),
+    }
+    let recording = Recording::from_bytes(&write("/imu", "sensor.Imu")).expect("read");
+    assert!(recording.is_empty());
+    assert_eq!(
+        recording.other_topics,
+        BTreeMap::from([("/imu".to_string(), 1)])
+    );
+    assert!(matches!(
+        Recording::from_bytes(&write("/task", "pm.Task")),
+        Err(RecordingError::Json { .. })
+    ));
+}
+
+/// The shape of a JSON Schema as (property path, type) pairs.
+fn shape(schema: &Value, prefix: &str, out: &mut Vec<(String, String)>) {
+    let properties = schema["properties"].as_object().expect("properties");
+    for (name, field) in properties {
+        let path = format!("{prefix}{name}");
+        let kind = field["type"].as_str().unwrap_or("<none>").to_string();
+        out.push((path.clone(), kind.clone()));
+        if kind == "object" {
+            shape(field, &format!("{path}."), out);
+        }
+    }
+}
+
+/// `/tf` has the field layout of Foxglove's well-known schema
+/// (foxglove-sdk schemas/jsonschema/FrameTransform.json), typed alike.
+#[test]
+fn frame_transform_schema_has_foxglove_layout() {
+    let mut got = Vec::new();
+    shape(&json_schema::<FrameTransform>(), "", &mut got);
+    let foxglove = [
+        ("timestamp", "object"),
+        ("timestamp.sec", "integer"),
+        ("timestamp.nsec", "integer"),
+        ("parent_frame_id", "string"),
+        ("child_frame_id", "string"),
+        ("translation", "object"),
+        ("translation.x", "number"),
+        ("translation.y", "number"),
+        ("translation.z", "number"),
+        ("rotation", "object"),
+        ("rotation.x", "number"),
+        ("rotation.y", "number"),
+        ("rotation.z", "number"),
+        ("rotation.w", "number"),
+    ];
+    let want: Vec<(String, String)> = foxglove
+        .iter()
+        .map(|(p, t)| (p.to_string(), t.to_string()))
+        .collect();
+    assert_eq!(got, want);
+    assert_eq!(Topic::Tf.schema_name(), "foxglove.FrameTransform");
+}
+
+/// Every channel: named scalars only (no arrays), all documented, the names
+/// the daemon and the Python package rely on.
+#[test]
+fn signal_schemas_are_named_documented_scalars() {
+    let expected_fields: [(Topic, &[&str]); 5] = [
+        (
+            Topic::Task,
+            &[
+                "t",
+                "z",
+                "alpha",
+                "beta",
+                "z_d",
+                "alpha_d",
+                "beta_d",
+                "e_z",
+                "e_alpha",
+                "e_beta",
+                "z_dot",
+                "alpha_dot",
+                "beta_dot",
+            ],
+        ),
+        (
+            Topic::Joints,
+            &[
+                "t", "d1", "d2", "d3", "d4", "d1_d", "d2_d", "d3_d", "d4_d", "e1", "e2", "e3",
+                "e4", "v1", "v2", "v3", "v4",
+            ],
+        ),
+        (
+            Topic::Forces,
+            &[
+                "t", "f1", "f2", "f3", "f4", "f1_d", "f2_d", "f3_d", "f4_d", "f1_meas", "f2_meas",
+                "f3_meas", "f4_meas",
+            ],
+        ),
+        (
+            Topic::Controller,
+            &[
+                "t",
+                "controller",
+                "mode",
+                "state",
+                "kp_z",
+                "ki_z",
+                "kd_z",
+                "kp_alpha",
+                "ki_alpha",
+                "kd_alpha",
+                "kp_beta",
+                "ki_beta",
+                "kd_beta",
+            ],
+        ),
+        (
+            Topic::Loop,
+            &[
+                "t",
+                "cycle",
+                "period_ns",
+                "jitter_ns",
+                "compute_ns",
+                "latency_ns",
+                "overruns",
+            ],
+        ),
+    ];
+    for (topic, fields) in expected_fields {
+        let schema = topic.json_schema();
+        assert_eq!(schema["title"], topic.schema_name());
+        let properties = schema["properties"].as_object().expect("properties");
+        let names: Vec<&str> = properties.keys().map(String::as_str).collect();
+        assert_eq!(names, fields, "{topic:?}");
+        for (name, field) in properties {
+            let kind = field["type"].as_str().expect("one scalar type");
+            assert!(
+                ["number", "integer", "string"].contains(&kind),
+                "{topic:?}.{name}: {kind}"
+            );
+            assert!(field["description"].as_str().is_some_and(|d| !d.is_empty()));
+        }
+        assert_eq!(
+            schema["required"].as_array().expect("required").len(),
+            fields.len()
+        );
+    }
+    for topic in Topic::ALL {
+        assert_eq!(Topic::from_name(topic.name()), Some(topic));
+    }
+    assert_eq!(Topic::from_name("/nope"), None);
+}
+
+/// The quaternion of `platform_in_base` rotates like `R = Rot(x, α) Rot(y, β)`
+/// and equals `q_x(α) q_y(β)` (SPEC §1).
+#[test]
+fn frame_transform_is_the_platform_pose() {
+    let x = TaskVector::new(0.72, 0.4, -0.3);
+    let p = pose(&x).expect("pose");
+    let tf = FrameTransform::platform_in_base(Time::from_secs_f64(1.25), &p);
+    assert_eq!(
+        tf.timestamp,
+        Time {
+            sec: 1,
+            nsec: 250_000_000
+        }
+    );
+    assert_eq!(
+        (tf.parent_frame_id.as_str(), tf.child_frame_id.as_str()),
+        ("base", "platform")
+    );
+    assert_eq!(
+        [tf.translation.x, tf.translation.y, tf.translation.z],
+        [p.position[0], p.position[1], p.position[2]]
+    );
+    let (a, b) = (x[1] / 2.0, x[2] / 2.0);
+    let q = &tf.rotation;
+    let want = [
+        a.sin() * b.cos(),
+        a.cos() * b.sin(),
+        a.sin() * b.sin(),
+        a.cos() * b.cos(),
+    ];
+    let sign = if q.w >= 0.0 { 1.0 } else { -1.0 };
+    for (got, want) in [q.x, q.y, q.z, q.w].into_iter().zip(want) {
+        assert!((got - sign * want).abs() < 1e-14, "{q:?}");
+    }
+    let unit =
+        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z));
+    let v = nalgebra::Vector3::new(0.3, -0.2, 0.5);
+    assert!((unit * v - p.rotation * v).amax() < 1e-14);
+}
+
+#[test]
+fn time_conversions() {
+    assert_eq!(
+        Time::from_secs_f64(1.5),
+        Time {
+            sec: 1,
+            nsec: 500_000_000
+        }
+    );
+    assert_eq!(Time::from_secs_f64(1e-3).as_nanos(), 1_000_000);
+    assert_eq!(Time::from_secs_f64(-1.0).as_nanos(), 0);
+    assert_eq!(Time::from_secs_f64(f64::NAN).as_nanos(), 0);
+    assert_eq!(
+        Time::from_nanos(4_999_999_999),
+        Time {
+            sec: 4,
+            nsec: 999_999_999
+        }
+    );
+    assert_eq!(
+        Time::from_nanos(123_456_789_012).as_nanos(),
+        123_456_789_012
+    );
+    assert_eq!(Time::from_nanos(u64::MAX).sec, u32::MAX);
+}
