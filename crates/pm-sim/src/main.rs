@@ -7,7 +7,7 @@
 
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use pm_core::control::hybrid::HybridMode;
+use pm_core::control::hybrid::{HybridMode, PoseSource, PositionLaw};
 use pm_core::{ParamValues, Params};
 use pm_sim::metrics::Metrics;
 use pm_sim::plant::CuttingLoad;
@@ -103,6 +103,9 @@ struct PaperArgs {
     /// Apply a finishing-cut milling load (150 N thrust, 60 N feed, 400 Hz tooth harmonic).
     #[arg(long)]
     cutting: bool,
+    /// Take the platform pose from the (noisy) vision sensor, eq 2, instead of forward kinematics.
+    #[arg(long)]
+    vision: bool,
     /// Write the run to this MCAP file (Foxglove-ready).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -193,6 +196,9 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
     if args.cutting {
         scenario.plant.cutting = Some(CuttingLoad::finishing());
     }
+    if args.vision {
+        scenario.controller.pose_source = PoseSource::Vision;
+    }
     let mut recorder = match &args.out {
         Some(p) => {
             Some(RunRecorder::create(p, &scenario).map_err(|e| format!("{}: {e}", p.display()))?)
@@ -263,14 +269,37 @@ fn table(gains: Gains, seed: u64) -> Result<(), String> {
             cases.push((kind, HybridMode::WrenchConsistent, preset, 1.2));
         }
     }
+    // The network's adaptation on and off (η = 0 freezes the initial gains).
+    let mut runs: Vec<(Scenario, bool)> = Vec::new();
     for (kind, mode, preset, payload) in cases {
-        let scenario = build(kind, mode, preset, gains, payload, seed)?;
+        runs.push((build(kind, mode, preset, gains, payload, seed)?, false));
+    }
+    for preset in [Preset::Ideal, Preset::Realistic] {
+        for payload in [1.0, 1.2] {
+            let mut s = build(
+                ControllerKind::BpNetwork,
+                HybridMode::WrenchConsistent,
+                preset,
+                gains,
+                payload,
+                seed,
+            )?;
+            if let PositionLaw::BpNetwork(networks) = &mut s.controller.position {
+                networks.iter_mut().for_each(|n| n.learning_rate = 0.0);
+            }
+            runs.push((s, true));
+        }
+    }
+    for (scenario, frozen) in runs {
+        let payload =
+            scenario.plant.params.values().platform_mass / Params::paper().values().platform_mass;
         let result = run(&scenario, |_| {}).map_err(|e| e.to_string())?;
         let m = &result.metrics;
         let worst = |v: &[f64]| v.iter().fold(0.0_f64, |a, b| a.max(*b));
         println!(
-            "| {} | {} | {} | {:+.0} % | {:.3e} | {:.3e} | {:.3e} | {:.1} | {} | {} |",
+            "| {}{} | {} | {} | {:+.0} % | {:.3e} | {:.3e} | {:.3e} | {:.1} | {} | {} |",
             m.controller,
+            if frozen { " (η = 0)" } else { "" },
             m.mode,
             m.preset,
             (payload - 1.0) * 100.0,
