@@ -18,7 +18,7 @@
 
 use crate::error::KinematicsError;
 use crate::inverse_kinematics::{LimbGeometry, check_stroke, inverse_kinematics};
-use crate::jacobian::{SIGMA_MIN_SINGULAR, conditioning, inverse_jacobian};
+use crate::jacobian::{conditioning, gram_cholesky, inverse_jacobian};
 use crate::{JointVector, Mat3, Params, Real, TaskVector};
 use nalgebra::Cholesky;
 
@@ -142,10 +142,7 @@ fn finish(
     j0: &crate::jacobian::InverseJacobian,
     options: &FkOptions,
 ) -> Result<ForwardKinematics, KinematicsError> {
-    let sigma_min = conditioning(j0).sigma_min;
-    if !(sigma_min >= SIGMA_MIN_SINGULAR) {
-        return Err(KinematicsError::SingularJacobian { sigma_min });
-    }
+    gram_cholesky(j0)?;
     let norm = residual.norm();
     if !(norm <= options.residual_tolerance) {
         return Err(KinematicsError::InconsistentLengths {

@@ -191,17 +191,33 @@ pub const SIGMA_MIN_SINGULAR: Real = 1e-9;
 /// [`KinematicsError::SingularJacobian`] if `σ_min(J_0) <`
 /// [`SIGMA_MIN_SINGULAR`] or `J_0ᵀ J_0` is not numerically positive definite.
 pub fn forward_jacobian(j0: &InverseJacobian) -> Result<ForwardJacobian, KinematicsError> {
-    let gram = j0.transpose() * j0;
-    let cond = conditioning(j0);
-    if !(cond.sigma_min >= SIGMA_MIN_SINGULAR) {
-        return Err(KinematicsError::SingularJacobian {
-            sigma_min: cond.sigma_min,
-        });
+    Ok(gram_cholesky(j0)?.solve(&j0.transpose()))
+}
+
+/// Cholesky factor of `J_0ᵀ J_0` after the rank check of
+/// [`forward_jacobian`]. Cheap on the common path: `σ_min² ≥ 1/tr((J_0ᵀJ_0)⁻¹)`
+/// (as `tr(G⁻¹) = Σ 1/λ_i ≥ 1/λ_min`), so only when that bound is below the
+/// threshold are the singular values computed.
+///
+/// # Errors
+/// As [`forward_jacobian`].
+pub fn gram_cholesky(
+    j0: &InverseJacobian,
+) -> Result<Cholesky<Real, nalgebra::U3>, KinematicsError> {
+    let singular = || KinematicsError::SingularJacobian {
+        sigma_min: conditioning(j0).sigma_min,
+    };
+    let chol = Cholesky::new(j0.transpose() * j0).ok_or_else(singular)?;
+    let bound = 1.0 / chol.inverse().trace();
+    if bound >= SIGMA_MIN_SINGULAR * SIGMA_MIN_SINGULAR {
+        return Ok(chol);
     }
-    let chol = Cholesky::new(gram).ok_or(KinematicsError::SingularJacobian {
-        sigma_min: cond.sigma_min,
-    })?;
-    Ok(chol.solve(&j0.transpose()))
+    let sigma_min = conditioning(j0).sigma_min;
+    if sigma_min >= SIGMA_MIN_SINGULAR {
+        Ok(chol)
+    } else {
+        Err(KinematicsError::SingularJacobian { sigma_min })
+    }
 }
 
 /// `J̇_0` as a matrix along `xdot` (eq 6): row i is

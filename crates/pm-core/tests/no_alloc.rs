@@ -1,7 +1,7 @@
 //! Zero allocations in the control loop: a counting global allocator
 //! watches 10,000 steps of each controller in each hybrid mode (and each
-//! pose source and distribution), against a test-local plant. This binary
-//! holds a single test so no other test thread allocates meanwhile.
+//! pose source and distribution), against a test-local plant. Only the
+//! measuring thread's allocations are counted.
 
 #![allow(
     unsafe_code,
@@ -24,10 +24,23 @@ struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+std::thread_local! {
+    /// Counting is on for the measuring thread only: the test harness's own
+    /// threads may allocate meanwhile. Const-initialised, so reading it from
+    /// inside the allocator allocates nothing.
+    static COUNTING: core::cell::Cell<bool> = const { core::cell::Cell::new(false) };
+}
+
+fn count() {
+    if COUNTING.with(core::cell::Cell::get) {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+    }
+}
+
 // SAFETY: forwards to the system allocator; only counts.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(layout) }
     }
@@ -36,7 +49,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         // SAFETY: same contract as the caller's.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -72,6 +85,7 @@ fn ten_thousand_steps_of_every_controller_and_mode_allocate_nothing() {
                 let mut controller = HybridController::new(config).unwrap();
                 let mut plant = common::TestPlant::at_rest(p, paper_trajectory(0.0).position);
                 let before = ALLOCATIONS.load(Ordering::SeqCst);
+                COUNTING.with(|c| c.set(true));
                 let mut stepped = 0;
                 for k in 0..10_000 {
                     let reference = paper_trajectory(k as f64 * 1e-3);
@@ -88,6 +102,7 @@ fn ten_thousand_steps_of_every_controller_and_mode_allocate_nothing() {
                         }
                     }
                 }
+                COUNTING.with(|c| c.set(false));
                 let allocated = ALLOCATIONS.load(Ordering::SeqCst) - before;
                 assert_eq!(
                     allocated, 0,

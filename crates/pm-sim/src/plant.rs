@@ -366,6 +366,19 @@ impl Plant {
             + pm_core::dynamics::potential_energy(params, &limbs))
     }
 
+    /// The right-hand side `ẋ = f(t, x)` at the current state and time under
+    /// the held command `command` (what the integrators evaluate).
+    ///
+    /// # Errors
+    /// As [`Self::advance`].
+    pub fn derivative(&self, command: &JointVector) -> Result<State, PlantError> {
+        let dynamics = Dynamics {
+            config: &self.config,
+            command: *command,
+        };
+        dynamics.derivative(self.time, &self.state)
+    }
+
     fn gaussian(&mut self, sigma: Real) -> Real {
         if sigma > 0.0 {
             let n: Real = StandardNormal.sample(&mut self.rng);
