@@ -336,36 +336,76 @@ pub fn mass_matrix(bj: &BodyJacobians) -> Mat3 {
     m
 }
 
+/// Rotating groups: the platform, and each limb's two sublimbs, which share
+/// their angular velocity and body frame. Per group: `(J_ω, J_ω,frame,
+/// I_B J_ω)` with `I_B` the group's summed rotated inertia.
+fn rotating_groups(bj: &BodyJacobians) -> [(Mat3, Mat3, Mat3); 1 + LIMBS] {
+    let mut groups = [(ZERO3, ZERO3, ZERO3); 1 + LIMBS];
+    let p = &bj.bodies[0];
+    groups[0] = (
+        p.jacobian.angular,
+        p.jacobian.frame_angular,
+        p.inertia * p.jacobian.angular,
+    );
+    for i in 0..LIMBS {
+        let (lower, upper) = (&bj.bodies[1 + 2 * i], &bj.bodies[2 + 2 * i]);
+        let j = &lower.jacobian;
+        groups[1 + i] = (
+            j.angular,
+            j.frame_angular,
+            (lower.inertia + upper.inertia) * j.angular,
+        );
+    }
+    groups
+}
+
+/// `Ṁ` along `u` given the groups of [`rotating_groups`]: `B + Bᵀ` with
+/// `B = Σ_bodies m J̇_vᵀ J_v + Σ_groups (J̇_ωᵀ (I J_ω) + J_ωᵀ [ω_f]× (I J_ω))`.
+fn mass_matrix_rate_with(
+    bj: &BodyJacobians,
+    groups: &[(Mat3, Mat3, Mat3); 1 + LIMBS],
+    u: &TaskVector,
+) -> Mat3 {
+    let rates = bj.rates(u);
+    let mut b = Mat3::zeros();
+    for (body, jd) in bj.bodies.iter().zip(rates.iter()) {
+        b += jd.linear.transpose() * (body.jacobian.linear * body.mass);
+    }
+    for (g, (angular, frame_angular, inertia_jacobian)) in groups.iter().enumerate() {
+        // Body 0 for the platform, the lower sublimb for a limb group.
+        let angular_rate = rates[if g == 0 { 0 } else { 2 * g - 1 }].angular;
+        let w = frame_angular * u;
+        let w_ij = Mat3::from_columns(&[
+            w.cross(&inertia_jacobian.column(0).into_owned()),
+            w.cross(&inertia_jacobian.column(1).into_owned()),
+            w.cross(&inertia_jacobian.column(2).into_owned()),
+        ]);
+        b += angular_rate.transpose() * inertia_jacobian + angular.transpose() * w_ij;
+    }
+    b + b.transpose()
+}
+
 /// `Ṁ` along a task velocity `u`: `Σ m (J̇_vᵀJ_v + J_vᵀJ̇_v) + J̇_ωᵀ I J_ω +
 /// J_ωᵀ I J̇_ω + J_ωᵀ ([ω_f]× I − I [ω_f]×) J_ω`, ω_f the body frame's true
 /// angular velocity (the inertia rotates with it). With `u = e_k` this is
 /// `∂M/∂X_k`.
+///
+/// Computed as `B + Bᵀ`, `B = Σ m J̇_vᵀ J_v + Σ (J̇_ωᵀ A + J_ωᵀ [ω_f]× A)`,
+/// `A = I J_ω`, with the two sublimbs of a limb as one rotating group
+/// (equal `J_ω` and frame, summed inertia).
 #[must_use]
 pub fn mass_matrix_rate(bj: &BodyJacobians, u: &TaskVector) -> Mat3 {
-    let rates = bj.rates(u);
-    let mut m = Mat3::zeros();
-    for (body, jd) in bj.bodies.iter().zip(rates.iter()) {
-        let (j, inertia) = (&body.jacobian, body.inertia);
-        let w = (j.frame_angular * u).cross_matrix();
-        let inertia_dot = w * inertia - inertia * w;
-        let lin = jd.linear.transpose() * j.linear * body.mass;
-        let ang = jd.angular.transpose() * inertia * j.angular;
-        m += lin
-            + lin.transpose()
-            + ang
-            + ang.transpose()
-            + j.angular.transpose() * inertia_dot * j.angular;
-    }
-    m
+    mass_matrix_rate_with(bj, &rotating_groups(bj), u)
 }
 
 /// The partial derivatives `[∂M/∂z, ∂M/∂α, ∂M/∂β]`.
 #[must_use]
 pub fn mass_matrix_partials(bj: &BodyJacobians) -> [Mat3; 3] {
+    let groups = rotating_groups(bj);
     [
-        mass_matrix_rate(bj, &TaskVector::x()),
-        mass_matrix_rate(bj, &TaskVector::y()),
-        mass_matrix_rate(bj, &TaskVector::z()),
+        mass_matrix_rate_with(bj, &groups, &TaskVector::x()),
+        mass_matrix_rate_with(bj, &groups, &TaskVector::y()),
+        mass_matrix_rate_with(bj, &groups, &TaskVector::z()),
     ]
 }
 
