@@ -109,6 +109,17 @@ fn distribution(c: &mut Criterion) {
     g.bench_function("bounded (closed form)", |b| {
         b.iter(|| bounded(black_box(&j0), black_box(&f), black_box(&bounds)))
     });
+    let weights = pm_sim::optimal::QpWeights::minimum_norm();
+    g.bench_function("bounded (clarabel QP)", |b| {
+        b.iter(|| {
+            pm_sim::optimal::optimal_distribution(
+                black_box(&j0),
+                black_box(&f),
+                black_box(&bounds),
+                &weights,
+            )
+        })
+    });
     g.finish();
 }
 

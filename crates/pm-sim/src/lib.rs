@@ -14,6 +14,8 @@
 //! * [`scenario`]: the paper's 5 s run (eq 43–45) on the `ideal` or
 //!   `realistic` preset, either controller and hybrid mode; [`metrics`]: its
 //!   figures of merit.
+//! * [`optimal`]: the force distribution as a QP and the force capability
+//!   as an LP, with clarabel.
 //! * [`recording`]: the recorded message types and their JSON Schemas (one
 //!   definition each), an MCAP [`recording::Recorder`] and a reader
 //!   ([`recording::Recording`]).
@@ -25,6 +27,7 @@
 
 pub mod integrators;
 pub mod metrics;
+pub mod optimal;
 pub mod plant;
 pub mod record;
 pub mod recording;

@@ -35,6 +35,20 @@ enum Command {
     Paper(PaperArgs),
     /// Every controller × mode × preset, plus a +20 % payload case: a
     /// markdown table of the metrics.
+    /// Force capability over a workspace grid (z, α, β) as CSV: the largest
+    /// cutting force along −z and moment about x the drives hold, with and
+    /// without the redundant limb 4, beside σ_min and cond(J_0).
+    Capability {
+        /// Output CSV file.
+        #[arg(long)]
+        out: PathBuf,
+        /// Grid points per coordinate.
+        #[arg(long, default_value_t = 11)]
+        points: usize,
+        /// Actuator force limit (N).
+        #[arg(long, default_value_t = 2000.0)]
+        limit: f64,
+    },
     Table {
         /// Gain set for every run.
         #[arg(long, value_enum, default_value_t = Gains::Default)]
@@ -321,11 +335,90 @@ fn table(gains: Gains, seed: u64) -> Result<(), String> {
     Ok(())
 }
 
+fn capability(out: &PathBuf, points: usize, limit: f64) -> Result<(), String> {
+    use pm_core::distribution::ForceBounds;
+    use pm_core::dynamics::Wrench;
+    use pm_core::inverse_kinematics::{check_stroke, inverse_kinematics};
+    use pm_core::jacobian::{conditioning, inverse_jacobian};
+    use pm_sim::optimal::force_capability;
+    use std::io::Write;
+    if points < 2 {
+        return Err("--points must be at least 2".into());
+    }
+    let p = Params::paper();
+    let bounds = ForceBounds::symmetric(limit);
+    let directions = [
+        Wrench {
+            force: nalgebra::Vector3::new(0.0, 0.0, -1.0),
+            moment: nalgebra::Vector3::zeros(),
+        },
+        Wrench {
+            force: nalgebra::Vector3::zeros(),
+            moment: nalgebra::Vector3::new(1.0, 0.0, 0.0),
+        },
+    ];
+    let file = std::fs::File::create(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    let io = |e: std::io::Error| e.to_string();
+    writeln!(
+        w,
+        "z,alpha,beta,sigma_min,condition,force_z_4,force_z_3,moment_x_4,moment_x_3"
+    )
+    .map_err(io)?;
+    let grid = |lo: f64, hi: f64, k: usize| lo + (hi - lo) * k as f64 / (points - 1) as f64;
+    let half = core::f64::consts::PI / 6.0;
+    let mut rows = 0;
+    for i in 0..points {
+        for j in 0..points {
+            for k in 0..points {
+                let x = pm_core::TaskVector::new(
+                    grid(0.68, 0.72, i),
+                    grid(-half, half, j),
+                    grid(-half, half, k),
+                );
+                let Ok(limbs) = inverse_kinematics(&p, &x) else {
+                    continue;
+                };
+                if check_stroke(&p, &limbs.lengths).is_err() {
+                    continue;
+                }
+                let c = conditioning(&inverse_jacobian(&limbs));
+                let mut cap = [f64::NAN; 4];
+                for (d, direction) in directions.iter().enumerate() {
+                    for (r, without) in [false, true].into_iter().enumerate() {
+                        cap[2 * d + r] = force_capability(&p, &limbs, direction, &bounds, without)
+                            .map_or(f64::NAN, |c| c.scale);
+                    }
+                }
+                writeln!(
+                    w,
+                    "{},{},{},{},{},{},{},{},{}",
+                    x[0],
+                    x[1],
+                    x[2],
+                    c.sigma_min,
+                    c.condition_number(),
+                    cap[0],
+                    cap[1],
+                    cap[2],
+                    cap[3]
+                )
+                .map_err(io)?;
+                rows += 1;
+            }
+        }
+    }
+    w.flush().map_err(io)?;
+    println!("wrote {} ({rows} poses)", out.display());
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match &cli.command {
         Command::Paper(args) => paper(args),
         Command::Table { gains, seed } => table(*gains, *seed),
+        Command::Capability { out, points, limit } => capability(out, *points, *limit),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
