@@ -84,6 +84,14 @@ enum PresetArg {
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum Distribution {
+    /// (J_0ᵀ)⁺ u_p, the paper's choice.
+    MinimumNorm,
+    /// The clarabel QP: min ½|τ|² + ½μ|τ − τ_prev|², J_0ᵀτ = u_p, floor ≤ τ ≤ 2000 N.
+    Qp,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
 enum Gains {
     /// The documented pole-placement design and the stable force law.
     Default,
@@ -120,6 +128,16 @@ struct PaperArgs {
     /// Take the platform pose from the (noisy) vision sensor, eq 2, instead of forward kinematics.
     #[arg(long)]
     vision: bool,
+    /// Source of the desired forces τ_d: the controller's minimum-norm
+    /// distribution, or the clarabel QP with --floor and --smoothness.
+    #[arg(long, value_enum, default_value_t = Distribution::MinimumNorm)]
+    distribution: Distribution,
+    /// Preload floor on every limb for the QP (N): τ_d ≥ floor (default: −2000 N, no floor).
+    #[arg(long)]
+    floor: Option<f64>,
+    /// QP smoothness weight μ towards the previous cycle's τ_d.
+    #[arg(long, default_value_t = 0.0)]
+    smoothness: f64,
     /// Write the run to this MCAP file (Foxglove-ready).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -174,6 +192,11 @@ fn print_metrics(m: &Metrics) {
     println!("joint max [1,T] (m)    {}", mm(&m.joint_max_1_5));
     println!("force err RMS [1,T] (N){}", mm(&m.force_err_rms_1_5));
     println!("peak |Γ| (N)           {}", mm(&m.peak_force));
+    println!("RMS |Γ| [1,T] (N)      {}", mm(&m.force_rms_1_5));
+    println!(
+        "RMS internal preload of τ_d [1,T]: {:.3} N | samples with an infeasible distribution: {}",
+        m.preload_rms_1_5, m.distribution_infeasible_samples
+    );
     println!(
         "task RMS [1,T]: z {:.3e} m, alpha {:.3e} rad, beta {:.3e} rad",
         m.task_rms_1_5[0], m.task_rms_1_5[1], m.task_rms_1_5[2]
@@ -212,6 +235,15 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
     }
     if args.vision {
         scenario.controller.pose_source = PoseSource::Vision;
+    }
+    if args.distribution == Distribution::Qp {
+        let mut bounds = pm_core::distribution::ForceBounds::symmetric(2000.0);
+        if let Some(floor) = args.floor {
+            bounds.min = pm_core::JointVector::repeat(floor);
+        }
+        let mut weights = pm_sim::optimal::QpWeights::minimum_norm();
+        weights.smoothness = args.smoothness;
+        scenario.qp = Some(pm_sim::optimal::QpDistributor { bounds, weights });
     }
     let mut recorder = match &args.out {
         Some(p) => {

@@ -38,10 +38,18 @@ pub struct Metrics {
     pub force_err_rms_1_5: [f64; 4],
     /// Largest |Γ| over the run (N).
     pub peak_force: [f64; 4],
+    /// RMS of Γ over `[1 s, T]` (N).
+    pub force_rms_1_5: [f64; 4],
+    /// RMS internal preload of `τ_d` (its component along the null space,
+    /// N) over `[1 s, T]`.
+    pub preload_rms_1_5: f64,
     /// RMS task error over `[1 s, T]` (m, rad, rad).
     pub task_rms_1_5: [f64; 3],
     /// Samples at which any limb's command was saturated.
     pub saturated_samples: usize,
+    /// Samples at which the bounded distribution was infeasible (minimum
+    /// norm used instead).
+    pub distribution_infeasible_samples: usize,
     /// First time after which every joint error stays within
     /// [`SETTLING_BAND`] (s); `None` if it never does.
     pub settling_time: Option<f64>,
@@ -110,10 +118,16 @@ pub fn compute_metrics(samples: &[Sample], scenario: &Scenario, completed: bool)
         joint_max_1_5: max_abs(after(1.0).map(joint_error)),
         force_err_rms_1_5: rms(after(1.0).map(|s| (s.command - s.desired_forces).into())),
         peak_force: max_abs(samples.iter().map(|s| s.command.into())),
+        force_rms_1_5: rms(after(1.0).map(|s| s.command.into())),
+        preload_rms_1_5: rms(after(1.0).map(|s| [s.status.preload]))[0],
         task_rms_1_5: rms(after(1.0).map(|s| (s.reference.position - s.task).into())),
         saturated_samples: samples
             .iter()
             .filter(|s| s.status.saturated.iter().any(|x| *x))
+            .count(),
+        distribution_infeasible_samples: samples
+            .iter()
+            .filter(|s| s.status.distribution_infeasible)
             .count(),
         settling_time,
         stable: completed && finite && last_second.iter().all(|e| *e <= STABLE_BAND),

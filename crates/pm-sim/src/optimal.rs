@@ -20,6 +20,7 @@ use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 use nalgebra::Matrix4;
+use pm_core::control::hybrid::ForceDistributor;
 use pm_core::distribution::ForceBounds;
 use pm_core::dynamics::{Wrench, body_jacobians, generalized_gravity};
 use pm_core::inverse_kinematics::LimbGeometry;
@@ -271,4 +272,31 @@ pub fn force_capability(
         scale: x[4],
         forces: JointVector::new(x[0], x[1], x[2], x[3]),
     })
+}
+
+/// The QP as the controller's source of `τ_d` (through
+/// `HybridController::step_with`), remembering the previous cycle's `τ_d`
+/// for the smoothness term.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpDistributor {
+    /// Per-limb limits.
+    pub bounds: ForceBounds,
+    /// `W`, μ, and (updated every cycle) `τ_prev`.
+    pub weights: QpWeights,
+}
+
+impl ForceDistributor for QpDistributor {
+    fn distribute(
+        &mut self,
+        j0: &InverseJacobian,
+        task_force: &TaskVector,
+        minimum: &JointVector,
+    ) -> Option<JointVector> {
+        if self.weights.smoothness > 0.0 && self.weights.previous == JointVector::zeros() {
+            self.weights.previous = *minimum;
+        }
+        let tau = optimal_distribution(j0, task_force, &self.bounds, &self.weights).ok()?;
+        self.weights.previous = tau;
+        Some(tau)
+    }
 }

@@ -100,6 +100,9 @@ pub struct Scenario {
     pub delay: bool,
     /// Start at rest at this pose instead of at `X_d(0)`.
     pub initial: Option<TaskVector>,
+    /// Take `τ_d` from the clarabel QP instead of the controller's own
+    /// distribution.
+    pub qp: Option<crate::optimal::QpDistributor>,
     /// Labels for the metrics.
     pub labels: Labels,
 }
@@ -214,6 +217,7 @@ pub fn paper_scenario(
         plant: plant_preset(preset, plant_params, seed),
         delay: preset == Preset::Realistic,
         initial: None,
+        qp: None,
         labels: Labels {
             controller: kind.name(),
             mode: mode_name(mode),
@@ -316,6 +320,7 @@ pub fn run(scenario: &Scenario, mut observe: impl FnMut(&Sample)) -> Result<RunR
     let steps = (scenario.duration / ts).round() as usize;
     let mut samples = Vec::with_capacity(steps);
     let mut pending = hold;
+    let mut qp = scenario.qp;
     let mut stopped = None;
     for k in 0..steps {
         let t = k as Real * ts;
@@ -327,7 +332,11 @@ pub fn run(scenario: &Scenario, mut observe: impl FnMut(&Sample)) -> Result<RunR
                 break;
             }
         };
-        let command = match controller.step(&measurement, &reference) {
+        let stepped = match qp.as_mut() {
+            Some(q) => controller.step_with(&measurement, &reference, q),
+            None => controller.step(&measurement, &reference),
+        };
+        let command = match stepped {
             Ok(c) => c,
             Err(f) => {
                 stopped = Some(Stop::Fault(t, f));

@@ -140,3 +140,52 @@ fn home_pose_capability_along_minus_z_has_the_closed_form_answer() {
         Err(OptimalError::Infeasible)
     );
 }
+
+#[test]
+fn the_qp_drives_the_simulated_controller_and_equals_minimum_norm_without_limits() {
+    use pm_core::control::hybrid::HybridMode;
+    use pm_sim::optimal::QpDistributor;
+    use pm_sim::scenario::{ControllerKind, GainSet, Preset, paper_scenario, run};
+    let mut s = paper_scenario(
+        ControllerKind::BpNetwork,
+        HybridMode::WrenchConsistent,
+        Preset::Ideal,
+        GainSet::Default,
+        Params::paper(),
+        1,
+    )
+    .unwrap();
+    s.duration = 1.5;
+    let reference = run(&s, |_| {}).unwrap();
+    s.qp = Some(QpDistributor {
+        bounds: ForceBounds::symmetric(1e5),
+        weights: QpWeights::minimum_norm(),
+    });
+    let qp = run(&s, |_| {}).unwrap();
+    assert_eq!(reference.samples.len(), qp.samples.len());
+    for (a, b) in reference.samples.iter().zip(&qp.samples) {
+        assert!(
+            (a.desired_forces - b.desired_forces).amax() <= 1e-6 * (1.0 + a.desired_forces.amax()),
+            "t = {}",
+            a.t
+        );
+    }
+    // A floor of 0 N (every limb pushes) needs an internal preload.
+    s.qp = Some(QpDistributor {
+        bounds: ForceBounds {
+            min: JointVector::zeros(),
+            max: JointVector::repeat(2000.0),
+        },
+        weights: QpWeights::minimum_norm(),
+    });
+    let floored = run(&s, |_| {}).unwrap();
+    assert!(floored.metrics.preload_rms_1_5 > 1.0);
+    let after = floored
+        .samples
+        .iter()
+        .filter(|x| x.t >= 1.0 && !x.status.distribution_infeasible);
+    assert!(after.clone().count() > 100);
+    for x in after {
+        assert!(x.desired_forces.min() >= -1e-6, "{:?}", x.desired_forces);
+    }
+}

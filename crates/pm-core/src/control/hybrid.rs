@@ -56,14 +56,14 @@ use super::force::{ForceLaw, ForceLawConfig};
 use super::gains::{DEFAULT_BANDWIDTH, JOINT_BANDWIDTH, joint_space_design, task_space_design};
 use super::pid::{Pid, PidConfig, PidGains};
 use super::{ControlError, saturate};
-use crate::distribution::{ForceBounds, bounded, minimum_norm};
+use crate::distribution::{ForceBounds, bounded, minimum_norm, null_space};
 use crate::dynamics::{
     Model, Wrench, body_jacobians, coriolis_matrix, generalized_gravity, mass_matrix,
 };
 use crate::error::{DistributionError, KinematicsError};
 use crate::forward_kinematics::{FkOptions, forward_kinematics};
 use crate::inverse_kinematics::{check_stroke, inverse_kinematics};
-use crate::jacobian::{forward_jacobian, inverse_jacobian};
+use crate::jacobian::{InverseJacobian, forward_jacobian, inverse_jacobian};
 use crate::pose::task_from_rotation_height;
 use crate::trajectory::Reference;
 use crate::{JointVector, Mat3, Params, Real, TaskVector};
@@ -121,6 +121,36 @@ pub enum DesiredForces {
     MinimumNorm,
     /// The minimum-norm forces inside per-limb bounds.
     Bounded(ForceBounds),
+}
+
+/// A source of the desired actuator forces `τ_d` for the position law's task
+/// force: [`DesiredForces`] (closed forms, no_std) or an external optimiser
+/// passed to [`HybridController::step_with`].
+pub trait ForceDistributor {
+    /// `τ_d` with `J_0ᵀ τ_d = task_force` (N), or `None` when the
+    /// distributor's constraints cannot be met (the controller then uses
+    /// `minimum`, the minimum-norm forces, and sets
+    /// [`Status::distribution_infeasible`]).
+    fn distribute(
+        &mut self,
+        j0: &InverseJacobian,
+        task_force: &TaskVector,
+        minimum: &JointVector,
+    ) -> Option<JointVector>;
+}
+
+impl ForceDistributor for DesiredForces {
+    fn distribute(
+        &mut self,
+        j0: &InverseJacobian,
+        task_force: &TaskVector,
+        minimum: &JointVector,
+    ) -> Option<JointVector> {
+        match self {
+            Self::MinimumNorm => Some(*minimum),
+            Self::Bounded(b) => bounded(j0, task_force, b).ok().map(|d| d.forces),
+        }
+    }
 }
 
 /// The position law's feedback (module docs, step 2).
@@ -367,7 +397,8 @@ pub struct Status {
     pub position_force: TaskVector,
     /// Desired actuator forces `τ_d` (N).
     pub desired_forces: JointVector,
-    /// Internal preload of the bounded distribution (N; 0 for minimum norm).
+    /// Internal preload of `τ_d`: its component along the unit null-space
+    /// direction `n` (N; 0 for minimum norm).
     pub preload: Real,
     /// The bounded distribution was infeasible; minimum norm was used.
     pub distribution_infeasible: bool,
@@ -486,7 +517,8 @@ impl HybridController {
     }
 
     /// One sample period (module docs): `measurement` taken at this sample,
-    /// `reference` `(X_d, Ẋ_d, Ẍ_d)` for it.
+    /// `reference` `(X_d, Ẋ_d, Ẍ_d)` for it; `τ_d` from
+    /// [`HybridConfig::desired_forces`].
     ///
     /// # Errors
     /// A [`Fault`], and then no command (module docs, *Failure*).
@@ -494,6 +526,22 @@ impl HybridController {
         &mut self,
         measurement: &Measurement,
         reference: &Reference,
+    ) -> Result<Command, Fault> {
+        let mut distributor = self.config.desired_forces;
+        self.step_with(measurement, reference, &mut distributor)
+    }
+
+    /// [`Self::step`] with `τ_d` from an external [`ForceDistributor`] (an
+    /// optimiser off the no_std path, e.g. pm-sim's clarabel QP) instead of
+    /// [`HybridConfig::desired_forces`].
+    ///
+    /// # Errors
+    /// As [`Self::step`].
+    pub fn step_with(
+        &mut self,
+        measurement: &Measurement,
+        reference: &Reference,
+        distributor: &mut impl ForceDistributor,
     ) -> Result<Command, Fault> {
         let c = &self.config;
         let ts = c.sample_time;
@@ -593,13 +641,12 @@ impl HybridController {
             DistributionError::Kinematics(k) => Fault::Measurement(k),
             _ => Fault::NonFiniteCommand,
         })?;
-        let (desired_forces, preload, distribution_infeasible) = match c.desired_forces {
-            DesiredForces::MinimumNorm => (minimum, 0.0, false),
-            DesiredForces::Bounded(b) => match bounded(&j0, &position_force, &b) {
-                Ok(d) => (d.forces, d.preload, false),
-                Err(_) => (minimum, 0.0, true),
-            },
-        };
+        let (desired_forces, distribution_infeasible) =
+            match distributor.distribute(&j0, &position_force, &minimum) {
+                Some(forces) => (forces, false),
+                None => (minimum, true),
+            };
+        let preload = null_space(&j0).map_or(0.0, |n| n.dot(&desired_forces));
 
         // 4. Force law of limb 4.
         let force = self.force_law.step(desired_forces[3], m.force, ts)?;
