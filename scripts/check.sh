@@ -16,4 +16,8 @@ echo "== cargo doc (warnings are errors)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked --quiet
 echo "== no_std build of pm-core (no std, no alloc in the dependency graph)"
 bash scripts/check-no-std.sh
+echo "== Python package: pip install . (maturin builds crates/pm-py), stubtest, pytest"
+.venv/bin/pip install --quiet --disable-pip-version-check .
+.venv/bin/python -m mypy.stubtest pmech
+.venv/bin/python -m pytest python/tests -q
 echo "all checks passed"

@@ -1,1 +1,48 @@
-//! pm-py: Python bindings. Not yet implemented (issue 6); this crate is an empty placeholder so the workspace layout exists.
+//! # pm-py: the native module `pmech._native` of the Python package `pmech`
+//!
+//! Thin pyo3 bindings over pm-core, one Python name per Rust name. The
+//! Python package (`python/pmech`) re-exports everything defined here; its
+//! hand-written stub `python/pmech/_native.pyi` carries the same signatures
+//! and is checked against this module by mypy's stubtest.
+//!
+//! ## Layout (one file per pm-core module)
+//! * `errors`: the exception hierarchy (`PmechError` and its subclasses),
+//!   the mapping from pm-core errors, and the panic / GIL guard that every
+//!   vectorised loop runs under.
+//! * `array`: the numpy boundary (strict float64 / shape / C-contiguity
+//!   checks in, fresh arrays out).
+//! * `params`, `pose`, `inverse_kinematics`, `jacobian`,
+//!   `forward_kinematics`: the bindings, each with a `register` function
+//!   that `native` calls. A new pm-core module (dynamics, distribution,
+//!   the simulator) gets a file of the same name and one line here.
+//!
+//! ## Conventions
+//! * Functions take `(3,)` / `(4,)` / `(4, 3)` items or `(N, …)` stacks of
+//!   them and return results with the same leading axis.
+//! * Vectorised calls release the GIL and stop at the first failing row
+//!   (the exception's `row` attribute names it).
+
+mod array;
+mod errors;
+mod forward_kinematics;
+mod inverse_kinematics;
+mod jacobian;
+mod params;
+mod pose;
+
+use pyo3::prelude::*;
+
+/// Native part of pmech: pyo3 bindings of pm-core (kinematics). Import the
+/// package ``pmech`` instead of this module.
+#[pymodule]
+#[pyo3(name = "_native")]
+fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    errors::register(m)?;
+    params::register(m)?;
+    pose::register(m)?;
+    inverse_kinematics::register(m)?;
+    jacobian::register(m)?;
+    forward_kinematics::register(m)?;
+    Ok(())
+}

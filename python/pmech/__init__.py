@@ -1,0 +1,98 @@
+"""pmech: the 2RPU-2SPR parallel mechanism from Python.
+
+Thin bindings of the Rust crate pm-core (module ``pmech._native``); every
+name mirrors the Rust one. The project's SPEC.md fixes frames, limb
+numbering (1-4) and units (SI: m, rad, kg, N, s); equations ``(eq N)`` are
+those of the paper.
+
+Conventions
+-----------
+* The model is a ``Params`` (``Params.paper()`` or ``Params(**values)``),
+  validated once and immutable.
+* Task coordinates ``x = [z, alpha, beta]`` (m, rad, rad); joint coordinates
+  the four limb lengths ``d_1 .. d_4`` (m).
+* Arrays in must be ``numpy.ndarray`` of float64, C-contiguous: a single item
+  (``(3,)`` pose, ``(4,)`` lengths, ``(4, 3)`` J_0) or a stack ``(N, ...)`` of
+  them. Results are fresh arrays with the same leading axis. Anything else
+  raises ``TypeError`` (not an array, wrong dtype) or ``ValueError`` (wrong
+  shape, not contiguous).
+* Where Rust takes an earlier step's result (the limb geometry, the pose),
+  Python takes what it is computed from: ``inverse_jacobian(params, x)``.
+* Failures reported by pm-core raise ``PmechError`` (a ``ValueError``) or a
+  subclass (``ParamsError``, ``KinematicsError``) with pm-core's message; a
+  vectorised call stops at the first failing row and sets the exception's
+  ``row``. Vectorised calls release the GIL.
+
+Example
+-------
+>>> import numpy as np, pmech
+>>> params = pmech.Params.paper()
+>>> d = pmech.ik(params, np.array([0.7, 0.0, 0.0]))
+>>> round(float(d[0]), 12)
+0.713667289428
+>>> fk = pmech.forward_kinematics(params, d, np.array([0.68, 0.05, 0.0]))
+>>> bool(np.allclose(fk.task, [0.7, 0.0, 0.0], atol=1e-12))
+True
+"""
+
+from pmech._native import (
+    COS_ALPHA_MIN,
+    LIMBS,
+    SIGMA_MIN_SINGULAR,
+    Conditioning,
+    FkOptions,
+    ForwardKinematics,
+    KinematicsError,
+    LimbGeometry,
+    Params,
+    ParamsError,
+    PlatformJacobian,
+    PmechError,
+    Pose,
+    __version__,
+    acceleration_bias,
+    check_stroke,
+    conditioning,
+    forward_jacobian,
+    forward_kinematics,
+    ik,
+    inverse_jacobian,
+    inverse_jacobian_rate,
+    inverse_kinematics,
+    joint_jacobian,
+    platform_jacobian,
+    platform_jacobian_rate,
+    pose,
+    task_from_rotation_height,
+)
+
+__all__ = [
+    "COS_ALPHA_MIN",
+    "LIMBS",
+    "SIGMA_MIN_SINGULAR",
+    "Conditioning",
+    "FkOptions",
+    "ForwardKinematics",
+    "KinematicsError",
+    "LimbGeometry",
+    "Params",
+    "ParamsError",
+    "PlatformJacobian",
+    "PmechError",
+    "Pose",
+    "__version__",
+    "acceleration_bias",
+    "check_stroke",
+    "conditioning",
+    "forward_jacobian",
+    "forward_kinematics",
+    "ik",
+    "inverse_jacobian",
+    "inverse_jacobian_rate",
+    "inverse_kinematics",
+    "joint_jacobian",
+    "platform_jacobian",
+    "platform_jacobian_rate",
+    "pose",
+    "task_from_rotation_height",
+]

@@ -1,0 +1,237 @@
+# Hand-written stub of the native module built from crates/pm-py (pyo3).
+# Checked against the built module by `python -m mypy.stubtest pmech`.
+#
+# Array arguments must be numpy.ndarray of float64, C-contiguous, with the
+# item shape given in each docstring or a leading N axis (N items). Per-item
+# scalars come back as Python floats/ints for one item and as (N,) arrays
+# for N items, hence the `float | NDArray` unions.
+
+from typing import Any, Final, TypeAlias, final
+
+import numpy as np
+from numpy.typing import NDArray
+
+_F64: TypeAlias = NDArray[np.float64]
+_FloatOrArray: TypeAlias = float | NDArray[np.float64]
+_IntOrArray: TypeAlias = int | NDArray[np.int64]
+
+__all__ = [
+    "COS_ALPHA_MIN",
+    "LIMBS",
+    "SIGMA_MIN_SINGULAR",
+    "Conditioning",
+    "FkOptions",
+    "ForwardKinematics",
+    "KinematicsError",
+    "LimbGeometry",
+    "Params",
+    "ParamsError",
+    "PlatformJacobian",
+    "PmechError",
+    "Pose",
+    "acceleration_bias",
+    "check_stroke",
+    "conditioning",
+    "forward_jacobian",
+    "forward_kinematics",
+    "ik",
+    "inverse_jacobian",
+    "inverse_jacobian_rate",
+    "inverse_kinematics",
+    "joint_jacobian",
+    "platform_jacobian",
+    "platform_jacobian_rate",
+    "pose",
+    "task_from_rotation_height",
+    "__version__",
+]
+
+__version__: Final[str]
+LIMBS: Final[int]
+COS_ALPHA_MIN: Final[float]
+SIGMA_MIN_SINGULAR: Final[float]
+
+# ---------------------------------------------------------------- errors
+
+class PmechError(ValueError):
+    """Base class of every error pmech reports (pm-core's message)."""
+
+    row: int | None
+
+class ParamsError(PmechError):
+    """Params(...) rejected a value (pm_core::ParamsError)."""
+
+class KinematicsError(PmechError):
+    """Failure of a kinematic computation (pm_core::KinematicsError)."""
+
+# ---------------------------------------------------------------- params
+
+@final
+class Params:
+    """The validated, immutable model (pm_core::Params)."""
+
+    def __new__(
+        cls,
+        *,
+        base_radius: float,
+        platform_radius: float,
+        platform_mass: float,
+        lower_mass: float,
+        upper_mass: float,
+        lower_com: float,
+        upper_com: float,
+        platform_inertia: _F64,
+        lower_inertia: _F64,
+        upper_inertia: _F64,
+        stroke_min: float,
+        stroke_max: float,
+        gravity: _F64,
+    ) -> Params: ...
+    @staticmethod
+    def paper() -> Params: ...
+    def values(self) -> dict[str, Any]: ...
+    @property
+    def base_radius(self) -> float: ...
+    @property
+    def platform_radius(self) -> float: ...
+    @property
+    def platform_mass(self) -> float: ...
+    @property
+    def lower_mass(self) -> float: ...
+    @property
+    def upper_mass(self) -> float: ...
+    @property
+    def lower_com(self) -> float: ...
+    @property
+    def upper_com(self) -> float: ...
+    @property
+    def platform_inertia(self) -> _F64: ...
+    @property
+    def lower_inertia(self) -> _F64: ...
+    @property
+    def upper_inertia(self) -> _F64: ...
+    @property
+    def stroke_min(self) -> float: ...
+    @property
+    def stroke_max(self) -> float: ...
+    @property
+    def gravity(self) -> _F64: ...
+    @property
+    def base_points(self) -> _F64: ...
+    @property
+    def platform_points(self) -> _F64: ...
+    def __getnewargs_ex__(self) -> tuple[tuple[()], dict[str, Any]]: ...
+    def __eq__(self, value: object, /) -> bool: ...
+
+# ---------------------------------------------------------------- pose
+
+@final
+class Pose:
+    """Platform pose(s) (pm_core::pose::Pose)."""
+
+    @property
+    def task(self) -> _F64: ...
+    @property
+    def rotation(self) -> _F64: ...
+    @property
+    def position(self) -> _F64: ...
+
+def pose(x: _F64) -> Pose: ...
+def task_from_rotation_height(rotation: _F64, height: _FloatOrArray, tolerance: float) -> _F64: ...
+
+# ---------------------------------------------------------------- inverse kinematics
+
+@final
+class LimbGeometry:
+    """Limb geometry of pose(s) (pm_core::inverse_kinematics::LimbGeometry)."""
+
+    @property
+    def pose(self) -> Pose: ...
+    @property
+    def lengths(self) -> _F64: ...
+    @property
+    def directions(self) -> _F64: ...
+    @property
+    def base_points(self) -> _F64: ...
+    @property
+    def platform_offsets(self) -> _F64: ...
+
+def inverse_kinematics(params: Params, x: _F64) -> LimbGeometry: ...
+def ik(params: Params, x: _F64) -> _F64: ...
+def check_stroke(params: Params, lengths: _F64) -> None: ...
+
+# ---------------------------------------------------------------- jacobians
+
+@final
+class PlatformJacobian:
+    """J_vp, J_wp (or their rates) of pose(s) (pm_core::jacobian::PlatformJacobian)."""
+
+    @property
+    def linear(self) -> _F64: ...
+    @property
+    def angular(self) -> _F64: ...
+    def stacked(self) -> _F64: ...
+
+@final
+class Conditioning:
+    """Singular values of J_0 (pm_core::jacobian::Conditioning)."""
+
+    @property
+    def sigma_min(self) -> _FloatOrArray: ...
+    @property
+    def sigma_max(self) -> _FloatOrArray: ...
+    def condition_number(self) -> _FloatOrArray: ...
+
+def inverse_jacobian(params: Params, x: _F64) -> _F64: ...
+def joint_jacobian(params: Params, x: _F64) -> _F64: ...
+def acceleration_bias(params: Params, x: _F64, xdot: _F64) -> _F64: ...
+def inverse_jacobian_rate(params: Params, x: _F64, xdot: _F64) -> _F64: ...
+def platform_jacobian(x: _F64) -> PlatformJacobian: ...
+def platform_jacobian_rate(x: _F64, xdot: _F64) -> PlatformJacobian: ...
+def forward_jacobian(j0: _F64) -> _F64: ...
+def conditioning(j0: _F64) -> Conditioning: ...
+
+# ---------------------------------------------------------------- forward kinematics
+
+@final
+class FkOptions:
+    """Settings of forward_kinematics (pm_core::forward_kinematics::FkOptions)."""
+
+    def __new__(
+        cls,
+        *,
+        step_tolerance: float = ...,
+        max_iterations: int = ...,
+        residual_tolerance: float = ...,
+        initial_damping: float = ...,
+    ) -> FkOptions: ...
+    @property
+    def step_tolerance(self) -> float: ...
+    @property
+    def max_iterations(self) -> int: ...
+    @property
+    def residual_tolerance(self) -> float: ...
+    @property
+    def initial_damping(self) -> float: ...
+    def __eq__(self, value: object, /) -> bool: ...
+
+@final
+class ForwardKinematics:
+    """Forward-kinematics solution(s) (pm_core::forward_kinematics::ForwardKinematics)."""
+
+    @property
+    def limbs(self) -> LimbGeometry: ...
+    @property
+    def residual(self) -> _F64: ...
+    @property
+    def iterations(self) -> _IntOrArray: ...
+    @property
+    def task(self) -> _F64: ...
+    def residual_norm(self) -> _FloatOrArray: ...
+
+def forward_kinematics(
+    params: Params,
+    lengths: _F64,
+    initial: _F64,
+    options: FkOptions | None = None,
+) -> ForwardKinematics: ...
