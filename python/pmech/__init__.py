@@ -1,7 +1,8 @@
 """pmech: the 2RPU-2SPR parallel mechanism from Python.
 
-Thin bindings of the Rust crate pm-core (module ``pmech._native``); every
-name mirrors the Rust one. The project's SPEC.md fixes frames, limb
+Thin bindings of the Rust crates pm-core and pm-sim (module
+``pmech._native``); every name mirrors the Rust one. ``read_mcap`` (pure
+Python, the ``mcap`` package) reads a pm-sim recording back into arrays. The project's SPEC.md fixes frames, limb
 numbering (1-4) and units (SI: m, rad, kg, N, s); equations ``(eq N)`` are
 those of the paper.
 
@@ -19,7 +20,8 @@ Conventions
 * Where Rust takes an earlier step's result (the limb geometry, the pose),
   Python takes what it is computed from: ``inverse_jacobian(params, x)``.
 * Failures reported by pm-core raise ``PmechError`` (a ``ValueError``) or a
-  subclass (``ParamsError``, ``KinematicsError``) with pm-core's message; a
+  subclass (``ParamsError``, ``KinematicsError``, ``DynamicsError``,
+  ``DistributionError``, ``SimulationError``) with the Rust message; a
   vectorised call stops at the first failing row and sets the exception's
   ``row``. Vectorised calls release the GIL.
 
@@ -40,6 +42,9 @@ from pmech._native import (
     LIMBS,
     SIGMA_MIN_SINGULAR,
     Conditioning,
+    Distribution,
+    DistributionError,
+    DynamicsError,
     FkOptions,
     ForwardKinematics,
     KinematicsError,
@@ -49,28 +54,46 @@ from pmech._native import (
     PlatformJacobian,
     PmechError,
     Pose,
+    SimulationError,
+    SimulationResult,
     __version__,
     acceleration_bias,
+    bounded,
     check_stroke,
     conditioning,
+    coriolis_matrix,
+    coriolis_vector,
+    forward_dynamics,
     forward_jacobian,
     forward_kinematics,
+    generalized_gravity,
     ik,
     inverse_jacobian,
     inverse_jacobian_rate,
     inverse_kinematics,
     joint_jacobian,
+    kinetic_energy,
+    mass_matrix,
+    minimum_norm,
+    null_space,
     platform_jacobian,
     platform_jacobian_rate,
     pose,
+    potential_energy,
+    simulate_paper,
+    task_force,
     task_from_rotation_height,
 )
+from pmech.recording import Recording, read_mcap
 
 __all__ = [
     "COS_ALPHA_MIN",
     "LIMBS",
     "SIGMA_MIN_SINGULAR",
     "Conditioning",
+    "Distribution",
+    "DistributionError",
+    "DynamicsError",
     "FkOptions",
     "ForwardKinematics",
     "KinematicsError",
@@ -80,19 +103,35 @@ __all__ = [
     "PlatformJacobian",
     "PmechError",
     "Pose",
+    "Recording",
+    "SimulationError",
+    "SimulationResult",
     "__version__",
     "acceleration_bias",
+    "bounded",
     "check_stroke",
     "conditioning",
+    "coriolis_matrix",
+    "coriolis_vector",
+    "forward_dynamics",
     "forward_jacobian",
     "forward_kinematics",
+    "generalized_gravity",
     "ik",
     "inverse_jacobian",
     "inverse_jacobian_rate",
     "inverse_kinematics",
     "joint_jacobian",
+    "kinetic_energy",
+    "mass_matrix",
+    "minimum_norm",
+    "null_space",
     "platform_jacobian",
     "platform_jacobian_rate",
     "pose",
+    "potential_energy",
+    "read_mcap",
+    "simulate_paper",
+    "task_force",
     "task_from_rotation_height",
 ]

@@ -6,7 +6,7 @@
 # scalars come back as Python floats/ints for one item and as (N,) arrays
 # for N items, hence the `float | NDArray` unions.
 
-from typing import Any, Final, TypeAlias, final
+from typing import Any, Final, Literal, TypeAlias, final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,6 +43,23 @@ __all__ = [
     "platform_jacobian_rate",
     "pose",
     "task_from_rotation_height",
+    "DistributionError",
+    "Distribution",
+    "DynamicsError",
+    "SimulationError",
+    "SimulationResult",
+    "bounded",
+    "coriolis_matrix",
+    "coriolis_vector",
+    "forward_dynamics",
+    "generalized_gravity",
+    "kinetic_energy",
+    "mass_matrix",
+    "minimum_norm",
+    "null_space",
+    "potential_energy",
+    "simulate_paper",
+    "task_force",
     "__version__",
 ]
 
@@ -63,6 +80,15 @@ class ParamsError(PmechError):
 
 class KinematicsError(PmechError):
     """Failure of a kinematic computation (pm_core::KinematicsError)."""
+
+class DynamicsError(PmechError):
+    """Failure of a dynamics computation (pm_core::DynamicsError)."""
+
+class DistributionError(PmechError):
+    """Failure of a force distribution (pm_core::DistributionError)."""
+
+class SimulationError(PmechError):
+    """A simulation that cannot start (pm_sim::scenario::SimError)."""
 
 # ---------------------------------------------------------------- params
 
@@ -235,3 +261,84 @@ def forward_kinematics(
     initial: _F64,
     options: FkOptions | None = None,
 ) -> ForwardKinematics: ...
+
+# ---------------------------------------------------------------- dynamics
+
+_Model: TypeAlias = Literal["paper", "exact"]
+
+def mass_matrix(params: Params, x: _F64, model: _Model = "paper") -> _F64: ...
+def coriolis_matrix(params: Params, x: _F64, xdot: _F64, model: _Model = "paper") -> _F64: ...
+def coriolis_vector(params: Params, x: _F64, xdot: _F64, model: _Model = "paper") -> _F64: ...
+def generalized_gravity(params: Params, x: _F64, model: _Model = "paper", wrench: _F64 | None = None) -> _F64: ...
+def task_force(
+    params: Params,
+    x: _F64,
+    xdot: _F64,
+    xddot: _F64,
+    model: _Model = "paper",
+    wrench: _F64 | None = None,
+) -> _F64: ...
+def forward_dynamics(
+    params: Params,
+    x: _F64,
+    xdot: _F64,
+    tau: _F64,
+    model: _Model = "paper",
+    wrench: _F64 | None = None,
+) -> _F64: ...
+def kinetic_energy(params: Params, x: _F64, xdot: _F64, model: _Model = "paper") -> _FloatOrArray: ...
+def potential_energy(params: Params, x: _F64) -> _FloatOrArray: ...
+
+# ---------------------------------------------------------------- distribution
+
+@final
+class Distribution:
+    """A distributed actuator force tau = tau_0 + lambda n (pm_core::distribution::Distribution)."""
+
+    @property
+    def forces(self) -> _F64: ...
+    @property
+    def preload(self) -> _FloatOrArray: ...
+    @property
+    def null_space(self) -> _F64: ...
+
+def minimum_norm(params: Params, x: _F64, task_force: _F64) -> _F64: ...
+def null_space(params: Params, x: _F64) -> _F64: ...
+def bounded(params: Params, x: _F64, task_force: _F64, min: _F64, max: _F64) -> Distribution: ...
+
+# ---------------------------------------------------------------- simulation
+
+@final
+class SimulationResult:
+    """One run of the simulator as arrays (pm_sim::scenario::RunResult)."""
+
+    @property
+    def t(self) -> _F64: ...
+    @property
+    def task(self) -> _F64: ...
+    @property
+    def task_d(self) -> _F64: ...
+    @property
+    def lengths(self) -> _F64: ...
+    @property
+    def lengths_d(self) -> _F64: ...
+    @property
+    def command(self) -> _F64: ...
+    @property
+    def desired_forces(self) -> _F64: ...
+    @property
+    def measured_force(self) -> _F64: ...
+    @property
+    def metrics(self) -> dict[str, Any]: ...
+    @property
+    def stopped(self) -> str | None: ...
+
+def simulate_paper(
+    controller: Literal["bpnn", "pid"] = "bpnn",
+    mode: Literal["wrench-consistent", "paper-selection"] = "wrench-consistent",
+    preset: Literal["ideal", "realistic"] = "ideal",
+    gains: Literal["default", "paper"] = "default",
+    duration: float = 5.0,
+    seed: int = 1,
+    payload: float = 1.0,
+) -> SimulationResult: ...

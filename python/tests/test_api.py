@@ -13,6 +13,7 @@ import pmech
 import pmech._native as native
 
 CONSTANTS = {"LIMBS", "COS_ALPHA_MIN", "SIGMA_MIN_SINGULAR", "__version__"}
+PURE_PYTHON = {"Recording", "read_mcap"}
 
 
 def test_stubtest(tmp_path: Path):
@@ -28,8 +29,9 @@ def test_stubtest(tmp_path: Path):
 
 
 def test_package_reexports_the_module():
-    assert sorted(pmech.__all__) == sorted(native.__all__)
-    for name in pmech.__all__:
+    assert sorted(set(pmech.__all__) - PURE_PYTHON) == sorted(native.__all__)
+    assert PURE_PYTHON <= set(pmech.__all__)
+    for name in native.__all__:
         assert getattr(pmech, name) is getattr(native, name)
     assert pmech.__version__ == "0.1.0"
     assert (pmech.LIMBS, pmech.COS_ALPHA_MIN, pmech.SIGMA_MIN_SINGULAR) == (4, 1e-3, 1e-9)
@@ -58,7 +60,15 @@ def test_signatures_are_introspectable():
 
 
 def test_results_are_not_constructible():
-    for cls in (pmech.Pose, pmech.LimbGeometry, pmech.PlatformJacobian, pmech.Conditioning, pmech.ForwardKinematics):
+    for cls in (
+        pmech.Pose,
+        pmech.LimbGeometry,
+        pmech.PlatformJacobian,
+        pmech.Conditioning,
+        pmech.ForwardKinematics,
+        pmech.Distribution,
+        pmech.SimulationResult,
+    ):
         try:
             cls()
         except TypeError:

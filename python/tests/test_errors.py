@@ -35,6 +35,17 @@ ARRAY_ARGUMENTS = [
     (lambda a: pmech.check_stroke(P, a), "lengths", D, (4,)),
     (lambda a: pmech.forward_kinematics(P, a, HOME), "lengths", D, (4,)),
     (lambda a: pmech.forward_kinematics(P, D, a), "initial", HOME, (3,)),
+    (lambda a: pmech.mass_matrix(P, a), "x", HOME, (3,)),
+    (lambda a: pmech.coriolis_matrix(P, HOME, a), "xdot", np.zeros(3), (3,)),
+    (lambda a: pmech.coriolis_vector(P, a, np.zeros(3)), "x", HOME, (3,)),
+    (lambda a: pmech.task_force(P, HOME, np.zeros(3), a), "xddot", np.zeros(3), (3,)),
+    (lambda a: pmech.forward_dynamics(P, HOME, np.zeros(3), a), "tau", np.zeros(4), (4,)),
+    (lambda a: pmech.kinetic_energy(P, HOME, a), "xdot", np.zeros(3), (3,)),
+    (lambda a: pmech.potential_energy(P, a), "x", HOME, (3,)),
+    (lambda a: pmech.minimum_norm(P, HOME, a), "task_force", np.zeros(3), (3,)),
+    (lambda a: pmech.null_space(P, a), "x", HOME, (3,)),
+    (lambda a: pmech.bounded(P, HOME, np.zeros(3), a, np.full(4, 10.0)), "min", np.full(4, -10.0), (4,)),
+    (lambda a: pmech.bounded(P, HOME, np.zeros(3), np.full(4, -10.0), a), "max", np.full(4, 10.0), (4,)),
 ]
 IDS = [f"{i}-{name}" for i, (_, name, _, _) in enumerate(ARRAY_ARGUMENTS)]
 
@@ -129,6 +140,9 @@ def test_exception_hierarchy():
     assert not issubclass(pmech.KinematicsError, pmech.ParamsError)
     assert pmech.PmechError.row is None
     assert pmech.KinematicsError.__module__ == "pmech"
+    for cls in (pmech.DynamicsError, pmech.DistributionError, pmech.SimulationError):
+        assert issubclass(cls, pmech.PmechError) and not issubclass(cls, pmech.KinematicsError)
+        assert cls.__module__ == "pmech"
 
 
 KINEMATICS_FAILURES = [

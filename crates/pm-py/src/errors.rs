@@ -5,10 +5,13 @@
 //! ValueError
 //! └── PmechError            every failure reported by pm-core (and internal errors)
 //!     ├── ParamsError       pm_core::ParamsError: Params(...) rejected a value
-//!     └── KinematicsError   pm_core::KinematicsError: pose, IK, Jacobians, FK
+//!     ├── KinematicsError   pm_core::KinematicsError: pose, IK, Jacobians, FK
+//!     ├── DynamicsError     pm_core::DynamicsError: M, C, N, task force, forward dynamics
+//!     ├── DistributionError pm_core::DistributionError: minimum-norm and bounded τ
+//!     └── SimulationError   pm_sim::scenario::SimError: a run that cannot start
 //! ```
 //!
-//! A later binding adds its own subclass here (`DynamicsError`, …) with one
+//! A later binding adds its own subclass here with one
 //! `create_exception!`, one [`CoreError`] impl and one line in [`register`].
 //! Wrong argument types, dtypes and shapes are *not* pm-core errors: they
 //! raise the built-in `TypeError` / `ValueError` (see [`crate::array`]).
@@ -46,6 +49,31 @@ pyo3::create_exception!(
      not converge or lengths that fit no pose."
 );
 
+pyo3::create_exception!(
+    pmech,
+    DynamicsError,
+    PmechError,
+    "Failure of a dynamics computation (pm_core::DynamicsError): the kinematics\n\
+     underneath failed, an input (velocity, acceleration, force, wrench) is not finite,\n\
+     or the mass matrix M(X) is not numerically positive definite."
+);
+pyo3::create_exception!(
+    pmech,
+    DistributionError,
+    PmechError,
+    "Failure of a force distribution (pm_core::DistributionError): a non-finite task\n\
+     force or bound, a limb with min > max, a singular J_0, or limits that no internal\n\
+     preload meets (the message names the two limbs whose limits collide)."
+);
+pyo3::create_exception!(
+    pmech,
+    SimulationError,
+    PmechError,
+    "A simulation that cannot start (pm_sim::scenario::SimError): an invalid controller\n\
+     or plant configuration, or a duration that is not finite and positive. A run that\n\
+     goes unstable is not an error: see SimulationResult.stopped and metrics['stable']."
+);
+
 /// Adds the exception classes to the module and gives the base class its
 /// default `row = None`.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -55,6 +83,9 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("PmechError", base)?;
     m.add("ParamsError", py.get_type::<ParamsError>())?;
     m.add("KinematicsError", py.get_type::<KinematicsError>())?;
+    m.add("DynamicsError", py.get_type::<DynamicsError>())?;
+    m.add("DistributionError", py.get_type::<DistributionError>())?;
+    m.add("SimulationError", py.get_type::<SimulationError>())?;
     Ok(())
 }
 
@@ -73,6 +104,24 @@ impl CoreError for pm_core::ParamsError {
 impl CoreError for pm_core::KinematicsError {
     fn exception(message: String) -> PyErr {
         KinematicsError::new_err(message)
+    }
+}
+
+impl CoreError for pm_core::DynamicsError {
+    fn exception(message: String) -> PyErr {
+        DynamicsError::new_err(message)
+    }
+}
+
+impl CoreError for pm_core::DistributionError {
+    fn exception(message: String) -> PyErr {
+        DistributionError::new_err(message)
+    }
+}
+
+impl CoreError for pm_sim::scenario::SimError {
+    fn exception(message: String) -> PyErr {
+        SimulationError::new_err(message)
     }
 }
 

@@ -12,9 +12,10 @@
 //! * `array`: the numpy boundary (strict float64 / shape / C-contiguity
 //!   checks in, fresh arrays out).
 //! * `params`, `pose`, `inverse_kinematics`, `jacobian`,
-//!   `forward_kinematics`: the bindings, each with a `register` function
-//!   that `native` calls. A new pm-core module (dynamics, distribution,
-//!   the simulator) gets a file of the same name and one line here.
+//!   `forward_kinematics`, `dynamics`, `distribution`: the bindings of the
+//!   pm-core modules of the same names, each with a `register` function
+//!   that `native` calls; `simulation`: pm-sim's paper scenario. A new
+//!   module gets a file of the same name and one line here.
 //!
 //! ## Conventions
 //! * Functions take `(3,)` / `(4,)` / `(4, 3)` items or `(N, …)` stacks of
@@ -23,16 +24,20 @@
 //!   (the exception's `row` attribute names it).
 
 mod array;
+mod distribution;
+mod dynamics;
 mod errors;
 mod forward_kinematics;
 mod inverse_kinematics;
 mod jacobian;
 mod params;
 mod pose;
+mod simulation;
 
 use pyo3::prelude::*;
 
-/// Native part of pmech: pyo3 bindings of pm-core (kinematics). Import the
+/// Native part of pmech: pyo3 bindings of pm-core (kinematics,
+/// dynamics, force distribution) and pm-sim (the paper's scenario). Import the
 /// package ``pmech`` instead of this module.
 #[pymodule]
 #[pyo3(name = "_native")]
@@ -44,5 +49,8 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     inverse_kinematics::register(m)?;
     jacobian::register(m)?;
     forward_kinematics::register(m)?;
+    dynamics::register(m)?;
+    distribution::register(m)?;
+    simulation::register(m)?;
     Ok(())
 }

@@ -7,13 +7,13 @@
 
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
+use pm_core::Params;
 use pm_core::control::hybrid::{HybridMode, PoseSource, PositionLaw};
-use pm_core::{ParamValues, Params};
 use pm_sim::metrics::Metrics;
 use pm_sim::plant::CuttingLoad;
 use pm_sim::record::{RunRecorder, write_figure_csv};
 use pm_sim::scenario::{
-    ControllerKind, GainSet, Preset, RunResult, Scenario, Stop, paper_scenario, run,
+    ControllerKind, GainSet, Preset, RunResult, Scenario, paper_scenario, payload_params, run,
 };
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -150,10 +150,7 @@ struct PaperArgs {
 }
 
 fn plant_params(payload: f64) -> Result<Params, String> {
-    let mut v = ParamValues::paper();
-    v.platform_mass *= payload;
-    v.platform_inertia *= payload;
-    Params::new(v).map_err(|e| format!("--payload {payload}: {e}"))
+    payload_params(payload).map_err(|e| format!("--payload {payload}: {e}"))
 }
 
 fn build(
@@ -169,10 +166,7 @@ fn build(
 }
 
 fn describe_stop(result: &RunResult) -> Option<String> {
-    result.stopped.map(|s| match s {
-        Stop::Fault(t, f) => format!("stopped at t = {t:.3} s: controller fault: {f}"),
-        Stop::Plant(t, e) => format!("stopped at t = {t:.3} s: {e}"),
-    })
+    result.stopped.map(|s| s.to_string())
 }
 
 fn print_metrics(m: &Metrics) {

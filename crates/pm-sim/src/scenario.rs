@@ -290,6 +290,29 @@ pub enum Stop {
     Plant(Real, PlantError),
 }
 
+/// The paper's parameters with the platform's mass and inertia scaled by
+/// `payload` (1.2 = a +20 % payload the controller does not know about).
+///
+/// # Errors
+/// [`pm_core::ParamsError`] for a non-positive or non-finite `payload`.
+pub fn payload_params(payload: Real) -> Result<Params, pm_core::ParamsError> {
+    let mut v = pm_core::ParamValues::paper();
+    v.platform_mass *= payload;
+    v.platform_inertia *= payload;
+    Params::new(v)
+}
+
+impl core::fmt::Display for Stop {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Fault(t, fault) => {
+                write!(f, "stopped at t = {t:.3} s: controller fault: {fault}")
+            }
+            Self::Plant(t, e) => write!(f, "stopped at t = {t:.3} s: {e}"),
+        }
+    }
+}
+
 /// Static forces holding `x` at rest on the plant (minimum norm).
 fn static_forces(params: &Params, x: &TaskVector) -> Result<JointVector, PlantError> {
     let limbs = inverse_kinematics(params, x).map_err(|e| PlantError::Dynamics(e.into()))?;

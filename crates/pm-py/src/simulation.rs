@@ -1,0 +1,198 @@
+//! The paper's simulation (§6) from Python (pm_sim::scenario): one run of
+//! `paper_scenario` + `run`, the same scenario as the `pm-sim paper` command
+//! with the same options, with the GIL released.
+
+use numpy::PyArrayDyn;
+use pm_core::control::hybrid::HybridMode;
+use pm_core::{JointVector, TaskVector};
+use pm_sim::scenario::{ControllerKind, GainSet, Preset, RunResult, paper_scenario, run};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use crate::array::{repr_fields, write, write_scalars};
+use crate::errors::{PmechError, guarded, to_py_err};
+
+/// One run of the simulator as arrays, one row per controller period
+/// (pm_sim::scenario::RunResult). Returned by ``simulate_paper`` (and, with
+/// the same names, by ``read_mcap``); not constructible from Python.
+#[pyclass(module = "pmech", name = "SimulationResult", frozen)]
+pub(crate) struct PySimulationResult {
+    /// Sample times (s): (N,).
+    #[pyo3(get)]
+    t: Py<PyAny>,
+    /// True task coordinates X = [z, α, β] (m, rad, rad): (N, 3).
+    #[pyo3(get)]
+    task: Py<PyArrayDyn<f64>>,
+    /// The reference X_d (eq 44): (N, 3).
+    #[pyo3(get)]
+    task_d: Py<PyArrayDyn<f64>>,
+    /// True limb lengths d (m): (N, 4).
+    #[pyo3(get)]
+    lengths: Py<PyArrayDyn<f64>>,
+    /// Desired lengths d_d = IK(X_d) (m): (N, 4).
+    #[pyo3(get)]
+    lengths_d: Py<PyArrayDyn<f64>>,
+    /// Commanded forces Γ (N): (N, 4).
+    #[pyo3(get)]
+    command: Py<PyArrayDyn<f64>>,
+    /// Desired forces τ_d (N): (N, 4).
+    #[pyo3(get)]
+    desired_forces: Py<PyArrayDyn<f64>>,
+    /// Limb 4's force reading (N): (N,).
+    #[pyo3(get)]
+    measured_force: Py<PyAny>,
+    /// The run's metrics (pm_sim::metrics::Metrics), the same dict as the
+    /// JSON of ``pm-sim paper --metrics-json``.
+    #[pyo3(get)]
+    metrics: Py<PyAny>,
+    /// Why the run stopped early (a controller fault, the plant leaving its
+    /// valid state), or None if it ran to the end.
+    #[pyo3(get)]
+    stopped: Option<String>,
+}
+
+#[pymethods]
+impl PySimulationResult {
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let samples = self.task.bind(py).len()?;
+        repr_fields(
+            "SimulationResult",
+            &[
+                ("samples", &samples.into_pyobject(py)?.into_any()),
+                ("metrics", self.metrics.bind(py)),
+                ("stopped", &self.stopped.clone().into_pyobject(py)?),
+            ],
+        )
+    }
+}
+
+impl PySimulationResult {
+    fn new(py: Python<'_>, result: &RunResult) -> PyResult<Self> {
+        let s = &result.samples;
+        let tasks = |f: fn(&pm_sim::scenario::Sample) -> TaskVector| -> Vec<TaskVector> {
+            s.iter().map(f).collect()
+        };
+        let joints = |f: fn(&pm_sim::scenario::Sample) -> JointVector| -> Vec<JointVector> {
+            s.iter().map(f).collect()
+        };
+        let json = serde_json::to_string(&result.metrics)
+            .map_err(|e| PmechError::new_err(format!("internal error in pm-py (a bug): {e}")))?;
+        let metrics = py.import("json")?.call_method1("loads", (json,))?;
+        Ok(Self {
+            t: write_scalars(py, true, s.iter().map(|s| s.t).collect())?.unbind(),
+            task: write(py, true, &tasks(|s| s.task))?.unbind(),
+            task_d: write(py, true, &tasks(|s| s.reference.position))?.unbind(),
+            lengths: write(py, true, &joints(|s| s.lengths))?.unbind(),
+            lengths_d: write(py, true, &joints(|s| s.lengths_d))?.unbind(),
+            command: write(py, true, &joints(|s| s.command))?.unbind(),
+            desired_forces: write(py, true, &joints(|s| s.desired_forces))?.unbind(),
+            measured_force: write_scalars(py, true, s.iter().map(|s| s.measured_force).collect())?
+                .unbind(),
+            metrics: metrics.unbind(),
+            stopped: result.stopped.map(|s| s.to_string()),
+        })
+    }
+}
+
+/// `name` as one of `choices` (`(name, value)`), or a ValueError naming `what`.
+fn choose<T: Copy>(what: &str, name: &str, choices: &[(&str, T)]) -> PyResult<T> {
+    choices
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, v)| *v)
+        .ok_or_else(|| {
+            let names: Vec<String> = choices.iter().map(|(n, _)| format!("{n:?}")).collect();
+            PyValueError::new_err(format!(
+                "{what} must be one of {}, got {name:?}",
+                names.join(", ")
+            ))
+        })
+}
+
+/// The plant's parameters for a payload factor: the paper's, with the
+/// platform mass and inertia scaled (as `pm-sim paper --payload`).
+/// Runs the paper's scenario (§6: trajectory eq 44 at 1 ms) with the GIL
+/// released (pm_sim::scenario::paper_scenario and run). The same options
+/// give the same run as ``pm-sim paper`` (bit for bit, same metrics).
+///
+/// Args:
+///     controller: ``"bpnn"`` (the paper's BP-network PID) or ``"pid"``
+///         (the conventional joint PID).
+///     mode: ``"wrench-consistent"`` or ``"paper-selection"`` (eq 39).
+///     preset: ``"ideal"`` (the paper's model) or ``"realistic"`` (drive
+///         lag, friction, sensor noise, computation delay).
+///     gains: ``"default"`` (the documented design) or ``"paper"`` (eq 45).
+///     duration: simulated time (s).
+///     seed: seed of the sensor noise.
+///     payload: plant platform mass and inertia as a multiple of the
+///         controller's (1.2 = +20 % payload).
+///
+/// Returns:
+///     SimulationResult.
+///
+/// Raises:
+///     ValueError: an unknown option name.
+///     ParamsError: a payload that gives invalid parameters.
+///     SimulationError: the run cannot start (e.g. duration not positive).
+#[pyfunction]
+#[pyo3(signature = (
+    controller="bpnn",
+    mode="wrench-consistent",
+    preset="ideal",
+    gains="default",
+    duration=5.0,
+    seed=1,
+    payload=1.0,
+))]
+#[allow(clippy::too_many_arguments)]
+fn simulate_paper(
+    py: Python<'_>,
+    controller: &str,
+    mode: &str,
+    preset: &str,
+    gains: &str,
+    duration: f64,
+    seed: u64,
+    payload: f64,
+) -> PyResult<PySimulationResult> {
+    let kind = choose(
+        "controller",
+        controller,
+        &[
+            ("bpnn", ControllerKind::BpNetwork),
+            ("pid", ControllerKind::Pid),
+        ],
+    )?;
+    let mode = choose(
+        "mode",
+        mode,
+        &[
+            ("wrench-consistent", HybridMode::WrenchConsistent),
+            ("paper-selection", HybridMode::PaperSelection),
+        ],
+    )?;
+    let preset = choose(
+        "preset",
+        preset,
+        &[("ideal", Preset::Ideal), ("realistic", Preset::Realistic)],
+    )?;
+    let gains = choose(
+        "gains",
+        gains,
+        &[("default", GainSet::Default), ("paper", GainSet::Paper)],
+    )?;
+    let params = pm_sim::scenario::payload_params(payload).map_err(|e| to_py_err(py, &e, None))?;
+    let mut scenario = paper_scenario(kind, mode, preset, gains, params, seed)
+        .map_err(|e| to_py_err(py, &e, None))?;
+    scenario.duration = duration;
+    let result =
+        guarded(py, true, || run(&scenario, |_| {}))?.map_err(|e| to_py_err(py, &e, None))?;
+    PySimulationResult::new(py, &result)
+}
+
+/// Adds `simulate_paper` and its result class.
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PySimulationResult>()?;
+    m.add_function(wrap_pyfunction!(simulate_paper, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,126 @@
+"""Reading pm-sim's MCAP recordings back into arrays (pure Python, ``mcap``).
+
+A recording (``pm-sim paper --out run.mcap``) holds one JSON message per
+sample on each of ``/task``, ``/joints`` and ``/forces`` (field names of
+pm-sim's ``recording::messages``: ``z, alpha, beta, z_d, ...``,
+``d1 .. d4, d1_d .. d4_d``, ``f1 .. f4, f1_d .. f4_d, f4_meas``) and, once
+finished, a ``metrics`` metadata record ``{"json": <the metrics JSON>}``.
+``read_mcap`` returns the arrays under the names of ``SimulationResult``.
+JSON round-trips float64 exactly, so a recording reads back bit for bit
+equal to the run (a non-finite value is written as ``null`` and reads back
+as NaN).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from typing import Any, BinaryIO
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["Recording", "read_mcap"]
+
+_TOPICS = ("/task", "/joints", "/forces")
+_LIMBS = range(1, 5)
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A run read from an MCAP file; the arrays of ``SimulationResult``.
+
+    Attributes:
+        t: sample times (s), (N,).
+        task: task coordinates [z, alpha, beta] (m, rad, rad), (N, 3).
+        task_d: the reference X_d, (N, 3).
+        lengths: limb lengths d (m), (N, 4).
+        lengths_d: desired lengths d_d (m), (N, 4).
+        command: commanded forces Gamma (N), (N, 4).
+        desired_forces: desired forces tau_d (N), (N, 4).
+        measured_force: limb 4's force reading (N), (N,).
+        metrics: the run's metrics (the ``metrics`` metadata record), or None
+            if the file has none (a recording that was not finished).
+        stopped: always None (a recording does not say why a run stopped).
+    """
+
+    t: NDArray[np.float64]
+    task: NDArray[np.float64]
+    task_d: NDArray[np.float64]
+    lengths: NDArray[np.float64]
+    lengths_d: NDArray[np.float64]
+    command: NDArray[np.float64]
+    desired_forces: NDArray[np.float64]
+    measured_force: NDArray[np.float64]
+    metrics: dict[str, Any] | None
+    stopped: str | None
+
+
+def _collect(reader: Any, messages: dict[str, list[dict[str, Any]]], metrics: list[dict[str, Any]]) -> None:
+    """Appends every message of the three topics and the metrics record, in file order."""
+    for _schema, channel, message in reader.iter_messages(topics=list(_TOPICS), log_time_order=False):
+        messages[channel.topic].append(json.loads(message.data))
+    for record in reader.iter_metadata():
+        if record.name == "metrics" and "json" in record.metadata:
+            metrics.append(json.loads(record.metadata["json"]))
+
+
+def _read(stream: BinaryIO) -> tuple[dict[str, list[dict[str, Any]]], dict[str, Any] | None]:
+    from mcap.reader import NonSeekingReader, make_reader
+
+    messages: dict[str, list[dict[str, Any]]] = {topic: [] for topic in _TOPICS}
+    metrics: list[dict[str, Any]] = []
+    try:
+        _collect(make_reader(stream), messages, metrics)
+    except Exception:  # noqa: BLE001 - a truncated file has no summary: read it front to back
+        messages = {topic: [] for topic in _TOPICS}
+        metrics = []
+        stream.seek(0)
+        try:
+            _collect(NonSeekingReader(stream, validate_crcs=False), messages, metrics)
+        except Exception:  # noqa: BLE001 - keep what precedes the point of truncation
+            pass
+    return messages, (metrics[-1] if metrics else None)
+
+
+def _column(rows: list[dict[str, Any]], fields: list[str]) -> NDArray[np.float64]:
+    """The named fields of every row as float64 (N, len(fields)); null reads as NaN."""
+    values = [[np.nan if row[f] is None else row[f] for f in fields] for row in rows]
+    return np.array(values, dtype=np.float64).reshape(len(rows), len(fields))
+
+
+def read_mcap(path: str | os.PathLike[str]) -> Recording:
+    """Reads a pm-sim recording (``pm-sim paper --out FILE``) into arrays.
+
+    A truncated file (a killed run) is read up to its last complete sample,
+    with ``metrics`` None.
+
+    Args:
+        path: the MCAP file.
+
+    Returns:
+        Recording with the array names of ``SimulationResult``.
+
+    Raises:
+        OSError: the file cannot be opened.
+        ValueError: the file holds none of the channels /task, /joints, /forces.
+    """
+    with open(path, "rb") as stream:
+        messages, metrics = _read(stream)
+    if not any(messages.values()):
+        raise ValueError(f"{os.fspath(path)}: no /task, /joints or /forces messages (not a pm-sim recording?)")
+    n = min(len(rows) for rows in messages.values())
+    task, joints, forces = (messages[topic][:n] for topic in _TOPICS)
+    return Recording(
+        t=_column(task, ["t"])[:, 0],
+        task=_column(task, ["z", "alpha", "beta"]),
+        task_d=_column(task, ["z_d", "alpha_d", "beta_d"]),
+        lengths=_column(joints, [f"d{i}" for i in _LIMBS]),
+        lengths_d=_column(joints, [f"d{i}_d" for i in _LIMBS]),
+        command=_column(forces, [f"f{i}" for i in _LIMBS]),
+        desired_forces=_column(forces, [f"f{i}_d" for i in _LIMBS]),
+        measured_force=_column(forces, ["f4_meas"])[:, 0],
+        metrics=metrics,
+        stopped=None,
+    )

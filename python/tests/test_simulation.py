@@ -1,0 +1,142 @@
+"""The simulator (pm_sim::scenario) from Python: shapes, agreement with the
+``pm-sim paper`` command (its --metrics-json and its MCAP recording, read
+back by ``read_mcap``), the error paths."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pmech
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+ARRAYS = ["t", "task", "task_d", "lengths", "lengths_d", "command", "desired_forces", "measured_force"]
+
+
+def pm_sim(*args: str) -> None:
+    """Runs the release build of the pm-sim command (cargo builds it if needed)."""
+    if shutil.which("cargo") is None or not (ROOT / "crates" / "pm-sim").is_dir():
+        pytest.skip("needs cargo and the repository's crates/pm-sim")
+    subprocess.run(
+        ["cargo", "run", "--release", "--quiet", "-p", "pm-sim", "--", *args],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+    )
+
+
+@pytest.fixture(scope="module")
+def short_run() -> pmech.SimulationResult:
+    return pmech.simulate_paper(duration=0.2)
+
+
+def test_shapes_and_reference(short_run):
+    r = short_run
+    n = 200
+    assert r.t.shape == (n,) and r.measured_force.shape == (n,)
+    assert r.task.shape == r.task_d.shape == (n, 3)
+    for name in ["lengths", "lengths_d", "command", "desired_forces"]:
+        assert getattr(r, name).shape == (n, 4)
+    np.testing.assert_allclose(r.t, np.arange(n) * 1e-3, atol=1e-15)
+    t = r.t  # eq 44
+    expected = np.column_stack([0.7 + 0.02 * np.sin(2 * t), np.pi / 6 * np.sin(2 * t), np.pi / 6 * np.cos(2 * t)])
+    np.testing.assert_allclose(r.task_d, expected, atol=1e-12)
+    np.testing.assert_allclose(r.lengths_d, pmech.ik(pmech.Params.paper(), r.task_d), atol=1e-12)
+    assert r.stopped is None
+    m = r.metrics
+    assert (m["controller"], m["mode"], m["preset"], m["samples"]) == ("bpnn", "wrench-consistent", "ideal", n)
+    assert repr(r).startswith("SimulationResult(samples=200, metrics={")
+
+
+def test_same_options_same_run():
+    a = pmech.simulate_paper("pid", "paper-selection", "realistic", duration=0.1, seed=3)
+    b = pmech.simulate_paper(controller="pid", mode="paper-selection", preset="realistic", duration=0.1, seed=3)
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    c = pmech.simulate_paper("pid", "paper-selection", "realistic", duration=0.1, seed=4)
+    assert not np.array_equal(a.lengths, c.lengths)  # the noise seed matters
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"controller": "pid", "preset": "realistic", "gains": "paper", "seed": 7},
+        {"mode": "paper-selection", "payload": 1.2},
+    ],
+)
+def test_metrics_equal_the_cli(tmp_path, options):
+    duration = 1.0
+    args = ["paper", "--duration", str(duration), "--metrics-json", str(tmp_path / "m.json")]
+    for key, value in options.items():
+        args += [f"--{key}", str(value)]
+    pm_sim(*args)
+    cli = json.loads((tmp_path / "m.json").read_text(encoding="utf-8"))
+    assert pmech.simulate_paper(duration=duration, **options).metrics == cli
+
+
+def test_mcap_round_trip(tmp_path):
+    path = tmp_path / "run.mcap"
+    pm_sim("paper", "--duration", "1", "--out", str(path))
+    recording = pmech.read_mcap(path)
+    run = pmech.simulate_paper(duration=1.0)
+    for name in ARRAYS:
+        np.testing.assert_allclose(getattr(recording, name), getattr(run, name), rtol=1e-12, atol=1e-12, err_msg=name)
+    assert recording.metrics == run.metrics
+    assert recording.stopped is None
+
+    # a killed run: the file cut short still reads, up to its last complete sample
+    truncated = tmp_path / "cut.mcap"
+    data = path.read_bytes()
+    truncated.write_bytes(data[: len(data) // 2])
+    partial = pmech.read_mcap(truncated)
+    assert 0 < len(partial.t) < len(run.t)
+    assert partial.metrics is None
+    k = len(partial.t)
+    np.testing.assert_allclose(partial.lengths, run.lengths[:k], rtol=1e-12, atol=1e-12)
+
+
+def test_read_mcap_errors(tmp_path):
+    with pytest.raises(OSError):
+        pmech.read_mcap(tmp_path / "missing.mcap")
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file")
+    with pytest.raises(ValueError, match="no /task, /joints or /forces messages"):
+        pmech.read_mcap(junk)
+
+
+def test_errors():
+    with pytest.raises(ValueError, match=r'^controller must be one of "bpnn", "pid", got "lqr"$'):
+        pmech.simulate_paper("lqr")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="^mode must be one of"):
+        pmech.simulate_paper(mode="hybrid")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="^preset must be one of"):
+        pmech.simulate_paper(preset="noisy")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="^gains must be one of"):
+        pmech.simulate_paper(gains="tuned")  # type: ignore[arg-type]
+    with pytest.raises(pmech.SimulationError, match="^duration -1 s is not finite and positive$"):
+        pmech.simulate_paper(duration=-1.0)
+    with pytest.raises(pmech.SimulationError, match="not finite and positive"):
+        pmech.simulate_paper(duration=float("nan"))
+    with pytest.raises(pmech.ParamsError):
+        pmech.simulate_paper(payload=-1.0)
+    with pytest.raises(OverflowError):
+        pmech.simulate_paper(seed=-1)
+
+
+def test_the_gil_is_released_during_a_run():
+    import threading
+
+    done = threading.Event()
+    ticks = 0
+    worker = threading.Thread(target=lambda: (pmech.simulate_paper(duration=5.0), done.set()))
+    worker.start()
+    while not done.is_set():
+        ticks += 1  # runs only if the simulation does not hold the GIL
+        done.wait(1e-4)
+    worker.join()
+    assert ticks > 50  # a 5 s run takes ~0.1 s; one tick is ~0.1 ms
