@@ -1,0 +1,157 @@
+"""The paper's Figs 6-17 (and the force-capability maps) as PNG files.
+
+    python -m pmech.figures --out DIR [--duration 5] [--preset ideal]
+                            [--mcap BPNN.mcap --mcap-pid PID.mcap]
+                            [--capability MAP.csv]
+
+Figures 6-14 come from the proposed controller's run, Figs 15-17 compare
+it with the conventional PID; the runs are simulated afresh
+(``pmech.simulate_paper``) unless recordings are given (``pmech.read_mcap``
+of ``pm-sim paper --out``). ``--capability`` draws the heat maps of
+``pm-sim capability --out MAP.csv`` beside the conditioning of J_0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, out: Path, name: str) -> Path:
+    path = out / name
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _pyplot().close(fig)
+    return path
+
+
+def paper_figures(proposed: Any, conventional: Any, out: Path) -> list[Path]:
+    """Figs 6-17 from two runs (SimulationResult or Recording objects with
+    ``t``, ``task``, ``task_d``, ``lengths``, ``lengths_d``, ``command``,
+    ``desired_forces``). Returns the files written."""
+    plt = _pyplot()
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    t = np.asarray(proposed.t)
+    error = np.asarray(proposed.lengths_d) - np.asarray(proposed.lengths)
+    for i in range(4):
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        ax.plot(t, error[:, i] * 1e6)
+        ax.set(xlabel="t (s)", ylabel=f"d{i + 1} error (µm)", title=f"Fig {6 + i}: position error of actuated joint {i + 1}")
+        ax.grid(True)
+        written.append(_save(fig, out, f"fig{6 + i:02d}_joint{i + 1}_error.png"))
+    force_error = np.asarray(proposed.command) - np.asarray(proposed.desired_forces)
+    for i in range(3):
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        ax.plot(t, force_error[:, i])
+        ax.set(xlabel="t (s)", ylabel=f"Γ{i + 1} − τd{i + 1} (N)", title=f"Fig {10 + i}: driving-force error of joint {i + 1}")
+        ax.grid(True)
+        written.append(_save(fig, out, f"fig{10 + i:02d}_force{i + 1}_error.png"))
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    for i in range(4):
+        ax.plot(t, np.asarray(proposed.lengths_d)[:, i], label=f"d{i + 1}")
+    ax.set(xlabel="t (s)", ylabel="desired length (m)", title="Fig 13: desired positions of the actuated joints")
+    ax.legend()
+    ax.grid(True)
+    written.append(_save(fig, out, "fig13_desired_lengths.png"))
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    for i in range(4):
+        ax.plot(t, np.asarray(proposed.desired_forces)[:, i], label=f"τ{i + 1}")
+    ax.set(xlabel="t (s)", ylabel="desired force (N)", title="Fig 14: desired driving forces")
+    ax.legend()
+    ax.grid(True)
+    written.append(_save(fig, out, "fig14_desired_forces.png"))
+    names = [("z", "m", 1.0), ("α", "rad", 1.0), ("β", "rad", 1.0)]
+    tc = np.asarray(conventional.t)
+    for k, (name, unit, scale) in enumerate(names):
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        ax.plot(t, np.asarray(proposed.task_d)[:, k] * scale, "k--", label="desired")
+        ax.plot(t, np.asarray(proposed.task)[:, k] * scale, label="BP-NN PID")
+        ax.plot(tc, np.asarray(conventional.task)[:, k] * scale, label="PID")
+        ax.set(xlabel="t (s)", ylabel=f"{name} ({unit})", title=f"Fig {15 + k}: tracking comparison in {name}")
+        ax.legend()
+        ax.grid(True)
+        written.append(_save(fig, out, f"fig{15 + k:02d}_{['z', 'alpha', 'beta'][k]}_comparison.png"))
+    return written
+
+
+def capability_figures(csv: Path, out: Path) -> list[Path]:
+    """Heat maps over (α, β) at the middle z of ``pm-sim capability``'s CSV:
+    the −z force and x-moment capability with and without limb 4, and
+    σ_min(J_0). Returns the files written."""
+    plt = _pyplot()
+    out.mkdir(parents=True, exist_ok=True)
+    data = np.genfromtxt(csv, delimiter=",", names=True)
+    zs = np.unique(data["z"])
+    z = zs[len(zs) // 2]
+    rows = data[np.isclose(data["z"], z)]
+    alphas, betas = np.unique(rows["alpha"]), np.unique(rows["beta"])
+
+    def grid(column: str) -> np.ndarray:
+        g = np.full((len(betas), len(alphas)), np.nan)
+        for r in rows:
+            g[np.searchsorted(betas, r["beta"]), np.searchsorted(alphas, r["alpha"])] = r[column]
+        return g
+
+    panels = [
+        ("force_z_4", "−z force, 4 limbs (N)"),
+        ("force_z_3", "−z force, limb 4 removed (N)"),
+        ("moment_x_4", "x moment, 4 limbs (N·m)"),
+        ("moment_x_3", "x moment, limb 4 removed (N·m)"),
+        ("sigma_min", "σ_min(J_0)"),
+    ]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.6))
+    extent = (alphas[0], alphas[-1], betas[0], betas[-1])
+    for ax, (column, title) in zip(axes, panels):
+        image = ax.imshow(grid(column), origin="lower", extent=extent, aspect="auto")
+        ax.set(xlabel="α (rad)", ylabel="β (rad)", title=title)
+        fig.colorbar(image, ax=ax)
+    fig.suptitle(f"Force capability at z = {z:.3f} m (drive limit as in the CSV run)")
+    return [_save(fig, out, "capability.png")]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line (module docs)."""
+    parser = argparse.ArgumentParser(prog="python -m pmech.figures", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, required=True, help="directory for the PNG files")
+    parser.add_argument("--duration", type=float, default=5.0, help="simulated time (s)")
+    parser.add_argument("--preset", default="ideal", choices=["ideal", "realistic"], help="plant preset")
+    parser.add_argument("--mcap", type=Path, help="recording of the proposed controller (pm-sim paper --out)")
+    parser.add_argument("--mcap-pid", type=Path, help="recording of the conventional PID")
+    parser.add_argument("--capability", type=Path, help="CSV of pm-sim capability: also draw its heat maps")
+    args = parser.parse_args(argv)
+    import pmech
+
+    proposed: Any
+    conventional: Any
+    if args.mcap is not None:
+        proposed = pmech.read_mcap(str(args.mcap))
+    else:
+        proposed = pmech.simulate_paper(controller="bpnn", preset=args.preset, duration=args.duration)
+    if args.mcap_pid is not None:
+        conventional = pmech.read_mcap(str(args.mcap_pid))
+    else:
+        conventional = pmech.simulate_paper(controller="pid", preset=args.preset, duration=args.duration)
+    written = paper_figures(proposed, conventional, args.out)
+    if args.capability is not None:
+        written += capability_figures(args.capability, args.out)
+    for path in written:
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
