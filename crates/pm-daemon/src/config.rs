@@ -1,0 +1,622 @@
+//! The daemon's configuration: a TOML file (every key optional, unknown
+//! keys rejected), command-line overrides, then one validation pass whose
+//! errors name the offending key.
+//!
+//! ## Watchdog defaults
+//! The defaults (250 periods without feedback, 500 without a command at the
+//! drives: 0.25 s and 0.5 s at 1 kHz) are loose on purpose: the development
+//! VMs this stack is built on stall a process for 100 ms and more a few
+//! times a minute (also under `SCHED_FIFO`, more so without it while other
+//! builds run), and `cargo run -p pm-daemon` must get through its 5 s. On a real-time controller PC (PREEMPT_RT, isolated CPU)
+//! set `feedback_timeout_periods` and `max_frame_age_periods` to 3–5 and
+//! the drives' timeout to about twice that.
+//!
+//! ```toml
+//! [run]
+//! duration_s = 5.0          # length of the trajectory (s)
+//! rate_hz = 1000            # drive cycle rate (Hz), 1–20000
+//!
+//! [services]
+//! prefix = "default"        # services are pm/<prefix>/...
+//! # domain = "lab1_"        # iceoryx2 domain (file prefix); unset: iceoryx2's default
+//!
+//! [drives]
+//! source = "emulator"       # "emulator": start the drive emulator as a child; "external": wait for drives
+//! preset = "ideal"          # emulator plant: "ideal" or "realistic" (pm-sim presets)
+//! seed = 1                  # emulator sensor-noise seed
+//! handshake_timeout_s = 10.0
+//! command_timeout_periods = 500  # the emulator brakes after this many periods without a command
+//! lockstep = false          # emulator ticks wait for each command (simulation in the loop, not real time)
+//!
+//! [controller]
+//! kind = "bpnn"             # "bpnn" (BP-network PID, the paper's) or "pid" (joint PID)
+//! gains = "default"         # "default" (pm-core design) or "paper" (eq 45 as printed)
+//! mode = "wrench-consistent"  # or "paper-selection" (eq 39 literally)
+//! force_limit_n = 2000.0    # command saturation per limb (N)
+//! pose_source = "forward-kinematics"  # or "vision"
+//!
+//! [reference]
+//! source = "paper"          # "paper" (eq 44) or "external" (pm/<prefix>/reference)
+//!
+//! [watchdog]
+//! feedback_timeout_periods = 250 # no feedback for this many periods → SafeStop
+//! max_frame_age_periods = 250    # a frame older than this is rejected as stale
+//! max_consecutive_rejected = 3   # this many rejected frames in a row → SafeStop
+//! safe_command = "hold"          # "hold" (static forces, limited) or "zero-force"
+//! hold_force_limit_n = 500.0
+//! start_tolerance = 0.001        # |X − X_d(0)| allowed when going Running (m, rad)
+//!
+//! [recording]
+//! enabled = true
+//! path = "pm-daemon.mcap"
+//! queue_capacity = 16384    # records buffered between the loop and the writer thread
+//! every = 1                 # record every n-th cycle
+//!
+//! [realtime]
+//! lock_memory = false       # mlockall
+//! # cpu = 1                 # pin the loop thread
+//! # fifo_priority = 80      # SCHED_FIFO priority, 1–99
+//! ```
+
+use pm_core::Real;
+use pm_core::control::hybrid::HybridMode;
+use pm_sim::scenario::{ControllerKind, GainSet, Preset};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// Why the configuration is unusable. The message names the key.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// The file cannot be read.
+    #[error("cannot read configuration {}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML of this schema (unknown key, wrong type).
+    #[error("configuration {}: {message}", path.display())]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The TOML parser's message, which names the key and line.
+        message: String,
+    },
+    /// A value is out of range.
+    #[error("configuration key `{key}` = {value}: {why}")]
+    Invalid {
+        /// The dotted key, e.g. `run.rate_hz`.
+        key: &'static str,
+        /// The value as given.
+        value: String,
+        /// What it must be.
+        why: &'static str,
+    },
+}
+
+/// `[run]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Run {
+    /// Trajectory length (s).
+    pub duration_s: Real,
+    /// Drive cycle rate (Hz).
+    pub rate_hz: u32,
+}
+
+impl Default for Run {
+    fn default() -> Self {
+        Self {
+            duration_s: 5.0,
+            rate_hz: 1000,
+        }
+    }
+}
+
+/// `[services]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Services {
+    /// Service name prefix: `pm/<prefix>/...`.
+    pub prefix: String,
+    /// iceoryx2 domain: the prefix of iceoryx2's own files, isolating
+    /// everything (nodes, services, dead-node cleanup) from other domains;
+    /// unset: iceoryx2's default.
+    pub domain: Option<String>,
+}
+
+impl Default for Services {
+    fn default() -> Self {
+        Self {
+            prefix: "default".into(),
+            domain: None,
+        }
+    }
+}
+
+/// Where the drives come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum DriveSource {
+    /// Start the drive emulator as a child process.
+    Emulator,
+    /// Wait for drives that publish on the services.
+    External,
+}
+
+/// Emulator plant preset (pm-sim's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum PresetName {
+    /// Ideal drives, no friction, exact sensors.
+    Ideal,
+    /// Drive lag, friction, sensor noise, one-sample delay.
+    Realistic,
+}
+
+impl PresetName {
+    /// The pm-sim preset.
+    #[must_use]
+    pub const fn preset(self) -> Preset {
+        match self {
+            Self::Ideal => Preset::Ideal,
+            Self::Realistic => Preset::Realistic,
+        }
+    }
+
+    /// `"ideal"` or `"realistic"`.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        self.preset().name()
+    }
+}
+
+/// `[drives]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Drives {
+    /// Emulator or external drives.
+    pub source: DriveSource,
+    /// Emulator plant preset.
+    pub preset: PresetName,
+    /// Emulator sensor-noise seed.
+    pub seed: u64,
+    /// Longest wait for the drives' first frames and the hand-shake (s).
+    pub handshake_timeout_s: Real,
+    /// Periods without a command after which the emulator brakes.
+    pub command_timeout_periods: u32,
+    /// Run the emulator in lock-step (each tick waits for the command of
+    /// the previous frame): simulation in the loop, not real time.
+    pub lockstep: bool,
+}
+
+impl Default for Drives {
+    fn default() -> Self {
+        Self {
+            source: DriveSource::Emulator,
+            preset: PresetName::Ideal,
+            seed: 1,
+            handshake_timeout_s: 10.0,
+            command_timeout_periods: 500,
+            lockstep: false,
+        }
+    }
+}
+
+/// Controller choice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Kind {
+    /// BP-network PID in task space (the paper's proposal).
+    Bpnn,
+    /// Fixed-gain joint PID (the conventional baseline).
+    Pid,
+}
+
+/// Gain set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Gains {
+    /// pm-core's documented design.
+    Default,
+    /// The paper's numbers as printed.
+    Paper,
+}
+
+/// Hybrid combination.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// `J_0ᵀ Γ = u_p` exactly.
+    WrenchConsistent,
+    /// The paper's selection matrices.
+    PaperSelection,
+}
+
+/// Pose source of the controller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PoseSourceName {
+    /// Forward kinematics from the lengths.
+    ForwardKinematics,
+    /// The vision pose (eq 2).
+    Vision,
+}
+
+/// `[controller]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Controller {
+    /// Which controller.
+    pub kind: Kind,
+    /// Which gain set.
+    pub gains: Gains,
+    /// Hybrid combination.
+    pub mode: Mode,
+    /// Command saturation per limb (N).
+    pub force_limit_n: Real,
+    /// Where X comes from.
+    pub pose_source: PoseSourceName,
+}
+
+impl Default for Controller {
+    fn default() -> Self {
+        Self {
+            kind: Kind::Bpnn,
+            gains: Gains::Default,
+            mode: Mode::WrenchConsistent,
+            force_limit_n: pm_core::control::hybrid::DEFAULT_FORCE_LIMIT,
+            pose_source: PoseSourceName::ForwardKinematics,
+        }
+    }
+}
+
+impl Controller {
+    /// pm-sim's controller kind.
+    #[must_use]
+    pub const fn controller_kind(&self) -> ControllerKind {
+        match self.kind {
+            Kind::Bpnn => ControllerKind::BpNetwork,
+            Kind::Pid => ControllerKind::Pid,
+        }
+    }
+
+    /// pm-sim's gain set.
+    #[must_use]
+    pub const fn gain_set(&self) -> GainSet {
+        match self.gains {
+            Gains::Default => GainSet::Default,
+            Gains::Paper => GainSet::Paper,
+        }
+    }
+
+    /// pm-core's hybrid mode.
+    #[must_use]
+    pub const fn hybrid_mode(&self) -> HybridMode {
+        match self.mode {
+            Mode::WrenchConsistent => HybridMode::WrenchConsistent,
+            Mode::PaperSelection => HybridMode::PaperSelection,
+        }
+    }
+}
+
+/// Reference source.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ReferenceSource {
+    /// The paper's trajectory (eq 44), timed by the feedback sequence.
+    Paper,
+    /// The freshest frame on `pm/<prefix>/reference` (hold the start pose
+    /// until one arrives).
+    External,
+}
+
+/// `[reference]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReferenceConfig {
+    /// Where the reference comes from.
+    pub source: ReferenceSource,
+}
+
+impl Default for ReferenceConfig {
+    fn default() -> Self {
+        Self {
+            source: ReferenceSource::Paper,
+        }
+    }
+}
+
+/// The safe command of SafeStop and Fault.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SafeCommand {
+    /// The static forces holding the last estimated pose, limited to
+    /// `hold_force_limit_n`, then brake.
+    Hold,
+    /// Zero force, then brake.
+    ZeroForce,
+}
+
+/// `[watchdog]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Watchdog {
+    /// No feedback for this many periods → SafeStop.
+    pub feedback_timeout_periods: u32,
+    /// A frame older than this many periods on arrival is rejected.
+    pub max_frame_age_periods: u32,
+    /// This many rejected frames in a row → SafeStop.
+    pub max_consecutive_rejected: u32,
+    /// The safe command.
+    pub safe_command: SafeCommand,
+    /// Force limit of the hold command (N).
+    pub hold_force_limit_n: Real,
+    /// Largest `|X − X_d(0)|` (m, rad) allowed when going Running.
+    pub start_tolerance: Real,
+}
+
+impl Default for Watchdog {
+    fn default() -> Self {
+        Self {
+            feedback_timeout_periods: 250,
+            max_frame_age_periods: 250,
+            max_consecutive_rejected: 3,
+            safe_command: SafeCommand::Hold,
+            hold_force_limit_n: 500.0,
+            start_tolerance: 1e-3,
+        }
+    }
+}
+
+/// `[recording]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordingConfig {
+    /// Record at all.
+    pub enabled: bool,
+    /// The MCAP file.
+    pub path: PathBuf,
+    /// Records buffered between the loop and the writer thread.
+    pub queue_capacity: usize,
+    /// Record every n-th cycle.
+    pub every: u32,
+}
+
+impl Default for RecordingConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            path: "pm-daemon.mcap".into(),
+            queue_capacity: 16384,
+            every: 1,
+        }
+    }
+}
+
+/// `[realtime]`.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Realtime {
+    /// `mlockall`.
+    pub lock_memory: bool,
+    /// Pin the loop thread to this CPU.
+    pub cpu: Option<usize>,
+    /// `SCHED_FIFO` priority of the loop thread (1–99).
+    pub fifo_priority: Option<i32>,
+}
+
+/// The whole configuration.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// `[run]`.
+    pub run: Run,
+    /// `[services]`.
+    pub services: Services,
+    /// `[drives]`.
+    pub drives: Drives,
+    /// `[controller]`.
+    pub controller: Controller,
+    /// `[reference]`.
+    pub reference: ReferenceConfig,
+    /// `[watchdog]`.
+    pub watchdog: Watchdog,
+    /// `[recording]`.
+    pub recording: RecordingConfig,
+    /// `[realtime]`.
+    pub realtime: Realtime,
+}
+
+/// Largest drive cycle rate (Hz).
+pub const MAX_RATE_HZ: u32 = 20_000;
+
+/// Whether `prefix` makes valid service names: 1–64 characters of
+/// `[A-Za-z0-9_-]`.
+#[must_use]
+pub fn valid_prefix(prefix: &str) -> bool {
+    (1..=64).contains(&prefix.len())
+        && prefix
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+}
+
+impl Config {
+    /// Parses TOML text (`path` only names it in errors). Not validated.
+    ///
+    /// # Errors
+    /// [`ConfigError::Parse`].
+    pub fn from_toml(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Reads and parses a TOML file. Not validated.
+    ///
+    /// # Errors
+    /// [`ConfigError::Read`] or [`ConfigError::Parse`].
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// The drive cycle period (ns).
+    #[must_use]
+    pub fn period_ns(&self) -> u64 {
+        crate::clock::NANOS_PER_SEC / u64::from(self.run.rate_hz.max(1))
+    }
+
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the first bad key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        fn bad(key: &'static str, value: impl ToString, why: &'static str) -> ConfigError {
+            ConfigError::Invalid {
+                key,
+                value: value.to_string(),
+                why,
+            }
+        }
+        let positive = |v: Real| v.is_finite() && v > 0.0;
+        if !positive(self.run.duration_s) {
+            return Err(bad(
+                "run.duration_s",
+                self.run.duration_s,
+                "must be finite and positive (s)",
+            ));
+        }
+        if !(1..=MAX_RATE_HZ).contains(&self.run.rate_hz) {
+            return Err(bad("run.rate_hz", self.run.rate_hz, "must be 1–20000 (Hz)"));
+        }
+        if !valid_prefix(&self.services.prefix) {
+            return Err(bad(
+                "services.prefix",
+                format!("{:?}", self.services.prefix),
+                "must be 1–64 characters of A-Z a-z 0-9 _ -",
+            ));
+        }
+        if let Some(d) = &self.services.domain
+            && !(valid_prefix(d) && d.len() <= 32)
+        {
+            return Err(bad(
+                "services.domain",
+                format!("{d:?}"),
+                "must be 1–32 characters of A-Z a-z 0-9 _ -",
+            ));
+        }
+        if !positive(self.drives.handshake_timeout_s) {
+            return Err(bad(
+                "drives.handshake_timeout_s",
+                self.drives.handshake_timeout_s,
+                "must be finite and positive (s)",
+            ));
+        }
+        if self.drives.command_timeout_periods == 0 {
+            return Err(bad(
+                "drives.command_timeout_periods",
+                0,
+                "must be at least 1",
+            ));
+        }
+        if !positive(self.controller.force_limit_n) {
+            return Err(bad(
+                "controller.force_limit_n",
+                self.controller.force_limit_n,
+                "must be finite and positive (N)",
+            ));
+        }
+        let w = &self.watchdog;
+        if w.feedback_timeout_periods == 0 {
+            return Err(bad(
+                "watchdog.feedback_timeout_periods",
+                0,
+                "must be at least 1",
+            ));
+        }
+        if w.max_frame_age_periods == 0 {
+            return Err(bad(
+                "watchdog.max_frame_age_periods",
+                0,
+                "must be at least 1",
+            ));
+        }
+        if w.max_consecutive_rejected == 0 {
+            return Err(bad(
+                "watchdog.max_consecutive_rejected",
+                0,
+                "must be at least 1",
+            ));
+        }
+        if !(w.hold_force_limit_n.is_finite() && w.hold_force_limit_n >= 0.0) {
+            return Err(bad(
+                "watchdog.hold_force_limit_n",
+                w.hold_force_limit_n,
+                "must be finite and non-negative (N)",
+            ));
+        }
+        if !positive(w.start_tolerance) {
+            return Err(bad(
+                "watchdog.start_tolerance",
+                w.start_tolerance,
+                "must be finite and positive (m, rad)",
+            ));
+        }
+        let r = &self.recording;
+        if r.queue_capacity == 0 {
+            return Err(bad("recording.queue_capacity", 0, "must be at least 1"));
+        }
+        if r.every == 0 {
+            return Err(bad("recording.every", 0, "must be at least 1"));
+        }
+        if r.enabled && r.path.as_os_str().is_empty() {
+            return Err(bad("recording.path", "\"\"", "must name a file"));
+        }
+        if let Some(p) = self.realtime.fifo_priority
+            && !(1..=99).contains(&p)
+        {
+            return Err(bad("realtime.fifo_priority", p, "must be 1–99"));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_is_the_default_and_valid() {
+        let c = Config::from_toml("", Path::new("x.toml")).unwrap();
+        assert_eq!(c, Config::default());
+        c.validate().unwrap();
+    }
+
+    #[test]
+    fn unknown_keys_are_named() {
+        let e = Config::from_toml("[run]\nrate = 5\n", Path::new("x.toml")).unwrap_err();
+        assert!(e.to_string().contains("rate"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_values_name_the_key() {
+        let c = Config::from_toml("[run]\nrate_hz = 0\n", Path::new("x.toml")).unwrap();
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("`run.rate_hz`"), "{e}");
+        let c = Config::from_toml("[services]\nprefix = \"a/b\"\n", Path::new("x.toml")).unwrap();
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("services.prefix")
+        );
+    }
+}

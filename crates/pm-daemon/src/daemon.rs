@@ -1,0 +1,669 @@
+//! The daemon's loop: one cycle per drive feedback frame.
+//!
+//! ## Who owns the clock
+//! The drives do. A real machine's drives sample their encoders and load
+//! cells on the fieldbus cycle (EtherCAT distributed clocks, say), and the
+//! emulator plays them, publishing a [`DriveFeedback`] on absolute
+//! deadlines of its own. The daemon does not run a second free-running
+//! clock, whose phase against the drives' would wander and add up to a
+//! period of latency: it **wakes on the feedback** (an iceoryx2 event
+//! service notifies its listener after each frame) and answers at once, so
+//! the feedback-to-command latency is the daemon's compute time plus one
+//! IPC hop. Its own clock serves as the watchdog only: it waits on the
+//! listener with a deadline, the expected arrival plus half a period, and
+//! each deadline passed without a frame counts a missed period.
+//!
+//! ## One cycle (read → update → write)
+//! 1. Wait for the listener or the deadline; drain the feedback subscriber
+//!    and keep the newest frame (older ones are counted as skipped).
+//! 2. Check it: version, finite, in stroke ([`DriveFeedback::validate`]),
+//!    sequence newer than the last ([`crate::frames::check_sequence`]), age
+//!    at most `max_frame_age_periods` ([`crate::frames::check_age`]); the
+//!    controller then checks forward kinematics (its residual) and faults
+//!    if it fails. A rejected frame is counted by reason; after
+//!    `max_consecutive_rejected` in a row, SafeStop.
+//! 3. Step the pm-core controller (Running) with the reference at
+//!    `t = (sequence − start) · T_s`.
+//! 4. Publish the command (or the safe command), queue the record, update
+//!    the statistics, publish the status at about 10 Hz.
+//!
+//! Command sequence numbers start at the daemon's start time in ns and
+//! count up by one: a daemon restarted against the same drives sends
+//! commands newer than any its predecessor sent (it cannot have sent more
+//! than one per nanosecond), so the drives accept them.
+//!
+//! From the first Running cycle on, nothing in the loop allocates (the
+//! loop thread's allocation count is measured and reported,
+//! [`crate::alloc_count`]) or does I/O besides the shared-memory ports and
+//! the listener's socket: printing is the recording thread's job. Start-up
+//! (configure) and the hand-shake may allocate: that is where iceoryx2
+//! connects the ports. A peer that connects in the middle of a run (a new
+//! status monitor, a reference planner) makes iceoryx2 allocate once, on
+//! the connection update of the next send or receive.
+
+use crate::alloc_count::thread_allocations;
+use crate::clock::{monotonic_ns, wait_readable};
+use crate::config::{Config, ReferenceSource, SafeCommand};
+use crate::frames::{
+    DaemonStatus, DriveCommand, DriveFeedback, DriveMode, ENABLE_ALL, FrameError, STATUS_BRAKED,
+    STATUS_FAULT, WIRE_VERSION, check_age, check_sequence,
+};
+use crate::record::{CycleTiming, Record, RecordSender};
+use crate::services::{DaemonPorts, drain, send};
+use crate::state::{State, StateMachine, StopReason};
+use crate::statics::static_forces;
+use crate::stats::LoopStats;
+use core::sync::atomic::{AtomicBool, Ordering};
+use iceoryx2::prelude::FileDescriptorBased;
+use pm_core::control::hybrid::{Fault, HybridConfig, HybridController, Status};
+use pm_core::trajectory::{Reference, paper_trajectory};
+use pm_core::{JointVector, Params, Real, TaskVector};
+
+/// Cycles the daemon keeps sending the safe command after it stopped,
+/// so that the drives see it, before the loop ends.
+pub const LINGER_CYCLES: u64 = 10;
+
+/// The feedback listener's file descriptor (a unix datagram socket in
+/// iceoryx2 0.9), to wait on with a deadline.
+#[expect(
+    unsafe_code,
+    reason = "iceoryx2's native_handle is unsafe only because the fd must not be closed; we only poll it"
+)]
+fn listener_fd(ports: &DaemonPorts) -> i32 {
+    // SAFETY: the fd stays open as long as the listener, which the daemon
+    // owns for its whole life; it is only passed to ppoll.
+    unsafe { ports.feedback_listener.file_descriptor().native_handle() }
+}
+
+/// What one wake-up received.
+struct Arrival {
+    /// The newest valid frame.
+    frame: Option<DriveFeedback>,
+    /// The last rejected frame's sequence and error.
+    rejected: Option<(u64, FrameError)>,
+    /// When the loop woke (ns).
+    wake_ns: u64,
+}
+
+/// The newest valid frame and the last rejection of one drain.
+type ReceivedFrames = (Option<DriveFeedback>, Option<(u64, FrameError)>);
+
+/// How a run ended.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// Final state.
+    pub state: State,
+    /// Why, if it stopped (a hand-shake that never finished has none).
+    pub reason: Option<StopReason>,
+    /// The controller's fault, if any.
+    pub fault: Option<Fault>,
+    /// Loop cycles.
+    pub cycles: u64,
+    /// Running cycles (controller steps).
+    pub steps: u64,
+    /// The statistics.
+    pub stats: LoopStats,
+    /// Rejected frames by reason ([`crate::frames::REJECTION_NAMES`]).
+    pub rejected: [u64; 5],
+    /// Records dropped by the queue.
+    pub dropped_records: u64,
+    /// Allocations by the loop thread during the loop.
+    pub loop_allocations: u64,
+    /// The last feedback frame seen.
+    pub last_feedback: Option<DriveFeedback>,
+    /// The last status published.
+    pub status: DaemonStatus,
+}
+
+/// The daemon: configuration, ports, controller and the loop's state.
+pub struct Daemon<'a> {
+    config: &'a Config,
+    params: Params,
+    period_ns: u64,
+    ts: Real,
+    steps: u64,
+    ports: DaemonPorts,
+    listener_fd: i32,
+    controller: HybridController,
+    records: Option<RecordSender>,
+    stop: &'a AtomicBool,
+    stats: LoopStats,
+    machine: StateMachine,
+    fault: Option<Fault>,
+    cycle: u64,
+    command_sequence: u64,
+    status_sequence: u64,
+    first_ready_command: Option<u64>,
+    last_sequence: Option<u64>,
+    last_used_sequence: Option<u64>,
+    cycle_rejected: Option<(u64, FrameError)>,
+    last_feedback: Option<DriveFeedback>,
+    last_arrival_ns: u64,
+    last_wake_ns: Option<u64>,
+    missed: u64,
+    consecutive_rejected: u32,
+    rejected: [u64; 5],
+    start_sequence: u64,
+    released: bool,
+    last_task: TaskVector,
+    external_reference: Option<Reference>,
+    reference_sequence: Option<u64>,
+    stopped_cycles: u64,
+    last_t: Real,
+    allocations_at_start: u64,
+}
+
+impl core::fmt::Debug for Daemon<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Daemon")
+            .field("state", &self.machine.state())
+            .field("cycle", &self.cycle)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<'a> Daemon<'a> {
+    /// Configure: the only place that allocates. `controller` must have
+    /// `sample_time = 1 / rate`; `records` is the recording queue (if any);
+    /// `stop` is set by the signal handler.
+    ///
+    /// # Errors
+    /// The controller's configuration error.
+    pub fn new(
+        config: &'a Config,
+        controller: HybridConfig,
+        ports: DaemonPorts,
+        records: Option<RecordSender>,
+        stop: &'a AtomicBool,
+    ) -> Result<Self, pm_core::control::ControlError> {
+        let period_ns = config.period_ns();
+        let ts = controller.sample_time;
+        let start = paper_trajectory(0.0).position;
+        let listener_fd = listener_fd(&ports);
+        Ok(Self {
+            config,
+            params: controller.params,
+            period_ns,
+            ts,
+            steps: (config.run.duration_s / ts).round() as u64,
+            ports,
+            listener_fd,
+            controller: HybridController::new(controller)?,
+            records,
+            stop,
+            stats: LoopStats::new(period_ns),
+            machine: StateMachine::new(),
+            fault: None,
+            cycle: 0,
+            // Newer than anything a predecessor sent (module docs).
+            command_sequence: monotonic_ns(),
+            status_sequence: 0,
+            first_ready_command: None,
+            last_sequence: None,
+            last_used_sequence: None,
+            cycle_rejected: None,
+            last_feedback: None,
+            last_arrival_ns: 0,
+            last_wake_ns: None,
+            missed: 0,
+            consecutive_rejected: 0,
+            rejected: [0; 5],
+            start_sequence: 0,
+            released: false,
+            last_task: start,
+            external_reference: None,
+            reference_sequence: None,
+            stopped_cycles: 0,
+            last_t: 0.0,
+            allocations_at_start: 0,
+        })
+    }
+
+    /// Runs the loop until it stops (module docs): Init and Ready until the
+    /// hand-shake is done or `handshake_timeout_s` passes, Running until the
+    /// trajectory ends or a stop, then [`LINGER_CYCLES`] of safe commands.
+    /// Hands back the recording queue for the run's final metadata.
+    #[must_use]
+    pub fn run(mut self) -> (Outcome, Option<RecordSender>) {
+        let handshake_timeout_ns = (self.config.drives.handshake_timeout_s * 1e9).round() as u64;
+        let handshake_deadline = monotonic_ns().saturating_add(handshake_timeout_ns);
+        let status_every = u64::from((self.config.run.rate_hz / 10).max(1));
+        loop {
+            let state = self.machine.state();
+            if state.stopped() && self.stopped_cycles >= LINGER_CYCLES {
+                break;
+            }
+            if !state.stopped() && self.stop.load(Ordering::Relaxed) {
+                if state == State::Running {
+                    self.machine.stop(StopReason::Signal);
+                } else {
+                    break;
+                }
+            }
+            let deadline = match self.machine.state() {
+                State::Init | State::Ready => handshake_deadline,
+                _ => self
+                    .last_arrival_ns
+                    .saturating_add((self.missed + 1) * self.period_ns + self.period_ns / 2),
+            };
+            let frame = match self.wait_frame(deadline) {
+                Ok(f) => f,
+                Err(()) => {
+                    self.machine.stop(StopReason::Ipc);
+                    None
+                }
+            };
+            match frame {
+                Some(arrival) => self.on_arrival(&arrival),
+                None if matches!(self.machine.state(), State::Init | State::Ready) => break,
+                None => self.on_missed(),
+            }
+            if self.cycle.is_multiple_of(status_every) {
+                self.publish_status();
+            }
+        }
+        self.publish_status();
+        let loop_allocations = self.loop_allocations();
+        let outcome = Outcome {
+            state: self.machine.state(),
+            reason: self.machine.reason(),
+            fault: self.fault,
+            cycles: self.cycle,
+            steps: self.stats.latency.count(),
+            rejected: self.rejected,
+            dropped_records: self.records.as_ref().map_or(0, RecordSender::dropped),
+            loop_allocations,
+            last_feedback: self.last_feedback,
+            status: self.status(),
+            stats: self.stats.clone(),
+        };
+        (outcome, self.records.take())
+    }
+
+    /// Drain first, then wait: a frame published between the last drain
+    /// and the wait has already notified the listener, so nothing is lost.
+    fn wait_frame(&mut self, deadline_ns: u64) -> Result<Option<Arrival>, ()> {
+        loop {
+            let wake_ns = monotonic_ns();
+            let (frame, rejected) = self.receive_frames(wake_ns)?;
+            if frame.is_some() || rejected.is_some() {
+                return Ok(Some(Arrival {
+                    frame,
+                    rejected,
+                    wake_ns,
+                }));
+            }
+            if monotonic_ns() >= deadline_ns {
+                return Ok(None);
+            }
+            if wait_readable(self.listener_fd, deadline_ns) {
+                self.ports
+                    .feedback_listener
+                    .try_wait_all(|_| {})
+                    .map_err(|_| ())?;
+            }
+        }
+    }
+
+    /// Receives every buffered frame, checks each in order (so that
+    /// rejections are counted even for frames a newer one supersedes), and
+    /// returns the newest valid frame and the last rejection.
+    fn receive_frames(&mut self, now_ns: u64) -> Result<ReceivedFrames, ()> {
+        let mut newest = None;
+        let mut rejected = None;
+        while let Some(sample) = self.ports.feedback.receive().map_err(|_| ())? {
+            let f: DriveFeedback = *sample;
+            match self.check(&f, now_ns) {
+                Ok(()) => {
+                    self.consecutive_rejected = 0;
+                    self.last_sequence = Some(f.sequence);
+                    newest = Some(f);
+                }
+                Err(e) => {
+                    self.rejected[e.counter()] += 1;
+                    self.consecutive_rejected += 1;
+                    if self.consecutive_rejected >= self.config.watchdog.max_consecutive_rejected {
+                        self.machine.stop(StopReason::RejectedFrames);
+                    }
+                    rejected = Some((f.sequence, e));
+                }
+            }
+        }
+        Ok((newest, rejected))
+    }
+
+    fn check(&self, f: &DriveFeedback, now_ns: u64) -> Result<(), FrameError> {
+        f.validate(&self.params)?;
+        check_sequence(self.last_sequence, f.sequence)?;
+        check_age(
+            f.timestamp_ns,
+            now_ns,
+            u64::from(self.config.watchdog.max_frame_age_periods) * self.period_ns,
+        )
+    }
+
+    fn on_arrival(&mut self, arrival: &Arrival) {
+        let wake_ns = arrival.wake_ns;
+        let Some(f) = &arrival.frame else {
+            let t = self.last_t;
+            let reply_to = self.last_sequence.unwrap_or(0);
+            let command = self.stopped_command(reply_to);
+            self.finish_cycle(t, None, arrival.rejected, command, None, wake_ns, None);
+            return;
+        };
+        if let Some(last) = self.last_used_sequence {
+            self.stats.skipped_frames += f.sequence - last - 1;
+        }
+        self.last_used_sequence = Some(f.sequence);
+        self.cycle_rejected = arrival.rejected;
+        self.last_feedback = Some(*f);
+        self.last_arrival_ns = wake_ns;
+        self.missed = 0;
+        match self.machine.state() {
+            State::Init | State::Ready => self.on_handshake_frame(f, wake_ns),
+            State::Running => self.on_running_frame(f, wake_ns),
+            State::SafeStop | State::Fault => {
+                let command = self.stopped_command(f.sequence);
+                let t = self.time_of(f.sequence);
+                self.finish_cycle(t, Some(f), None, command, None, wake_ns, None);
+            }
+        }
+        self.cycle_rejected = None;
+    }
+
+    fn on_handshake_frame(&mut self, f: &DriveFeedback, wake_ns: u64) {
+        self.machine.drives_seen();
+        let echoed = self
+            .first_ready_command
+            .is_some_and(|first| f.command_sequence >= first);
+        if echoed && !f.any_status(STATUS_FAULT) {
+            self.machine.handshake_done();
+            self.allocations_at_start = thread_allocations();
+            self.start_sequence = f.sequence;
+            self.on_running_frame(f, wake_ns);
+            return;
+        }
+        let command = self.safe_command(f.sequence);
+        self.first_ready_command.get_or_insert(command.sequence);
+        self.finish_cycle(0.0, Some(f), None, Some(command), None, wake_ns, None);
+    }
+
+    fn time_of(&self, sequence: u64) -> Real {
+        sequence.saturating_sub(self.start_sequence) as Real * self.ts
+    }
+
+    fn reference_at(&mut self, t: Real) -> Reference {
+        match self.config.reference.source {
+            ReferenceSource::Paper => paper_trajectory(t),
+            ReferenceSource::External => {
+                if let Ok((Some(r), _)) = drain(&self.ports.reference)
+                    && r.validate().is_ok()
+                    && check_sequence(self.reference_sequence, r.sequence).is_ok()
+                {
+                    self.reference_sequence = Some(r.sequence);
+                    self.external_reference = Some(r.reference());
+                }
+                self.external_reference
+                    .unwrap_or_else(|| Reference::hold(paper_trajectory(0.0).position))
+            }
+        }
+    }
+
+    fn vision(&self, sequence: u64) -> Option<pm_core::control::hybrid::VisionPose> {
+        match drain(&self.ports.pose) {
+            Ok((Some(p), _)) if p.sequence == sequence && p.validate().is_ok() => p.vision_pose(),
+            _ => None,
+        }
+    }
+
+    fn on_running_frame(&mut self, f: &DriveFeedback, wake_ns: u64) {
+        let k = f.sequence - self.start_sequence;
+        let t = self.time_of(f.sequence);
+        self.last_t = t;
+        if k >= self.steps {
+            self.machine.stop(StopReason::Completed);
+            let command = self.stopped_command(f.sequence);
+            self.finish_cycle(t, Some(f), None, command, None, wake_ns, None);
+            return;
+        }
+        if f.any_status(STATUS_FAULT) {
+            self.machine.stop(StopReason::DriveFault);
+        }
+        let braked = f.any_status(STATUS_BRAKED);
+        self.released |= !braked;
+        let limit = u64::from(self.config.watchdog.feedback_timeout_periods) + 2;
+        if (self.released && braked) || (!self.released && k > limit) {
+            self.machine.stop(StopReason::DrivesStopped);
+        }
+        let reference = self.reference_at(t);
+        if self.machine.state().stopped() {
+            let command = self.stopped_command(f.sequence);
+            self.finish_cycle(t, Some(f), None, command, None, wake_ns, Some(reference));
+            return;
+        }
+        let measurement = f.measurement(self.vision(f.sequence));
+        match self.controller.step(&measurement, &reference) {
+            Ok(c) => {
+                self.last_task = c.status.task;
+                let off = (c.status.task - reference.position).amax();
+                if k == 0 && !(off <= self.config.watchdog.start_tolerance) {
+                    self.machine.stop(StopReason::StartPose);
+                    let command = self.stopped_command(f.sequence);
+                    self.finish_cycle(
+                        t,
+                        Some(f),
+                        None,
+                        command,
+                        Some(c.status),
+                        wake_ns,
+                        Some(reference),
+                    );
+                    return;
+                }
+                self.command_sequence += 1;
+                let command = DriveCommand {
+                    version: WIRE_VERSION,
+                    enable: ENABLE_ALL,
+                    sequence: self.command_sequence,
+                    reply_to: f.sequence,
+                    timestamp_ns: 0,
+                    force: c.forces.into(),
+                    mode: [DriveMode::Force as u32; 4],
+                };
+                self.finish_cycle(
+                    t,
+                    Some(f),
+                    None,
+                    Some(command),
+                    Some(c.status),
+                    wake_ns,
+                    Some(reference),
+                );
+            }
+            Err(fault) => {
+                self.fault = Some(fault);
+                self.machine.stop(StopReason::Controller);
+                let command = self.stopped_command(f.sequence);
+                self.finish_cycle(t, Some(f), None, command, None, wake_ns, Some(reference));
+            }
+        }
+    }
+
+    fn on_missed(&mut self) {
+        self.missed += 1;
+        if self.machine.state() == State::Running
+            && self.missed >= u64::from(self.config.watchdog.feedback_timeout_periods)
+        {
+            self.machine.stop(StopReason::FeedbackTimeout);
+        }
+        let t = self.last_t + self.missed as Real * self.ts;
+        let reply_to = self.last_sequence.unwrap_or(0);
+        let command = self.stopped_command(reply_to);
+        let now = monotonic_ns();
+        self.finish_cycle(t, None, None, command, None, now, None);
+    }
+
+    /// The safe command: enable cleared, hold (static forces of the last
+    /// estimated pose, limited) or zero force.
+    fn safe_command(&mut self, reply_to: u64) -> DriveCommand {
+        let w = &self.config.watchdog;
+        let (force, mode) = match w.safe_command {
+            SafeCommand::ZeroForce => (JointVector::zeros(), DriveMode::ZeroForce),
+            SafeCommand::Hold => {
+                let limit = w.hold_force_limit_n;
+                let f = static_forces(&self.params, &self.last_task)
+                    .unwrap_or_else(JointVector::zeros)
+                    .map(|v| v.clamp(-limit, limit));
+                (f, DriveMode::Hold)
+            }
+        };
+        self.command_sequence += 1;
+        DriveCommand {
+            version: WIRE_VERSION,
+            enable: 0,
+            sequence: self.command_sequence,
+            reply_to,
+            timestamp_ns: 0,
+            force: force.into(),
+            mode: [mode as u32; 4],
+        }
+    }
+
+    /// The safe command if stopped, else none (hold the last command).
+    fn stopped_command(&mut self, reply_to: u64) -> Option<DriveCommand> {
+        self.machine
+            .state()
+            .stopped()
+            .then(|| self.safe_command(reply_to))
+    }
+
+    fn publish(&mut self, command: &DriveCommand) -> u64 {
+        let mut c = *command;
+        let now = monotonic_ns();
+        c.timestamp_ns = now;
+        if send(&self.ports.command, c).is_err() {
+            self.machine.stop(StopReason::Ipc);
+        }
+        now
+    }
+
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "one cycle's facts, gathered in one place"
+    )]
+    fn finish_cycle(
+        &mut self,
+        t: Real,
+        feedback: Option<&DriveFeedback>,
+        rejected: Option<(u64, FrameError)>,
+        command: Option<DriveCommand>,
+        status: Option<Status>,
+        wake_ns: u64,
+        reference: Option<Reference>,
+    ) {
+        let sent_ns = command.as_ref().map(|c| self.publish(c));
+        let mut timing = CycleTiming::default();
+        let running = status.is_some();
+        if let (Some(f), Some(sent)) = (feedback, sent_ns) {
+            let period = self.last_wake_ns.map_or(self.period_ns, |w| wake_ns - w);
+            timing = CycleTiming {
+                period_ns: period,
+                jitter_ns: period as i64 - self.period_ns as i64,
+                compute_ns: sent - wake_ns,
+                latency_ns: sent.saturating_sub(f.timestamp_ns),
+                overruns: self.stats.overruns,
+            };
+            if running {
+                if self.last_wake_ns.is_some() {
+                    self.stats.jitter.record(timing.jitter_ns.unsigned_abs());
+                }
+                self.stats.compute.record(timing.compute_ns);
+                self.stats.latency.record(timing.latency_ns);
+                if timing.latency_ns > self.period_ns {
+                    self.stats.overruns += 1;
+                    timing.overruns = self.stats.overruns;
+                }
+            }
+        }
+        if feedback.is_some() {
+            self.last_wake_ns = Some(wake_ns);
+        }
+        if self.machine.state().stopped() {
+            self.stopped_cycles += 1;
+        }
+        self.cycle += 1;
+        let reference = reference.unwrap_or_else(|| Reference::hold(self.last_task));
+        let rejected = rejected.or(self.cycle_rejected);
+        let mut record = self.record(t, feedback, rejected, command, status, timing);
+        record.reference = reference;
+        let every = u64::from(self.config.recording.every);
+        let always = !running || rejected.is_some();
+        self.send_record(&record, always || self.cycle.is_multiple_of(every));
+    }
+
+    fn record(
+        &self,
+        t: Real,
+        feedback: Option<&DriveFeedback>,
+        rejected: Option<(u64, FrameError)>,
+        command: Option<DriveCommand>,
+        status: Option<Status>,
+        timing: CycleTiming,
+    ) -> Record {
+        Record {
+            cycle: self.cycle,
+            t,
+            state: self.machine.state(),
+            reason: self.machine.reason(),
+            feedback: feedback.copied(),
+            rejected,
+            reference: Reference::hold(self.last_task),
+            command,
+            status,
+            fault: self.fault,
+            timing,
+        }
+    }
+
+    fn send_record(&mut self, record: &Record, wanted: bool) {
+        if wanted && let Some(r) = self.records.as_mut() {
+            r.try_send(record);
+        }
+    }
+
+    fn status(&self) -> DaemonStatus {
+        DaemonStatus {
+            version: WIRE_VERSION,
+            state: self.machine.state() as u32,
+            sequence: self.status_sequence,
+            timestamp_ns: monotonic_ns(),
+            reason: self.machine.reason().map_or(0, |r| r as u32),
+            reserved: 0,
+            cycles: self.cycle,
+            feedback_sequence: self.last_sequence.unwrap_or(0),
+            overruns: self.stats.overruns,
+            skipped_frames: self.stats.skipped_frames,
+            rejected: self.rejected,
+            dropped_records: self.records.as_ref().map_or(0, RecordSender::dropped),
+            loop_allocations: self.loop_allocations(),
+            jitter_ns: self.stats.jitter.summary(),
+            compute_ns: self.stats.compute.summary(),
+            latency_ns: self.stats.latency.summary(),
+        }
+    }
+
+    /// Allocations by the loop thread since the first Running cycle.
+    fn loop_allocations(&self) -> u64 {
+        match self.machine.state() {
+            State::Init | State::Ready => 0,
+            _ => thread_allocations() - self.allocations_at_start,
+        }
+    }
+
+    fn publish_status(&mut self) {
+        self.status_sequence += 1;
+        let status = self.status();
+        // A status that cannot be sent is lost; the loop goes on.
+        let _ = send(&self.ports.status, status);
+    }
+}

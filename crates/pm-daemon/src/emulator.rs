@@ -1,0 +1,415 @@
+//! The drive emulator: the four drives played by the pm-sim plant, in real
+//! time, over the same services as real drives.
+//!
+//! ## The cycle (the emulator owns the clock)
+//! At each absolute deadline `start + k · T_s` (`clock_nanosleep`,
+//! [`crate::clock::sleep_until`]):
+//! 1. drain the command subscriber; keep the newest valid command (bad
+//!    version, non-finite force, undefined mode or an old sequence:
+//!    rejected and counted);
+//! 2. brake logic (below);
+//! 3. if released, integrate the plant over `[t_{k−1}, t_k)` with the newest
+//!    command held (with the `realistic` preset's one-sample computation
+//!    delay, with the one before), and count the tick as *missed* if that
+//!    command was not computed from frame `k − 1`;
+//! 4. read the sensors and publish frame `k` ([`DriveFeedback`], then
+//!    [`PoseFeedback`]), then notify the daemon's listener.
+//!
+//! A daemon that answers every frame within the period therefore drives the
+//! plant exactly as `pm_sim::scenario::run` does: the command computed from
+//! the measurement at `t_k` acts over `[t_k, t_{k+1})`. In
+//! [`EmulatorConfig::lockstep`] mode the drives' clock waits for each
+//! command, so that holds whatever the scheduling (a test mode: real
+//! drives never wait).
+//!
+//! ## Brake
+//! The drives start braked, holding the platform at rest at `X_d(0)` of the
+//! paper trajectory (the simulator's start). They release on the first
+//! command that enables all four limbs in force mode, and brake again when
+//! a command clears the enable (the daemon's safe stop), when no command has
+//! arrived for `command_timeout_periods` ticks (the drives' own watchdog:
+//! the daemon died or hangs), or when the plant fails. Braked, the limbs are
+//! locked: the plant is frozen at rest where it was, the feedback reports
+//! [`STATUS_BRAKED`] and zero rates. Each brake and release is printed as a
+//! line `emulator: event=… seq=…` on stdout.
+//!
+//! ## Fault injection (tests)
+//! [`Injection`] corrupts chosen feedback frames after the release, so the
+//! daemon's checks can be exercised over real services.
+
+use crate::clock::{monotonic_ns, sleep_until};
+use crate::frames::{
+    DriveCommand, DriveFeedback, PoseFeedback, STATUS_BRAKED, STATUS_ENABLED, STATUS_FAULT,
+    STATUS_LIMITED, WIRE_VERSION, check_sequence,
+};
+use crate::services::{DrivePorts, create_node, send};
+use crate::statics::static_forces;
+use core::sync::atomic::{AtomicBool, Ordering};
+use pm_core::control::hybrid::Measurement;
+use pm_core::trajectory::paper_trajectory;
+use pm_core::{JointVector, Params, Real, TaskVector};
+use pm_sim::plant::{Plant, PlantConfig};
+use pm_sim::scenario::{Preset, plant_preset};
+
+/// How a feedback frame is corrupted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum InjectKind {
+    /// Limb 1's rate becomes NaN.
+    Nan,
+    /// The frame repeats the sequence number of the last frame before the
+    /// corrupted ones.
+    Repeat,
+    /// The frame carries a sequence number 5 older than that.
+    Old,
+    /// Limb 1's length becomes 10 m (out of stroke).
+    Stroke,
+    /// The frame's version becomes 99.
+    Version,
+}
+
+/// Corrupt `count` frames from the `start`-th frame after the release.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Injection {
+    /// What to corrupt.
+    pub kind: InjectKind,
+    /// First corrupted frame, counted from the release (0 = the first
+    /// frame after it).
+    pub start: u64,
+    /// Frames corrupted.
+    pub count: u64,
+}
+
+/// The emulator's settings.
+#[derive(Debug, Clone)]
+pub struct EmulatorConfig {
+    /// Service prefix.
+    pub prefix: String,
+    /// iceoryx2 domain ([`crate::services::domain_config`]).
+    pub domain: Option<String>,
+    /// Drive cycle rate (Hz).
+    pub rate_hz: u32,
+    /// pm-sim plant preset.
+    pub preset: Preset,
+    /// Sensor-noise seed.
+    pub seed: u64,
+    /// Ticks without a command after which the drives brake.
+    pub command_timeout_periods: u32,
+    /// Exit when this process is no longer our parent (the daemon that
+    /// started us died).
+    pub parent_pid: Option<u32>,
+    /// Exit after this long in any case (s): a bound for tests.
+    pub max_duration_s: Real,
+    /// Optional fault injection.
+    pub inject: Option<Injection>,
+    /// Lock-step (simulation in the loop, not real time): once released,
+    /// a tick waits (polling at a tenth of the period, up to the command
+    /// timeout) until the command computed from the previous frame has
+    /// arrived, so no command is ever missed and a run equals
+    /// `pm_sim::scenario::run` whatever the scheduling.
+    pub lockstep: bool,
+}
+
+/// What an emulator run did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct EmulatorSummary {
+    /// Frames published.
+    pub frames: u64,
+    /// Ticks at which the command was not computed from the previous frame.
+    pub commands_missed: u64,
+    /// Commands rejected.
+    pub commands_rejected: u64,
+    /// Deadlines missed by more than a period (ticks skipped).
+    pub overruns: u64,
+    /// Brake engagements.
+    pub brakes: u64,
+}
+
+/// Why the emulator could not run.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum EmulatorError {
+    /// iceoryx2 setup failed (or drives already publish under the prefix).
+    #[error(transparent)]
+    Service(#[from] crate::services::ServiceError),
+    /// The plant could not be built.
+    #[error("plant: {0}")]
+    Plant(#[from] pm_sim::plant::PlantError),
+    /// The start pose has no static forces.
+    #[error("the start pose cannot be held")]
+    StartPose,
+}
+
+struct Drives {
+    config: PlantConfig,
+    plant: Plant,
+    braked: bool,
+    faulted: bool,
+    delay: bool,
+    pending: JointVector,
+    command: Option<DriveCommand>,
+    last_command_sequence: Option<u64>,
+    silent: u64,
+    summary: EmulatorSummary,
+    released_at: u64,
+}
+
+impl Drives {
+    fn brake(&mut self, why: &str, sequence: u64) {
+        if self.braked {
+            return;
+        }
+        self.braked = true;
+        self.summary.brakes += 1;
+        if let Ok(p) = Plant::new(self.config, &self.plant.task(), &self.plant.drive_forces()) {
+            self.plant = p;
+        }
+        println!(
+            "emulator: event=brake reason={why} seq={sequence} last_command_reply_to={} \
+             silent_periods={}",
+            self.command.map_or(-1, |c| i128::from(c.reply_to)),
+            self.silent
+        );
+    }
+
+    fn release(&mut self, sequence: u64) {
+        self.braked = false;
+        self.released_at = sequence;
+        self.pending = self.plant.drive_forces();
+        println!("emulator: event=release seq={sequence}");
+    }
+
+    /// Whether the newest command was computed from frame `sequence − 1`.
+    fn answered(&self, sequence: u64) -> bool {
+        self.command.is_some_and(|c| c.reply_to + 1 == sequence)
+    }
+
+    /// Takes the newest valid command; returns whether one arrived.
+    fn receive(&mut self, ports: &DrivePorts) -> bool {
+        let mut fresh = false;
+        while let Ok(Some(sample)) = ports.command.receive() {
+            let c: DriveCommand = *sample;
+            if c.validate().is_err()
+                || check_sequence(self.last_command_sequence, c.sequence).is_err()
+            {
+                self.summary.commands_rejected += 1;
+                continue;
+            }
+            self.last_command_sequence = Some(c.sequence);
+            self.command = Some(c);
+            fresh = true;
+        }
+        fresh
+    }
+
+    /// Steps 2–3 of the cycle for frame `sequence`.
+    fn tick(&mut self, fresh: bool, sequence: u64, timeout: u64, ts: Real) {
+        self.silent = if fresh { 0 } else { self.silent + 1 };
+        let command = self.command;
+        if self.braked {
+            if fresh && !self.faulted && command.is_some_and(|c| c.runs()) {
+                self.release(sequence);
+            } else {
+                return;
+            }
+        } else if self.silent > timeout {
+            self.brake("command-timeout", sequence);
+            return;
+        } else if fresh && !command.is_some_and(|c| c.runs()) {
+            self.brake("disabled", sequence);
+            return;
+        }
+        let Some(c) = command else { return };
+        if c.reply_to + 1 != sequence {
+            self.summary.commands_missed += 1;
+        }
+        let force = JointVector::from(c.force);
+        let applied = if self.delay { self.pending } else { force };
+        self.pending = force;
+        if self.plant.advance(&applied, ts).is_err() {
+            self.faulted = true;
+            self.brake("plant-failure", sequence);
+        }
+    }
+
+    fn frame(&mut self, sequence: u64, period_ns: u64) -> (DriveFeedback, PoseFeedback) {
+        let now = monotonic_ns();
+        let m = self.plant.measure().unwrap_or(Measurement {
+            lengths: JointVector::repeat(Real::NAN),
+            rates: JointVector::repeat(Real::NAN),
+            force: Real::NAN,
+            vision: None,
+        });
+        let mut force: [f64; 4] = self
+            .plant
+            .transmitted_forces()
+            .unwrap_or(JointVector::repeat(Real::NAN))
+            .into();
+        force[3] = m.force;
+        let limit = self.config.drive.force_limit;
+        let status: [u32; 4] = core::array::from_fn(|i| {
+            let mut s = if self.braked {
+                STATUS_BRAKED
+            } else {
+                STATUS_ENABLED
+            };
+            if self.faulted {
+                s |= STATUS_FAULT;
+            }
+            if !self.braked && self.command.is_some_and(|c| c.force[i].abs() > limit) {
+                s |= STATUS_LIMITED;
+            }
+            s
+        });
+        let rate = if self.braked {
+            [0.0; 4]
+        } else {
+            m.rates.into()
+        };
+        let feedback = DriveFeedback {
+            version: WIRE_VERSION,
+            reserved: 0,
+            sequence,
+            timestamp_ns: now,
+            period_ns,
+            command_sequence: self.command.map_or(0, |c| c.sequence),
+            commands_missed: self.summary.commands_missed,
+            commands_rejected: self.summary.commands_rejected,
+            length: m.lengths.into(),
+            rate,
+            force,
+            status,
+        };
+        let pose = match m.vision {
+            Some(v) => PoseFeedback {
+                version: WIRE_VERSION,
+                valid: 1,
+                sequence,
+                timestamp_ns: now,
+                rotation: core::array::from_fn(|i| v.rotation[(i / 3, i % 3)]),
+                height: v.height,
+            },
+            None => PoseFeedback {
+                version: WIRE_VERSION,
+                valid: 0,
+                sequence,
+                timestamp_ns: now,
+                rotation: [0.0; 9],
+                height: 0.0,
+            },
+        };
+        (feedback, pose)
+    }
+}
+
+fn inject(f: &mut DriveFeedback, injection: Option<Injection>, braked: bool, released_at: u64) {
+    let Some(i) = injection else { return };
+    if braked || f.sequence <= released_at {
+        return;
+    }
+    let n = f.sequence - released_at - 1;
+    if n < i.start || n >= i.start + i.count {
+        return;
+    }
+    let before = released_at + i.start;
+    match i.kind {
+        InjectKind::Nan => f.rate[0] = Real::NAN,
+        InjectKind::Repeat => f.sequence = before,
+        InjectKind::Old => f.sequence = before.saturating_sub(5),
+        InjectKind::Stroke => f.length[0] = 10.0,
+        InjectKind::Version => f.version = 99,
+    }
+}
+
+/// Runs the emulator until `stop` is set, the parent process is gone or
+/// `max_duration_s` passed.
+///
+/// # Errors
+/// [`EmulatorError`] if it cannot start.
+pub fn run_emulator(
+    config: &EmulatorConfig,
+    stop: &AtomicBool,
+) -> Result<EmulatorSummary, EmulatorError> {
+    let (node, _) = create_node("pm-drive-emulator", config.domain.as_deref())?;
+    let ports = DrivePorts::open(&node, &config.prefix)?;
+    let params = Params::paper();
+    let plant_config = plant_preset(config.preset, params, config.seed);
+    let start: TaskVector = paper_trajectory(0.0).position;
+    let hold = static_forces(&plant_config.params, &start).ok_or(EmulatorError::StartPose)?;
+    let mut drives = Drives {
+        config: plant_config,
+        plant: Plant::new(plant_config, &start, &hold)?,
+        braked: true,
+        faulted: false,
+        delay: config.preset == Preset::Realistic,
+        pending: hold,
+        command: None,
+        last_command_sequence: None,
+        silent: 0,
+        summary: EmulatorSummary::default(),
+        released_at: 0,
+    };
+    let period_ns = crate::clock::NANOS_PER_SEC / u64::from(config.rate_hz.max(1));
+    let ts = 1.0 / Real::from(config.rate_hz.max(1));
+    let timeout = u64::from(config.command_timeout_periods);
+    let end = monotonic_ns() + (config.max_duration_s * 1e9) as u64;
+    println!(
+        "emulator: ready prefix={} rate_hz={} preset={} pid={}",
+        config.prefix,
+        config.rate_hz,
+        config.preset.name(),
+        std::process::id()
+    );
+    let mut next = monotonic_ns() + period_ns;
+    let mut sequence = 0u64;
+    while !stop.load(Ordering::Relaxed) {
+        if config
+            .parent_pid
+            .is_some_and(|p| std::os::unix::process::parent_id() != p)
+        {
+            println!("emulator: parent process gone, exiting");
+            break;
+        }
+        if monotonic_ns() > end {
+            println!("emulator: max duration reached, exiting");
+            break;
+        }
+        sleep_until(next);
+        sequence += 1;
+        let fresh = drives.receive(&ports);
+        if config.lockstep && !drives.braked && !drives.answered(sequence) {
+            drives.silent = if fresh { 0 } else { drives.silent + 1 };
+            if drives.silent <= timeout {
+                // Hold the clock: this tick happens when the command comes.
+                sequence -= 1;
+                next += period_ns / 10;
+                continue;
+            }
+        }
+        drives.tick(fresh, sequence, timeout, ts);
+        let (mut feedback, pose) = drives.frame(sequence, period_ns);
+        inject(
+            &mut feedback,
+            config.inject,
+            drives.braked,
+            drives.released_at,
+        );
+        // Lost frames are the daemon's to detect (sequence gaps, watchdog).
+        let _ = send(&ports.feedback, feedback);
+        let _ = send(&ports.pose, pose);
+        let _ = ports.feedback_notifier.notify();
+        drives.summary.frames += 1;
+        next += period_ns;
+        let now = monotonic_ns();
+        if now > next {
+            let behind = (now - next) / period_ns + 1;
+            drives.summary.overruns += behind;
+            next += behind * period_ns;
+        }
+    }
+    let s = drives.summary;
+    println!(
+        "emulator: exit frames={} commands_missed={} commands_rejected={} overruns={} brakes={}",
+        s.frames, s.commands_missed, s.commands_rejected, s.overruns, s.brakes
+    );
+    Ok(s)
+}

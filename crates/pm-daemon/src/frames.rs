@@ -1,0 +1,595 @@
+//! The wire types: every frame that crosses a process boundary, and their
+//! validation. The daemon, the drive emulator and the tests share this one
+//! definition.
+//!
+//! ## Layout rules
+//! Every frame is `#[repr(C)]`, `Copy`, made of fixed-size plain fields
+//! (integers, `f64`, arrays of them), so it lives in iceoryx2's shared memory
+//! as is ([`ZeroCopySend`], with an explicit type name that both sides must
+//! agree on). Arrays over limbs are in limb order 1–4 (SPEC §2), arrays over
+//! task coordinates in `(z, α, β)` order (SPEC §1). Units are SI.
+//!
+//! * `version`: [`WIRE_VERSION`]; a frame of another version is rejected.
+//! * `sequence`: numbers the frames of one publisher from 0, +1 per frame.
+//!   A receiver accepts only increasing sequences ([`check_sequence`]).
+//! * `timestamp_ns`: `CLOCK_MONOTONIC` of the publishing host
+//!   ([`crate::clock::monotonic_ns`]) when the frame was made. The daemon and
+//!   the emulator run on one host, so the two clocks are the same clock.
+//!
+//! ## Sign conventions
+//! Forces are along each limb's unit direction `s_i`, positive pushing the
+//! platform away from the base (SPEC §2); rates are `ḋ_i`, positive
+//! extending.
+
+use iceoryx2::prelude::ZeroCopySend;
+use pm_core::control::hybrid::{Measurement, VisionPose};
+use pm_core::trajectory::Reference;
+use pm_core::{JointVector, Mat3, Params, TaskVector};
+
+/// Version of every frame layout in this module; bump on any change.
+pub const WIRE_VERSION: u32 = 1;
+
+/// Drive status bit: the drive's power stage is enabled and follows the
+/// commanded force.
+pub const STATUS_ENABLED: u32 = 1 << 0;
+/// Drive status bit: the holding brake is engaged (the limb is locked).
+pub const STATUS_BRAKED: u32 = 1 << 1;
+/// Drive status bit: the drive reports a fault (it brakes and needs a reset).
+pub const STATUS_FAULT: u32 = 1 << 2;
+/// Drive status bit: the commanded force exceeded the drive's limit.
+pub const STATUS_LIMITED: u32 = 1 << 3;
+
+/// All four limbs in a [`DriveCommand::enable`] mask.
+pub const ENABLE_ALL: u32 = 0b1111;
+
+/// `pm/<prefix>/feedback`: what the four drives measured at one tick of the
+/// drive cycle, published by the drives (the emulator) once per period.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pm::DriveFeedback::v1")]
+pub struct DriveFeedback {
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// Reserved, zero (keeps the `u64`s aligned without implicit padding).
+    pub reserved: u32,
+    /// Frame number (drive cycle tick), +1 per period.
+    pub sequence: u64,
+    /// When the sensors were read (`CLOCK_MONOTONIC`, ns).
+    pub timestamp_ns: u64,
+    /// The drive cycle period (ns): the drives own the cycle clock.
+    pub period_ns: u64,
+    /// `sequence` of the last command the drives accepted (0 before any):
+    /// the daemon's half of the hand-shake.
+    pub command_sequence: u64,
+    /// Ticks at which the drives, enabled, had no command computed from the
+    /// previous feedback frame (the command came late or not at all).
+    pub commands_missed: u64,
+    /// Commands the drives rejected (bad version, non-finite, old sequence).
+    pub commands_rejected: u64,
+    /// Limb lengths `d_i` from the encoders (m).
+    pub length: [f64; 4],
+    /// Limb rates `ḋ_i` from the drives' velocity estimate (m/s).
+    pub rate: [f64; 4],
+    /// Force delivered along each limb (N): limb 4's is its load cell, the
+    /// force-controlled limb's sensor; limbs 1–3 report their drive's
+    /// estimate.
+    pub force: [f64; 4],
+    /// Per-limb status bits (`STATUS_*`).
+    pub status: [u32; 4],
+}
+
+/// `pm/<prefix>/pose`: the vision sensor's platform pose (paper §5), with
+/// the `sequence` of the [`DriveFeedback`] frame of the same tick.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pm::PoseFeedback::v1")]
+pub struct PoseFeedback {
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// 1 if the sensor saw the platform, 0 if not (the other fields are then
+    /// meaningless).
+    pub valid: u32,
+    /// Sequence of the feedback frame taken at the same tick.
+    pub sequence: u64,
+    /// When the image was taken (`CLOCK_MONOTONIC`, ns).
+    pub timestamp_ns: u64,
+    /// Rotation `R` (base from platform), row-major.
+    pub rotation: [f64; 9],
+    /// Height z of the platform centre A (m).
+    pub height: f64,
+}
+
+/// How a drive uses its [`DriveCommand`] force.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum DriveMode {
+    /// Track the commanded force.
+    Force = 1,
+    /// Safe stop, holding: the command carries the static forces that hold
+    /// the current pose, limited in magnitude; the drive engages its brake.
+    Hold = 2,
+    /// Safe stop, torque off: zero force; the drive engages its brake.
+    ZeroForce = 3,
+}
+
+impl DriveMode {
+    /// The mode with this wire value.
+    #[must_use]
+    pub const fn from_wire(value: u32) -> Option<Self> {
+        match value {
+            1 => Some(Self::Force),
+            2 => Some(Self::Hold),
+            3 => Some(Self::ZeroForce),
+            _ => None,
+        }
+    }
+}
+
+/// `pm/<prefix>/command`: the forces for the four drives, published by the
+/// daemon once per feedback frame. The service admits exactly one
+/// publisher ([`crate::services`]).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pm::DriveCommand::v1")]
+pub struct DriveCommand {
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// Bit i set: limb i+1 enabled ([`ENABLE_ALL`] to run). Clear: the
+    /// drive brakes.
+    pub enable: u32,
+    /// Frame number, +1 per command; a daemon starts at its start time in
+    /// ns, so that a restarted daemon's commands are newer than its
+    /// predecessor's.
+    pub sequence: u64,
+    /// `sequence` of the feedback frame this command was computed from.
+    pub reply_to: u64,
+    /// When the command was sent (`CLOCK_MONOTONIC`, ns).
+    pub timestamp_ns: u64,
+    /// Commanded force `Γ_i` (N).
+    pub force: [f64; 4],
+    /// Per-limb [`DriveMode`] wire value.
+    pub mode: [u32; 4],
+}
+
+/// `pm/<prefix>/reference`: one reference sample `(X_d, Ẋ_d, Ẍ_d)`, so that
+/// an external planner can stream a trajectory.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pm::ReferenceInput::v1")]
+pub struct ReferenceInput {
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Frame number, +1 per sample.
+    pub sequence: u64,
+    /// When the sample was made (`CLOCK_MONOTONIC`, ns).
+    pub timestamp_ns: u64,
+    /// `X_d = [z, α, β]` (m, rad, rad).
+    pub position: [f64; 3],
+    /// `Ẋ_d` (per s).
+    pub velocity: [f64; 3],
+    /// `Ẍ_d` (per s²).
+    pub acceleration: [f64; 3],
+}
+
+/// `pm/<prefix>/status`: the daemon's state and loop statistics, published
+/// at about 10 Hz and once more on exit.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("pm::DaemonStatus::v1")]
+pub struct DaemonStatus {
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// [`crate::state::State`] wire value.
+    pub state: u32,
+    /// Frame number, +1 per status.
+    pub sequence: u64,
+    /// When the status was made (`CLOCK_MONOTONIC`, ns).
+    pub timestamp_ns: u64,
+    /// [`crate::state::StopReason`] wire value (0 while none).
+    pub reason: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Loop cycles so far (feedback frames processed plus watchdog wake-ups).
+    pub cycles: u64,
+    /// Sequence of the last accepted feedback frame.
+    pub feedback_sequence: u64,
+    /// Cycles whose command reached the drives later than one period after
+    /// their feedback was sampled.
+    pub overruns: u64,
+    /// Feedback frames that were never processed (a newer one was taken).
+    pub skipped_frames: u64,
+    /// Rejected feedback frames: wrong version, non-finite, out of stroke,
+    /// repeated or old sequence, too old.
+    pub rejected: [u64; 5],
+    /// Records the recording thread could not take (queue full).
+    pub dropped_records: u64,
+    /// Heap allocations by the loop thread since the loop started.
+    pub loop_allocations: u64,
+    /// Period jitter (|period − nominal|) p50, p99, max (ns).
+    pub jitter_ns: [u64; 3],
+    /// Compute time per cycle p50, p99, max (ns).
+    pub compute_ns: [u64; 3],
+    /// Feedback-to-command latency p50, p99, max (ns).
+    pub latency_ns: [u64; 3],
+}
+
+/// Why a frame was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum FrameError {
+    /// The frame's layout version is not [`WIRE_VERSION`].
+    #[error("wire version {found}, expected {expected}")]
+    Version {
+        /// The frame's version.
+        found: u32,
+        /// [`WIRE_VERSION`].
+        expected: u32,
+    },
+    /// A field holds a NaN or an infinity.
+    #[error("field `{field}` is not finite")]
+    NotFinite {
+        /// The field's name.
+        field: &'static str,
+    },
+    /// A limb length lies outside the stroke of the parameters.
+    #[error("limb {limb} length {length} m is out of stroke")]
+    OutOfStroke {
+        /// Limb number, 1–4.
+        limb: usize,
+        /// The length (m).
+        length: f64,
+    },
+    /// The sequence number repeats the previous frame's.
+    #[error("sequence {found} repeats the previous frame")]
+    RepeatedSequence {
+        /// The frame's sequence.
+        found: u64,
+    },
+    /// The sequence number is older than the previous frame's.
+    #[error("sequence {found} is older than the previous frame's {previous}")]
+    OldSequence {
+        /// The previous accepted sequence.
+        previous: u64,
+        /// The frame's sequence.
+        found: u64,
+    },
+    /// The frame is older than allowed.
+    #[error("frame is {age_ns} ns old, the limit is {limit_ns} ns")]
+    Stale {
+        /// Its age (ns).
+        age_ns: u64,
+        /// The limit (ns).
+        limit_ns: u64,
+    },
+    /// An enumerated field has no defined meaning.
+    #[error("field `{field}` has the undefined value {value}")]
+    Undefined {
+        /// The field's name.
+        field: &'static str,
+        /// Its value.
+        value: u32,
+    },
+}
+
+impl FrameError {
+    /// Index of this error in [`DaemonStatus::rejected`]: version (and
+    /// undefined values), non-finite, out of stroke, sequence, stale.
+    #[must_use]
+    pub const fn counter(&self) -> usize {
+        match self {
+            Self::Version { .. } | Self::Undefined { .. } => 0,
+            Self::NotFinite { .. } => 1,
+            Self::OutOfStroke { .. } => 2,
+            Self::RepeatedSequence { .. } | Self::OldSequence { .. } => 3,
+            Self::Stale { .. } => 4,
+        }
+    }
+}
+
+/// Names of the [`DaemonStatus::rejected`] counters, in order.
+pub const REJECTION_NAMES: [&str; 5] = [
+    "version",
+    "not-finite",
+    "out-of-stroke",
+    "sequence",
+    "stale",
+];
+
+fn check_version(version: u32) -> Result<(), FrameError> {
+    if version == WIRE_VERSION {
+        Ok(())
+    } else {
+        Err(FrameError::Version {
+            found: version,
+            expected: WIRE_VERSION,
+        })
+    }
+}
+
+fn check_finite(field: &'static str, values: &[f64]) -> Result<(), FrameError> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(FrameError::NotFinite { field })
+    }
+}
+
+/// Accepts `found` after the previously accepted `previous` (`None`: the
+/// first frame) only if it is newer.
+///
+/// # Errors
+/// [`FrameError::RepeatedSequence`] or [`FrameError::OldSequence`].
+pub fn check_sequence(previous: Option<u64>, found: u64) -> Result<(), FrameError> {
+    match previous {
+        Some(p) if found == p => Err(FrameError::RepeatedSequence { found }),
+        Some(p) if found < p => Err(FrameError::OldSequence { previous: p, found }),
+        _ => Ok(()),
+    }
+}
+
+/// Accepts a frame stamped `timestamp_ns` at time `now_ns` if it is at most
+/// `limit_ns` old (a frame stamped in the future by up to the limit counts
+/// as fresh).
+///
+/// # Errors
+/// [`FrameError::Stale`].
+pub fn check_age(timestamp_ns: u64, now_ns: u64, limit_ns: u64) -> Result<(), FrameError> {
+    let age_ns = now_ns.saturating_sub(timestamp_ns);
+    if age_ns <= limit_ns {
+        Ok(())
+    } else {
+        Err(FrameError::Stale { age_ns, limit_ns })
+    }
+}
+
+impl DriveFeedback {
+    /// Checks what can be checked of the frame alone: version, every value
+    /// finite, every length inside the stroke of `params`.
+    ///
+    /// # Errors
+    /// The first [`FrameError`] found, in that order.
+    pub fn validate(&self, params: &Params) -> Result<(), FrameError> {
+        check_version(self.version)?;
+        check_finite("length", &self.length)?;
+        check_finite("rate", &self.rate)?;
+        check_finite("force", &self.force)?;
+        let v = params.values();
+        match self
+            .length
+            .iter()
+            .position(|&d| d < v.stroke_min || d > v.stroke_max)
+        {
+            Some(i) => Err(FrameError::OutOfStroke {
+                limb: i + 1,
+                length: self.length[i],
+            }),
+            None => Ok(()),
+        }
+    }
+
+    /// Whether any limb has status bit `bit`.
+    #[must_use]
+    pub fn any_status(&self, bit: u32) -> bool {
+        self.status.iter().any(|s| s & bit != 0)
+    }
+
+    /// The controller's [`Measurement`] of this frame (limb 4's force is its
+    /// sensor), with the vision pose if given.
+    #[must_use]
+    pub fn measurement(&self, vision: Option<VisionPose>) -> Measurement {
+        Measurement {
+            lengths: JointVector::from(self.length),
+            rates: JointVector::from(self.rate),
+            force: self.force[3],
+            vision,
+        }
+    }
+}
+
+impl PoseFeedback {
+    /// Checks version, validity flag and finiteness.
+    ///
+    /// # Errors
+    /// The first [`FrameError`] found.
+    pub fn validate(&self) -> Result<(), FrameError> {
+        check_version(self.version)?;
+        if self.valid > 1 {
+            return Err(FrameError::Undefined {
+                field: "valid",
+                value: self.valid,
+            });
+        }
+        check_finite("rotation", &self.rotation)?;
+        check_finite("height", &[self.height])
+    }
+
+    /// The controller's [`VisionPose`], `None` if the sensor saw nothing.
+    #[must_use]
+    pub fn vision_pose(&self) -> Option<VisionPose> {
+        (self.valid == 1).then(|| VisionPose {
+            rotation: Mat3::from_row_slice(&self.rotation),
+            height: self.height,
+        })
+    }
+}
+
+impl DriveCommand {
+    /// Checks version, finite forces and defined modes.
+    ///
+    /// # Errors
+    /// The first [`FrameError`] found.
+    pub fn validate(&self) -> Result<(), FrameError> {
+        check_version(self.version)?;
+        check_finite("force", &self.force)?;
+        match self
+            .mode
+            .iter()
+            .find(|m| DriveMode::from_wire(**m).is_none())
+        {
+            Some(&value) => Err(FrameError::Undefined {
+                field: "mode",
+                value,
+            }),
+            None => Ok(()),
+        }
+    }
+
+    /// Whether every limb is enabled in force mode: the drives follow
+    /// [`Self::force`]; anything else makes them brake.
+    #[must_use]
+    pub fn runs(&self) -> bool {
+        self.enable == ENABLE_ALL && self.mode.iter().all(|m| *m == DriveMode::Force as u32)
+    }
+}
+
+impl ReferenceInput {
+    /// The frame of a reference sample.
+    #[must_use]
+    pub fn new(sequence: u64, timestamp_ns: u64, reference: &Reference) -> Self {
+        Self {
+            version: WIRE_VERSION,
+            reserved: 0,
+            sequence,
+            timestamp_ns,
+            position: reference.position.into(),
+            velocity: reference.velocity.into(),
+            acceleration: reference.acceleration.into(),
+        }
+    }
+
+    /// Checks version and finiteness.
+    ///
+    /// # Errors
+    /// The first [`FrameError`] found.
+    pub fn validate(&self) -> Result<(), FrameError> {
+        check_version(self.version)?;
+        check_finite("position", &self.position)?;
+        check_finite("velocity", &self.velocity)?;
+        check_finite("acceleration", &self.acceleration)
+    }
+
+    /// The controller's [`Reference`].
+    #[must_use]
+    pub fn reference(&self) -> Reference {
+        Reference {
+            position: TaskVector::from(self.position),
+            velocity: TaskVector::from(self.velocity),
+            acceleration: TaskVector::from(self.acceleration),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pm_core::inverse_kinematics::inverse_kinematics;
+
+    fn feedback() -> DriveFeedback {
+        let params = Params::paper();
+        let limbs = inverse_kinematics(&params, &TaskVector::new(0.7, 0.1, 0.2)).unwrap();
+        DriveFeedback {
+            version: WIRE_VERSION,
+            reserved: 0,
+            sequence: 7,
+            timestamp_ns: 1000,
+            period_ns: 1_000_000,
+            command_sequence: 0,
+            commands_missed: 0,
+            commands_rejected: 0,
+            length: limbs.lengths.into(),
+            rate: [0.0; 4],
+            force: [40.0; 4],
+            status: [STATUS_ENABLED; 4],
+        }
+    }
+
+    #[test]
+    fn feedback_checks_each_field() {
+        let params = Params::paper();
+        assert_eq!(feedback().validate(&params), Ok(()));
+        let mut f = feedback();
+        f.version = 0;
+        assert!(matches!(
+            f.validate(&params),
+            Err(FrameError::Version { found: 0, .. })
+        ));
+        let mut f = feedback();
+        f.rate[2] = f64::NAN;
+        assert_eq!(
+            f.validate(&params),
+            Err(FrameError::NotFinite { field: "rate" })
+        );
+        let mut f = feedback();
+        f.length[1] = 10.0;
+        assert_eq!(
+            f.validate(&params),
+            Err(FrameError::OutOfStroke {
+                limb: 2,
+                length: 10.0
+            })
+        );
+    }
+
+    #[test]
+    fn sequences_must_increase() {
+        assert_eq!(check_sequence(None, 0), Ok(()));
+        assert_eq!(check_sequence(Some(3), 5), Ok(()));
+        assert_eq!(
+            check_sequence(Some(3), 3),
+            Err(FrameError::RepeatedSequence { found: 3 })
+        );
+        assert_eq!(
+            check_sequence(Some(3), 2),
+            Err(FrameError::OldSequence {
+                previous: 3,
+                found: 2
+            })
+        );
+    }
+
+    #[test]
+    fn age_limit_is_inclusive() {
+        assert_eq!(check_age(100, 150, 50), Ok(()));
+        assert_eq!(check_age(200, 150, 50), Ok(()));
+        assert_eq!(
+            check_age(100, 151, 50),
+            Err(FrameError::Stale {
+                age_ns: 51,
+                limit_ns: 50
+            })
+        );
+    }
+
+    #[test]
+    fn command_modes_and_enable() {
+        let mut c = DriveCommand {
+            version: WIRE_VERSION,
+            enable: ENABLE_ALL,
+            sequence: 1,
+            reply_to: 0,
+            timestamp_ns: 0,
+            force: [1.0; 4],
+            mode: [DriveMode::Force as u32; 4],
+        };
+        assert_eq!(c.validate(), Ok(()));
+        assert!(c.runs());
+        c.enable = 0b0111;
+        assert!(!c.runs());
+        c.mode[0] = 9;
+        assert_eq!(
+            c.validate(),
+            Err(FrameError::Undefined {
+                field: "mode",
+                value: 9
+            })
+        );
+    }
+
+    #[test]
+    fn reference_round_trips() {
+        let r = pm_core::trajectory::paper_trajectory(0.3);
+        assert_eq!(ReferenceInput::new(1, 2, &r).reference(), r);
+    }
+}

@@ -1,0 +1,507 @@
+//! `pm-daemon`: the controller PC's loop, and (`pm-daemon emulator`) the
+//! drive emulator.
+//!
+//! ```text
+//! cargo run --release -p pm-daemon                         # emulator child, paper trajectory, 5 s at 1 kHz
+//! cargo run --release -p pm-daemon -- --rate 10000 --duration 2 --out run.mcap
+//! cargo run --release -p pm-daemon -- --config daemon.toml --drives external
+//! cargo run --release -p pm-daemon -- emulator --prefix lab    # drives for an external daemon
+//! ```
+//!
+//! Exit codes: 0 the run completed (or was stopped by SIGINT/SIGTERM);
+//! 2 bad configuration or arguments; 3 safe stop (watchdog, rejected frames,
+//! drives stopped); 4 fault; 5 start-up failure (services, a daemon already
+//! running under the prefix, no drives, recording file).
+
+use clap::{Args, Parser, Subcommand};
+use core::sync::atomic::{AtomicBool, Ordering};
+use core::time::Duration;
+use pm_core::Params;
+use pm_core::control::hybrid::PoseSource;
+use pm_daemon::alloc_count::CountingAllocator;
+use pm_daemon::config::{Config, ConfigError, DriveSource, PoseSourceName, PresetName};
+use pm_daemon::daemon::{Daemon, Outcome};
+use pm_daemon::emulator::{EmulatorConfig, InjectKind, Injection, run_emulator};
+use pm_daemon::frames::REJECTION_NAMES;
+use pm_daemon::process::ChildProcess;
+use pm_daemon::realtime::{RealtimeRequest, apply};
+use pm_daemon::record::{WriterConfig, spawn};
+use pm_daemon::services::{DaemonPorts, create_node};
+use pm_daemon::state::{State, StopReason};
+use pm_sim::metrics::Metrics;
+use pm_sim::scenario::paper_scenario;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+const EXIT_CONFIG: u8 = 2;
+const EXIT_SAFE_STOP: u8 = 3;
+const EXIT_FAULT: u8 = 4;
+const EXIT_STARTUP: u8 = 5;
+
+#[derive(Parser)]
+#[command(
+    name = "pm-daemon",
+    version,
+    about = "Real-time control loop of the 2RPU-2SPR tilting head over iceoryx2",
+    args_conflicts_with_subcommands = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Sub>,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(Subcommand)]
+enum Sub {
+    /// Play the four drives with the pm-sim plant in real time.
+    Emulator(EmulatorArgs),
+}
+
+#[derive(Args)]
+struct RunArgs {
+    /// TOML configuration file (every key optional; see the crate docs).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Trajectory length (s); overrides run.duration_s.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Drive cycle rate (Hz); overrides run.rate_hz.
+    #[arg(long)]
+    rate: Option<u32>,
+    /// Service prefix (services are pm/<prefix>/...); overrides services.prefix.
+    #[arg(long)]
+    prefix: Option<String>,
+    /// iceoryx2 domain (prefix of its files); overrides services.domain.
+    #[arg(long)]
+    domain: Option<String>,
+    /// Start the emulator as a child, or wait for external drives; overrides drives.source.
+    #[arg(long, value_enum)]
+    drives: Option<DriveSource>,
+    /// Emulator plant preset; overrides drives.preset.
+    #[arg(long, value_enum)]
+    preset: Option<PresetName>,
+    /// MCAP recording file; overrides recording.path.
+    #[arg(long, value_name = "FILE.mcap")]
+    out: Option<PathBuf>,
+    /// Do not record.
+    #[arg(long)]
+    no_record: bool,
+}
+
+#[derive(Args)]
+struct EmulatorArgs {
+    /// Service prefix.
+    #[arg(long, default_value = "default")]
+    prefix: String,
+    /// iceoryx2 domain (prefix of its files).
+    #[arg(long)]
+    domain: Option<String>,
+    /// Drive cycle rate (Hz).
+    #[arg(long, default_value_t = 1000)]
+    rate: u32,
+    /// Plant preset.
+    #[arg(long, value_enum, default_value_t = PresetName::Ideal)]
+    preset: PresetName,
+    /// Sensor-noise seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Brake after this many periods without a command.
+    #[arg(long, default_value_t = 500)]
+    command_timeout_periods: u32,
+    /// Exit when this process is no longer the parent.
+    #[arg(long)]
+    parent_pid: Option<u32>,
+    /// Exit after this long in any case (s).
+    #[arg(long, default_value_t = 3600.0)]
+    max_duration: f64,
+    /// SCHED_FIFO priority (1–99) of the emulator's loop; a refusal is a warning.
+    #[arg(long)]
+    fifo_priority: Option<i32>,
+    /// Lock the emulator's memory (mlockall); a refusal is a warning.
+    #[arg(long)]
+    lock_memory: bool,
+    /// Lock-step: each tick waits for the command of the previous frame
+    /// (simulation in the loop, not real time).
+    #[arg(long)]
+    lockstep: bool,
+    /// Corrupt feedback frames after the release (tests).
+    #[arg(long, value_enum)]
+    inject: Option<InjectKind>,
+    /// First corrupted frame, counted from the release.
+    #[arg(long, default_value_t = 100)]
+    inject_start: u64,
+    /// Frames corrupted.
+    #[arg(long, default_value_t = 1)]
+    inject_count: u64,
+}
+
+fn install_signal_handler() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)) {
+        eprintln!("warning: cannot install the SIGINT/SIGTERM handler: {e}");
+    }
+    stop
+}
+
+fn emulator(args: &EmulatorArgs) -> ExitCode {
+    if !pm_daemon::config::valid_prefix(&args.prefix) {
+        eprintln!(
+            "pm-daemon emulator: --prefix {:?} is not a valid prefix",
+            args.prefix
+        );
+        return ExitCode::from(EXIT_CONFIG);
+    }
+    if let Some(d) = &args.domain
+        && !(pm_daemon::config::valid_prefix(d) && d.len() <= 32)
+    {
+        eprintln!("pm-daemon emulator: --domain {d:?} is not a valid domain");
+        return ExitCode::from(EXIT_CONFIG);
+    }
+    if !(1..=pm_daemon::config::MAX_RATE_HZ).contains(&args.rate) {
+        eprintln!(
+            "pm-daemon emulator: --rate {} must be 1–20000 Hz",
+            args.rate
+        );
+        return ExitCode::from(EXIT_CONFIG);
+    }
+    let stop = install_signal_handler();
+    for warning in apply(&RealtimeRequest {
+        lock_memory: args.lock_memory,
+        cpu: None,
+        fifo_priority: args.fifo_priority,
+    }) {
+        eprintln!("emulator warning: {warning}");
+    }
+    let config = EmulatorConfig {
+        prefix: args.prefix.clone(),
+        domain: args.domain.clone(),
+        rate_hz: args.rate,
+        preset: args.preset.preset(),
+        seed: args.seed,
+        command_timeout_periods: args.command_timeout_periods.max(1),
+        parent_pid: args.parent_pid,
+        max_duration_s: args.max_duration,
+        lockstep: args.lockstep,
+        inject: args.inject.map(|kind| Injection {
+            kind,
+            start: args.inject_start,
+            count: args.inject_count,
+        }),
+    };
+    match run_emulator(&config, &stop) {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("pm-daemon emulator: {e}");
+            ExitCode::from(EXIT_STARTUP)
+        }
+    }
+}
+
+fn load_config(args: &RunArgs) -> Result<Config, ConfigError> {
+    let mut c = match &args.config {
+        Some(path) => Config::load(path)?,
+        None => Config::default(),
+    };
+    if let Some(d) = args.duration {
+        c.run.duration_s = d;
+    }
+    if let Some(r) = args.rate {
+        c.run.rate_hz = r;
+    }
+    if let Some(p) = &args.prefix {
+        c.services.prefix.clone_from(p);
+    }
+    if let Some(d) = &args.domain {
+        c.services.domain = Some(d.clone());
+    }
+    if let Some(d) = args.drives {
+        c.drives.source = d;
+    }
+    if let Some(p) = args.preset {
+        c.drives.preset = p;
+    }
+    if let Some(o) = &args.out {
+        c.recording.path.clone_from(o);
+    }
+    if args.no_record {
+        c.recording.enabled = false;
+    }
+    c.validate()?;
+    Ok(c)
+}
+
+fn emulator_args(c: &Config) -> Vec<String> {
+    let handshake = c.drives.handshake_timeout_s;
+    let mut args: Vec<String> = vec![
+        "emulator".into(),
+        "--prefix".into(),
+        c.services.prefix.clone(),
+        "--rate".into(),
+        c.run.rate_hz.to_string(),
+        "--preset".into(),
+        c.drives.preset.name().into(),
+        "--seed".into(),
+        c.drives.seed.to_string(),
+        "--command-timeout-periods".into(),
+        c.drives.command_timeout_periods.to_string(),
+        "--parent-pid".into(),
+        std::process::id().to_string(),
+        "--max-duration".into(),
+        (c.run.duration_s + handshake + 60.0).to_string(),
+    ];
+    if let Some(d) = &c.services.domain {
+        args.extend(["--domain".into(), d.clone()]);
+    }
+    if c.drives.lockstep {
+        args.push("--lockstep".into());
+    }
+    if let Some(p) = c.realtime.fifo_priority {
+        args.extend(["--fifo-priority".into(), p.to_string()]);
+    }
+    if c.realtime.lock_memory {
+        args.push("--lock-memory".into());
+    }
+    args
+}
+
+/// Waits for the first feedback frame, giving up early if the emulator
+/// child exits.
+fn wait_for_drives(
+    ports: &DaemonPorts,
+    child: &mut Option<ChildProcess>,
+    config: &Config,
+) -> Result<(), String> {
+    let until =
+        std::time::Instant::now() + Duration::from_secs_f64(config.drives.handshake_timeout_s);
+    loop {
+        if ports.feedback.has_samples().unwrap_or(false) {
+            return Ok(());
+        }
+        if let Some(c) = child.as_mut()
+            && let Some(status) = c.exited()
+        {
+            return Err(format!(
+                "the drive emulator exited before publishing ({status})"
+            ));
+        }
+        if std::time::Instant::now() > until {
+            return Err(format!(
+                "no feedback on pm/{}/feedback within drives.handshake_timeout_s = {} s",
+                config.services.prefix, config.drives.handshake_timeout_s
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn print_metrics(m: &Metrics) {
+    let mm = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:10.3e}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    println!(
+        "tracking: controller {} | mode {} | preset {} | {:.3} s, {} samples",
+        m.controller, m.mode, m.preset, m.duration, m.samples
+    );
+    println!("                          limb 1     limb 2     limb 3     limb 4");
+    println!("joint RMS [0,T] (m)    {}", mm(&m.joint_rms_0_5));
+    println!("joint RMS [1,T] (m)    {}", mm(&m.joint_rms_1_5));
+    println!("joint max [1,T] (m)    {}", mm(&m.joint_max_1_5));
+    println!("peak |Γ| (N)           {}", mm(&m.peak_force));
+    println!(
+        "task RMS [1,T]: z {:.3e} m, alpha {:.3e} rad, beta {:.3e} rad | stable: {}",
+        m.task_rms_1_5[0], m.task_rms_1_5[1], m.task_rms_1_5[2], m.stable
+    );
+}
+
+fn metadata(c: &Config, o: &Outcome) -> BTreeMap<String, String> {
+    let mut m = BTreeMap::new();
+    let mut put = |k: &str, v: String| {
+        m.insert(k.to_owned(), v);
+    };
+    put("state", o.state.name().into());
+    put("reason", o.reason.map_or("none", StopReason::name).into());
+    put("prefix", c.services.prefix.clone());
+    put("rate_hz", c.run.rate_hz.to_string());
+    put("preset", c.drives.preset.name().into());
+    put("cycles", o.cycles.to_string());
+    put("steps", o.steps.to_string());
+    put("overruns", o.stats.overruns.to_string());
+    put("skipped_frames", o.stats.skipped_frames.to_string());
+    put("dropped_records", o.dropped_records.to_string());
+    put("loop_allocations", o.loop_allocations.to_string());
+    for (name, count) in REJECTION_NAMES.iter().zip(o.rejected) {
+        put(&format!("rejected_{name}"), count.to_string());
+    }
+    for (name, h) in [
+        ("jitter", &o.stats.jitter),
+        ("compute", &o.stats.compute),
+        ("latency", &o.stats.latency),
+    ] {
+        let [p50, p99, max] = h.summary();
+        put(&format!("{name}_p50_ns"), p50.to_string());
+        put(&format!("{name}_p99_ns"), p99.to_string());
+        put(&format!("{name}_max_ns"), max.to_string());
+    }
+    if let Some(f) = &o.last_feedback {
+        put("drive_commands_missed", f.commands_missed.to_string());
+        put("drive_commands_rejected", f.commands_rejected.to_string());
+    }
+    m
+}
+
+fn daemon(args: &RunArgs) -> ExitCode {
+    let config = match load_config(args) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("pm-daemon: {e}");
+            return ExitCode::from(EXIT_CONFIG);
+        }
+    };
+    match run_daemon(&config) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("pm-daemon: {e}");
+            ExitCode::from(EXIT_STARTUP)
+        }
+    }
+}
+
+fn run_daemon(config: &Config) -> Result<ExitCode, String> {
+    let stop = install_signal_handler();
+    let prefix = &config.services.prefix;
+    let (node, cleanup) =
+        create_node("pm-daemon", config.services.domain.as_deref()).map_err(|e| e.to_string())?;
+    if cleanup.dead_nodes > 0 {
+        println!(
+            "removed the stale resources of {} dead iceoryx2 node(s) ({} failed)",
+            cleanup.removed, cleanup.failed
+        );
+    }
+    let ports = DaemonPorts::open(&node, prefix).map_err(|e| e.to_string())?;
+    println!(
+        "pm-daemon: services pm/{prefix}/{{command,feedback,pose,reference,status}}, rate {} Hz, duration {} s",
+        config.run.rate_hz, config.run.duration_s
+    );
+    let c = &config.controller;
+    let mut scenario = paper_scenario(
+        c.controller_kind(),
+        c.hybrid_mode(),
+        config.drives.preset.preset(),
+        c.gain_set(),
+        Params::paper(),
+        config.drives.seed,
+    )
+    .map_err(|e| format!("controller: {e}"))?;
+    scenario.duration = config.run.duration_s;
+    scenario.controller.sample_time = 1.0 / f64::from(config.run.rate_hz);
+    scenario.controller.force_limit = pm_core::JointVector::repeat(c.force_limit_n);
+    scenario.controller.pose_source = match c.pose_source {
+        PoseSourceName::ForwardKinematics => PoseSource::ForwardKinematics,
+        PoseSourceName::Vision => PoseSource::Vision,
+    };
+    let r = &config.recording;
+    let (records, writer) = spawn(WriterConfig {
+        path: r.enabled.then(|| r.path.clone()),
+        scenario,
+        capacity: r.queue_capacity,
+    })
+    .map_err(|e| format!("recording: {e}"))?;
+    let mut child = match config.drives.source {
+        DriveSource::External => None,
+        DriveSource::Emulator => {
+            let exe = std::env::current_exe().map_err(|e| format!("own executable: {e}"))?;
+            let child = ChildProcess::spawn(&exe, &emulator_args(config))
+                .map_err(|e| format!("cannot start the drive emulator: {e}"))?;
+            println!("pm-daemon: drive emulator started, pid {}", child.pid());
+            Some(child)
+        }
+    };
+    wait_for_drives(&ports, &mut child, config)?;
+    // Connect to the pose publisher now, not in the first Running cycle.
+    let _ = ports.pose.has_samples();
+    let rt = &config.realtime;
+    for warning in apply(&RealtimeRequest {
+        lock_memory: rt.lock_memory,
+        cpu: rt.cpu,
+        fifo_priority: rt.fifo_priority,
+    }) {
+        eprintln!("warning: {warning}");
+    }
+    let daemon = Daemon::new(config, scenario.controller, ports, Some(records), &stop)
+        .map_err(|e| format!("controller: {e}"))?;
+    let (outcome, records) = daemon.run();
+    if let Some(r) = records {
+        r.finish(metadata(config, &outcome));
+    }
+    let written = writer.join().map_err(|_| "the recording thread panicked")?;
+    if let Some(c) = child {
+        c.stop(Duration::from_secs(3));
+    }
+    report(config, &outcome, &written);
+    let interrupted = stop.load(Ordering::Relaxed);
+    Ok(ExitCode::from(match (outcome.state, outcome.reason) {
+        (State::SafeStop, Some(StopReason::Completed | StopReason::Signal)) => 0,
+        (State::SafeStop, _) => EXIT_SAFE_STOP,
+        (State::Fault, _) => EXIT_FAULT,
+        // Interrupted during the hand-shake: nothing ran, nothing failed.
+        _ if interrupted => 0,
+        _ => EXIT_STARTUP,
+    }))
+}
+
+fn report(config: &Config, o: &Outcome, written: &pm_daemon::record::WriterResult) {
+    println!(
+        "pm-daemon: final state {} ({}) after {} cycles, {} controller steps",
+        o.state,
+        o.reason
+            .map_or("hand-shake not completed", StopReason::name),
+        o.cycles,
+        o.steps
+    );
+    print!("{}", o.stats.report());
+    let rejected: Vec<String> = REJECTION_NAMES
+        .iter()
+        .zip(o.rejected)
+        .map(|(n, c)| format!("{n} {c}"))
+        .collect();
+    println!("rejected feedback frames: {}", rejected.join(", "));
+    println!(
+        "dropped records: {} | allocations in the loop thread: {}",
+        o.dropped_records, o.loop_allocations
+    );
+    if let Some(f) = &o.last_feedback {
+        println!(
+            "drives: commands missed {}, commands rejected {}",
+            f.commands_missed, f.commands_rejected
+        );
+    }
+    print_metrics(&written.metrics);
+    match &written.file {
+        Ok(s) => println!(
+            "recording: {} ({} messages)",
+            config.recording.path.display(),
+            s.messages
+        ),
+        Err(e) if config.recording.enabled => eprintln!("recording failed: {e}"),
+        Err(_) => {}
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    match &cli.command {
+        Some(Sub::Emulator(args)) => emulator(args),
+        None => daemon(&cli.run),
+    }
+}

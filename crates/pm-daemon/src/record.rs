@@ -1,0 +1,342 @@
+//! The recording thread: the loop hands it [`Record`]s through a bounded
+//! queue (`std::sync::mpsc::sync_channel`, whose buffer is allocated when
+//! it is made; the loop only ever `try_send`s, and counts what does not fit
+//! as dropped), and this thread turns them into pm-sim's MCAP messages, so a
+//! daemon recording reads like a simulator recording.
+//!
+//! Per recorded cycle: `/task` (the controller's estimate of X against
+//! X_d), `/joints` (measured lengths and rates against `IK(X_d)`), `/forces`
+//! (commanded Γ, desired τ_d, the drives' reported forces), `/controller`
+//! (state machine state, BP-network gains), `/loop` (period, jitter,
+//! compute, latency, overruns) and `/tf`. A cycle without feedback (a
+//! watchdog wake-up) records `/forces`, `/controller` and `/loop` only;
+//! `/joints` is written exactly for the cycles that had feedback.
+//! At the end, metadata records `metrics` (pm-sim's [`Metrics`] JSON, as
+//! the simulator writes it) and `daemon` (the run's loop statistics).
+//!
+//! The thread also prints every state transition, so the loop never does
+//! I/O itself. The MCAP file is written in chunks at least once per second
+//! of log time (pm-sim's recorder), so a killed daemon leaves a file that
+//! reads up to its last complete chunk.
+
+use crate::frames::{DriveCommand, DriveFeedback, FrameError};
+use crate::state::{State, StopReason};
+use pm_core::control::hybrid::Status;
+use pm_core::inverse_kinematics::inverse_kinematics;
+use pm_core::pose::pose;
+use pm_core::trajectory::Reference;
+use pm_core::{JointVector, Real};
+use pm_sim::metrics::{Metrics, compute_metrics};
+use pm_sim::recording::{
+    ControllerSample, FileSummary, ForceSample, FrameTransform, JointSample, LoopSample, Recorder,
+    RecordingError, TaskSample, Time,
+};
+use pm_sim::scenario::{Sample, Scenario};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::thread::JoinHandle;
+
+/// The loop's timing of one cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CycleTiming {
+    /// Since the previous wake-up (ns).
+    pub period_ns: u64,
+    /// Period minus nominal (ns).
+    pub jitter_ns: i64,
+    /// Wake-up to command sent (ns).
+    pub compute_ns: u64,
+    /// Feedback timestamp to command sent (ns).
+    pub latency_ns: u64,
+    /// Overruns so far.
+    pub overruns: u64,
+}
+
+/// One loop cycle, as the loop saw it. `Copy` and fixed-size: sending it
+/// allocates nothing.
+#[derive(Debug, Clone, Copy)]
+pub struct Record {
+    /// Loop cycle number.
+    pub cycle: u64,
+    /// Trajectory time (s): `(sequence − start) · T_s` from the feedback
+    /// sequence, continued by the watchdog's count when feedback is missing.
+    pub t: Real,
+    /// State after this cycle.
+    pub state: State,
+    /// Why stopped, once stopped.
+    pub reason: Option<StopReason>,
+    /// The feedback frame used (`None`: no frame, a watchdog wake-up).
+    pub feedback: Option<DriveFeedback>,
+    /// A frame rejected this cycle, with its error.
+    pub rejected: Option<(u64, FrameError)>,
+    /// The reference of this cycle.
+    pub reference: Reference,
+    /// The command sent (`None`: none sent).
+    pub command: Option<DriveCommand>,
+    /// The controller's status if it stepped.
+    pub status: Option<Status>,
+    /// The controller's fault, if it returned one.
+    pub fault: Option<pm_core::control::hybrid::Fault>,
+    /// Timing.
+    pub timing: CycleTiming,
+}
+
+/// What the loop sends.
+#[derive(Debug)]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "a record travels by value: boxing it would allocate in the loop"
+)]
+pub enum Message {
+    /// A cycle.
+    Cycle(Record),
+    /// The end: run-level metadata, then finish the file.
+    Finish(BTreeMap<String, String>),
+}
+
+/// The loop's end of the queue.
+#[derive(Debug)]
+pub struct RecordSender {
+    sender: SyncSender<Message>,
+    dropped: u64,
+}
+
+impl RecordSender {
+    /// Queues `record` without blocking; counts it as dropped if the queue
+    /// is full or the writer has gone.
+    pub fn try_send(&mut self, record: &Record) {
+        if self.sender.try_send(Message::Cycle(*record)).is_err() {
+            self.dropped += 1;
+        }
+    }
+
+    /// Records dropped so far.
+    #[must_use]
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// Sends the run-level metadata and ends the queue (blocking: the loop
+    /// is over).
+    pub fn finish(self, metadata: BTreeMap<String, String>) {
+        let _ = self.sender.send(Message::Finish(metadata));
+    }
+}
+
+/// What the writer produced.
+#[derive(Debug)]
+pub struct WriterResult {
+    /// The file's summary, or why writing failed.
+    pub file: Result<FileSummary, RecordingError>,
+    /// Tracking metrics of the Running cycles (pm-sim's definition).
+    pub metrics: Metrics,
+}
+
+/// Where and what to record.
+#[derive(Debug, Clone)]
+pub struct WriterConfig {
+    /// The MCAP file (`None`: metrics and state printing only).
+    pub path: Option<PathBuf>,
+    /// The scenario the run corresponds to (controller parameters,
+    /// labels, sample time) for the metrics.
+    pub scenario: Scenario,
+    /// Records the queue holds.
+    pub capacity: usize,
+}
+
+/// Spawns the writer thread. The queue's buffer is allocated here, before
+/// the loop starts.
+///
+/// # Errors
+/// [`RecordingError::Io`] if the file cannot be created.
+pub fn spawn(
+    config: WriterConfig,
+) -> Result<(RecordSender, JoinHandle<WriterResult>), RecordingError> {
+    let recorder = config.path.as_ref().map(Recorder::create).transpose()?;
+    let (sender, receiver) = sync_channel::<Message>(config.capacity);
+    let handle = std::thread::Builder::new()
+        .name("pm-recorder".into())
+        .spawn(move || write_all(&config, recorder, &receiver))
+        .map_err(|source| RecordingError::Io {
+            path: PathBuf::from("<recording thread>"),
+            source,
+        })?;
+    Ok((RecordSender { sender, dropped: 0 }, handle))
+}
+
+fn describe(r: &Record) -> String {
+    let mut s = format!("state: {} at cycle {} (t = {:.4} s", r.state, r.cycle, r.t);
+    if let Some(f) = &r.feedback {
+        s += &format!(", feedback sequence {}", f.sequence);
+    }
+    s += ")";
+    if let Some(reason) = r.reason {
+        s += &format!(" reason: {reason}");
+    }
+    if let Some(fault) = r.fault {
+        s += &format!(" ({fault})");
+    }
+    s
+}
+
+fn write_all(
+    config: &WriterConfig,
+    mut recorder: Option<Recorder>,
+    receiver: &Receiver<Message>,
+) -> WriterResult {
+    let mut previous_state = State::Init;
+    let mut error: Option<RecordingError> = None;
+    let mut samples: Vec<Sample> = Vec::new();
+    let mut completed = false;
+    let mut rejected_printed = 0;
+    let mut metadata = BTreeMap::new();
+    for message in receiver {
+        let record = match message {
+            Message::Cycle(r) => r,
+            Message::Finish(m) => {
+                metadata = m;
+                break;
+            }
+        };
+        if record.state != previous_state {
+            println!("{}", describe(&record));
+            previous_state = record.state;
+        }
+        if let Some((sequence, e)) = record.rejected
+            && rejected_printed < 20
+        {
+            println!("rejected feedback frame {sequence}: {e}");
+            rejected_printed += 1;
+        }
+        completed |= record.reason == Some(StopReason::Completed);
+        if record.state != State::Init && record.state != State::Ready {
+            if let (Some(f), Some(s)) = (&record.feedback, &record.status) {
+                samples.push(sample(&config.scenario, &record, f, s));
+            }
+            if let Some(r) = recorder.as_mut()
+                && error.is_none()
+                && let Err(e) = write(r, &record, &config.scenario)
+            {
+                error = Some(e);
+            }
+        }
+    }
+    let metrics = compute_metrics(&samples, &config.scenario, completed);
+    let file = match recorder {
+        None => Err(RecordingError::Io {
+            path: PathBuf::from("<recording disabled>"),
+            source: std::io::Error::other("recording disabled"),
+        }),
+        Some(mut r) => match error {
+            Some(e) => Err(e),
+            None => {
+                // Metrics holds plain numbers and strings: this cannot fail.
+                let json = serde_json::to_string(&metrics).unwrap_or_default();
+                r.write_metadata("metrics", [("json".to_owned(), json)])
+                    .and_then(|()| r.write_metadata("daemon", metadata))
+                    .and_then(|()| r.finish())
+            }
+        },
+    };
+    WriterResult { file, metrics }
+}
+
+fn desired_lengths(scenario: &Scenario, reference: &Reference) -> JointVector {
+    inverse_kinematics(&scenario.controller.params, &reference.position)
+        .map_or(JointVector::repeat(Real::NAN), |l| l.lengths)
+}
+
+fn sample(scenario: &Scenario, r: &Record, f: &DriveFeedback, s: &Status) -> Sample {
+    Sample {
+        t: r.t,
+        task: s.task,
+        task_rate: s.task_rate,
+        reference: r.reference,
+        lengths: JointVector::from(f.length),
+        rates: JointVector::from(f.rate),
+        lengths_d: desired_lengths(scenario, &r.reference),
+        command: r.command.map_or(JointVector::repeat(Real::NAN), |c| {
+            JointVector::from(c.force)
+        }),
+        desired_forces: s.desired_forces,
+        transmitted: JointVector::from(f.force),
+        measured_force: f.force[3],
+        status: *s,
+    }
+}
+
+fn write(rec: &mut Recorder, r: &Record, scenario: &Scenario) -> Result<(), RecordingError> {
+    let ns = Time::from_secs_f64(r.t).as_nanos();
+    let nan = JointVector::repeat(Real::NAN);
+    if let Some(s) = &r.status {
+        rec.write(
+            ns,
+            &TaskSample::new(r.t, &s.task, &r.reference.position, &s.task_rate),
+        )?;
+    }
+    if let Some(f) = &r.feedback {
+        rec.write(
+            ns,
+            &JointSample::new(
+                r.t,
+                &JointVector::from(f.length),
+                &desired_lengths(scenario, &r.reference),
+                &JointVector::from(f.rate),
+            ),
+        )?;
+    }
+    let command = r.command.map_or(nan, |c| JointVector::from(c.force));
+    let desired = r.status.map_or(nan, |s| s.desired_forces);
+    let measured = r.feedback.map_or(nan, |f| JointVector::from(f.force));
+    rec.write(ns, &ForceSample::new(r.t, &command, &desired, &measured))?;
+    let gains = r.status.map(|s| s.network_gains);
+    let adaptive = scenario.labels.controller == "bpnn";
+    let gain = |j: usize, k: usize| match gains {
+        Some(g) if adaptive => g[j][k],
+        _ => Real::NAN,
+    };
+    let state = match r.reason {
+        Some(reason) => format!("{} ({reason})", r.state),
+        None => r.state.name().to_owned(),
+    };
+    rec.write(
+        ns,
+        &ControllerSample {
+            t: r.t,
+            controller: scenario.labels.controller.into(),
+            mode: scenario.labels.mode.into(),
+            state,
+            kp_z: gain(0, 0),
+            ki_z: gain(0, 1),
+            kd_z: gain(0, 2),
+            kp_alpha: gain(1, 0),
+            ki_alpha: gain(1, 1),
+            kd_alpha: gain(1, 2),
+            kp_beta: gain(2, 0),
+            ki_beta: gain(2, 1),
+            kd_beta: gain(2, 2),
+        },
+    )?;
+    let t = &r.timing;
+    rec.write(
+        ns,
+        &LoopSample {
+            t: r.t,
+            cycle: r.cycle,
+            period_ns: t.period_ns,
+            jitter_ns: t.jitter_ns,
+            compute_ns: t.compute_ns,
+            latency_ns: t.latency_ns,
+            overruns: t.overruns,
+        },
+    )?;
+    if let Some(s) = &r.status
+        && let Ok(p) = pose(&s.task)
+    {
+        rec.write(
+            ns,
+            &FrameTransform::platform_in_base(Time::from_nanos(ns), &p),
+        )?;
+    }
+    Ok(())
+}

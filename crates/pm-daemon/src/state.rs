@@ -1,0 +1,235 @@
+//! The daemon's state machine.
+//!
+//! ```text
+//!            first valid feedback        drives echo a command
+//!   Init ───────────────────────▶ Ready ───────────────────────▶ Running
+//!     │                             │                              │
+//!     │ signal / hand-shake timeout │                              ├──▶ SafeStop  end of trajectory, signal,
+//!     └─────────────▶ (exit)  ◀─────┘                              │              feedback timeout, rejected
+//!                                                                  │              frames, drives stopped
+//!                                                                  └──▶ Fault     controller fault, drive
+//!                                                                                 fault, start-pose mismatch,
+//!                                                                                 IPC failure
+//! ```
+//!
+//! * **Init**: ports open, no feedback yet; disabled commands only.
+//! * **Ready**: valid feedback frames arrive; the daemon sends disabled
+//!   commands (enable clear, the safe command) until a feedback frame echoes
+//!   one of them (`command_sequence`): both directions are connected, and no
+//!   frame of the run can be lost to a late subscription.
+//! * **Running**: one controller step and one enabled command per feedback
+//!   frame.
+//! * Rejected feedback frames beyond the threshold lead to SafeStop from
+//!   Init and Ready too: drives that deliver nothing usable (out of
+//!   stroke, say) are not waited for.
+//! * **SafeStop** and **Fault**: the safe command with every drive's enable
+//!   cleared (the drives brake). Both latch: no event leaves them but
+//!   [`StateMachine::reset`] (a new run: here, a new process). A fault
+//!   overrides a safe stop; nothing overrides a fault.
+
+use core::fmt;
+
+/// A daemon state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum State {
+    /// Ports open, waiting for the drives.
+    Init = 0,
+    /// Drives seen, hand-shake under way.
+    Ready = 1,
+    /// Controlling.
+    Running = 2,
+    /// Safe stop (latched).
+    SafeStop = 3,
+    /// Fault (latched).
+    Fault = 4,
+}
+
+impl State {
+    /// Lower-case name, as recorded in `/controller.state`.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Init => "init",
+            Self::Ready => "ready",
+            Self::Running => "running",
+            Self::SafeStop => "safe-stop",
+            Self::Fault => "fault",
+        }
+    }
+
+    /// Whether the state is SafeStop or Fault.
+    #[must_use]
+    pub const fn stopped(self) -> bool {
+        matches!(self, Self::SafeStop | Self::Fault)
+    }
+}
+
+impl fmt::Display for State {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Why the daemon left Running (or never got there).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum StopReason {
+    /// The trajectory ran to its end (SafeStop).
+    Completed = 1,
+    /// SIGINT or SIGTERM (SafeStop).
+    Signal = 2,
+    /// No feedback for the configured number of periods (SafeStop).
+    FeedbackTimeout = 3,
+    /// Too many rejected feedback frames in a row (SafeStop).
+    RejectedFrames = 4,
+    /// The drives braked or never released while Running (SafeStop).
+    DrivesStopped = 5,
+    /// The controller returned a fault (Fault).
+    Controller = 6,
+    /// The measured start pose is too far from the reference (Fault).
+    StartPose = 7,
+    /// A drive reported a fault (Fault).
+    DriveFault = 8,
+    /// An iceoryx2 operation failed in the loop (Fault).
+    Ipc = 9,
+}
+
+impl StopReason {
+    /// Lower-case name.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Completed => "completed",
+            Self::Signal => "signal",
+            Self::FeedbackTimeout => "feedback-timeout",
+            Self::RejectedFrames => "rejected-frames",
+            Self::DrivesStopped => "drives-stopped",
+            Self::Controller => "controller-fault",
+            Self::StartPose => "start-pose",
+            Self::DriveFault => "drive-fault",
+            Self::Ipc => "ipc",
+        }
+    }
+
+    /// Whether this reason is a fault (else a safe stop).
+    #[must_use]
+    pub const fn is_fault(self) -> bool {
+        matches!(
+            self,
+            Self::Controller | Self::StartPose | Self::DriveFault | Self::Ipc
+        )
+    }
+}
+
+impl fmt::Display for StopReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The state and, once stopped, why (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StateMachine {
+    state: State,
+    reason: Option<StopReason>,
+}
+
+impl Default for StateMachine {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl StateMachine {
+    /// In [`State::Init`].
+    #[must_use]
+    pub const fn new() -> Self {
+        Self {
+            state: State::Init,
+            reason: None,
+        }
+    }
+
+    /// The current state.
+    #[must_use]
+    pub const fn state(&self) -> State {
+        self.state
+    }
+
+    /// Why it stopped, once stopped.
+    #[must_use]
+    pub const fn reason(&self) -> Option<StopReason> {
+        self.reason
+    }
+
+    /// Init → Ready (the drives were seen); ignored elsewhere.
+    pub fn drives_seen(&mut self) {
+        if self.state == State::Init {
+            self.state = State::Ready;
+        }
+    }
+
+    /// Ready → Running (hand-shake done); ignored elsewhere.
+    pub fn handshake_done(&mut self) {
+        if self.state == State::Ready {
+            self.state = State::Running;
+        }
+    }
+
+    /// → SafeStop or Fault, by `reason`'s kind. A stop latches: a safe stop
+    /// of a stopped machine is ignored, a fault overrides a safe stop,
+    /// nothing overrides a fault. Returns whether the state changed.
+    pub fn stop(&mut self, reason: StopReason) -> bool {
+        let next = if reason.is_fault() {
+            State::Fault
+        } else {
+            State::SafeStop
+        };
+        let change = match self.state {
+            State::Fault => false,
+            State::SafeStop => next == State::Fault,
+            _ => true,
+        };
+        if change {
+            self.state = next;
+            self.reason = Some(reason);
+        }
+        change
+    }
+
+    /// Back to Init (the operator's reset, or a new run).
+    pub fn reset(&mut self) {
+        *self = Self::new();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_normal_path_and_latching() {
+        let mut m = StateMachine::new();
+        m.handshake_done();
+        assert_eq!(m.state(), State::Init, "Running needs Ready first");
+        m.drives_seen();
+        m.handshake_done();
+        assert_eq!(m.state(), State::Running);
+        assert!(m.stop(StopReason::FeedbackTimeout));
+        assert_eq!(m.state(), State::SafeStop);
+        assert!(!m.stop(StopReason::Completed), "a safe stop latches");
+        assert_eq!(m.reason(), Some(StopReason::FeedbackTimeout));
+        assert!(
+            m.stop(StopReason::Controller),
+            "a fault overrides a safe stop"
+        );
+        assert_eq!(m.state(), State::Fault);
+        assert!(!m.stop(StopReason::DriveFault), "a fault latches");
+        m.drives_seen();
+        assert_eq!(m.state(), State::Fault);
+        m.reset();
+        assert_eq!(m.state(), State::Init);
+        assert_eq!(m.reason(), None);
+    }
+}

@@ -1,0 +1,55 @@
+//! Bad configuration: a clear error naming the key, exit code 2, before
+//! any service is touched.
+
+mod common;
+
+use common::{Proc, dir_with_config};
+
+fn rejected(toml: &str) -> String {
+    let (dir, cfg) = dir_with_config(toml);
+    let mut p = Proc::spawn(&["--config", cfg.to_str().unwrap()], dir.path());
+    assert_eq!(p.exit_code(), 2, "{}", p.output());
+    p.output()
+}
+
+#[test]
+fn out_of_range_value_names_its_key() {
+    let out = rejected("[run]\nrate_hz = 0\n");
+    assert!(
+        out.contains("`run.rate_hz`") && out.contains("1–20000"),
+        "{out}"
+    );
+    let out = rejected("[watchdog]\nmax_consecutive_rejected = 0\n");
+    assert!(out.contains("`watchdog.max_consecutive_rejected`"), "{out}");
+    let out = rejected("[services]\nprefix = \"a/b\"\n");
+    assert!(out.contains("`services.prefix`"), "{out}");
+}
+
+#[test]
+fn unknown_key_and_wrong_type_are_named() {
+    let out = rejected("[watchdog]\nfeedback_timeout = 3\n");
+    assert!(out.contains("unknown field `feedback_timeout`"), "{out}");
+    let out = rejected("[controller]\nkind = \"fuzzy\"\n");
+    assert!(out.contains("kind") && out.contains("fuzzy"), "{out}");
+    let out = rejected("[run]\nduration_s = \"long\"\n");
+    assert!(out.contains("duration_s"), "{out}");
+}
+
+#[test]
+fn missing_file_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = Proc::spawn(&["--config", "/nonexistent/daemon.toml"], dir.path());
+    assert_eq!(p.exit_code(), 2);
+    assert!(
+        p.output()
+            .contains("cannot read configuration /nonexistent/daemon.toml")
+    );
+}
+
+#[test]
+fn command_line_overrides_are_validated_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = Proc::spawn(&["--duration=-1"], dir.path());
+    assert_eq!(p.exit_code(), 2, "{}", p.output());
+    assert!(p.output().contains("`run.duration_s`"), "{}", p.output());
+}

@@ -1,0 +1,183 @@
+//! End to end: the daemon and its emulator child, two real processes over
+//! real iceoryx2 services, run the paper trajectory; the recording read
+//! back tracks as `pm_sim::scenario::run` predicts for the same preset.
+//!
+//! ## Tolerance across processes
+//! The emulator integrates the plant over `[t_k, t_{k+1})` with the command
+//! computed from frame k, exactly as the simulator does, as long as that
+//! command arrives within the period.
+//! * **Lock-step** (`drives.lockstep`: the drives' clock waits for each
+//!   command): the recorded joint errors equal the simulator's sample by
+//!   sample, to 1e-9 m (in practice bit for bit), whatever the scheduling.
+//! * **Real time**: a late command (the daemon was descheduled; this VM
+//!   stalls processes for up to ~100 ms now and then) is replaced by the
+//!   previous one for that period, a disturbance the controller corrects.
+//!   With no command missed the errors are again the simulator's to 1e-9 m;
+//!   with up to [`MAX_MISSED`] missed, the RMS joint error over [1 s, T] of
+//!   every limb stays within [`REAL_TIME_TOLERANCE`] of the simulator's
+//!   (0.12–0.17 µm on the ideal preset; measured 0.17–3.6 µm with 10–35
+//!   commands missed under load). One stall of a hundred periods (seen on
+//!   this VM) holds a stale command for 100 ms and costs millimetres: no
+//!   bound holds then, the run reports its missed commands and this test
+//!   says so instead of comparing.
+
+mod common;
+
+use common::{Proc, daemon_metadata, dir_with_config, unique};
+use pm_core::Params;
+use pm_core::control::hybrid::HybridMode;
+use pm_sim::metrics::Metrics;
+use pm_sim::recording::Recording;
+use pm_sim::scenario::{ControllerKind, GainSet, Preset, paper_scenario, run};
+
+const DURATION: f64 = 2.0;
+/// The defaults, but SCHED_FIFO where allowed (so that other load cannot
+/// starve the two processes) and watchdogs that tolerate this VM's stalls:
+/// this test is about tracking; the watchdogs have their own tests.
+/// Largest RMS joint-error difference to the simulator in real time (m).
+const REAL_TIME_TOLERANCE: f64 = 20e-6;
+/// Missed commands up to which [`REAL_TIME_TOLERANCE`] is asserted.
+const MAX_MISSED: u64 = 100;
+/// `[drives]` comes last, so a test can append to it.
+const CONFIG: &str = "[realtime]\nfifo_priority = 10\n\
+    [watchdog]\nfeedback_timeout_periods = 1000\nmax_frame_age_periods = 1000\n\
+    [drives]\ncommand_timeout_periods = 2000\n";
+
+struct Run {
+    recording: Recording,
+    meta: std::collections::BTreeMap<String, String>,
+}
+
+fn run_daemon(name: &str, extra: &str) -> Run {
+    let (dir, config) = dir_with_config(&format!("{CONFIG}{extra}"));
+    let names = unique(name);
+    let out = dir.path().join("run.mcap");
+    let mut daemon = Proc::spawn(
+        &[
+            "--config",
+            config.to_str().unwrap(),
+            "--duration",
+            &DURATION.to_string(),
+            "--prefix",
+            &names.prefix,
+            "--domain",
+            &names.domain,
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
+    let output = daemon.output();
+    assert!(output.contains("reason: completed"), "{output}");
+    assert!(
+        output.contains("emulator: exit"),
+        "the child was stopped: {output}"
+    );
+    let recording = Recording::read(&out).expect("a finished recording");
+    let meta = daemon_metadata(&recording);
+    assert_eq!(meta["reason"], "completed");
+    assert_eq!(
+        meta["loop_allocations"], "0",
+        "the loop allocated: {meta:?}"
+    );
+    assert_eq!(meta["dropped_records"], "0");
+    assert!(!recording.loop_stats.is_empty() && !recording.tf.is_empty());
+    Run { recording, meta }
+}
+
+fn simulator() -> pm_sim::scenario::RunResult {
+    let mut scenario = paper_scenario(
+        ControllerKind::BpNetwork,
+        HybridMode::WrenchConsistent,
+        Preset::Ideal,
+        GainSet::Default,
+        Params::paper(),
+        1,
+    )
+    .unwrap();
+    scenario.duration = DURATION;
+    run(&scenario, |_| {}).unwrap()
+}
+
+/// Joint errors of the Running cycles, and their RMS over [1 s, T].
+fn joint_errors(recording: &Recording) -> (Vec<(f64, [f64; 4])>, [f64; 4]) {
+    let running: Vec<(f64, [f64; 4])> = recording
+        .joints
+        .iter()
+        .filter(|j| j.t < DURATION - 1e-9)
+        .map(|j| (j.t, [j.e1, j.e2, j.e3, j.e4]))
+        .collect();
+    assert!(running.len() > 1500, "{} running samples", running.len());
+    let mut sum = [0.0; 4];
+    let mut n = 0.0;
+    for (_, e) in running.iter().filter(|(t, _)| *t >= 1.0 - 1e-9) {
+        for (s, e) in sum.iter_mut().zip(e) {
+            *s += e * e;
+        }
+        n += 1.0;
+    }
+    (running, sum.map(|s| (s / n).sqrt()))
+}
+
+fn assert_equal_samples(running: &[(f64, [f64; 4])], sim: &pm_sim::scenario::RunResult) {
+    assert_eq!(running.len(), sim.samples.len());
+    for ((t, e), s) in running.iter().zip(&sim.samples) {
+        assert!((t - s.t).abs() < 1e-12);
+        let sim_e = s.lengths_d - s.lengths;
+        for (a, b) in e.iter().zip(sim_e.iter()) {
+            assert!((a - b).abs() < 1e-9, "t = {t}: {a} vs {b}");
+        }
+    }
+}
+
+/// The metrics the daemon recorded are pm-sim's, of the same samples.
+fn assert_recorded_metrics(recording: &Recording, rms: &[f64; 4]) {
+    let metrics = recording
+        .metadata
+        .iter()
+        .find(|m| m.name == "metrics")
+        .expect("metrics metadata");
+    let metrics: Metrics = serde_json::from_str(&metrics.entries["json"]).unwrap();
+    assert!(metrics.stable, "{metrics:?}");
+    for (a, b) in metrics.joint_rms_1_5.iter().zip(rms) {
+        assert!((a - b).abs() <= 1e-12 + 1e-9 * b, "{a} vs {b}");
+    }
+}
+
+#[test]
+fn lockstep_run_across_processes_equals_the_simulator() {
+    let run = run_daemon("e2e-lockstep", "lockstep = true\n");
+    assert_eq!(run.meta["drive_commands_missed"], "0");
+    let sim = simulator();
+    let (running, rms) = joint_errors(&run.recording);
+    assert_equal_samples(&running, &sim);
+    assert_recorded_metrics(&run.recording, &rms);
+}
+
+#[test]
+fn real_time_run_across_processes_tracks_like_the_simulator() {
+    let run = run_daemon("e2e-real-time", "");
+    let sim = simulator();
+    let (running, rms) = joint_errors(&run.recording);
+    let sim_rms = sim.metrics.joint_rms_1_5;
+    let missed: u64 = run.meta["drive_commands_missed"].parse().unwrap();
+    let skipped: u64 = run.meta["skipped_frames"].parse().unwrap();
+    println!("joint RMS [1,2] s: daemon {rms:?}, simulator {sim_rms:?}");
+    println!("commands missed {missed}, frames skipped {skipped}");
+    if missed == 0 && skipped == 0 {
+        assert_equal_samples(&running, &sim);
+    }
+    if missed <= MAX_MISSED {
+        for (d, s) in rms.iter().zip(&sim_rms) {
+            assert!(
+                (d - s).abs() <= REAL_TIME_TOLERANCE,
+                "daemon {rms:?} vs simulator {sim_rms:?} \
+                 ({missed} commands missed, {skipped} frames skipped)"
+            );
+        }
+    } else {
+        println!("{missed} commands missed: the machine stalled the run; RMS not compared");
+    }
+    assert_recorded_metrics(&run.recording, &rms);
+}

@@ -1,0 +1,60 @@
+//! An external planner streams the reference over `pm/<prefix>/reference`
+//! (`[reference] source = "external"`): the daemon holds the start pose
+//! until a sample arrives, then tracks the freshest sample.
+
+mod common;
+
+use common::{Proc, WAIT, dir_with_config, unique};
+use core::time::Duration;
+use pm_core::TaskVector;
+use pm_core::trajectory::{Reference, paper_trajectory};
+use pm_daemon::clock::monotonic_ns;
+use pm_daemon::frames::ReferenceInput;
+use pm_daemon::services::{PlannerPorts, create_node, send};
+use pm_sim::recording::Recording;
+use std::time::Instant;
+
+#[test]
+fn the_daemon_tracks_a_streamed_reference() {
+    let (dir, cfg) = dir_with_config(
+        "[run]\nrate_hz = 200\nduration_s = 2.0\n[reference]\nsource = \"external\"\n\
+         [realtime]\nfifo_priority = 10\n",
+    );
+    let names = unique("reference");
+    let (node, _) = create_node("test-planner", Some(&names.domain)).unwrap();
+    let planner = PlannerPorts::open(&node, &names.prefix).unwrap();
+    let out = dir.path().join("run.mcap");
+    let mut daemon = Proc::spawn(
+        &[
+            "--config",
+            cfg.to_str().unwrap(),
+            "--prefix",
+            &names.prefix,
+            "--domain",
+            &names.domain,
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    daemon.wait_line("state: running");
+    // A 5 mm lift of the start pose, held, streamed until the run ends.
+    let start = paper_trajectory(0.0).position;
+    let target = start + TaskVector::new(0.005, 0.0, 0.0);
+    let mut sequence = 0;
+    let until = Instant::now() + WAIT;
+    while daemon.wait_exit_timeout(Duration::from_millis(5)).is_none() {
+        assert!(Instant::now() < until, "the run did not end");
+        sequence += 1;
+        let frame = ReferenceInput::new(sequence, monotonic_ns(), &Reference::hold(target));
+        send(&planner.reference, frame).unwrap();
+    }
+    assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
+    let rec = Recording::read(&out).unwrap();
+    let last = rec.task.last().expect("task samples");
+    assert!((last.z_d - target[0]).abs() < 1e-12, "{last:?}");
+    assert!(
+        (last.z - target[0]).abs() < 1e-4,
+        "settled at the streamed height: {last:?}"
+    );
+}
