@@ -51,13 +51,13 @@ use crate::frames::{
 use crate::record::{CycleTiming, Record, RecordSender};
 use crate::services::{DaemonPorts, drain, send};
 use crate::state::{State, StateMachine, StopReason};
-use crate::statics::static_forces;
 use crate::stats::LoopStats;
 use core::sync::atomic::{AtomicBool, Ordering};
 use iceoryx2::prelude::FileDescriptorBased;
 use pm_core::control::hybrid::{Fault, HybridConfig, HybridController, Status};
 use pm_core::trajectory::{Reference, paper_trajectory};
 use pm_core::{JointVector, Params, Real, TaskVector};
+use pm_sim::scenario::static_forces;
 
 /// Cycles the daemon keeps sending the safe command after it stopped,
 /// so that the drives see it, before the loop ends.
@@ -512,6 +512,7 @@ impl<'a> Daemon<'a> {
             SafeCommand::Hold => {
                 let limit = w.hold_force_limit_n;
                 let f = static_forces(&self.params, &self.last_task)
+                    .ok()
                     .unwrap_or_else(JointVector::zeros)
                     .map(|v| v.clamp(-limit, limit));
                 (f, DriveMode::Hold)

@@ -43,12 +43,12 @@ use crate::frames::{
     STATUS_LIMITED, WIRE_VERSION, check_sequence,
 };
 use crate::services::{DrivePorts, create_node, send};
-use crate::statics::static_forces;
 use core::sync::atomic::{AtomicBool, Ordering};
 use pm_core::control::hybrid::Measurement;
 use pm_core::trajectory::paper_trajectory;
 use pm_core::{JointVector, Params, Real, TaskVector};
 use pm_sim::plant::{Plant, PlantConfig};
+use pm_sim::scenario::static_forces;
 use pm_sim::scenario::{Preset, plant_preset};
 
 /// How a feedback frame is corrupted.
@@ -334,7 +334,7 @@ pub fn run_emulator(
     let params = Params::paper();
     let plant_config = plant_preset(config.preset, params, config.seed);
     let start: TaskVector = paper_trajectory(0.0).position;
-    let hold = static_forces(&plant_config.params, &start).ok_or(EmulatorError::StartPose)?;
+    let hold = static_forces(&plant_config.params, &start).map_err(|_| EmulatorError::StartPose)?;
     let mut drives = Drives {
         config: plant_config,
         plant: Plant::new(plant_config, &start, &hold)?,

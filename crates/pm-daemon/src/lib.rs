@@ -42,5 +42,4 @@ pub mod realtime;
 pub mod record;
 pub mod services;
 pub mod state;
-pub mod statics;
 pub mod stats;

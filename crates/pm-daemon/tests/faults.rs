@@ -124,6 +124,9 @@ fn killed_daemon_makes_the_emulator_brake_within_its_timeout() {
     let mut d = daemon(&cfg, &names, &out, &[]);
     d.wait_line("state: running");
     emu.wait_line("event=release");
+    // Let the platform move well away from X_d(0) (α̇_d(0) ≈ 1 rad/s), so
+    // that the restarted daemon's start-pose check below must fault.
+    std::thread::sleep(Duration::from_millis(300));
     d.kill9();
     let line = emu.wait_line("event=brake");
     assert!(line.contains("reason=command-timeout"), "{line}");

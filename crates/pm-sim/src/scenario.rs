@@ -313,8 +313,14 @@ impl core::fmt::Display for Stop {
     }
 }
 
-/// Static forces holding `x` at rest on the plant (minimum norm).
-fn static_forces(params: &Params, x: &TaskVector) -> Result<JointVector, PlantError> {
+/// Minimum-norm limb forces (N) holding `x` at rest against gravity with
+/// the exact model of `params` (SPEC §4, §6): what the drives hold before
+/// the first command (here and in the daemon's emulator) and the daemon's
+/// `hold` safe command.
+///
+/// # Errors
+/// [`PlantError::Dynamics`] if `x` is not a valid pose.
+pub fn static_forces(params: &Params, x: &TaskVector) -> Result<JointVector, PlantError> {
     let limbs = inverse_kinematics(params, x).map_err(|e| PlantError::Dynamics(e.into()))?;
     let bj = body_jacobians(params, &limbs, Model::Exact);
     minimum_norm(
