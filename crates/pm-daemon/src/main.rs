@@ -301,28 +301,6 @@ fn wait_for_drives(
     }
 }
 
-fn print_metrics(m: &Metrics) {
-    let mm = |v: &[f64]| {
-        v.iter()
-            .map(|x| format!("{x:10.3e}"))
-            .collect::<Vec<_>>()
-            .join(" ")
-    };
-    println!(
-        "tracking: controller {} | mode {} | preset {} | {:.3} s, {} samples",
-        m.controller, m.mode, m.preset, m.duration, m.samples
-    );
-    println!("                          limb 1     limb 2     limb 3     limb 4");
-    println!("joint RMS [0,T] (m)    {}", mm(&m.joint_rms_0_5));
-    println!("joint RMS [1,T] (m)    {}", mm(&m.joint_rms_1_5));
-    println!("joint max [1,T] (m)    {}", mm(&m.joint_max_1_5));
-    println!("peak |Γ| (N)           {}", mm(&m.peak_force));
-    println!(
-        "task RMS [1,T]: z {:.3e} m, alpha {:.3e} rad, beta {:.3e} rad | stable: {}",
-        m.task_rms_1_5[0], m.task_rms_1_5[1], m.task_rms_1_5[2], m.stable
-    );
-}
-
 fn metadata(c: &Config, o: &Outcome) -> BTreeMap<String, String> {
     let mut m = BTreeMap::new();
     let mut put = |k: &str, v: String| {
@@ -485,7 +463,7 @@ fn report(config: &Config, o: &Outcome, written: &pm_daemon::record::WriterResul
             f.commands_missed, f.commands_rejected
         );
     }
-    print_metrics(&written.metrics);
+    print_tracking(&written.metrics);
     match &written.file {
         Ok(s) => println!(
             "recording: {} ({} messages)",
@@ -495,6 +473,10 @@ fn report(config: &Config, o: &Outcome, written: &pm_daemon::record::WriterResul
         Err(e) if config.recording.enabled => eprintln!("recording failed: {e}"),
         Err(_) => {}
     }
+}
+
+fn print_tracking(m: &Metrics) {
+    print!("tracking: {m}");
 }
 
 fn main() -> ExitCode {

@@ -291,31 +291,19 @@ fn write(rec: &mut Recorder, r: &Record, scenario: &Scenario) -> Result<(), Reco
     rec.write(ns, &ForceSample::new(r.t, &command, &desired, &measured))?;
     let gains = r.status.map(|s| s.network_gains);
     let adaptive = scenario.labels.controller == "bpnn";
-    let gain = |j: usize, k: usize| match gains {
-        Some(g) if adaptive => g[j][k],
-        _ => Real::NAN,
-    };
     let state = match r.reason {
         Some(reason) => format!("{} ({reason})", r.state),
         None => r.state.name().to_owned(),
     };
     rec.write(
         ns,
-        &ControllerSample {
-            t: r.t,
-            controller: scenario.labels.controller.into(),
-            mode: scenario.labels.mode.into(),
+        &ControllerSample::new(
+            r.t,
+            scenario.labels.controller,
+            scenario.labels.mode,
             state,
-            kp_z: gain(0, 0),
-            ki_z: gain(0, 1),
-            kd_z: gain(0, 2),
-            kp_alpha: gain(1, 0),
-            ki_alpha: gain(1, 1),
-            kd_alpha: gain(1, 2),
-            kp_beta: gain(2, 0),
-            ki_beta: gain(2, 1),
-            kd_beta: gain(2, 2),
-        },
+            gains.as_ref().filter(|_| adaptive),
+        ),
     )?;
     let t = &r.timing;
     rec.write(

@@ -9,7 +9,6 @@ use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use pm_core::Params;
 use pm_core::control::hybrid::{HybridMode, PoseSource, PositionLaw};
-use pm_sim::metrics::Metrics;
 use pm_sim::plant::CuttingLoad;
 use pm_sim::record::{RunRecorder, write_figure_csv};
 use pm_sim::scenario::{
@@ -169,41 +168,6 @@ fn describe_stop(result: &RunResult) -> Option<String> {
     result.stopped.map(|s| s.to_string())
 }
 
-fn print_metrics(m: &Metrics) {
-    let mm = |v: &[f64; 4]| {
-        v.iter()
-            .map(|x| format!("{:10.3e}", x))
-            .collect::<Vec<_>>()
-            .join(" ")
-    };
-    println!(
-        "controller {} | mode {} | preset {} | {:.3} s, {} samples",
-        m.controller, m.mode, m.preset, m.duration, m.samples
-    );
-    println!("                          limb 1     limb 2     limb 3     limb 4");
-    println!("joint RMS [0,T] (m)    {}", mm(&m.joint_rms_0_5));
-    println!("joint RMS [1,T] (m)    {}", mm(&m.joint_rms_1_5));
-    println!("joint max [1,T] (m)    {}", mm(&m.joint_max_1_5));
-    println!("force err RMS [1,T] (N){}", mm(&m.force_err_rms_1_5));
-    println!("peak |Γ| (N)           {}", mm(&m.peak_force));
-    println!("RMS |Γ| [1,T] (N)      {}", mm(&m.force_rms_1_5));
-    println!(
-        "RMS internal preload of τ_d [1,T]: {:.3} N | samples with an infeasible distribution: {}",
-        m.preload_rms_1_5, m.distribution_infeasible_samples
-    );
-    println!(
-        "task RMS [1,T]: z {:.3e} m, alpha {:.3e} rad, beta {:.3e} rad",
-        m.task_rms_1_5[0], m.task_rms_1_5[1], m.task_rms_1_5[2]
-    );
-    println!(
-        "settling (10 µm): {} | saturated samples: {} | stable: {}",
-        m.settling_time
-            .map_or("never".into(), |t| format!("{t:.3} s")),
-        m.saturated_samples,
-        m.stable
-    );
-}
-
 fn paper(args: &PaperArgs) -> Result<(), String> {
     let kind = match args.controller {
         Controller::Bpnn => ControllerKind::BpNetwork,
@@ -279,7 +243,7 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
         );
         write_figure_csv(&mut f, &result.samples).map_err(|e| format!("{}: {e}", p.display()))?;
     }
-    print_metrics(&result.metrics);
+    print!("{}", result.metrics);
     if let Some(why) = describe_stop(&result) {
         println!("{why}");
     }

@@ -133,3 +133,51 @@ pub fn compute_metrics(samples: &[Sample], scenario: &Scenario, completed: bool)
         stable: completed && finite && last_second.iter().all(|e| *e <= STABLE_BAND),
     }
 }
+
+/// The metrics as the table the CLIs print (`pm-sim paper`, `pm-daemon`).
+impl core::fmt::Display for Metrics {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let m = self;
+        let row =
+            |f: &mut core::fmt::Formatter<'_>, label: &str, v: &[f64; 4]| -> core::fmt::Result {
+                write!(f, "{label:<23}")?;
+                for x in v {
+                    write!(f, " {x:10.3e}")?;
+                }
+                writeln!(f)
+            };
+        writeln!(
+            f,
+            "controller {} | mode {} | preset {} | {:.3} s, {} samples",
+            m.controller, m.mode, m.preset, m.duration, m.samples
+        )?;
+        writeln!(
+            f,
+            "                           limb 1     limb 2     limb 3     limb 4"
+        )?;
+        row(f, "joint RMS [0,T] (m)", &m.joint_rms_0_5)?;
+        row(f, "joint RMS [1,T] (m)", &m.joint_rms_1_5)?;
+        row(f, "joint max [1,T] (m)", &m.joint_max_1_5)?;
+        row(f, "force err RMS [1,T] (N)", &m.force_err_rms_1_5)?;
+        row(f, "peak |Γ| (N)", &m.peak_force)?;
+        row(f, "RMS |Γ| [1,T] (N)", &m.force_rms_1_5)?;
+        writeln!(
+            f,
+            "RMS internal preload of τ_d [1,T]: {:.3} N | samples with an infeasible distribution: {}",
+            m.preload_rms_1_5, m.distribution_infeasible_samples
+        )?;
+        writeln!(
+            f,
+            "task RMS [1,T]: z {:.3e} m, alpha {:.3e} rad, beta {:.3e} rad",
+            m.task_rms_1_5[0], m.task_rms_1_5[1], m.task_rms_1_5[2]
+        )?;
+        writeln!(
+            f,
+            "settling (10 µm): {} | saturated samples: {} | stable: {}",
+            m.settling_time
+                .map_or("never".into(), |t| format!("{t:.3} s")),
+            m.saturated_samples,
+            m.stable
+        )
+    }
+}

@@ -67,26 +67,10 @@ impl RunRecorder {
             ns,
             &ForceSample::new(s.t, &s.command, &s.desired_forces, &measured),
         )?;
-        let g = &s.status.network_gains;
-        let adaptive = self.controller == "bpnn";
-        let gain = |j: usize, k: usize| if adaptive { g[j][k] } else { f64::NAN };
+        let gains = (self.controller == "bpnn").then_some(&s.status.network_gains);
         r.write(
             ns,
-            &ControllerSample {
-                t: s.t,
-                controller: self.controller.clone(),
-                mode: self.mode.clone(),
-                state: "running".into(),
-                kp_z: gain(0, 0),
-                ki_z: gain(0, 1),
-                kd_z: gain(0, 2),
-                kp_alpha: gain(1, 0),
-                ki_alpha: gain(1, 1),
-                kd_alpha: gain(1, 2),
-                kp_beta: gain(2, 0),
-                ki_beta: gain(2, 1),
-                kd_beta: gain(2, 2),
-            },
+            &ControllerSample::new(s.t, &self.controller, &self.mode, "running".into(), gains),
         )?;
         if let Ok(p) = pose(&s.task) {
             r.write(

@@ -421,6 +421,36 @@ json_struct! {
     }
 }
 
+impl ControllerSample {
+    /// A sample with the BP-network gains `[Kp, Ki, Kd]` per coordinate
+    /// (z, α, β), or NaN (`null` in JSON) for a controller without them.
+    #[must_use]
+    pub fn new(
+        t: f64,
+        controller: &str,
+        mode: &str,
+        state: String,
+        gains: Option<&[nalgebra::Vector3<f64>; 3]>,
+    ) -> Self {
+        let gain = |j: usize, k: usize| gains.map_or(f64::NAN, |g| g[j][k]);
+        Self {
+            t,
+            controller: controller.into(),
+            mode: mode.into(),
+            state,
+            kp_z: gain(0, 0),
+            ki_z: gain(0, 1),
+            kd_z: gain(0, 2),
+            kp_alpha: gain(1, 0),
+            ki_alpha: gain(1, 1),
+            kd_alpha: gain(1, 2),
+            kp_beta: gain(2, 0),
+            ki_beta: gain(2, 1),
+            kd_beta: gain(2, 2),
+        }
+    }
+}
+
 impl Message for ControllerSample {
     const TOPIC: Topic = Topic::Controller;
 }
