@@ -23,7 +23,7 @@
 
 mod common;
 
-use common::{Proc, daemon_metadata, dir_with_config, unique};
+use common::{daemon, daemon_metadata, dir_with_config, unique};
 use pm_core::Params;
 use pm_core::control::hybrid::HybridMode;
 use pm_sim::metrics::Metrics;
@@ -52,21 +52,8 @@ fn run_daemon(name: &str, extra: &str) -> Run {
     let (dir, config) = dir_with_config(&format!("{CONFIG}{extra}"));
     let names = unique(name);
     let out = dir.path().join("run.mcap");
-    let mut daemon = Proc::spawn(
-        &[
-            "--config",
-            config.to_str().unwrap(),
-            "--duration",
-            &DURATION.to_string(),
-            "--prefix",
-            &names.prefix,
-            "--domain",
-            &names.domain,
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        dir.path(),
-    );
+    let duration = DURATION.to_string();
+    let mut daemon = daemon(&config, &names, &out, &["--duration", &duration]);
     assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
     let output = daemon.output();
     assert!(output.contains("reason: completed"), "{output}");

@@ -11,7 +11,9 @@
 
 mod common;
 
-use common::{Names, Proc, WAIT, daemon_metadata, dir_with_config, kill9_pid, unique, wait_gone};
+use common::{
+    Names, Proc, WAIT, daemon, daemon_metadata, dir_with_config, kill9_pid, unique, wait_gone,
+};
 use core::time::Duration;
 use pm_daemon::frames::{STATUS_BRAKED, WIRE_VERSION};
 use pm_daemon::services::{MonitorPorts, create_node};
@@ -46,22 +48,6 @@ fn emulator(names: &Names, dir: &Path, extra: &[&str]) -> Proc {
     let p = Proc::spawn(&args, dir);
     p.wait_line("emulator: ready");
     p
-}
-
-fn daemon(config: &Path, names: &Names, out: &Path, extra: &[&str]) -> Proc {
-    let dir = config.parent().unwrap();
-    let mut args = vec![
-        "--config",
-        config.to_str().unwrap(),
-        "--prefix",
-        &names.prefix,
-        "--domain",
-        &names.domain,
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    Proc::spawn(&args, dir)
 }
 
 /// A 30 s run at [`RATE`] with drives from `source`, plus `extra` TOML.

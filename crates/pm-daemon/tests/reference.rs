@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{Proc, WAIT, dir_with_config, unique};
+use common::{WAIT, daemon, dir_with_config, unique};
 use core::time::Duration;
 use pm_core::TaskVector;
 use pm_core::trajectory::{Reference, paper_trajectory};
@@ -24,19 +24,7 @@ fn the_daemon_tracks_a_streamed_reference() {
     let (node, _) = create_node("test-planner", Some(&names.domain)).unwrap();
     let planner = PlannerPorts::open(&node, &names.prefix).unwrap();
     let out = dir.path().join("run.mcap");
-    let mut daemon = Proc::spawn(
-        &[
-            "--config",
-            cfg.to_str().unwrap(),
-            "--prefix",
-            &names.prefix,
-            "--domain",
-            &names.domain,
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        dir.path(),
-    );
+    let mut daemon = daemon(&cfg, &names, &out, &[]);
     daemon.wait_line("state: running");
     // A 5 mm lift of the start pose, held, streamed until the run ends.
     let start = paper_trajectory(0.0).position;

@@ -271,3 +271,19 @@ pub fn daemon_metadata(
         .entries
         .clone()
 }
+
+pub fn daemon(config: &Path, names: &Names, out: &Path, extra: &[&str]) -> Proc {
+    let dir = config.parent().unwrap();
+    let mut args = vec![
+        "--config",
+        config.to_str().unwrap(),
+        "--prefix",
+        &names.prefix,
+        "--domain",
+        &names.domain,
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    Proc::spawn(&args, dir)
+}
