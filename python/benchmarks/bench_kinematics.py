@@ -1,9 +1,11 @@
-"""Timings of the kinematics bindings (a benchmark, not a test).
+"""Timings of the bindings (a benchmark, not a test).
 
 Usage: .venv/bin/python python/benchmarks/bench_kinematics.py
 Prints the per-call cost of a single-pose ik (the binding's overhead over
-the Rust call), vectorised ik / inverse_jacobian on 1e6 poses, and
-vectorised forward kinematics on the paper's trajectory.
+the Rust call), vectorised ik / inverse_jacobian on 1e6 poses, vectorised
+forward kinematics on the paper's trajectory, one HybridController.step
+from Python, and the 5 s paper scenario from Python (compare with
+`cargo bench -- scenario` for the same run from Rust).
 """
 
 from __future__ import annotations
@@ -28,6 +30,12 @@ def main() -> None:
     t = np.linspace(0.0, 5.0, 5001)  # eq 44 at 1 ms
     trajectory = np.column_stack([0.7 + 0.02 * np.sin(2 * t), np.pi / 6 * np.sin(2 * t), np.pi / 6 * np.cos(2 * t)])
     lengths = pmech.ik(params, trajectory)
+    controller = pmech.HybridController(pmech.HybridConfig.proposed(params))
+    r = pmech.paper_trajectory(0.0)
+    d, rates = pmech.ik(params, r.position), pmech.inverse_jacobian(params, r.position) @ r.velocity
+
+    def step() -> None:
+        controller.step(d, rates, 40.0, r.position, r.velocity, r.acceleration)
 
     rows = [
         ("ik, one pose", best(lambda: pmech.ik(params, x), 100_000), "us/call"),
@@ -39,6 +47,8 @@ def main() -> None:
             best(lambda: pmech.forward_kinematics(params, lengths, trajectory[0]), 1, 3),
             "s",
         ),
+        ("HybridController.step (proposed)", best(step, 20_000), "us/call"),
+        ("simulate_paper, 5 s (bpnn, ideal)", best(pmech.simulate_paper, 1, 5), "s"),
     ]
     for name, seconds, unit in rows:
         value = seconds * 1e6 if unit == "us/call" else seconds

@@ -212,6 +212,19 @@ fn bad_measurements_and_references_are_faults_that_leave_the_state_alone() {
         let mut nan_ref = r;
         nan_ref.acceleration[1] = f64::NAN;
         bad.push((good, nan_ref, Fault::NonFiniteReference));
+        // A reference 30 cm below the stroke (limb lengths about 0.24 m): no
+        // law may chase it.
+        let below = Reference::hold(TaskVector::new(0.3, 0.0, 0.0));
+        let shortest = inverse_kinematics(&p, &below.position).unwrap().lengths;
+        assert!(shortest.max() < p.values().stroke_min, "{shortest}");
+        bad.push((
+            good,
+            below,
+            Fault::Reference(KinematicsError::OutOfStroke {
+                limb: 1,
+                length: shortest[0],
+            }),
+        ));
         for (m, r, fault) in bad {
             assert_eq!(c.step(&m, &r), Err(fault), "{name}");
         }
@@ -229,13 +242,15 @@ fn bad_measurements_and_references_are_faults_that_leave_the_state_alone() {
             assert_eq!(c.step(&good, &r), reference_run.step(&good, &r), "{name}");
         }
     }
-    // The joint PID needs the reference's inverse kinematics.
-    let mut c = HybridController::new(HybridConfig::conventional(p).unwrap()).unwrap();
-    let unreachable = Reference::hold(TaskVector::new(0.7, 1.5705, 0.0));
-    assert!(matches!(
-        c.step(&good, &unreachable),
-        Err(Fault::Reference(_))
-    ));
+    // A reference whose inverse kinematics fails is a fault for every law.
+    for (name, config) in configs(p) {
+        let mut c = HybridController::new(config).unwrap();
+        let unreachable = Reference::hold(TaskVector::new(0.7, 1.5705, 0.0));
+        assert!(
+            matches!(c.step(&good, &unreachable), Err(Fault::Reference(_))),
+            "{name}"
+        );
+    }
 }
 
 #[test]

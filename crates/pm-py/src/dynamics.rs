@@ -19,13 +19,21 @@ use crate::errors::map_items;
 use crate::params::PyParams;
 
 /// The model named `name`: `"paper"` or `"exact"`.
-fn model(name: &str) -> PyResult<Model> {
+pub(crate) fn model(name: &str) -> PyResult<Model> {
     match name {
         "paper" => Ok(Model::Paper),
         "exact" => Ok(Model::Exact),
         _ => Err(PyValueError::new_err(format!(
             "model must be \"paper\" or \"exact\", got {name:?}"
         ))),
+    }
+}
+
+/// The name of `model` (the inverse of [`model`]).
+pub(crate) const fn model_name(model: Model) -> &'static str {
+    match model {
+        Model::Paper => "paper",
+        Model::Exact => "exact",
     }
 }
 

@@ -8,7 +8,9 @@
 //!     ├── KinematicsError   pm_core::KinematicsError: pose, IK, Jacobians, FK
 //!     ├── DynamicsError     pm_core::DynamicsError: M, C, N, task force, forward dynamics
 //!     ├── DistributionError pm_core::DistributionError: minimum-norm and bounded τ
-//!     └── SimulationError   pm_sim::scenario::SimError: a run that cannot start
+//!     ├── SimulationError   pm_sim::scenario::SimError: a run that cannot start
+//!     ├── ControlError      pm_core::control::ControlError: a controller configuration out of range
+//!     └── ControllerFault   pm_core::control::hybrid::Fault: a sample that produced no command
 //! ```
 //!
 //! A later binding adds its own subclass here with one
@@ -74,6 +76,24 @@ pyo3::create_exception!(
      goes unstable is not an error: see SimulationResult.stopped and metrics['stable']."
 );
 
+pyo3::create_exception!(
+    pmech,
+    ControlError,
+    PmechError,
+    "A controller configuration out of range (pm_core::control::ControlError): the\n\
+     message names the HybridConfig field (sample_time, force_limit, fk, a network's\n\
+     amplification, ...)."
+);
+pyo3::create_exception!(
+    pmech,
+    ControllerFault,
+    PmechError,
+    "A controller sample that produced no command (pm_core::control::hybrid::Fault): a\n\
+     non-finite measurement or reference, a length out of stroke, forward kinematics\n\
+     that fails, a missing or inconsistent vision pose, an unreachable reference, singular\n\
+     limbs 1-3. The controller's state is as it was before the sample."
+);
+
 /// Adds the exception classes to the module and gives the base class its
 /// default `row = None`.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -86,6 +106,8 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DynamicsError", py.get_type::<DynamicsError>())?;
     m.add("DistributionError", py.get_type::<DistributionError>())?;
     m.add("SimulationError", py.get_type::<SimulationError>())?;
+    m.add("ControlError", py.get_type::<ControlError>())?;
+    m.add("ControllerFault", py.get_type::<ControllerFault>())?;
     Ok(())
 }
 
@@ -122,6 +144,18 @@ impl CoreError for pm_core::DistributionError {
 impl CoreError for pm_sim::scenario::SimError {
     fn exception(message: String) -> PyErr {
         SimulationError::new_err(message)
+    }
+}
+
+impl CoreError for pm_core::control::ControlError {
+    fn exception(message: String) -> PyErr {
+        ControlError::new_err(message)
+    }
+}
+
+impl CoreError for pm_core::control::hybrid::Fault {
+    fn exception(message: String) -> PyErr {
+        ControllerFault::new_err(message)
     }
 }
 

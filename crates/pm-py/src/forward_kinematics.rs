@@ -25,7 +25,7 @@ use crate::params::PyParams;
 ///     ValueError: max_iterations is negative.
 #[pyclass(module = "pmech", name = "FkOptions", frozen, eq)]
 #[derive(PartialEq)]
-pub(crate) struct PyFkOptions(FkOptions);
+pub(crate) struct PyFkOptions(pub(crate) FkOptions);
 
 #[pymethods]
 impl PyFkOptions {

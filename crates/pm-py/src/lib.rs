@@ -12,7 +12,7 @@
 //! * `array`: the numpy boundary (strict float64 / shape / C-contiguity
 //!   checks in, fresh arrays out).
 //! * `params`, `pose`, `inverse_kinematics`, `jacobian`,
-//!   `forward_kinematics`, `dynamics`, `distribution`: the bindings of the
+//!   `forward_kinematics`, `dynamics`, `distribution`, `control`: the bindings of the
 //!   pm-core modules of the same names, each with a `register` function
 //!   that `native` calls; `simulation`: pm-sim's paper scenario. A new
 //!   module gets a file of the same name and one line here.
@@ -24,6 +24,7 @@
 //!   (the exception's `row` attribute names it).
 
 mod array;
+mod control;
 mod distribution;
 mod dynamics;
 mod errors;
@@ -52,5 +53,6 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     dynamics::register(m)?;
     distribution::register(m)?;
     simulation::register(m)?;
+    control::register(m)?;
     Ok(())
 }

@@ -3,13 +3,14 @@
 //! with the same options, with the GIL released.
 
 use numpy::PyArrayDyn;
-use pm_core::control::hybrid::HybridMode;
+use pm_core::control::hybrid::PositionLaw;
 use pm_core::{JointVector, TaskVector};
 use pm_sim::scenario::{ControllerKind, GainSet, Preset, RunResult, paper_scenario, run};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 use crate::array::{repr_fields, write, write_scalars};
+use crate::control::{MODES, PyHybridConfig};
 use crate::errors::{PmechError, guarded, to_py_err};
 
 /// One run of the simulator as arrays, one row per controller period
@@ -95,7 +96,7 @@ impl PySimulationResult {
 }
 
 /// `name` as one of `choices` (`(name, value)`), or a ValueError naming `what`.
-fn choose<T: Copy>(what: &str, name: &str, choices: &[(&str, T)]) -> PyResult<T> {
+pub(crate) fn choose<T: Copy>(what: &str, name: &str, choices: &[(&str, T)]) -> PyResult<T> {
     choices
         .iter()
         .find(|(n, _)| *n == name)
@@ -116,61 +117,75 @@ fn choose<T: Copy>(what: &str, name: &str, choices: &[(&str, T)]) -> PyResult<T>
 /// give the same run as ``pm-sim paper`` (bit for bit, same metrics).
 ///
 /// Args:
-///     controller: ``"bpnn"`` (the paper's BP-network PID) or ``"pid"``
-///         (the conventional joint PID).
-///     mode: ``"wrench-consistent"`` or ``"paper-selection"`` (eq 39).
+///     controller: ``"bpnn"`` (the paper's BP-network PID, the default) or
+///         ``"pid"`` (the conventional joint PID).
+///     mode: ``"wrench-consistent"`` (default) or ``"paper-selection"``
+///         (eq 39).
 ///     preset: ``"ideal"`` (the paper's model) or ``"realistic"`` (drive
 ///         lag, friction, sensor noise, computation delay).
-///     gains: ``"default"`` (the documented design) or ``"paper"`` (eq 45).
+///     gains: ``"default"`` (the documented design, the default) or
+///         ``"paper"`` (eq 45).
 ///     duration: simulated time (s).
 ///     seed: seed of the sensor noise.
 ///     payload: plant platform mass and inertia as a multiple of the
 ///         controller's (1.2 = +20 % payload).
+///     controller_config: a HybridConfig to run instead of the one that
+///         controller, mode and gains name (which must then be left out):
+///         how to change a gain. The metrics are labelled with its position
+///         law and mode.
 ///
 /// Returns:
 ///     SimulationResult.
 ///
 /// Raises:
-///     ValueError: an unknown option name.
+///     ValueError: an unknown option name, or controller_config together
+///         with controller, mode or gains.
 ///     ParamsError: a payload that gives invalid parameters.
 ///     SimulationError: the run cannot start (e.g. duration not positive).
 #[pyfunction]
 #[pyo3(signature = (
-    controller="bpnn",
-    mode="wrench-consistent",
+    controller=None,
+    mode=None,
     preset="ideal",
-    gains="default",
+    gains=None,
     duration=5.0,
     seed=1,
     payload=1.0,
+    controller_config=None,
 ))]
 #[allow(clippy::too_many_arguments)]
 fn simulate_paper(
     py: Python<'_>,
-    controller: &str,
-    mode: &str,
+    controller: Option<&str>,
+    mode: Option<&str>,
     preset: &str,
-    gains: &str,
+    gains: Option<&str>,
     duration: f64,
     seed: u64,
     payload: f64,
+    controller_config: Option<&PyHybridConfig>,
 ) -> PyResult<PySimulationResult> {
-    let kind = choose(
-        "controller",
-        controller,
-        &[
-            ("bpnn", ControllerKind::BpNetwork),
-            ("pid", ControllerKind::Pid),
-        ],
-    )?;
-    let mode = choose(
-        "mode",
-        mode,
-        &[
-            ("wrench-consistent", HybridMode::WrenchConsistent),
-            ("paper-selection", HybridMode::PaperSelection),
-        ],
-    )?;
+    if controller_config.is_some() && (controller.is_some() || mode.is_some() || gains.is_some()) {
+        return Err(PyValueError::new_err(
+            "controller_config replaces controller, mode and gains: pass one or the other",
+        ));
+    }
+    let kind = match controller_config.map(|c| c.0.position) {
+        Some(PositionLaw::BpNetwork(_)) => ControllerKind::BpNetwork,
+        Some(PositionLaw::JointPid(_)) => ControllerKind::Pid,
+        None => choose(
+            "controller",
+            controller.unwrap_or("bpnn"),
+            &[
+                ("bpnn", ControllerKind::BpNetwork),
+                ("pid", ControllerKind::Pid),
+            ],
+        )?,
+    };
+    let mode = match controller_config {
+        Some(c) => c.0.mode,
+        None => choose("mode", mode.unwrap_or("wrench-consistent"), &MODES)?,
+    };
     let preset = choose(
         "preset",
         preset,
@@ -178,13 +193,16 @@ fn simulate_paper(
     )?;
     let gains = choose(
         "gains",
-        gains,
+        gains.unwrap_or("default"),
         &[("default", GainSet::Default), ("paper", GainSet::Paper)],
     )?;
     let params = pm_sim::scenario::payload_params(payload).map_err(|e| to_py_err(py, &e, None))?;
     let mut scenario = paper_scenario(kind, mode, preset, gains, params, seed)
         .map_err(|e| to_py_err(py, &e, None))?;
     scenario.duration = duration;
+    if let Some(config) = controller_config {
+        scenario.controller = config.0;
+    }
     let result =
         guarded(py, true, || run(&scenario, |_| {}))?.map_err(|e| to_py_err(py, &e, None))?;
     PySimulationResult::new(py, &result)

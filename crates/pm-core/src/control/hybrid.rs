@@ -41,8 +41,9 @@
 //! ## Failure
 //! Any non-finite input, a measured length out of stroke, forward
 //! kinematics that fails or finds inconsistent lengths, an unreachable
-//! reference or a singular `J_0` gives a [`Fault`] and **no command**, and
-//! leaves the controller's state as it was. The checks all run before any
+//! reference (its IK fails or a desired length is out of stroke, for either
+//! position law) or a singular `J_0` gives a [`Fault`] and **no command**,
+//! and leaves the controller's state as it was. The checks all run before any
 //! state changes; the one fault that can follow (a non-finite command from
 //! floating-point overflow, [`Fault::NonFiniteCommand`]) leaves the
 //! tuners advanced by that sample, and a fault should be followed by
@@ -342,7 +343,8 @@ pub enum Fault {
     VisionMissing,
     /// The vision rotation failed its check.
     Vision(KinematicsError),
-    /// The reference pose is unreachable (its inverse kinematics failed).
+    /// The reference pose is unreachable: its inverse kinematics failed or
+    /// a desired length is outside the stroke.
     Reference(KinematicsError),
     /// Limbs 1–3 are singular, so `WrenchConsistent` cannot solve for them.
     SingularPositionLimbs,
@@ -602,14 +604,12 @@ impl HybridController {
         if c.mode == HybridMode::WrenchConsistent && !j123t_lu.is_invertible() {
             return Err(Fault::SingularPositionLimbs);
         }
-        // The joint PID's references, checked before any state changes.
+        // The reference must be reachable (in stroke) for either law; the
+        // joint PID also tracks its lengths. Checked before any state changes.
+        let desired = inverse_kinematics(&c.params, &r.position).map_err(Fault::Reference)?;
+        check_stroke(&c.params, &desired.lengths).map_err(Fault::Reference)?;
         let joint_reference = match self.feedback {
-            Feedback::Joint(_) => {
-                let desired =
-                    inverse_kinematics(&c.params, &r.position).map_err(Fault::Reference)?;
-                let rates = inverse_jacobian(&desired) * r.velocity;
-                Some((desired.lengths, rates))
-            }
+            Feedback::Joint(_) => Some((desired.lengths, inverse_jacobian(&desired) * r.velocity)),
             Feedback::Networks(_) => None,
         };
 
