@@ -28,9 +28,11 @@
 //! `M` is the Hessian of T in `Ẋ`; [`coriolis_matrix`] is its Christoffel
 //! form, so `Ṁ − 2C` is skew-symmetric (Property 2). The paper's eq 24 is a
 //! Newton–Euler factorisation; for the exact model its contraction `C Ẋ`
-//! equals the Christoffel one and is what [`coriolis_vector`] computes
-//! cheaply (Kane form); for the paper model eq 24 is not skew-consistent,
-//! so [`coriolis_vector`] contracts the Christoffel matrix instead.
+//! equals the Christoffel one (Kane form); for the paper model eq 24 is not
+//! skew-consistent. [`coriolis_vector`] computes the Christoffel `C Ẋ` of
+//! either model at velocity level (Kane form plus the correction of eq 14's
+//! non-holonomic limb velocity), and [`coriolis_product`] any `C(X, Ẋ) y`
+//! from two such passes.
 //!
 //! ## Sign of N (SPEC §4)
 //! `N = ∂V/∂X − J_pᵀ [f_e; n_e] = −Σ m J_vᵀ g − J_vpᵀ f_e − J_wpᵀ n_e`. The
@@ -121,14 +123,6 @@ pub struct Body {
     pub jacobian: BodyJacobian,
 }
 
-impl Body {
-    const ZERO: Self = Self {
-        mass: 0.0,
-        inertia: ZERO3,
-        jacobian: BodyJacobian::ZERO,
-    };
-}
-
 /// Everything the dynamics needs at one pose, for one model: the limb
 /// geometry, `J_p`, `J_0`, and per body its mass, rotated inertia and
 /// velocity Jacobians. Build it once per pose with [`body_jacobians`]; every
@@ -193,33 +187,11 @@ pub fn body_jacobians(params: &Params, limbs: &LimbGeometry, model: Model) -> Bo
     let v = params.values();
     let platform = platform_jacobian(&limbs.pose);
     let rot = limbs.pose.rotation;
-    let mut out = BodyJacobians {
-        model,
-        limbs: *limbs,
-        platform,
-        inverse_jacobian: InverseJacobian::zeros(),
-        joint_jacobians: [Mat3::zeros(); LIMBS],
-        bodies: [Body::ZERO; BODIES],
-        direction_jacobians: [Mat3::zeros(); LIMBS],
-        gravity: v.gravity,
-        lower_com: v.lower_com,
-        upper_com: v.upper_com,
-    };
-    out.bodies[0] = Body {
-        mass: v.platform_mass,
-        inertia: rot * v.platform_inertia * rot.transpose(),
-        jacobian: BodyJacobian {
-            linear: platform.linear,
-            angular: platform.angular,
-            frame_angular: platform.angular,
-        },
-    };
     let v_axis = limbs.pose.v_axis();
-    for i in 0..LIMBS {
-        let t = limb_terms(limbs, &platform, i);
-        out.joint_jacobians[i] = t.ja;
-        out.direction_jacobians[i] = t.js;
-        out.inverse_jacobian.set_row(i, &t.jd);
+    // Built element by element (no zero-filled struct to overwrite).
+    let terms: [LimbTerms; LIMBS] = core::array::from_fn(|i| limb_terms(limbs, &platform, i));
+    let limb_bodies: [[Body; 2]; LIMBS] = core::array::from_fn(|i| {
+        let t = &terms[i];
         let perp = t.s.cross_matrix() * t.js;
         let frame_x = if is_spr(i) { v_axis } else { Vec3::x() };
         let frame_angular = if is_spr(i) {
@@ -232,26 +204,51 @@ pub fn body_jacobians(params: &Params, limbs: &LimbGeometry, model: Model) -> Bo
             Model::Paper => perp,
         };
         let frame = limb_frame(&t.s, &frame_x);
-        out.bodies[1 + 2 * i] = Body {
-            mass: v.lower_mass,
-            inertia: frame * v.lower_inertia * frame.transpose(),
-            jacobian: BodyJacobian {
-                linear: t.js * v.lower_com,
-                angular,
-                frame_angular,
+        [
+            Body {
+                mass: v.lower_mass,
+                inertia: frame * v.lower_inertia * frame.transpose(),
+                jacobian: BodyJacobian {
+                    linear: t.js * v.lower_com,
+                    angular,
+                    frame_angular,
+                },
             },
-        };
-        out.bodies[2 + 2 * i] = Body {
-            mass: v.upper_mass,
-            inertia: frame * v.upper_inertia * frame.transpose(),
-            jacobian: BodyJacobian {
-                linear: t.s * t.jd + t.js * (t.d - v.upper_com),
-                angular,
-                frame_angular,
+            Body {
+                mass: v.upper_mass,
+                inertia: frame * v.upper_inertia * frame.transpose(),
+                jacobian: BodyJacobian {
+                    linear: t.s * t.jd + t.js * (t.d - v.upper_com),
+                    angular,
+                    frame_angular,
+                },
             },
-        };
+        ]
+    });
+    let platform_body = Body {
+        mass: v.platform_mass,
+        inertia: rot * v.platform_inertia * rot.transpose(),
+        jacobian: BodyJacobian {
+            linear: platform.linear,
+            angular: platform.angular,
+            frame_angular: platform.angular,
+        },
+    };
+    BodyJacobians {
+        model,
+        limbs: *limbs,
+        platform,
+        inverse_jacobian: InverseJacobian::from_rows(&terms.each_ref().map(|t| t.jd)),
+        joint_jacobians: terms.each_ref().map(|t| t.ja),
+        bodies: core::array::from_fn(|b| match b {
+            0 => platform_body,
+            _ => limb_bodies[(b - 1) / 2][(b - 1) % 2],
+        }),
+        direction_jacobians: terms.each_ref().map(|t| t.js),
+        gravity: v.gravity,
+        lower_com: v.lower_com,
+        upper_com: v.upper_com,
     }
-    out
 }
 
 impl BodyJacobians {
@@ -325,13 +322,18 @@ impl BodyJacobians {
 
 /// Inertia matrix `M(X)` (eq 24, 3×3, symmetric positive definite):
 /// `Σ_b m_b J_vbᵀ J_vb + J_ωbᵀ I_b J_ωb`.
+///
+/// The angular part is summed per rotating group (the two sublimbs of a
+/// limb share `J_ω`): `Σ_g J_ωgᵀ (I_g J_ωg)`.
 #[must_use]
 pub fn mass_matrix(bj: &BodyJacobians) -> Mat3 {
     let mut m = Mat3::zeros();
     for body in &bj.bodies {
-        let j = &body.jacobian;
-        m += j.linear.transpose() * j.linear * body.mass
-            + j.angular.transpose() * body.inertia * j.angular;
+        let j = &body.jacobian.linear;
+        m += j.tr_mul(j) * body.mass;
+    }
+    for (angular, _, inertia_jacobian) in &rotating_groups(bj) {
+        m += angular.tr_mul(inertia_jacobian);
     }
     m
 }
@@ -421,29 +423,95 @@ pub fn coriolis_matrix(bj: &BodyJacobians, xdot: &TaskVector) -> Mat3 {
     (m_dot + a - a.transpose()) * 0.5
 }
 
-/// The vector `C(X, Ẋ) Ẋ` (equal to `coriolis_matrix(bj, xdot) * xdot`).
+/// The vector `C(X, Ẋ) Ẋ` (equal to `coriolis_matrix(bj, xdot) * xdot`),
+/// at velocity level in one pass over the bodies, for both models.
 ///
-/// [`Model::Exact`]: the Newton–Euler / Kane form
-/// `Σ_b J_vbᵀ m_b (J̇_vb Ẋ) + J_ωbᵀ (I_b (J̇_ωb Ẋ) + ω_b × I_b ω_b)` (SPEC §4),
-/// one pass over the bodies. [`Model::Paper`]: the Christoffel matrix times
-/// `Ẋ` (the Kane form does not hold there, SPEC §4).
+/// With `v = Ẋ`, every body's bias `J̇ v` comes from the limb accelerations
+/// of eq 18 (`J̇_ai v = J̇_vp v + (J̇_wp v) × a_i + ω_p × (ω_p × a_i)`,
+/// `J̇_di v = ṡ_i·v_ai + s_i·J̇_ai v`, `J̇_si v = (J̇_ai v − 2 ṡ_i ḋ_i − s_i J̇_di v)/d_i`),
+/// never a 3×3 `J̇`. `C Ẋ = Ṁ Ẋ − ½ ∂(ẊᵀMẊ)/∂X`, which per rotating body
+/// (angular Jacobian `J` of the model, frame Jacobian `F`, `ω = J v`,
+/// `ω_f = F v`) is
+/// `Jᵀ (I J̇v + ω_f × Iω − I(ω_f × ω)) + Fᵀ(ω × Iω) + Σ_j e_j (Iω)·Δ_j` with
+/// `Δ_j = Σ_k (∂_k J_j − ∂_j J_k) v_k`:
+/// * a true angular velocity (`J = F`: the platform, every body of
+///   [`Model::Exact`], the RPU limbs): `Δ_j = ω × J_j`, and the sum
+///   collapses to the Newton–Euler / Kane form `Jᵀ (I J̇v + ω × Iω)`
+///   (SPEC §4);
+/// * eq 14's `ω = s × ṡ` of the SPR limbs in [`Model::Paper`]:
+///   `∂_k(s × ∂_j s) − ∂_j(s × ∂_k s) = 2 ∂_k s × ∂_j s`, so
+///   `Δ_j = 2 ṡ × J_s,j` and the row is `2 J_sᵀ ((Iω) × ṡ)`.
 #[must_use]
 pub fn coriolis_vector(bj: &BodyJacobians, xdot: &TaskVector) -> TaskVector {
-    match bj.model {
-        Model::Paper => coriolis_matrix(bj, xdot) * xdot,
-        Model::Exact => {
-            let rates = bj.rates(xdot);
-            let mut c = TaskVector::zeros();
-            for (body, jd) in bj.bodies.iter().zip(rates.iter()) {
-                let (j, inertia) = (&body.jacobian, body.inertia);
-                let w = j.angular * xdot;
-                c += j.linear.transpose() * (jd.linear * xdot) * body.mass
-                    + j.angular.transpose()
-                        * (inertia * (jd.angular * xdot) + w.cross(&(inertia * w)));
+    let v = xdot;
+    let limbs = &bj.limbs;
+    let jp = &bj.platform;
+    let jpd = platform_jacobian_rate(&limbs.pose, v);
+    let w_p = jp.angular * v;
+    let acc_p = jpd.linear * v;
+    let alpha_p = jpd.angular * v;
+    let platform = &bj.bodies[0];
+    let iw = platform.inertia * w_p;
+    let mut c = jp.linear.transpose() * (acc_p * platform.mass)
+        + jp.angular.transpose() * (platform.inertia * alpha_p + w_p.cross(&iw));
+    for i in 0..LIMBS {
+        let (s, d, a) = (
+            limbs.directions[i],
+            limbs.lengths[i],
+            limbs.platform_offsets[i],
+        );
+        let v_a = bj.joint_jacobians[i] * v;
+        let d_dot = s.dot(&v_a);
+        let s_dot = (v_a - s * d_dot) / d;
+        let acc_a = acc_p + alpha_p.cross(&a) + w_p.cross(&w_p.cross(&a));
+        let d_bias = s_dot.dot(&v_a) + s.dot(&acc_a);
+        let s_bias = (acc_a - s_dot * (2.0 * d_dot) - s * d_bias) / d;
+        let (lower, upper) = (&bj.bodies[1 + 2 * i], &bj.bodies[2 + 2 * i]);
+        let upper_bias = s_dot * (2.0 * d_dot) + s * d_bias + s_bias * (d - bj.upper_com);
+        c += lower.jacobian.linear.transpose() * (s_bias * (bj.lower_com * lower.mass))
+            + upper.jacobian.linear.transpose() * (upper_bias * upper.mass);
+        // The two sublimbs rotate together: one group, summed inertia.
+        let inertia = lower.inertia + upper.inertia;
+        let w_perp = s.cross(&s_dot);
+        let perp_bias = s.cross(&s_bias);
+        let spin = is_spr(i).then(|| {
+            let sw = s.dot(&w_p);
+            let sw_bias = s_dot.dot(&w_p) + s.dot(&alpha_p);
+            (s * sw, s_dot * sw + s * sw_bias)
+        });
+        let j = &lower.jacobian;
+        match (bj.model, spin) {
+            (Model::Exact, Some((w_spin, spin_bias))) => {
+                let w = w_perp + w_spin;
+                c += j.angular.transpose()
+                    * (inertia * (perp_bias + spin_bias) + w.cross(&(inertia * w)));
             }
-            c
+            (Model::Paper, Some((w_spin, _))) => {
+                let (w, w_f) = (w_perp, w_perp + w_spin);
+                let iw = inertia * w;
+                c += j.angular.transpose()
+                    * (inertia * perp_bias + w_f.cross(&iw) - inertia * w_f.cross(&w))
+                    + j.frame_angular.transpose() * w.cross(&iw)
+                    + bj.direction_jacobians[i].transpose() * (iw.cross(&s_dot) * 2.0);
+            }
+            (_, None) => {
+                c += j.angular.transpose()
+                    * (inertia * perp_bias + w_perp.cross(&(inertia * w_perp)));
+            }
         }
     }
+    c
+}
+
+/// The product `C(X, Ẋ) y` of the Christoffel matrix with any task vector
+/// (eq 33's `C(X, Ẋ) Ẋ_d`), equal to `coriolis_matrix(bj, xdot) * y`. The
+/// Christoffel form `Σ_jk Γ_ijk Ẋ_k y_j` is symmetric and bilinear in
+/// `(Ẋ, y)`, so by polarisation it is
+/// `¼ (Γ(Ẋ + y) − Γ(Ẋ − y))` with `Γ(v) = C(X, v) v` ([`coriolis_vector`]):
+/// two velocity-level passes instead of the three `∂M/∂X_k`.
+#[must_use]
+pub fn coriolis_product(bj: &BodyJacobians, xdot: &TaskVector, y: &TaskVector) -> TaskVector {
+    (coriolis_vector(bj, &(xdot + y)) - coriolis_vector(bj, &(xdot - y))) * 0.25
 }
 
 /// `N(X) = ∂V/∂X − J_pᵀ [f_e; n_e]` (eq 23–24 with SPEC §4's sign):

@@ -9,9 +9,9 @@ mod common;
 use nalgebra::{Matrix3, Vector3};
 use pm_core::distribution::minimum_norm;
 use pm_core::dynamics::{
-    BODIES, Model, Wrench, body_jacobians, coriolis_matrix, coriolis_vector, forward_dynamics,
-    generalized_gravity, joint_space_dynamics, kinetic_energy, mass_matrix, mass_matrix_rate,
-    potential_energy, task_force,
+    BODIES, Model, Wrench, body_jacobians, coriolis_matrix, coriolis_product, coriolis_vector,
+    forward_dynamics, generalized_gravity, joint_space_dynamics, kinetic_energy, mass_matrix,
+    mass_matrix_rate, potential_energy, task_force,
 };
 use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::jacobian::{acceleration_bias, inverse_jacobian, inverse_jacobian_rate};
@@ -216,17 +216,66 @@ fn mdot_minus_2c_is_skew_symmetric() {
     }
 }
 
+/// The paper's parameters plus products of inertia in every body (no body
+/// axis a principal axis), so that no term of the velocity-level Coriolis
+/// form vanishes by symmetry.
+fn skewed_inertia_params() -> Params {
+    let mut v = ParamValues::paper();
+    let off = |m: &mut M3, a: f64, b: f64, c: f64| {
+        m[(0, 1)] = a;
+        m[(1, 0)] = a;
+        m[(0, 2)] = b;
+        m[(2, 0)] = b;
+        m[(1, 2)] = c;
+        m[(2, 1)] = c;
+    };
+    off(&mut v.platform_inertia, 0.01, -0.02, 0.015);
+    off(&mut v.lower_inertia, 0.002, 0.001, -0.001);
+    off(&mut v.upper_inertia, -0.003, 0.001, 0.001);
+    Params::new(v).unwrap()
+}
+
 #[test]
-fn kane_form_equals_christoffel_contraction_for_the_exact_model() {
-    let p = Params::paper();
+fn velocity_level_form_equals_christoffel_contraction_in_both_models() {
     let mut rng = common::rng(25);
-    for _ in 0..1000 {
-        let x = common::pose_in_workspace(&p, &mut rng);
-        let xd = common::velocity(&mut rng);
-        let bj = bodies(&p, &x, Model::Exact);
-        let kane = coriolis_vector(&bj, &xd);
-        let christoffel = coriolis_matrix(&bj, &xd) * xd;
-        assert!((kane - christoffel).amax() <= 1e-12 * (1.0 + christoffel.amax()));
+    for p in [Params::paper(), skewed_inertia_params()] {
+        for _ in 0..500 {
+            let x = common::pose_in_workspace(&p, &mut rng);
+            let xd = common::velocity(&mut rng);
+            for model in [Model::Paper, Model::Exact] {
+                let bj = bodies(&p, &x, model);
+                let kane = coriolis_vector(&bj, &xd);
+                let christoffel = coriolis_matrix(&bj, &xd) * xd;
+                assert!(
+                    (kane - christoffel).amax() <= 1e-12 * (1.0 + christoffel.amax()),
+                    "{model:?}: {kane} vs {christoffel}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn coriolis_product_equals_christoffel_matrix_times_any_vector() {
+    let mut rng = common::rng(27);
+    for p in [Params::paper(), skewed_inertia_params()] {
+        for _ in 0..500 {
+            let x = common::pose_in_workspace(&p, &mut rng);
+            let (xd, y) = (common::velocity(&mut rng), common::velocity(&mut rng));
+            for model in [Model::Paper, Model::Exact] {
+                let bj = bodies(&p, &x, model);
+                let c = coriolis_matrix(&bj, &xd);
+                let scale = 1.0 + c.amax() * (xd.amax() + y.amax());
+                for u in [y, y * 1e-3, xd, TaskVector::zeros()] {
+                    let product = coriolis_product(&bj, &xd, &u);
+                    assert!(
+                        (product - c * u).amax() <= 1e-12 * scale,
+                        "{model:?}: {product} vs {}",
+                        c * u
+                    );
+                }
+            }
+        }
     }
 }
 

@@ -159,10 +159,10 @@ impl NetworkWeights {
     /// `true` if every weight is finite.
     #[must_use]
     pub fn is_finite(&self) -> bool {
-        self.hidden
-            .iter()
-            .chain(self.output.iter())
-            .all(|w| w.is_finite())
+        // Over the contiguous storage with `&`, not `&&`: no per-element
+        // branch, and it vectorises.
+        let finite = |w: &[Real]| w.iter().fold(true, |ok, w| ok & w.is_finite());
+        finite(self.hidden.as_slice()) & finite(self.output.as_slice())
     }
 }
 
@@ -373,20 +373,21 @@ struct Evaluation {
     input: Vector4<Real>,
     /// Hidden activations `h = tanh(W_h x)`.
     hidden: HiddenVector,
-    /// Output-layer pre-activations `n = W_o h`.
-    pre_gains: Vector3<Real>,
+    /// `tanh n` of the output-layer pre-activations `n = W_o h` (both the
+    /// sigmoid and its derivative are functions of it).
+    gain_tanh: Vector3<Real>,
     /// `c = [a_p Δe, a_i e, a_d Δ²e]`: `Δu = c · g(n)`.
     terms: Vector3<Real>,
 }
 
-/// The non-negative sigmoid `g(x) = (1 + tanh x)/2`.
-fn sigmoid(x: Real) -> Real {
-    0.5 * (1.0 + libm::tanh(x))
+/// The non-negative sigmoid `g(x) = (1 + tanh x)/2`, from `t = tanh x`.
+fn sigmoid(t: Real) -> Real {
+    0.5 * (1.0 + t)
 }
 
-/// `g'(x) = (1 − tanh² x)/2`, the true derivative of [`sigmoid`].
-fn sigmoid_derivative(x: Real) -> Real {
-    let t = libm::tanh(x);
+/// `g'(x) = (1 − tanh² x)/2`, the true derivative of [`sigmoid`], from
+/// `t = tanh x`.
+fn sigmoid_derivative(t: Real) -> Real {
     0.5 * (1.0 - t * t)
 }
 
@@ -584,8 +585,8 @@ impl BpPid {
             1.0,
         );
         let hidden = (weights.hidden * input).map(libm::tanh);
-        let pre_gains = weights.output * hidden;
-        let [kp, ki, kd]: [Real; 3] = pre_gains.map(sigmoid).into();
+        let gain_tanh = (weights.output * hidden).map(libm::tanh);
+        let [kp, ki, kd]: [Real; 3] = gain_tanh.map(sigmoid).into();
         let (e1, e2) = (self.previous_error, self.error_before);
         let differences = Vector3::new(error - e1, error, error - 2.0 * e1 + e2);
         let terms = self
@@ -617,7 +618,7 @@ impl BpPid {
                 output,
                 input,
                 hidden,
-                pre_gains,
+                gain_tanh,
                 terms,
             })
         } else {
@@ -640,7 +641,7 @@ fn check_inputs(reference: Real, measurement: Real, ts: Real) -> Result<(), Cont
 fn gradient_of(weights: &NetworkWeights, evaluation: &Evaluation) -> NetworkWeights {
     let delta_out = evaluation
         .terms
-        .component_mul(&evaluation.pre_gains.map(sigmoid_derivative));
+        .component_mul(&evaluation.gain_tanh.map(sigmoid_derivative));
     let delta_hidden = (weights.output.transpose() * delta_out)
         .component_mul(&evaluation.hidden.map(|h| 1.0 - h * h));
     NetworkWeights {

@@ -58,7 +58,7 @@ use super::pid::{Pid, PidConfig, PidGains};
 use super::{ControlError, saturate};
 use crate::distribution::{ForceBounds, bounded, minimum_norm, null_space};
 use crate::dynamics::{
-    Model, Wrench, body_jacobians, coriolis_matrix, generalized_gravity, mass_matrix,
+    Model, Wrench, body_jacobians, coriolis_product, generalized_gravity, mass_matrix,
 };
 use crate::error::{DistributionError, KinematicsError};
 use crate::forward_kinematics::{FkOptions, forward_kinematics};
@@ -590,7 +590,7 @@ impl HybridController {
         // 2a. Feed-forward (eq 33).
         let feed_forward = if c.feed_forward {
             mass_matrix(&bj) * r.acceleration
-                + coriolis_matrix(&bj, &xdot) * r.velocity
+                + coriolis_product(&bj, &xdot, &r.velocity)
                 + generalized_gravity(&bj, &Wrench::zero())
         } else {
             TaskVector::zeros()
