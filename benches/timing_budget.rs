@@ -11,8 +11,8 @@ use pm_core::control::hybrid::HybridMode;
 use pm_core::control::hybrid::{HybridConfig, HybridController, Measurement};
 use pm_core::distribution::{ForceBounds, bounded, minimum_norm};
 use pm_core::dynamics::{
-    Model, Wrench, body_jacobians, coriolis_matrix, coriolis_vector, forward_dynamics,
-    generalized_gravity, mass_matrix,
+    Model, Wrench, body_jacobians, coriolis_matrix, coriolis_product, coriolis_vector,
+    forward_dynamics, generalized_gravity, mass_matrix,
 };
 use pm_core::forward_kinematics::{FkOptions, forward_kinematics};
 use pm_core::inverse_kinematics::inverse_kinematics;
@@ -71,20 +71,27 @@ fn dynamics(c: &mut Criterion) {
         g.bench_function(format!("{model:?} C matrix (Christoffel)"), |b| {
             b.iter(|| coriolis_matrix(black_box(&bj), black_box(&xd)))
         });
-        g.bench_function(format!("{model:?} C xdot"), |b| {
+        g.bench_function(format!("{model:?} C xdot (velocity level)"), |b| {
             b.iter(|| coriolis_vector(black_box(&bj), black_box(&xd)))
+        });
+        let xd_d = xd * 1.01;
+        g.bench_function(format!("{model:?} C(X, xdot) xdot_d (polarised)"), |b| {
+            b.iter(|| coriolis_product(black_box(&bj), black_box(&xd), black_box(&xd_d)))
         });
         g.bench_function(format!("{model:?} N"), |b| {
             b.iter(|| generalized_gravity(black_box(&bj), &Wrench::zero()))
         });
-        g.bench_function(format!("{model:?} M,C,N feed-forward"), |b| {
-            b.iter(|| {
-                let bj = body_jacobians(&p, black_box(&limbs), model);
-                mass_matrix(&bj) * xdd
-                    + coriolis_matrix(&bj, &xd) * xd
-                    + generalized_gravity(&bj, &Wrench::zero())
-            })
-        });
+        g.bench_function(
+            format!("{model:?} M,C,N feed-forward (with body_jacobians)"),
+            |b| {
+                b.iter(|| {
+                    let bj = body_jacobians(&p, black_box(&limbs), model);
+                    mass_matrix(&bj) * xdd
+                        + coriolis_product(&bj, &xd, &xd_d)
+                        + generalized_gravity(&bj, &Wrench::zero())
+                })
+            },
+        );
     }
     let tau = JointVector::new(100.0, 40.0, 120.0, 45.0);
     g.bench_function("Exact forward dynamics (one derivative)", |b| {

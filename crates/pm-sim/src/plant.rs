@@ -345,12 +345,21 @@ impl Plant {
     /// # Errors
     /// As [`Self::joints`].
     pub fn transmitted_forces(&self) -> Result<JointVector, PlantError> {
-        let (_, rates) = self.joints()?;
+        Ok(self.joint_forces()?.2)
+    }
+
+    /// [`Self::joints`] and [`Self::transmitted_forces`] from one inverse
+    /// kinematics: `(lengths, rates, τ)`.
+    ///
+    /// # Errors
+    /// As [`Self::joints`].
+    pub fn joint_forces(&self) -> Result<(JointVector, JointVector, JointVector), PlantError> {
+        let (lengths, rates) = self.joints()?;
         let d = Dynamics {
             config: &self.config,
             command: JointVector::zeros(),
         };
-        Ok(d.transmitted(&self.drive_forces(), &rates))
+        Ok((lengths, rates, d.transmitted(&self.drive_forces(), &rates)))
     }
 
     /// Total energy of the mechanism, kinetic plus gravitational (J).
@@ -394,8 +403,7 @@ impl Plant {
     /// As [`Self::joints`].
     pub fn measure(&mut self) -> Result<Measurement, PlantError> {
         let (task, _, _) = split(&self.state);
-        let (lengths, rates) = self.joints()?;
-        let tau = self.transmitted_forces()?;
+        let (lengths, rates, tau) = self.joint_forces()?;
         let s = self.config.sensors;
         let q = s.encoder_resolution;
         let lengths = if q > 0.0 {

@@ -372,9 +372,8 @@ pub fn run(scenario: &Scenario, mut observe: impl FnMut(&Sample)) -> Result<RunR
                 break;
             }
         };
-        let (Ok((lengths, rates)), Ok(transmitted), Ok(desired)) = (
-            plant.joints(),
-            plant.transmitted_forces(),
+        let (Ok((lengths, rates, transmitted)), Ok(desired)) = (
+            plant.joint_forces(),
             inverse_kinematics(&scenario.controller.params, &reference.position),
         ) else {
             stopped = Some(Stop::Plant(t, PlantError::InvalidConfig("state")));
