@@ -16,6 +16,8 @@
 //!   figures of merit.
 //! * [`optimal`]: the force distribution as a QP and the force capability
 //!   as an LP, with clarabel.
+//! * [`sweep`]: sweeps and Monte Carlo over the scenario (grid axes,
+//!   seeded draws), in parallel on rayon into a resumable CSV.
 //! * [`recording`]: the recorded message types and their JSON Schemas (one
 //!   definition each), an MCAP [`recording::Recorder`] and a reader
 //!   ([`recording::Recording`]).
@@ -32,3 +34,4 @@ pub mod plant;
 pub mod record;
 pub mod recording;
 pub mod scenario;
+pub mod sweep;

@@ -3,6 +3,7 @@
 //! ```text
 //! cargo run --release -p pm-sim -- paper --controller bpnn --out run.mcap
 //! cargo run --release -p pm-sim -- table
+//! cargo run --release -p pm-sim -- sweep examples/sweep_map.toml --out results.csv
 //! ```
 
 use clap::{Parser, Subcommand, ValueEnum};
@@ -48,6 +49,10 @@ enum Command {
         #[arg(long, default_value_t = 2000.0)]
         limit: f64,
     },
+    /// A sweep or Monte Carlo (grid axes and seeded draws over the paper
+    /// scenario, see pm_sim::sweep) in parallel, into a resumable CSV: runs
+    /// already in the output are skipped.
+    Sweep(SweepArgs),
     Table {
         /// Gain set for every run.
         #[arg(long, value_enum, default_value_t = Gains::Default)]
@@ -56,6 +61,52 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+}
+
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// The sweep spec (TOML).
+    spec: PathBuf,
+    /// Output CSV (created, or resumed).
+    #[arg(long)]
+    out: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Run at most this many of the missing runs, then stop.
+    #[arg(long)]
+    limit: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn sweep(args: &SweepArgs) -> Result<(), String> {
+    let text =
+        std::fs::read_to_string(&args.spec).map_err(|e| format!("{}: {e}", args.spec.display()))?;
+    let spec = pm_sim::sweep::SweepSpec::from_toml(&text)
+        .map_err(|e| format!("{}: {e}", args.spec.display()))?;
+    let options = pm_sim::sweep::CsvOptions {
+        threads: args.threads,
+        limit: args.limit,
+        progress: !args.quiet,
+    };
+    let started = std::time::Instant::now();
+    let s = pm_sim::sweep::run_to_csv(&spec, &args.out, &options).map_err(|e| e.to_string())?;
+    let wall = started.elapsed().as_secs_f64();
+    println!(
+        "{}: {} runs in the spec, {} already done, {} run now in {wall:.1} s ({:.1} runs/s): {} ok, {} unstable, {} error; {} missing",
+        args.out.display(),
+        s.total,
+        s.skipped,
+        s.ran(),
+        s.ran() as f64 / wall,
+        s.ok,
+        s.unstable,
+        s.error,
+        s.total - s.skipped - s.ran()
+    );
+    Ok(())
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -408,6 +459,7 @@ fn main() -> ExitCode {
     let outcome = match &cli.command {
         Command::Paper(args) => paper(args),
         Command::Table { gains, seed } => table(*gains, *seed),
+        Command::Sweep(args) => sweep(args),
         Command::Capability { out, points, limit } => capability(out, *points, *limit),
     };
     match outcome {

@@ -1,0 +1,1164 @@
+//! Sweeps and Monte Carlo over the paper scenario (issue 11): a base run
+//! plus grid axes and seeded random draws, run in parallel on rayon into a
+//! resumable CSV (`pm-sim sweep`), or one run at a time for a cluster
+//! (`pmech.sweep` with Dask).
+//!
+//! ## The spec (TOML, or the same structure as JSON)
+//! ```toml
+//! [base]                 # one run's parameters (RunParams); omitted = default
+//! preset = "realistic"
+//! duration = 5.0
+//! [grid]                 # axes: every combination, in alphabetical axis order, last fastest
+//! bandwidth = [20.0, 40.0, 60.0]
+//! controller = ["bpnn", "pid"]
+//! [random]               # draws: each grid point with each draw
+//! draws = 10
+//! seed = 7
+//! [random.axes]
+//! payload = { uniform = [0.9, 1.3] }
+//! coulomb = { normal = [15.0, 3.0] }
+//! seed = { integers = [0, 4294967295] }   # sensor-noise seeds
+//! ```
+//!
+//! ## Reproducibility
+//! A run is determined by its [`RunParams`] alone (the sensor noise by its
+//! `seed`, the networks' initial weights by the controller's own seeds), so
+//! it gives bit-identical metrics on any thread or process. Draw `i` takes
+//! its values from ChaCha8 seeded with `random.seed` on stream `i`, so a
+//! draw does not depend on the number of draws or on the grid (every grid
+//! point sees the same draws: common random numbers). Every row of the
+//! output carries the run's full parameters, so any run can be repeated
+//! from its row.
+//!
+//! ## Outcome of a run ([`Status`])
+//! * `ok`: the run reached its end and is stable in the sense of
+//!   [`Metrics::stable`]: finite, and every joint error over the last second
+//!   within [`crate::metrics::STABLE_BAND`] (5 mm).
+//! * `unstable`: the run stopped early (a controller fault, the plant leaving
+//!   its valid state: the reason says which and when), its joint errors
+//!   became non-finite, or they left the 5 mm band in the last second.
+//! * `error`: the run could not start (an invalid configuration, e.g. a
+//!   negative drive lag) or panicked; the reason carries the message.
+//!
+//! None of these stops a sweep.
+//!
+//! ## Output
+//! One CSV row per run, flushed as it finishes: `id` (a hash of the run's
+//! parameters, [`run_id`]), `index` (its place in the expansion), `status`,
+//! `reason`, the parameters, then the metrics of the `--metrics-json` file
+//! flattened (`joint_rms_1_5_1` … `_4` per limb, `task_rms_1_5_1` … `_3`
+//! for z, α, β); metric names that are also parameter names get the prefix
+//! `metric_` (`metric_duration` is the simulated time). Resuming skips the
+//! runs whose id is in the file already.
+
+use crate::metrics::{Metrics, compute_metrics};
+use crate::scenario::{
+    ControllerKind, GainSet, Preset, Scenario, SimError, Stop, paper_scenario, payload_params, run,
+};
+use core::panic::AssertUnwindSafe;
+use pm_core::control::gains::{joint_space_design, task_space_design};
+use pm_core::control::hybrid::{HybridMode, PositionLaw};
+use pm_core::control::{ControlError, bp_network::Amplification};
+use pm_core::{Params, Real};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+use std::io::{Read, Seek};
+use std::path::Path;
+use std::sync::Mutex;
+
+/// Most runs one spec may expand to.
+pub const MAX_RUNS: usize = 10_000_000;
+
+/// Which controller (`ControllerKind`, by its name).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Controller {
+    /// The BP-network PID (`ControllerKind::BpNetwork`).
+    #[default]
+    Bpnn,
+    /// The joint PID (`ControllerKind::Pid`).
+    Pid,
+}
+
+/// The hybrid mode (`HybridMode`, by its `mode_name`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// `HybridMode::WrenchConsistent`.
+    #[default]
+    WrenchConsistent,
+    /// `HybridMode::PaperSelection`.
+    PaperSelection,
+}
+
+/// The plant preset (`Preset`, by its name).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PresetName {
+    /// `Preset::Ideal`.
+    #[default]
+    Ideal,
+    /// `Preset::Realistic`.
+    Realistic,
+}
+
+/// The gain set (`GainSet`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Gains {
+    /// `GainSet::Default`.
+    #[default]
+    Default,
+    /// `GainSet::Paper`.
+    Paper,
+}
+
+/// Everything that determines one run: the paper scenario
+/// ([`paper_scenario`]) with these knobs. `None` keeps the preset's or the
+/// gain set's value.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunParams {
+    /// Controller.
+    pub controller: Controller,
+    /// Hybrid mode.
+    pub mode: Mode,
+    /// Plant preset.
+    pub preset: PresetName,
+    /// Gain set.
+    pub gains: Gains,
+    /// Simulated time (s).
+    pub duration: Real,
+    /// Controller sample period `T_s` (s).
+    pub sample_time: Real,
+    /// Seed of the sensor noise.
+    pub seed: u64,
+    /// Plant platform mass and inertia over the controller's (payload error).
+    pub payload: Real,
+    /// Closed-loop bandwidth ω of the default gain design (rad/s; the
+    /// design's defaults are 40 task-space, 30 joint-space).
+    pub bandwidth: Option<Real>,
+    /// Force-law gain `K_v` of limb 4 (eq 37).
+    pub kv: Option<Real>,
+    /// Force-law integral gain `K_i` (1/s).
+    pub force_ki: Option<Real>,
+    /// Drive force-loop time constant `T_a` (s; the actuator lag).
+    pub drive_lag: Option<Real>,
+    /// Viscous friction per limb (N·s/m).
+    pub viscous: Option<Real>,
+    /// Coulomb friction per limb (N).
+    pub coulomb: Option<Real>,
+}
+
+impl Default for RunParams {
+    /// The paper's 5 s run: BP-network PID, wrench-consistent, ideal plant,
+    /// default gains, 1 ms, seed 1, no payload error.
+    fn default() -> Self {
+        Self {
+            controller: Controller::default(),
+            mode: Mode::default(),
+            preset: PresetName::default(),
+            gains: Gains::default(),
+            duration: 5.0,
+            sample_time: pm_core::control::hybrid::DEFAULT_SAMPLE_TIME,
+            seed: 1,
+            payload: 1.0,
+            bandwidth: None,
+            kv: None,
+            force_ki: None,
+            drive_lag: None,
+            viscous: None,
+            coulomb: None,
+        }
+    }
+}
+
+/// Why a run's scenario could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BuildError {
+    /// The payload gives invalid plant parameters.
+    #[error("payload {0}: {1}")]
+    Payload(Real, pm_core::ParamsError),
+    /// The scenario could not be built.
+    #[error("{0}")]
+    Sim(#[from] SimError),
+    /// The gain design failed (e.g. a non-positive bandwidth).
+    #[error("bandwidth: {0}")]
+    Design(ControlError),
+    /// `bandwidth` applies to the default gain design only.
+    #[error("bandwidth is a knob of the default gain design, not of gains = \"paper\"")]
+    BandwidthWithPaperGains,
+}
+
+impl RunParams {
+    /// The scenario of this run.
+    ///
+    /// # Errors
+    /// [`BuildError`] for values that give no scenario; values the plant or
+    /// controller reject (a negative lag) fail later, in [`run`].
+    pub fn scenario(&self) -> Result<Scenario, BuildError> {
+        let kind = match self.controller {
+            Controller::Bpnn => ControllerKind::BpNetwork,
+            Controller::Pid => ControllerKind::Pid,
+        };
+        let mode = match self.mode {
+            Mode::WrenchConsistent => HybridMode::WrenchConsistent,
+            Mode::PaperSelection => HybridMode::PaperSelection,
+        };
+        let preset = match self.preset {
+            PresetName::Ideal => Preset::Ideal,
+            PresetName::Realistic => Preset::Realistic,
+        };
+        let gains = match self.gains {
+            Gains::Default => GainSet::Default,
+            Gains::Paper => GainSet::Paper,
+        };
+        let plant =
+            payload_params(self.payload).map_err(|e| BuildError::Payload(self.payload, e))?;
+        let mut s = paper_scenario(kind, mode, preset, gains, plant, self.seed)?;
+        s.duration = self.duration;
+        s.controller.sample_time = self.sample_time;
+        if let Some(omega) = self.bandwidth {
+            if gains == GainSet::Paper {
+                return Err(BuildError::BandwidthWithPaperGains);
+            }
+            set_bandwidth(&mut s, omega).map_err(BuildError::Design)?;
+        }
+        if let Some(kv) = self.kv {
+            s.controller.force_law.kv = kv;
+        }
+        if let Some(ki) = self.force_ki {
+            s.controller.force_law.ki = ki;
+        }
+        if let Some(lag) = self.drive_lag {
+            s.plant.drive.time_constant = lag;
+        }
+        if let Some(v) = self.viscous {
+            s.plant.friction.viscous = v;
+        }
+        if let Some(c) = self.coulomb {
+            s.plant.friction.coulomb = c;
+        }
+        Ok(s)
+    }
+}
+
+/// Re-designs the default gains of `s` at bandwidth `omega`: the joint PID
+/// gets [`joint_space_design`] at `omega` (as `HybridConfig::conventional`
+/// at its default); the BP networks' amplification, which
+/// `HybridConfig::proposed` makes proportional to [`task_space_design`] at
+/// the default, is scaled by the ratio of the two designs term by term.
+fn set_bandwidth(s: &mut Scenario, omega: Real) -> Result<(), ControlError> {
+    let params: &Params = &s.controller.params;
+    match &mut s.controller.position {
+        PositionLaw::JointPid(pid) => pid.gains = joint_space_design(params, omega)?,
+        PositionLaw::BpNetwork(networks) => {
+            let new = task_space_design(params, omega)?;
+            let old = task_space_design(params, pm_core::control::gains::DEFAULT_BANDWIDTH)?;
+            for ((n, g), g0) in networks.iter_mut().zip(new).zip(old) {
+                if let Amplification::PerTerm { k_p, k_i, k_d } = &mut n.amplification {
+                    *k_p *= g.kp / g0.kp;
+                    *k_i *= g.ki / g0.ki;
+                    *k_d *= g.kd / g0.kd;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A random axis: how draw `i` picks its value.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Draw {
+    /// Uniform on `[lo, hi)`.
+    Uniform([Real; 2]),
+    /// Normal with `[mean, standard deviation]`.
+    Normal([Real; 2]),
+    /// An integer uniform on `[lo, hi]` (e.g. sensor seeds).
+    Integers([u64; 2]),
+    /// One of these values, equally likely.
+    Choice(Vec<Value>),
+}
+
+/// Seeded random draws (module docs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomSpec {
+    /// Number of draws.
+    pub draws: usize,
+    /// Base seed of the draws.
+    #[serde(default)]
+    pub seed: u64,
+    /// What is drawn, by parameter name.
+    #[serde(default)]
+    pub axes: Map<String, Value>,
+}
+
+/// A sweep: base run, grid axes, random draws (module docs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSpec {
+    /// The base run.
+    #[serde(default)]
+    pub base: RunParams,
+    /// Grid axes: parameter name → the values it takes.
+    #[serde(default)]
+    pub grid: Map<String, Value>,
+    /// Random draws.
+    #[serde(default)]
+    pub random: Option<RandomSpec>,
+}
+
+/// Why a sweep could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    /// The spec is malformed (unknown key, wrong type, empty axis).
+    #[error("sweep spec: {0}")]
+    Spec(String),
+    /// The output file exists but is not a sweep CSV of this version.
+    #[error("{path}: {message}")]
+    Output {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// Reading or writing the output failed.
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    /// The thread pool could not be built.
+    #[error("thread pool: {0}")]
+    Pool(String),
+}
+
+impl SweepSpec {
+    /// Parses a TOML spec.
+    ///
+    /// # Errors
+    /// [`SweepError::Spec`] with the parser's message.
+    pub fn from_toml(text: &str) -> Result<Self, SweepError> {
+        toml::from_str(text).map_err(|e| SweepError::Spec(e.to_string()))
+    }
+
+    /// Parses a JSON spec (the same structure).
+    ///
+    /// # Errors
+    /// [`SweepError::Spec`] with the parser's message.
+    pub fn from_json(text: &str) -> Result<Self, SweepError> {
+        serde_json::from_str(text).map_err(|e| SweepError::Spec(e.to_string()))
+    }
+}
+
+/// One run of a sweep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Run {
+    /// Place in the expansion.
+    pub index: usize,
+    /// [`run_id`] of the parameters.
+    pub id: String,
+    /// The parameters.
+    pub params: RunParams,
+}
+
+/// Stable id of a run: FNV-1a (64 bit) of its parameters' JSON, in hex.
+/// Equal parameters give equal ids in any build of this version.
+#[must_use]
+pub fn run_id(params: &RunParams) -> String {
+    let json = serde_json::to_string(params).unwrap_or_default();
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in json.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+fn with_values(base: &Value, values: &[(&str, Value)]) -> Result<RunParams, SweepError> {
+    let mut v = base.clone();
+    if let Value::Object(m) = &mut v {
+        for (k, x) in values {
+            m.insert((*k).to_owned(), x.clone());
+        }
+    }
+    serde_json::from_value(v).map_err(|e| {
+        let shown: Vec<String> = values.iter().map(|(k, x)| format!("{k} = {x}")).collect();
+        SweepError::Spec(format!("{} ({e})", shown.join(", ")))
+    })
+}
+
+fn draw(rng: &mut ChaCha8Rng, name: &str, spec: &Draw) -> Result<Value, SweepError> {
+    let bad = |m: &str| SweepError::Spec(format!("random axis {name}: {m}"));
+    Ok(match spec {
+        Draw::Uniform([lo, hi]) => {
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(bad("uniform needs finite lo <= hi"));
+            }
+            Value::from(lo + (hi - lo) * rng.random::<Real>())
+        }
+        Draw::Normal([mean, sd]) => {
+            let d = Normal::new(*mean, *sd).map_err(|e| bad(&e.to_string()))?;
+            Value::from(d.sample(rng))
+        }
+        Draw::Integers([lo, hi]) => {
+            if lo > hi {
+                return Err(bad("integers needs lo <= hi"));
+            }
+            Value::from(rng.random_range(*lo..=*hi))
+        }
+        Draw::Choice(values) => {
+            if values.is_empty() {
+                return Err(bad("choice of nothing"));
+            }
+            values[rng.random_range(0..values.len())].clone()
+        }
+    })
+}
+
+/// Every run of `spec`, in order (module docs); a run that repeats an
+/// earlier one's parameters is dropped.
+///
+/// # Errors
+/// [`SweepError::Spec`] for an unknown parameter, a value of the wrong type,
+/// an empty axis, an axis both on the grid and drawn, or more than
+/// [`MAX_RUNS`] runs.
+pub fn expand(spec: &SweepSpec) -> Result<Vec<Run>, SweepError> {
+    let base = serde_json::to_value(&spec.base).map_err(|e| SweepError::Spec(e.to_string()))?;
+    let mut axes: Vec<(&str, &Vec<Value>)> = Vec::new();
+    for (k, v) in &spec.grid {
+        match v {
+            Value::Array(values) if !values.is_empty() => axes.push((k, values)),
+            _ => {
+                return Err(SweepError::Spec(format!(
+                    "grid axis {k}: a non-empty array of values"
+                )));
+            }
+        }
+    }
+    axes.sort_by(|a, b| a.0.cmp(b.0));
+    let mut draws: Vec<(&str, Draw)> = Vec::new();
+    let (n_draws, draw_seed) = match &spec.random {
+        Some(r) => {
+            for (k, v) in &r.axes {
+                if spec.grid.contains_key(k) {
+                    return Err(SweepError::Spec(format!(
+                        "{k} is both a grid axis and a random axis"
+                    )));
+                }
+                let d: Draw = serde_json::from_value(v.clone())
+                    .map_err(|e| SweepError::Spec(format!("random axis {k}: {e}")))?;
+                draws.push((k, d));
+            }
+            draws.sort_by(|a, b| a.0.cmp(b.0));
+            (r.draws, r.seed)
+        }
+        None => (1, 0),
+    };
+    let grid_points = axes
+        .iter()
+        .try_fold(1usize, |n, (_, v)| n.checked_mul(v.len()));
+    let total = grid_points.and_then(|g| g.checked_mul(n_draws));
+    let total = match total {
+        Some(t) if t <= MAX_RUNS => t,
+        _ => {
+            return Err(SweepError::Spec(format!(
+                "more than {MAX_RUNS} runs; split the sweep"
+            )));
+        }
+    };
+    // The draws, once: draw i is the same at every grid point.
+    let mut drawn: Vec<Vec<(&str, Value)>> = Vec::with_capacity(n_draws);
+    for i in 0..n_draws {
+        let mut rng = ChaCha8Rng::seed_from_u64(draw_seed);
+        rng.set_stream(i as u64);
+        let mut values = Vec::with_capacity(draws.len());
+        for (k, d) in &draws {
+            values.push((*k, draw(&mut rng, k, d)?));
+        }
+        drawn.push(values);
+    }
+    let mut runs = Vec::with_capacity(total);
+    let mut seen = std::collections::HashSet::with_capacity(total);
+    let grid_points = grid_points.unwrap_or(1);
+    for g in 0..grid_points {
+        let mut rest = g;
+        let mut point: Vec<(&str, Value)> = vec![("", Value::Null); axes.len()];
+        for (slot, (k, v)) in point.iter_mut().zip(&axes).rev() {
+            *slot = (k, v[rest % v.len()].clone());
+            rest /= v.len();
+        }
+        for d in &drawn {
+            let values: Vec<(&str, Value)> = point.iter().chain(d).cloned().collect();
+            let params = with_values(&base, &values)?;
+            let id = run_id(&params);
+            if seen.insert(id.clone()) {
+                runs.push(Run {
+                    index: runs.len(),
+                    id,
+                    params,
+                });
+            }
+        }
+    }
+    Ok(runs)
+}
+
+/// How a run ended (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Status {
+    /// Completed and stable.
+    Ok,
+    /// Stopped early, non-finite, or outside the stability band.
+    Unstable,
+    /// Could not start, or panicked.
+    Error,
+}
+
+impl Status {
+    /// `ok`, `unstable` or `error`.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Ok => "ok",
+            Self::Unstable => "unstable",
+            Self::Error => "error",
+        }
+    }
+}
+
+/// The outcome of one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    /// The run.
+    pub run: Run,
+    /// How it ended.
+    pub status: Status,
+    /// Why it is not `ok` (empty if it is).
+    pub reason: String,
+    /// Its metrics (`None` for an `error`).
+    pub metrics: Option<Metrics>,
+}
+
+fn unstable_reason(metrics: &Metrics, stopped: Option<Stop>) -> String {
+    if let Some(s) = stopped {
+        return s.to_string();
+    }
+    let finite = [metrics.joint_rms_0_5, metrics.joint_max_1_5]
+        .iter()
+        .flatten()
+        .all(|e| e.is_finite());
+    if finite {
+        format!(
+            "joint error above {} m in the last second",
+            crate::metrics::STABLE_BAND
+        )
+    } else {
+        "non-finite joint error".into()
+    }
+}
+
+/// Runs one run of a sweep; never panics and never fails (module docs).
+#[must_use]
+pub fn execute(run: &Run) -> Outcome {
+    let attempt = std::panic::catch_unwind(AssertUnwindSafe(|| {
+        let scenario = run.params.scenario().map_err(|e| e.to_string())?;
+        run_scenario(&scenario)
+    }));
+    let (status, reason, metrics) = match attempt {
+        Ok(Ok((m, _))) if m.stable => (Status::Ok, String::new(), Some(m)),
+        Ok(Ok((m, stopped))) => (Status::Unstable, unstable_reason(&m, stopped), Some(m)),
+        Ok(Err(e)) => (Status::Error, e, None),
+        Err(p) => {
+            let what = p
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_owned())
+                .or_else(|| p.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            (Status::Error, format!("panic: {what}"), None)
+        }
+    };
+    Outcome {
+        run: run.clone(),
+        status,
+        reason,
+        metrics,
+    }
+}
+
+fn run_scenario(scenario: &Scenario) -> Result<(Metrics, Option<Stop>), String> {
+    let r = run(scenario, |_| {}).map_err(|e| e.to_string())?;
+    Ok((r.metrics, r.stopped))
+}
+
+/// A value of a CSV row or a Python dict.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Cell {
+    /// No value (`None`, or a metric that does not exist for this run).
+    Empty,
+    /// A flag.
+    Bool(bool),
+    /// A non-negative integer.
+    UInt(u64),
+    /// An integer.
+    Int(i64),
+    /// A float.
+    Float(f64),
+    /// A name or message.
+    Text(String),
+}
+
+impl Cell {
+    fn from_json(v: &Value) -> Self {
+        match v {
+            Value::Null | Value::Array(_) | Value::Object(_) => Self::Empty,
+            Value::Bool(b) => Self::Bool(*b),
+            Value::Number(n) => n
+                .as_u64()
+                .map(Self::UInt)
+                .or_else(|| n.as_i64().map(Self::Int))
+                .unwrap_or_else(|| Self::Float(n.as_f64().unwrap_or(f64::NAN))),
+            Value::String(s) => Self::Text(s.clone()),
+        }
+    }
+
+    /// The CSV text: floats in Rust's shortest round-trip form (`{:?}`),
+    /// so a CSV reader gets the same bits back.
+    #[must_use]
+    pub fn to_csv(&self) -> String {
+        match self {
+            Self::Empty => String::new(),
+            Self::Bool(b) => b.to_string(),
+            Self::UInt(x) => x.to_string(),
+            Self::Int(x) => x.to_string(),
+            Self::Float(x) => format!("{x:?}"),
+            Self::Text(s) => s.clone(),
+        }
+    }
+}
+
+/// `(name, cell)` for every scalar of `v`, arrays as `name_1` … `name_N`.
+fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, Cell)>) {
+    match v {
+        Value::Object(m) => {
+            for (k, x) in m {
+                flatten(k, x, out);
+            }
+        }
+        Value::Array(items) => {
+            for (i, x) in items.iter().enumerate() {
+                flatten(&format!("{prefix}_{}", i + 1), x, out);
+            }
+        }
+        x => out.push((prefix.to_owned(), Cell::from_json(x))),
+    }
+}
+
+fn flat_params(p: &RunParams) -> Vec<(String, Cell)> {
+    let mut out = Vec::new();
+    flatten(
+        "",
+        &serde_json::to_value(p).unwrap_or(Value::Null),
+        &mut out,
+    );
+    out
+}
+
+fn flat_metrics(m: &Metrics) -> Vec<(String, Cell)> {
+    let mut out = Vec::new();
+    flatten(
+        "",
+        &serde_json::to_value(m).unwrap_or(Value::Null),
+        &mut out,
+    );
+    out
+}
+
+/// The columns of a sweep's rows (module docs).
+#[must_use]
+pub fn columns() -> Vec<String> {
+    let params = flat_params(&RunParams::default());
+    // The metric names, from a metrics value of the default scenario.
+    let metrics = RunParams::default()
+        .scenario()
+        .map(|s| flat_metrics(&compute_metrics(&[], &s, false)))
+        .unwrap_or_default();
+    let mut cols: Vec<String> = ["id", "index", "status", "reason"].map(String::from).into();
+    cols.extend(params.iter().map(|(k, _)| k.clone()));
+    for (k, _) in metrics {
+        let clash = cols.contains(&k);
+        cols.push(if clash { format!("metric_{k}") } else { k });
+    }
+    cols
+}
+
+impl Outcome {
+    /// The row, in the order of [`columns`].
+    #[must_use]
+    pub fn row(&self) -> Vec<Cell> {
+        let mut row = vec![
+            Cell::Text(self.run.id.clone()),
+            Cell::UInt(self.run.index as u64),
+            Cell::Text(self.status.name().into()),
+            Cell::Text(self.reason.clone()),
+        ];
+        row.extend(flat_params(&self.run.params).into_iter().map(|(_, c)| c));
+        let n_metrics = columns().len() - row.len();
+        match &self.metrics {
+            Some(m) => row.extend(flat_metrics(m).into_iter().map(|(_, c)| c)),
+            None => row.extend(core::iter::repeat_n(Cell::Empty, n_metrics)),
+        }
+        row
+    }
+}
+
+/// Runs every run on a rayon pool of `threads` threads (`None`: all cores)
+/// and returns the outcomes in the order of `runs`; `done` is called after
+/// each run (from the worker thread).
+///
+/// # Errors
+/// [`SweepError::Pool`] if the pool cannot be built.
+pub fn execute_all(
+    runs: &[Run],
+    threads: Option<usize>,
+    done: impl Fn(&Outcome) + Sync,
+) -> Result<Vec<Outcome>, SweepError> {
+    pool(threads)?.install(|| {
+        Ok(runs
+            .par_iter()
+            .map(|r| {
+                let o = execute(r);
+                done(&o);
+                o
+            })
+            .collect())
+    })
+}
+
+fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool, SweepError> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(|e| SweepError::Pool(e.to_string()))
+}
+
+/// Options of [`run_to_csv`].
+#[derive(Debug, Clone, Default)]
+pub struct CsvOptions {
+    /// Worker threads (`None`: all cores).
+    pub threads: Option<usize>,
+    /// Run at most this many of the missing runs (then stop; resume later).
+    pub limit: Option<usize>,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+}
+
+/// What [`run_to_csv`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Summary {
+    /// Runs in the spec.
+    pub total: usize,
+    /// Runs found in the output already, skipped.
+    pub skipped: usize,
+    /// Runs `ok` in this call.
+    pub ok: usize,
+    /// Runs `unstable` in this call.
+    pub unstable: usize,
+    /// Runs `error` in this call.
+    pub error: usize,
+}
+
+impl Summary {
+    /// Runs made in this call.
+    #[must_use]
+    pub const fn ran(&self) -> usize {
+        self.ok + self.unstable + self.error
+    }
+}
+
+/// The ids already in `path` (a sweep CSV with `header`), after cutting a
+/// partial last line (an interrupted write) so that appending stays valid.
+fn existing_ids(
+    path: &Path,
+    header: &[String],
+) -> Result<std::collections::HashSet<String>, SweepError> {
+    let bad = |message: String| SweepError::Output {
+        path: path.display().to_string(),
+        message,
+    };
+    let mut file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)?;
+    let mut bytes = Vec::new();
+    file.read_to_end(&mut bytes)?;
+    if bytes.last().is_some_and(|b| *b != b'\n') {
+        let keep = bytes.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
+        bytes.truncate(keep);
+        file.set_len(keep as u64)?;
+        file.seek(std::io::SeekFrom::End(0))?;
+    }
+    let mut ids = std::collections::HashSet::new();
+    if bytes.is_empty() {
+        return Ok(ids);
+    }
+    let mut reader = csv::Reader::from_reader(bytes.as_slice());
+    let found: Vec<String> = reader
+        .headers()
+        .map_err(|e| bad(e.to_string()))?
+        .iter()
+        .map(String::from)
+        .collect();
+    if found != header {
+        return Err(bad(
+            "its header is not this version's sweep columns; write to a new file".into(),
+        ));
+    }
+    for record in reader.records() {
+        let record = record.map_err(|e| bad(e.to_string()))?;
+        ids.insert(record.get(0).unwrap_or_default().to_owned());
+    }
+    Ok(ids)
+}
+
+/// Runs the missing runs of `spec` into the CSV at `path` (module docs):
+/// creates it with its header, or resumes it, skipping the runs it holds;
+/// each row is flushed as its run finishes, so an interrupted sweep keeps
+/// every finished run.
+///
+/// # Errors
+/// [`SweepError`] for a bad spec, an output that is not a sweep CSV of this
+/// version, or an I/O failure. Failed runs are rows, not errors.
+pub fn run_to_csv(
+    spec: &SweepSpec,
+    path: &Path,
+    options: &CsvOptions,
+) -> Result<Summary, SweepError> {
+    let runs = expand(spec)?;
+    let header = columns();
+    let done = if path.exists() {
+        existing_ids(path, &header)?
+    } else {
+        std::collections::HashSet::new()
+    };
+    let mut todo: Vec<Run> = runs
+        .iter()
+        .filter(|r| !done.contains(&r.id))
+        .cloned()
+        .collect();
+    let skipped = runs.len() - todo.len();
+    if let Some(limit) = options.limit {
+        todo.truncate(limit);
+    }
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)?;
+    let fresh = file.metadata()?.len() == 0;
+    let mut writer = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(file);
+    if fresh {
+        writer
+            .write_record(&header)
+            .and_then(|()| writer.flush().map_err(csv::Error::from))
+            .map_err(|e| std::io::Error::other(e.to_string()))?;
+    }
+    let bar = if options.progress {
+        indicatif::ProgressBar::new(todo.len() as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} runs ({per_sec}, {elapsed}, eta {eta}) {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let state = Mutex::new((writer, Summary::default(), None::<std::io::Error>));
+    execute_all(&todo, options.threads, |o| {
+        let mut guard = state
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let (w, summary, failed) = &mut *guard;
+        match o.status {
+            Status::Ok => summary.ok += 1,
+            Status::Unstable => summary.unstable += 1,
+            Status::Error => summary.error += 1,
+        }
+        let cells: Vec<String> = o.row().iter().map(Cell::to_csv).collect();
+        if let Err(e) = w
+            .write_record(&cells)
+            .and_then(|()| w.flush().map_err(csv::Error::from))
+            && failed.is_none()
+        {
+            *failed = Some(std::io::Error::other(e.to_string()));
+        }
+        bar.set_message(format!(
+            "{} unstable, {} error",
+            summary.unstable, summary.error
+        ));
+        bar.inc(1);
+    })?;
+    bar.finish_and_clear();
+    let (mut w, summary, failed) = state
+        .into_inner()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if let Some(e) = failed {
+        return Err(e.into());
+    }
+    w.flush()?;
+    Ok(Summary {
+        total: runs.len(),
+        skipped,
+        ..summary
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(text: &str) -> SweepSpec {
+        SweepSpec::from_toml(text).unwrap()
+    }
+
+    #[test]
+    fn names_agree_with_the_scenario() {
+        for (c, k) in [
+            (Controller::Bpnn, ControllerKind::BpNetwork),
+            (Controller::Pid, ControllerKind::Pid),
+        ] {
+            assert_eq!(serde_json::to_value(c).unwrap(), k.name());
+        }
+        for (p, k) in [
+            (PresetName::Ideal, Preset::Ideal),
+            (PresetName::Realistic, Preset::Realistic),
+        ] {
+            assert_eq!(serde_json::to_value(p).unwrap(), k.name());
+        }
+        for (m, k) in [
+            (Mode::WrenchConsistent, HybridMode::WrenchConsistent),
+            (Mode::PaperSelection, HybridMode::PaperSelection),
+        ] {
+            assert_eq!(
+                serde_json::to_value(m).unwrap(),
+                crate::scenario::mode_name(k)
+            );
+        }
+    }
+
+    #[test]
+    fn the_default_run_is_the_paper_scenario() {
+        let s = RunParams::default().scenario().unwrap();
+        let p = paper_scenario(
+            ControllerKind::BpNetwork,
+            HybridMode::WrenchConsistent,
+            Preset::Ideal,
+            GainSet::Default,
+            Params::paper(),
+            1,
+        )
+        .unwrap();
+        assert_eq!(s, p);
+    }
+
+    #[test]
+    fn bandwidth_redesigns_both_controllers() {
+        // The default bandwidth changes nothing; another one matches the
+        // design called directly (PID) or scales the networks' gains by the
+        // triple pole's powers of ω (k_p ∝ ω², k_i ∝ ω³, k_d ∝ ω).
+        let at = |c: Controller, w: Option<f64>| {
+            RunParams {
+                controller: c,
+                bandwidth: w,
+                ..RunParams::default()
+            }
+            .scenario()
+            .unwrap()
+        };
+        assert_eq!(
+            at(Controller::Bpnn, Some(40.0)).controller,
+            at(Controller::Bpnn, None).controller
+        );
+        let pid = at(Controller::Pid, Some(60.0));
+        let PositionLaw::JointPid(p) = pid.controller.position else {
+            panic!("pid")
+        };
+        assert_eq!(p.gains, joint_space_design(&Params::paper(), 60.0).unwrap());
+        let (PositionLaw::BpNetwork(hi), PositionLaw::BpNetwork(lo)) = (
+            at(Controller::Bpnn, Some(80.0)).controller.position,
+            at(Controller::Bpnn, None).controller.position,
+        ) else {
+            panic!("bpnn")
+        };
+        for (h, l) in hi.iter().zip(&lo) {
+            let (
+                Amplification::PerTerm {
+                    k_p: p1,
+                    k_i: i1,
+                    k_d: d1,
+                },
+                Amplification::PerTerm {
+                    k_p: p0,
+                    k_i: i0,
+                    k_d: d0,
+                },
+            ) = (h.amplification, l.amplification)
+            else {
+                panic!("per term")
+            };
+            assert!((p1 / p0 - 4.0).abs() < 1e-12);
+            assert!((i1 / i0 - 8.0).abs() < 1e-12);
+            assert!((d1 / d0 - 2.0).abs() < 1e-12);
+        }
+        let paper = RunParams {
+            gains: Gains::Paper,
+            bandwidth: Some(40.0),
+            ..RunParams::default()
+        };
+        assert_eq!(
+            paper.scenario().unwrap_err(),
+            BuildError::BandwidthWithPaperGains
+        );
+    }
+
+    #[test]
+    fn expansion_is_the_product_in_axis_order_with_common_draws() {
+        let s = spec(
+            r#"
+            [base]
+            duration = 0.1
+            [grid]
+            payload = [1.0, 1.2]
+            controller = ["bpnn", "pid", "bpnn"]
+            [random]
+            draws = 3
+            seed = 9
+            [random.axes]
+            coulomb = { uniform = [10.0, 20.0] }
+            seed = { integers = [0, 1000] }
+            "#,
+        );
+        let runs = expand(&s).unwrap();
+        // 2 payloads × 2 distinct controllers × 3 draws (the repeated
+        // "bpnn" is the same run and is dropped).
+        assert_eq!(runs.len(), 12);
+        assert!(runs.iter().enumerate().all(|(i, r)| r.index == i));
+        assert!(runs.iter().all(|r| r.params.duration == 0.1));
+        // Axes alphabetical (controller, payload), last fastest, draws innermost.
+        assert_eq!(runs[0].params.controller, Controller::Bpnn);
+        assert_eq!(runs[3].params.payload, 1.2);
+        assert_eq!(runs[6].params.controller, Controller::Pid);
+        // Draw i is the same at every grid point and inside its range.
+        for r in &runs {
+            let same = &runs[r.index % 3];
+            assert_eq!(r.params.coulomb, same.params.coulomb);
+            assert_eq!(r.params.seed, same.params.seed);
+            let c = r.params.coulomb.unwrap();
+            assert!((10.0..20.0).contains(&c) && r.params.seed <= 1000);
+        }
+        assert_ne!(runs[0].params.coulomb, runs[1].params.coulomb);
+        // A draw does not depend on the number of draws.
+        let mut more = s.clone();
+        more.random.as_mut().unwrap().draws = 5;
+        assert_eq!(expand(&more).unwrap()[..3], runs[..3]);
+        // Ids are distinct and a function of the parameters alone.
+        let ids: std::collections::HashSet<_> = runs.iter().map(|r| &r.id).collect();
+        assert_eq!(ids.len(), runs.len());
+        assert_eq!(run_id(&runs[4].params.clone()), runs[4].id);
+    }
+
+    #[test]
+    fn bad_specs_are_typed_errors() {
+        for (text, what) in [
+            ("[grid]\npayloadd = [1.0]", "payloadd"),
+            ("[grid]\npayload = []", "payload"),
+            ("[grid]\npayload = 1.0", "payload"),
+            ("[grid]\ncontroller = [\"lqr\"]", "lqr"),
+            ("[base]\nduration = \"long\"", "duration"),
+            (
+                "[grid]\nseed = [1]\n[random]\ndraws = 1\n[random.axes]\nseed = { integers = [0, 1] }",
+                "seed",
+            ),
+            (
+                "[random]\ndraws = 1\n[random.axes]\npayload = { uniform = [2.0, 1.0] }",
+                "payload",
+            ),
+            (
+                "[random]\ndraws = 1\n[random.axes]\npayload = { beta = [2.0, 1.0] }",
+                "payload",
+            ),
+            (
+                "[grid]\na = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]\nb = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]\n[random]\ndraws = 1000000",
+                "runs",
+            ),
+            ("[sweep]\nx = 1", "sweep"),
+        ] {
+            let e = SweepSpec::from_toml(text).and_then(|s| expand(&s));
+            match e {
+                Err(SweepError::Spec(m)) => assert!(m.contains(what), "{text}: {m}"),
+                other => panic!("{text}: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn failed_and_unstable_runs_are_outcomes_not_crashes() {
+        let runs = expand(&spec(
+            r#"
+            [base]
+            duration = 0.2
+            [grid]
+            gains = ["default", "paper"]
+            drive_lag = [0.0, -1.0]
+            "#,
+        ))
+        .unwrap();
+        let out = execute_all(&runs, Some(2), |_| {}).unwrap();
+        let by = |g: Gains, lag: f64| {
+            out.iter()
+                .find(|o| o.run.params.gains == g && o.run.params.drive_lag == Some(lag))
+                .unwrap()
+        };
+        assert_eq!(by(Gains::Default, 0.0).status, Status::Ok);
+        // The paper's gains leave the stroke within 0.19 s (README table).
+        let paper = by(Gains::Paper, 0.0);
+        assert_eq!(paper.status, Status::Unstable, "{}", paper.reason);
+        assert!(
+            paper.reason.starts_with("stopped at t = "),
+            "{}",
+            paper.reason
+        );
+        assert!(!paper.metrics.as_ref().unwrap().stable);
+        let bad = by(Gains::Default, -1.0);
+        assert_eq!(bad.status, Status::Error);
+        assert!(bad.reason.contains("drive.time_constant"), "{}", bad.reason);
+        assert!(bad.metrics.is_none());
+        assert_eq!(bad.row().len(), columns().len());
+        assert_eq!(out[0].row().len(), columns().len());
+    }
+
+    #[test]
+    fn columns_are_params_then_metrics_without_clashes() {
+        let c = columns();
+        let unique: std::collections::HashSet<_> = c.iter().collect();
+        assert_eq!(unique.len(), c.len());
+        for name in [
+            "id",
+            "status",
+            "payload",
+            "bandwidth",
+            "joint_rms_1_5_4",
+            "task_rms_1_5_3",
+            "stable",
+            "metric_duration",
+        ] {
+            assert!(c.iter().any(|x| x == name), "{name} in {c:?}");
+        }
+    }
+}
