@@ -85,6 +85,7 @@ from pmech._native import (
     task_from_rotation_height,
 )
 from pmech.recording import Recording, read_mcap
+from pmech.sweep import plot_sweep_map, sweep
 
 __all__ = [
     "COS_ALPHA_MIN",
@@ -128,10 +129,12 @@ __all__ = [
     "null_space",
     "platform_jacobian",
     "platform_jacobian_rate",
+    "plot_sweep_map",
     "pose",
     "potential_energy",
     "read_mcap",
     "simulate_paper",
+    "sweep",
     "task_force",
     "task_from_rotation_height",
 ]

@@ -33,6 +33,7 @@ mod jacobian;
 mod params;
 mod pose;
 mod simulation;
+mod sweep;
 
 use pyo3::prelude::*;
 
@@ -52,5 +53,6 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     dynamics::register(m)?;
     distribution::register(m)?;
     simulation::register(m)?;
+    sweep::register(m)?;
     Ok(())
 }

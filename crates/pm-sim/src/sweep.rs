@@ -36,7 +36,13 @@
 //!   within [`crate::metrics::STABLE_BAND`] (5 mm).
 //! * `unstable`: the run stopped early (a controller fault, the plant leaving
 //!   its valid state: the reason says which and when), its joint errors
-//!   became non-finite, or they left the 5 mm band in the last second.
+//!   became non-finite, they left the 5 mm band in the last second, or the
+//!   force loop of limb 4 is in a limit cycle: the RMS of its correction
+//!   `Γ_4 − τ_d4` over `[1 s, T]` exceeds [`FORCE_LOOP_BAND`] (runs longer
+//!   than 1 s). (A force loop
+//!   past its stability boundary, `K_v ≥ 1` on the ideal plant, rattles
+//!   between the drive limits while limbs 1–3 still hold the pose, so the
+//!   joint errors alone miss it.)
 //! * `error`: the run could not start (an invalid configuration, e.g. a
 //!   negative drive lag) or panicked; the reason carries the message.
 //!
@@ -69,6 +75,13 @@ use serde_json::{Map, Value};
 use std::io::{Read, Seek};
 use std::path::Path;
 use std::sync::Mutex;
+
+/// Largest RMS of limb 4's force-law correction `Γ_4 − τ_d4` over
+/// `[1 s, T]` for a stable force loop (N): a quarter of the 2 kN drive
+/// limit. The stable loop corrects friction and the sensor offset (28 N RMS
+/// on the realistic preset); a limit cycle swings between the limits
+/// (1600–1900 N RMS at `K_v` = 1.1–8).
+pub const FORCE_LOOP_BAND: Real = 500.0;
 
 /// Most runs one spec may expand to.
 pub const MAX_RUNS: usize = 10_000_000;
@@ -544,22 +557,30 @@ pub struct Outcome {
     pub metrics: Option<Metrics>,
 }
 
-fn unstable_reason(metrics: &Metrics, stopped: Option<Stop>) -> String {
+/// Why a run is unstable (module docs), or `None` if it is not.
+fn unstable_reason(metrics: &Metrics, stopped: Option<Stop>) -> Option<String> {
     if let Some(s) = stopped {
-        return s.to_string();
+        return Some(s.to_string());
+    }
+    if metrics.stable {
+        let f = metrics.force_err_rms_1_5[3];
+        // NaN: a run shorter than 1 s has no [1 s, T] window.
+        return (f > FORCE_LOOP_BAND).then(|| {
+            format!("force loop: limb 4's correction {f:.0} N RMS over [1 s, T], above {FORCE_LOOP_BAND} N (a limit cycle)")
+        });
     }
     let finite = [metrics.joint_rms_0_5, metrics.joint_max_1_5]
         .iter()
         .flatten()
         .all(|e| e.is_finite());
-    if finite {
+    Some(if finite {
         format!(
             "joint error above {} m in the last second",
             crate::metrics::STABLE_BAND
         )
     } else {
         "non-finite joint error".into()
-    }
+    })
 }
 
 /// Runs one run of a sweep; never panics and never fails (module docs).
@@ -570,8 +591,10 @@ pub fn execute(run: &Run) -> Outcome {
         run_scenario(&scenario)
     }));
     let (status, reason, metrics) = match attempt {
-        Ok(Ok((m, _))) if m.stable => (Status::Ok, String::new(), Some(m)),
-        Ok(Ok((m, stopped))) => (Status::Unstable, unstable_reason(&m, stopped), Some(m)),
+        Ok(Ok((m, stopped))) => match unstable_reason(&m, stopped) {
+            None => (Status::Ok, String::new(), Some(m)),
+            Some(why) => (Status::Unstable, why, Some(m)),
+        },
         Ok(Err(e)) => (Status::Error, e, None),
         Err(p) => {
             let what = p
@@ -1141,6 +1164,126 @@ mod tests {
         assert!(bad.metrics.is_none());
         assert_eq!(bad.row().len(), columns().len());
         assert_eq!(out[0].row().len(), columns().len());
+    }
+
+    fn rows(path: &Path) -> Vec<Vec<String>> {
+        let mut r = csv::Reader::from_path(path).unwrap();
+        let mut rows: Vec<Vec<String>> = r
+            .records()
+            .map(|x| x.unwrap().iter().map(String::from).collect())
+            .collect();
+        rows.sort();
+        rows
+    }
+
+    #[test]
+    fn resume_runs_only_what_is_missing_and_matches_an_uninterrupted_sweep() {
+        let dir = tempfile::tempdir().unwrap();
+        // Crosses the stability boundary: the paper's gains diverge.
+        let s = spec(
+            r#"
+            [base]
+            duration = 0.2
+            [grid]
+            gains = ["default", "paper"]
+            controller = ["bpnn", "pid"]
+            [random]
+            draws = 2
+            [random.axes]
+            seed = { integers = [0, 99] }
+            "#,
+        );
+        let whole = dir.path().join("whole.csv");
+        let full = run_to_csv(
+            &s,
+            &whole,
+            &CsvOptions {
+                threads: Some(1),
+                ..CsvOptions::default()
+            },
+        )
+        .unwrap();
+        assert_eq!((full.total, full.skipped, full.ran()), (8, 0, 8));
+        assert_eq!((full.ok, full.unstable, full.error), (4, 4, 0));
+
+        let part = dir.path().join("part.csv");
+        let first = run_to_csv(
+            &s,
+            &part,
+            &CsvOptions {
+                threads: Some(2),
+                limit: Some(3),
+                progress: false,
+            },
+        )
+        .unwrap();
+        assert_eq!((first.skipped, first.ran()), (0, 3));
+        // An interrupted write leaves a partial last line.
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&part)
+            .unwrap();
+        std::io::Write::write_all(&mut f, b"0123456789abcdef,4,o").unwrap();
+        drop(f);
+        let second = run_to_csv(
+            &s,
+            &part,
+            &CsvOptions {
+                threads: Some(2),
+                ..CsvOptions::default()
+            },
+        )
+        .unwrap();
+        assert_eq!((second.skipped, second.ran()), (3, 5));
+        let third = run_to_csv(&s, &part, &CsvOptions::default()).unwrap();
+        assert_eq!((third.skipped, third.ran()), (8, 0));
+        // Same rows, bit for bit (floats in round-trip form), on 1 or 2
+        // threads, in one go or resumed.
+        let (a, b) = (rows(&whole), rows(&part));
+        assert_eq!(a.len(), 8);
+        assert_eq!(a, b);
+        let ids: std::collections::HashSet<_> =
+            expand(&s).unwrap().into_iter().map(|r| r.id).collect();
+        assert_eq!(ids, b.iter().map(|r| r[0].clone()).collect());
+        let status = columns().iter().position(|c| c == "status").unwrap();
+        let reason = columns().iter().position(|c| c == "reason").unwrap();
+        for r in &b {
+            assert_eq!(r[status] == "unstable", r.contains(&"paper".to_string()));
+            assert_eq!(r[reason].is_empty(), r[status] == "ok");
+        }
+    }
+
+    #[test]
+    fn a_foreign_or_malformed_output_is_refused_and_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = spec("[base]\nduration = 0.01");
+        for (name, text) in [
+            ("foreign.csv", "a,b,c\n1,2,3\n"),
+            ("short.csv", &format!("{}\nx,1\n", columns().join(","))),
+        ] {
+            let p = dir.path().join(name);
+            std::fs::write(&p, text).unwrap();
+            let e = run_to_csv(&s, &p, &CsvOptions::default()).unwrap_err();
+            assert!(matches!(e, SweepError::Output { .. }), "{e}");
+            assert_eq!(std::fs::read_to_string(&p).unwrap(), text);
+        }
+    }
+
+    #[test]
+    fn the_force_loops_boundary_is_found() {
+        // Ideal drives, one-sample force sensing: the loop's pole is at
+        // −K_v (pm_core::control::force), stable iff |K_v| < 1.
+        let runs = expand(&spec(
+            "[base]\nduration = 1.5\n[grid]\nkv = [0.5, 0.9, 1.1, 2.0]",
+        ))
+        .unwrap();
+        let out = execute_all(&runs, None, |_| {}).unwrap();
+        let status: Vec<Status> = out.iter().map(|o| o.status).collect();
+        assert_eq!(
+            status,
+            [Status::Ok, Status::Ok, Status::Unstable, Status::Unstable]
+        );
+        assert!(out[2].reason.starts_with("force loop"), "{}", out[2].reason);
     }
 
     #[test]

@@ -1,0 +1,122 @@
+"""pmech.sweep: the same runs in process (one thread), on rayon and on a real
+dask.distributed LocalCluster of two worker processes, bit for bit; the
+rows against simulate_paper and against the ``pm-sim sweep`` CSV; a sweep
+across the stability boundary; the map."""
+
+from __future__ import annotations
+
+import math
+
+import pmech
+import pytest
+from test_simulation import pm_sim
+
+pd = pytest.importorskip("pandas")
+
+# 8 short runs: both controllers, the paper's gains (unstable, they leave the
+# stroke within 0.19 s) and the defaults, two drawn sensor seeds on the
+# realistic plant, and one run that cannot start (a negative drive lag).
+SPEC = {
+    "base": {"duration": 0.3, "preset": "realistic"},
+    "grid": {"controller": ["bpnn", "pid"], "gains": ["default", "paper"]},
+    "random": {"draws": 2, "seed": 5, "axes": {"seed": {"integers": [0, 1000]}}},
+}
+
+
+@pytest.fixture(scope="module")
+def serial():
+    return pmech.sweep(SPEC, threads=1)
+
+
+def test_rows_are_the_runs_in_order(serial):
+    assert list(serial.columns) == pmech._native.sweep_columns()
+    assert list(serial["index"]) == list(range(8))
+    assert serial["id"].is_unique
+    assert set(serial["controller"]) == {"bpnn", "pid"}
+
+
+def test_rayon_gives_the_same_rows_bit_for_bit(serial):
+    pd.testing.assert_frame_equal(pmech.sweep(SPEC, threads=2), serial, check_exact=True)
+
+
+def test_a_row_is_simulate_paper_of_its_parameters(serial):
+    # An independent path to the same run: the simulate_paper binding.
+    row = serial[(serial["gains"] == "default") & (serial["controller"] == "pid")].iloc[1]
+    r = pmech.simulate_paper(controller="pid", preset="realistic", duration=0.3, seed=int(row["seed"]))
+    m = r.metrics
+    for i in range(4):
+        assert row[f"joint_rms_0_5_{i + 1}"] == m["joint_rms_0_5"][i]
+        assert row[f"peak_force_{i + 1}"] == m["peak_force"][i]
+    assert row["stable"] == m["stable"] and row["status"] == "ok"
+
+
+def test_a_sweep_across_the_stability_boundary_records_the_unstable_runs(serial):
+    paper = serial[serial["gains"] == "paper"]
+    assert len(paper) == 4 and (paper["status"] == "unstable").all()
+    assert paper["reason"].str.startswith("stopped at t = ").all()
+    assert not paper["stable"].any()
+    assert (serial[serial["gains"] == "default"]["status"] == "ok").all()
+    # A run that cannot start is an error row, not an exception.
+    bad = pmech.sweep({"base": {"duration": 0.1, "drive_lag": -1.0}})
+    assert list(bad["status"]) == ["error"] and "drive.time_constant" in bad["reason"][0]
+    assert math.isnan(bad["joint_rms_0_5_1"][0])
+
+
+def test_dask_local_cluster_gives_the_same_rows_bit_for_bit(serial):
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            df = pmech.sweep(SPEC, client=client)
+            pids = set(client.run(lambda: __import__("os").getpid()).values())
+    assert len(pids) == 2
+    pd.testing.assert_frame_equal(df, serial, check_exact=True)
+
+
+def empty(v: object) -> bool:
+    return v is None or v == "" or (isinstance(v, float) and math.isnan(v))
+
+
+def test_the_cli_csv_has_the_same_rows(serial, tmp_path):
+    import json
+
+    toml = tmp_path / "s.toml"
+    toml.write_text(
+        '[base]\nduration = 0.3\npreset = "realistic"\n'
+        '[grid]\ncontroller = ["bpnn", "pid"]\ngains = ["default", "paper"]\n'
+        "[random]\ndraws = 2\nseed = 5\n[random.axes]\nseed = { integers = [0, 1000] }\n"
+    )
+    assert pmech._native.sweep_expand(toml.read_text()) == pmech._native.sweep_expand(json.dumps(SPEC), format="json")
+    out = tmp_path / "out.csv"
+    pm_sim("sweep", str(toml), "--out", str(out), "--quiet")
+    csv = pd.read_csv(out, dtype={"id": str}, keep_default_na=False, na_values=[""], float_precision="round_trip")
+    csv = csv.sort_values("index").reset_index(drop=True)
+    assert list(csv.columns) == list(serial.columns)
+    for c in serial.columns:
+        a, b = serial[c].tolist(), csv[c].tolist()
+        for x, y in zip(a, b, strict=True):
+            if empty(x):
+                assert empty(y), (c, x, y)
+            else:
+                assert x == y, (c, x, y)
+
+
+def test_bad_specs_raise():
+    with pytest.raises(pmech.PmechError, match="bandwith"):
+        pmech.sweep({"grid": {"bandwith": [10.0]}})
+    with pytest.raises(pmech.PmechError, match="not a run"):
+        pmech._native.sweep_run("{}")
+
+
+def test_map_draws_the_stability_boundary(tmp_path):
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    df = pmech.sweep(
+        {"base": {"duration": 0.3}, "grid": {"gains": ["default"], "payload": [1.0, 1.5], "kv": [0.5, 3.0, 6.0]}}
+    )
+    ax = pmech.plot_sweep_map(df, "kv", "payload", "peak_force")
+    assert len(ax.collections) >= 2
+    ax.figure.savefig(tmp_path / "m.png")
+    with pytest.raises(ValueError, match="filter"):
+        pmech.plot_sweep_map(pd.concat([df, df]), "kv", "payload")
