@@ -86,6 +86,7 @@ from pmech._native import (
 )
 from pmech.recording import Recording, read_mcap
 from pmech.sweep import plot_sweep_map, sweep
+from pmech.sweep import read_csv as sweep_read_csv
 
 __all__ = [
     "COS_ALPHA_MIN",
@@ -135,6 +136,7 @@ __all__ = [
     "read_mcap",
     "simulate_paper",
     "sweep",
+    "sweep_read_csv",
     "task_force",
     "task_from_rotation_height",
 ]

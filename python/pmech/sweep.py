@@ -4,7 +4,9 @@
     df = pmech.sweep(spec, client=Client(LocalCluster()))  # over a Dask cluster
     df = pmech.sweep(spec, client="tcp://scheduler:8786")
 
-    python -m pmech.sweep SPEC.toml --out map.png --x bandwidth --y payload \\
+    df = pmech.sweep_read_csv("results.csv")             # the CSV of `pm-sim sweep`
+
+    python -m pmech.sweep SPEC.toml|RESULTS.csv --out map.png --x bandwidth --y payload \\
         [--value joint_rms_1_5] [--facet controller] [--csv results.csv]
 
 A spec is the TOML of ``pm-sim sweep`` (a path or its text) or the same
@@ -25,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -84,6 +87,21 @@ def sweep(
     return pd.DataFrame.from_records(rows, columns=_native.sweep_columns())
 
 
+def read_csv(path: str | Path) -> Any:
+    """The CSV of ``pm-sim sweep --out`` as the DataFrame ``sweep`` returns
+    (rows in expansion order, floats bit for bit)."""
+    import pandas as pd
+
+    with warnings.catch_warnings():
+        # Deprecated in pandas 3 but still what reads floats bit for bit.
+        warnings.simplefilter("ignore")
+        df = pd.read_csv(
+            path, dtype={"id": str, "reason": str}, keep_default_na=False, na_values=[""], float_precision="round_trip"
+        )
+    df["reason"] = df["reason"].fillna("")
+    return df.sort_values("index").reset_index(drop=True)
+
+
 def _values(df: Any, value: str) -> Any:
     """``value``, or the worst limb / coordinate of ``value_1 .. value_N``."""
     if value in df.columns:
@@ -133,7 +151,7 @@ def plot_sweep_map(df: Any, x: str, y: str, value: str = "joint_rms_1_5", ax: An
 def main(argv: list[str] | None = None) -> int:
     """``python -m pmech.sweep``: run a sweep in process and draw its map."""
     p = argparse.ArgumentParser(prog="python -m pmech.sweep", description=main.__doc__)
-    p.add_argument("spec", help="sweep spec (TOML)")
+    p.add_argument("spec", help="sweep spec (TOML), or the CSV of a finished `pm-sim sweep`")
     p.add_argument("--out", type=Path, required=True, help="PNG file")
     p.add_argument("--x", required=True)
     p.add_argument("--y", required=True)
@@ -147,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    df = sweep(a.spec, threads=a.threads)
+    df = read_csv(a.spec) if a.spec.endswith(".csv") else sweep(a.spec, threads=a.threads)
     if a.csv:
         df.to_csv(a.csv, index=False)
     groups = list(df.groupby(a.facet)) if a.facet else [("", df)]

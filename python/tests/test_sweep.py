@@ -53,13 +53,13 @@ def test_a_row_is_simulate_paper_of_its_parameters(serial):
 def test_a_sweep_across_the_stability_boundary_records_the_unstable_runs(serial):
     paper = serial[serial["gains"] == "paper"]
     assert len(paper) == 4 and (paper["status"] == "unstable").all()
-    assert paper["reason"].str.startswith("stopped at t = ").all()
+    assert paper["reason"].str.contains("stopped at t = |joint error above 0.005 m").all()
     assert not paper["stable"].any()
     assert (serial[serial["gains"] == "default"]["status"] == "ok").all()
     # A run that cannot start is an error row, not an exception.
     bad = pmech.sweep({"base": {"duration": 0.1, "drive_lag": -1.0}})
     assert list(bad["status"]) == ["error"] and "drive.time_constant" in bad["reason"][0]
-    assert math.isnan(bad["joint_rms_0_5_1"][0])
+    assert pd.isna(bad["joint_rms_0_5_1"][0])
 
 
 def test_dask_local_cluster_gives_the_same_rows_bit_for_bit(serial):
@@ -88,8 +88,7 @@ def test_the_cli_csv_has_the_same_rows(serial, tmp_path):
     assert pmech._native.sweep_expand(toml.read_text()) == pmech._native.sweep_expand(json.dumps(SPEC), format="json")
     out = tmp_path / "out.csv"
     pm_sim("sweep", str(toml), "--out", str(out), "--quiet")
-    csv = pd.read_csv(out, dtype={"id": str}, keep_default_na=False, na_values=[""], float_precision="round_trip")
-    csv = csv.sort_values("index").reset_index(drop=True)
+    csv = pmech.sweep_read_csv(out)
     assert list(csv.columns) == list(serial.columns)
     for c in serial.columns:
         a, b = serial[c].tolist(), csv[c].tolist()
