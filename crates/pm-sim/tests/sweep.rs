@@ -1,8 +1,9 @@
 //! `pm-sim sweep` end to end: a real interruption (the process killed
 //! mid-sweep) and a resume that runs only what is missing.
 
+use core::time::Duration;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 fn data_lines(path: &std::path::Path) -> usize {
     std::fs::read_to_string(path)
