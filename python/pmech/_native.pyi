@@ -59,6 +59,10 @@ __all__ = [
     "null_space",
     "potential_energy",
     "simulate_paper",
+    "sweep_columns",
+    "sweep_expand",
+    "sweep_local",
+    "sweep_run",
     "task_force",
     "__version__",
 ]

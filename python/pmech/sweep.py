@@ -72,7 +72,7 @@ def sweep(
     Raises:
         PmechError: a malformed spec.
     """
-    import pandas as pd
+    import pandas as pd  # type: ignore[import-untyped]
 
     runs = _runs(spec)
     if client is None:
@@ -90,7 +90,7 @@ def sweep(
 def read_csv(path: str | Path) -> Any:
     """The CSV of ``pm-sim sweep --out`` as the DataFrame ``sweep`` returns
     (rows in expansion order, floats bit for bit)."""
-    import pandas as pd
+    import pandas as pd  # type: ignore[import-untyped]
 
     with warnings.catch_warnings():
         # Deprecated in pandas 3 but still what reads floats bit for bit.
