@@ -81,6 +81,10 @@ from pmech._native import (
     pose,
     potential_energy,
     simulate_paper,
+    sweep_columns,
+    sweep_expand,
+    sweep_local,
+    sweep_run,
     task_force,
     task_from_rotation_height,
 )
@@ -136,7 +140,11 @@ __all__ = [
     "read_mcap",
     "simulate_paper",
     "sweep",
+    "sweep_columns",
+    "sweep_expand",
+    "sweep_local",
     "sweep_read_csv",
+    "sweep_run",
     "task_force",
     "task_from_rotation_height",
 ]
