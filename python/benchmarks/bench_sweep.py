@@ -6,10 +6,11 @@ as a fraction of a run.
 
 Usage: .venv/bin/python python/benchmarks/bench_sweep.py [--runs 32]
 
-Overhead per run = (wall time on the cluster x workers − runs x one run's
-time) / runs, i.e. what each run costs the cluster beyond its own
-simulation (scheduling, serialisation, result transfer), divided by one
-run's time.
+Overhead per run = (wall time on a one-worker cluster − wall time on one
+thread in process) / runs: what each run costs beyond its own simulation
+(scheduling, serialisation, result transfer) on the same single core,
+divided by one run's time. (The many-worker figure also depends on how
+many cores are free.)
 """
 
 from __future__ import annotations
@@ -38,18 +39,23 @@ def main() -> None:
     all_cores = timed(lambda: pmech.sweep(spec, threads=cores))
     from dask.distributed import Client, LocalCluster
 
-    with LocalCluster(n_workers=cores, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        with Client(cluster) as client:
-            pmech.sweep({"base": {"duration": 0.5}, "grid": {"seed": list(range(cores))}}, client=client)  # warm up
-            dask = timed(lambda: pmech.sweep(spec, client=client))
+    def on_cluster(workers: int) -> float:
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+            with Client(cluster) as client:
+                pmech.sweep({"base": {"duration": 0.5}, "grid": {"seed": list(range(workers))}}, client=client)
+                return timed(lambda: pmech.sweep(spec, client=client))
+
+    dask = on_cluster(cores)
+    dask_one = on_cluster(1)
     run = one / a.runs
     print(f"{a.runs} runs of the 5 s paper scenario, {cores} cores")
     print(f"one thread:        {a.runs / one:6.2f} runs/s ({run * 1e3:.1f} ms per run)")
     print(f"rayon, {cores} threads: {a.runs / all_cores:6.2f} runs/s (parallel efficiency {one / all_cores / cores:.0%})")
-    overhead = (dask * cores - one) / a.runs
+    print(f"Dask, {cores} workers:  {a.runs / dask:6.2f} runs/s")
+    overhead = (dask_one - one) / a.runs
     print(
-        f"Dask, {cores} workers:  {a.runs / dask:6.2f} runs/s "
-        f"(overhead per run {overhead * 1e3:.1f} ms = {overhead / run:.1%} of a run)"
+        f"Dask, 1 worker:     {a.runs / dask_one:6.2f} runs/s "
+        f"(overhead per run against one thread in process {overhead * 1e3:.1f} ms = {overhead / run:.1%} of a run)"
     )
 
 
