@@ -90,10 +90,16 @@ from pmech._native import (
     pose,
     potential_energy,
     simulate_paper,
+    sweep_columns,
+    sweep_expand,
+    sweep_local,
+    sweep_run,
     task_force,
     task_from_rotation_height,
 )
 from pmech.recording import Recording, read_mcap
+from pmech.sweep import plot_sweep_map, sweep
+from pmech.sweep import read_csv as sweep_read_csv
 
 __all__ = [
     "COS_ALPHA_MIN",
@@ -145,10 +151,17 @@ __all__ = [
     "paper_trajectory",
     "platform_jacobian",
     "platform_jacobian_rate",
+    "plot_sweep_map",
     "pose",
     "potential_energy",
     "read_mcap",
     "simulate_paper",
+    "sweep",
+    "sweep_columns",
+    "sweep_expand",
+    "sweep_local",
+    "sweep_read_csv",
+    "sweep_run",
     "task_force",
     "task_from_rotation_height",
 ]

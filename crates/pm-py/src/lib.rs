@@ -34,6 +34,7 @@ mod jacobian;
 mod params;
 mod pose;
 mod simulation;
+mod sweep;
 
 use pyo3::prelude::*;
 
@@ -54,5 +55,6 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     distribution::register(m)?;
     simulation::register(m)?;
     control::register(m)?;
+    sweep::register(m)?;
     Ok(())
 }
