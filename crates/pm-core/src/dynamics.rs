@@ -166,9 +166,10 @@ struct LimbTerms {
     js: Mat3,
 }
 
-/// `e_x` for the RPU limbs (1, 3), `v` for the SPR limbs (2, 4): the body
-/// frame's x axis (SPEC §4).
-fn is_spr(limb: usize) -> bool {
+/// Whether limb `limb` (0-based) is an SPR limb (limbs 2 and 4, SPEC §2),
+/// whose body frame's x axis is `v`; the RPU limbs' is `e_x` (SPEC §4).
+#[must_use]
+pub fn is_spr(limb: usize) -> bool {
     limb % 2 == 1
 }
 
@@ -181,8 +182,9 @@ fn limb_terms(bj_limbs: &LimbGeometry, platform: &PlatformJacobian, i: usize) ->
     LimbTerms { s, d, ja, jd, js }
 }
 
-/// Body frame `R_b = [x, z × x, z]` with z = `s`.
-fn limb_frame(s: &Vec3, x: &Vec3) -> Mat3 {
+/// Limb body frame `R_b = [x, z × x, z]` with z = `s` (SPEC §4).
+#[must_use]
+pub fn limb_frame(s: &Vec3, x: &Vec3) -> Mat3 {
     Mat3::from_columns(&[*x, s.cross(x), *s])
 }
 

@@ -45,6 +45,7 @@ pub mod inverse_kinematics;
 pub mod jacobian;
 pub mod params;
 pub mod pose;
+pub mod regressor;
 pub mod trajectory;
 
 pub use error::{DistributionError, DynamicsError, KinematicsError, ParamsError};
