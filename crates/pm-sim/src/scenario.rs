@@ -336,13 +336,27 @@ pub fn static_forces(params: &Params, x: &TaskVector) -> Result<JointVector, Pla
 /// # Errors
 /// [`SimError`] if the run cannot start; instability is reported in the
 /// result, not as an error.
-pub fn run(scenario: &Scenario, mut observe: impl FnMut(&Sample)) -> Result<RunResult, SimError> {
+pub fn run(scenario: &Scenario, observe: impl FnMut(&Sample)) -> Result<RunResult, SimError> {
+    run_with_reference(scenario, paper_trajectory, observe)
+}
+
+/// [`run`] tracking `trajectory(t)` instead of the paper's trajectory (e.g.
+/// an identification excitation); the run starts at rest at
+/// `scenario.initial` or `trajectory(0)`.
+///
+/// # Errors
+/// As [`run`].
+pub fn run_with_reference(
+    scenario: &Scenario,
+    trajectory: impl Fn(Real) -> Reference,
+    mut observe: impl FnMut(&Sample),
+) -> Result<RunResult, SimError> {
     if !(scenario.duration.is_finite() && scenario.duration > 0.0) {
         return Err(SimError::Duration(scenario.duration));
     }
     let mut controller = HybridController::new(scenario.controller).map_err(SimError::Config)?;
     let ts = scenario.controller.sample_time;
-    let start = scenario.initial.unwrap_or(paper_trajectory(0.0).position);
+    let start = scenario.initial.unwrap_or(trajectory(0.0).position);
     let plant_params = scenario.plant.params;
     let hold = static_forces(&plant_params, &start).map_err(SimError::Plant)?;
     let mut plant = Plant::new(scenario.plant, &start, &hold).map_err(SimError::Plant)?;
@@ -353,7 +367,7 @@ pub fn run(scenario: &Scenario, mut observe: impl FnMut(&Sample)) -> Result<RunR
     let mut stopped = None;
     for k in 0..steps {
         let t = k as Real * ts;
-        let reference = paper_trajectory(t);
+        let reference = trajectory(t);
         let measurement = match plant.measure() {
             Ok(m) => m,
             Err(e) => {

@@ -1,0 +1,885 @@
+//! Dynamic identification (issue 10) with faer: base parameters by a
+//! column-pivoted QR of a stacked regressor, and their weighted
+//! least-squares estimate, with standard deviations, from a recording.
+//!
+//! ## Two parameterisations
+//! * **standard**: pm-core's π ([`pm_core::regressor`], 102 entries: nine
+//!   bodies × 10, four limbs × 3 friction/offset);
+//! * **structured** ([`STRUCTURED`] = 30 entries): what a
+//!   [`pm_core::ParamValues`] can hold — the platform's mass and inertia about
+//!   A (its centre of mass at A), one lower sublimb (`m_1 e_1` and its inertia
+//!   about `B_i`) and one upper sublimb (`m_2`, `m_2 e_2`, inertia about `A_i`)
+//!   shared by all four limbs, and viscous, Coulomb and offset per limb.
+//!   `π = S θ` with a constant S ([`structured_map`]), so the structured
+//!   regressor is `Y S`.
+//!
+//! ## Base parameters
+//! The regressor is stacked at random motions; its columns are scaled to
+//! unit norm and factored `W P = Q R` with column pivoting (faer). The
+//! numerical rank r is the number of `|R_jj| > RANK_TOLERANCE · |R_00|`.
+//! The first r pivoted columns are the independent set; the others are
+//! combinations `W_2 = W_1 R_11⁻¹ R_12`, so each base parameter is
+//! `β_j = θ_{P1[j]} + Σ_k K_jk θ_{P2[k]}`, `K = D_1⁻¹ R_11⁻¹ R_12 D_2`
+//! (D the column norms), and `Y θ = Y_1 β` for every θ.
+//!
+//! ## Estimation from a recording
+//! Measured lengths (`/joints`), low-pass filtered forward and backward
+//! (zero phase; 4th-order Butterworth as two biquads), forward kinematics,
+//! central differences for `Ẋ` and `Ẍ`; the commanded forces (`/forces`)
+//! averaged over the two hold periods the second difference spans (the
+//! zero-order hold, shifted by the computation delay) and filtered by the
+//! same filter. Rows `J_0ᵀ f = Y_1 β` are stacked and solved by QR, then
+//! re-solved with each task coordinate's rows weighted by the inverse of
+//! its residual RMS; the covariance of the estimate is
+//! `σ̂² (W_wᵀ W_w)⁻¹`.
+
+use crate::recording::Recording;
+use faer::Mat;
+use faer::linalg::solvers::SolveLstsqCore;
+use pm_core::forward_kinematics::{FkOptions, forward_kinematics};
+use pm_core::inverse_kinematics::inverse_kinematics;
+use pm_core::regressor::{
+    BODY_NAMES, BODY_PARAM_NAMES, BODY_PARAMS, FRICTION_OFFSET, FRICTION_PARAM_NAMES,
+    FRICTION_PARAMS, PARAMS, ParamVector, Regressor, regressor,
+};
+use pm_core::{JointVector, LIMBS, Mat3, ParamValues, Params, Real, TaskVector, Vec3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Relative threshold on `|R_jj|` (unit-norm columns) for the numerical rank.
+pub const RANK_TOLERANCE: Real = 1e-8;
+/// Length of the structured parameter vector θ (module docs).
+pub const STRUCTURED: usize = 7 + 7 + 8 + LIMBS * FRICTION_PARAMS;
+
+/// Why identification failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IdentificationError {
+    /// The recording lacks data or its topics do not line up.
+    #[error("recording: {0}")]
+    Recording(String),
+    /// Forward kinematics or the regressor failed at a sample.
+    #[error("sample at t = {t:.4} s: {what}")]
+    Sample {
+        /// Time of the sample (s).
+        t: Real,
+        /// What failed.
+        what: String,
+    },
+    /// Too few equations for the parameters.
+    #[error("{rows} equations for {params} parameters")]
+    TooFewRows {
+        /// Stacked equations.
+        rows: usize,
+        /// Base parameters.
+        params: usize,
+    },
+    /// An option is out of range.
+    #[error("option `{0}` is out of range")]
+    Option(&'static str),
+    /// The identified values do not form a valid model.
+    #[error("identified model: {0}")]
+    Model(#[from] pm_core::ParamsError),
+}
+
+/// Names of the 102 standard parameters, e.g. `platform.ixx`, `limb3.viscous`.
+#[must_use]
+pub fn standard_names() -> Vec<String> {
+    let mut names = Vec::with_capacity(PARAMS);
+    for body in BODY_NAMES {
+        for p in BODY_PARAM_NAMES {
+            names.push(format!("{body}.{p}"));
+        }
+    }
+    for i in 0..LIMBS {
+        for p in FRICTION_PARAM_NAMES {
+            names.push(format!("limb{}.{p}", i + 1));
+        }
+    }
+    names
+}
+
+/// Names of the structured parameters θ (module docs).
+#[must_use]
+pub fn structured_names() -> Vec<String> {
+    let inertia = ["ixx", "ixy", "ixz", "iyy", "iyz", "izz"];
+    let mut names = vec!["platform.m".to_owned()];
+    names.extend(inertia.iter().map(|p| format!("platform.{p}")));
+    names.push("lower.mz".into());
+    names.extend(inertia.iter().map(|p| format!("lower.{p}")));
+    names.push("upper.m".into());
+    names.push("upper.mz".into());
+    names.extend(inertia.iter().map(|p| format!("upper.{p}")));
+    for i in 0..LIMBS {
+        for p in FRICTION_PARAM_NAMES {
+            names.push(format!("limb{}.{p}", i + 1));
+        }
+    }
+    names
+}
+
+/// The map S (102 × [`STRUCTURED`]) with `π = S θ` (module docs).
+#[must_use]
+pub fn structured_map() -> Mat<Real> {
+    let mut s = Mat::<Real>::zeros(PARAMS, STRUCTURED);
+    // Platform: m, then the six inertia entries.
+    s[(0, 0)] = 1.0;
+    for k in 0..6 {
+        s[(4 + k, 1 + k)] = 1.0;
+    }
+    for i in 0..LIMBS {
+        let lower = (1 + 2 * i) * BODY_PARAMS;
+        let upper = (2 + 2 * i) * BODY_PARAMS;
+        s[(lower + 3, 7)] = 1.0;
+        s[(upper, 14)] = 1.0;
+        s[(upper + 3, 15)] = 1.0;
+        for k in 0..6 {
+            s[(lower + 4 + k, 8 + k)] = 1.0;
+            s[(upper + 4 + k, 16 + k)] = 1.0;
+        }
+        for k in 0..FRICTION_PARAMS {
+            s[(
+                FRICTION_OFFSET + i * FRICTION_PARAMS + k,
+                22 + i * FRICTION_PARAMS + k,
+            )] = 1.0;
+        }
+    }
+    s
+}
+
+/// Friction and offset of the four limbs, as in θ.
+pub type LimbFrictions = [pm_core::regressor::LimbFriction; LIMBS];
+
+/// θ of a model and its limb friction: the structured counterpart of
+/// [`pm_core::regressor::standard_parameters`], `π = S θ`.
+#[must_use]
+pub fn structured_parameters(params: &Params, friction: &LimbFrictions) -> Vec<Real> {
+    let pi = pm_core::regressor::standard_parameters(params, friction);
+    let mut theta = vec![0.0; STRUCTURED];
+    theta[0] = pi[0];
+    for k in 0..6 {
+        theta[1 + k] = pi[4 + k];
+        theta[8 + k] = pi[BODY_PARAMS + 4 + k];
+        theta[16 + k] = pi[2 * BODY_PARAMS + 4 + k];
+    }
+    theta[7] = pi[BODY_PARAMS + 3];
+    theta[14] = pi[2 * BODY_PARAMS];
+    theta[15] = pi[2 * BODY_PARAMS + 3];
+    for k in 0..LIMBS * FRICTION_PARAMS {
+        theta[22 + k] = pi[FRICTION_OFFSET + k];
+    }
+    theta
+}
+
+/// The model a structured θ describes, with the lower sublimb's mass (which
+/// never enters the dynamics: its reference point is fixed) taken from
+/// `nominal`: `e_1 = (m_1 e_1)/m_1`, `I_1 = I_B − m_1 e_1² diag(1, 1, 0)`,
+/// `e_2 = −(m_2 c_z)/m_2`, `I_2 = I_A − m_2 e_2² diag(1, 1, 0)`; geometry,
+/// stroke and gravity from `nominal`.
+///
+/// # Errors
+/// [`IdentificationError::Model`] if the values are not a valid model (e.g.
+/// a negative mass or an inertia that is not positive).
+pub fn params_from_structured(
+    theta: &[Real],
+    nominal: &Params,
+) -> Result<(Params, LimbFrictions), IdentificationError> {
+    if theta.len() != STRUCTURED {
+        return Err(IdentificationError::Option("theta length"));
+    }
+    let sym = |p: &[Real]| Mat3::new(p[0], p[1], p[2], p[1], p[3], p[4], p[2], p[4], p[5]);
+    let axial = Mat3::from_diagonal(&Vec3::new(1.0, 1.0, 0.0));
+    let mut v: ParamValues = *nominal.values();
+    v.platform_mass = theta[0];
+    v.platform_inertia = sym(&theta[1..7]);
+    let m1 = v.lower_mass;
+    let h1 = theta[7];
+    v.lower_com = if m1 > 0.0 { h1 / m1 } else { 0.0 };
+    v.lower_inertia = sym(&theta[8..14]) - axial * (v.lower_com * h1);
+    v.upper_mass = theta[14];
+    let h2 = -theta[15];
+    v.upper_com = if v.upper_mass > 0.0 {
+        h2 / v.upper_mass
+    } else {
+        0.0
+    };
+    v.upper_inertia = sym(&theta[16..22]) - axial * (v.upper_com * h2);
+    let params = Params::new(v)?;
+    let mut friction = LimbFrictions::default();
+    for (i, f) in friction.iter_mut().enumerate() {
+        let c = 22 + i * FRICTION_PARAMS;
+        f.viscous = theta[c];
+        f.coulomb = theta[c + 1];
+        f.offset = theta[c + 2];
+    }
+    Ok((params, friction))
+}
+
+/// One motion sample and the drive forces that produced it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionSample {
+    /// Time (s).
+    pub t: Real,
+    /// `X`.
+    pub task: TaskVector,
+    /// `Ẋ`.
+    pub rate: TaskVector,
+    /// `Ẍ`.
+    pub acceleration: TaskVector,
+    /// Drive forces along the limbs (N).
+    pub forces: JointVector,
+}
+
+/// Stacks `Y S` (S = `map`, or the identity for `None`) and `J_0ᵀ f` over
+/// `samples`: rows `3k..3k+3` are sample k's z, α, β equations.
+///
+/// # Errors
+/// [`IdentificationError::Sample`] if a sample's pose or motion is invalid.
+pub fn stack(
+    params: &Params,
+    samples: &[MotionSample],
+    smoothing_velocity: Real,
+    map: Option<&Mat<Real>>,
+) -> Result<(Mat<Real>, Mat<Real>), IdentificationError> {
+    let cols = map.map_or(PARAMS, |s| s.ncols());
+    let mut w = Mat::<Real>::zeros(3 * samples.len(), cols);
+    let mut b = Mat::<Real>::zeros(3 * samples.len(), 1);
+    let gravity = params.values().gravity;
+    for (k, s) in samples.iter().enumerate() {
+        let fail = |what: String| IdentificationError::Sample { t: s.t, what };
+        let limbs = inverse_kinematics(params, &s.task).map_err(|e| fail(e.to_string()))?;
+        let y: Regressor = regressor(
+            &limbs,
+            &s.rate,
+            &s.acceleration,
+            &gravity,
+            smoothing_velocity,
+        )
+        .map_err(|e| fail(e.to_string()))?;
+        let j0 = pm_core::jacobian::inverse_jacobian(&limbs);
+        let f = j0.transpose() * s.forces;
+        for r in 0..3 {
+            b[(3 * k + r, 0)] = f[r];
+            match map {
+                None => {
+                    for c in 0..PARAMS {
+                        w[(3 * k + r, c)] = y[(r, c)];
+                    }
+                }
+                Some(m) => {
+                    for c in 0..cols {
+                        let mut acc = 0.0;
+                        for p in 0..PARAMS {
+                            let sp = m[(p, c)];
+                            if sp != 0.0 {
+                                acc += y[(r, p)] * sp;
+                            }
+                        }
+                        w[(3 * k + r, c)] = acc;
+                    }
+                }
+            }
+        }
+    }
+    Ok((w, b))
+}
+
+/// Random motions in the workspace for the base-parameter analysis.
+#[must_use]
+pub fn random_motions(count: usize, seed: u64) -> Vec<MotionSample> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..count)
+        .map(|k| MotionSample {
+            t: k as Real,
+            task: TaskVector::new(
+                rng.random_range(0.55..0.85),
+                rng.random_range(-0.6..0.6),
+                rng.random_range(-0.6..0.6),
+            ),
+            rate: TaskVector::from_fn(|_, _| rng.random_range(-1.5..1.5)),
+            acceleration: TaskVector::from_fn(|_, _| rng.random_range(-8.0..8.0)),
+            forces: JointVector::zeros(),
+        })
+        .collect()
+}
+
+/// The base parameters of a parameterisation (module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BaseParameters {
+    /// Names of the original parameters.
+    pub names: Vec<String>,
+    /// Numerical rank r.
+    pub rank: usize,
+    /// Indices of the independent parameters (P1, r entries).
+    pub independent: Vec<usize>,
+    /// Indices of the others (P2).
+    pub dependent: Vec<usize>,
+    /// `K` (r × |P2|): `β = θ[P1] + K θ[P2]`.
+    pub combination: Mat<Real>,
+    /// `|R_jj| / |R_00|` of the scaled factorisation, in pivot order.
+    pub pivots: Vec<Real>,
+}
+
+impl BaseParameters {
+    /// From a stacked regressor `w` whose columns are the parameters `names`.
+    ///
+    /// # Errors
+    /// [`IdentificationError::TooFewRows`] if `w` has fewer rows than columns.
+    pub fn from_stacked(w: &Mat<Real>, names: Vec<String>) -> Result<Self, IdentificationError> {
+        let (n, p) = (w.nrows(), w.ncols());
+        if n < p || names.len() != p {
+            return Err(IdentificationError::TooFewRows { rows: n, params: p });
+        }
+        let norms: Vec<Real> = (0..p).map(|c| w.col(c).norm_l2()).collect();
+        let scale = norms
+            .iter()
+            .copied()
+            .fold(0.0, Real::max)
+            .max(Real::MIN_POSITIVE);
+        // Structurally zero columns stay zero (scale 1) and pivot last.
+        let d: Vec<Real> = norms
+            .iter()
+            .map(|&x| if x > 1e-14 * scale { x } else { 1.0 })
+            .collect();
+        let scaled = Mat::<Real>::from_fn(n, p, |i, j| w[(i, j)] / d[j]);
+        let qr = scaled.col_piv_qr();
+        let r = qr.thin_R();
+        let perm = qr.P().arrays().0.to_vec();
+        let r00 = r[(0, 0)].abs().max(Real::MIN_POSITIVE);
+        let pivots: Vec<Real> = (0..p).map(|j| r[(j, j)].abs() / r00).collect();
+        let rank = pivots.iter().take_while(|&&x| x > RANK_TOLERANCE).count();
+        let independent = perm[..rank].to_vec();
+        let dependent = perm[rank..].to_vec();
+        // K_s = R11⁻¹ R12 by back substitution, then unscale.
+        let mut k = Mat::<Real>::zeros(rank, p - rank);
+        for c in 0..p - rank {
+            for i in (0..rank).rev() {
+                let mut acc = r[(i, rank + c)];
+                for j in i + 1..rank {
+                    acc -= r[(i, j)] * k[(j, c)];
+                }
+                k[(i, c)] = acc / r[(i, i)];
+            }
+        }
+        for i in 0..rank {
+            for c in 0..p - rank {
+                let v = k[(i, c)] * d[dependent[c]] / d[independent[i]];
+                k[(i, c)] = if v.abs() > 1e-9 { v } else { 0.0 };
+            }
+        }
+        Ok(Self {
+            names,
+            rank,
+            independent,
+            dependent,
+            combination: k,
+            pivots,
+        })
+    }
+
+    /// Base parameters of the standard (`map = None`) or a mapped
+    /// parameterisation of `params`' geometry, from 400 random motions.
+    ///
+    /// # Errors
+    /// As [`stack`].
+    pub fn analyse(
+        params: &Params,
+        map: Option<&Mat<Real>>,
+        names: Vec<String>,
+        smoothing_velocity: Real,
+    ) -> Result<Self, IdentificationError> {
+        let (w, _) = stack(params, &random_motions(400, 1), smoothing_velocity, map)?;
+        Self::from_stacked(&w, names)
+    }
+
+    /// `β = θ[P1] + K θ[P2]`.
+    #[must_use]
+    pub fn base_values(&self, theta: &[Real]) -> Vec<Real> {
+        (0..self.rank)
+            .map(|i| {
+                theta[self.independent[i]]
+                    + self
+                        .dependent
+                        .iter()
+                        .enumerate()
+                        .map(|(c, &j)| self.combination[(i, c)] * theta[j])
+                        .sum::<Real>()
+            })
+            .collect()
+    }
+
+    /// The columns P1 of a stacked regressor.
+    #[must_use]
+    pub fn base_columns(&self, w: &Mat<Real>) -> Mat<Real> {
+        Mat::from_fn(w.nrows(), self.rank, |i, j| w[(i, self.independent[j])])
+    }
+
+    /// Base parameter `j` as a readable combination, e.g.
+    /// `upper1.m + 0.339 upper1.mz`.
+    #[must_use]
+    pub fn describe(&self, j: usize) -> String {
+        let mut s = self.names[self.independent[j]].clone();
+        for (c, &d) in self.dependent.iter().enumerate() {
+            let k = self.combination[(j, c)];
+            if k != 0.0 {
+                let sign = if k < 0.0 { '-' } else { '+' };
+                s.push_str(&format!(" {sign} {:.6} {}", k.abs(), self.names[d]));
+            }
+        }
+        s
+    }
+
+    /// Original parameters that enter no base parameter (their columns are
+    /// zero: they cannot be identified at all).
+    #[must_use]
+    pub fn unidentifiable(&self) -> Vec<&str> {
+        self.dependent
+            .iter()
+            .enumerate()
+            .filter(|(c, _)| (0..self.rank).all(|i| self.combination[(i, *c)] == 0.0))
+            .map(|(_, &d)| self.names[d].as_str())
+            .collect()
+    }
+
+    /// One θ reproducing base values `beta`: `θ[P2] = nominal[P2]`,
+    /// `θ[P1] = β − K nominal[P2]`.
+    #[must_use]
+    pub fn complete(&self, beta: &[Real], nominal: &[Real]) -> Vec<Real> {
+        let mut theta = nominal.to_vec();
+        let at_nominal = self.base_values(nominal);
+        for i in 0..self.rank {
+            theta[self.independent[i]] += beta[i] - at_nominal[i];
+        }
+        theta
+    }
+}
+
+/// A weighted least-squares estimate of base parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Estimate {
+    /// The estimates β̂, in [`BaseParameters::independent`] order.
+    pub values: Vec<Real>,
+    /// Their standard deviations.
+    pub std_dev: Vec<Real>,
+    /// Residual RMS per task coordinate (N, N·m, N·m) of the unweighted fit.
+    pub residual_rms: [Real; 3],
+    /// Stacked equations.
+    pub rows: usize,
+    /// Condition number of the weighted, column-scaled base regressor.
+    pub condition: Real,
+}
+
+/// Solves `W_1 β = b` by QR, then with rows weighted per task coordinate
+/// (module docs), giving β̂ and its standard deviations.
+///
+/// # Errors
+/// [`IdentificationError::TooFewRows`] if there are fewer rows than
+/// base parameters.
+pub fn estimate(w1: &Mat<Real>, b: &Mat<Real>) -> Result<Estimate, IdentificationError> {
+    let (n, r) = (w1.nrows(), w1.ncols());
+    if n <= r {
+        return Err(IdentificationError::TooFewRows { rows: n, params: r });
+    }
+    let solve = |a: &Mat<Real>, rhs: &Mat<Real>| -> Mat<Real> {
+        let mut x = rhs.clone();
+        a.qr()
+            .solve_lstsq_in_place_with_conj(faer::Conj::No, x.as_mut());
+        x.subrows(0, r).to_owned()
+    };
+    let x0 = solve(w1, b);
+    let res0 = b - w1 * &x0;
+    let mut rms = [0.0; 3];
+    let mut scale = [0.0; 3];
+    for (i, v) in res0.col(0).iter().enumerate() {
+        rms[i % 3] += v * v;
+        scale[i % 3] += b[(i, 0)] * b[(i, 0)];
+    }
+    let rows_per = (n / 3).max(1) as Real;
+    for c in 0..3 {
+        rms[c] = (rms[c] / rows_per).sqrt();
+        scale[c] = (scale[c] / rows_per).sqrt();
+    }
+    let weight: Vec<Real> = (0..3)
+        .map(|c| 1.0 / rms[c].max(1e-12 * scale[c]).max(Real::MIN_POSITIVE))
+        .collect();
+    let ww = Mat::<Real>::from_fn(n, r, |i, j| w1[(i, j)] * weight[i % 3]);
+    let bw = Mat::<Real>::from_fn(n, 1, |i, _| b[(i, 0)] * weight[i % 3]);
+    let x = solve(&ww, &bw);
+    let res = &bw - &ww * &x;
+    let sigma2 = res.col(0).squared_norm_l2() / (n - r) as Real;
+    // Column-scaled R for the covariance and the condition number.
+    let d: Vec<Real> = (0..r)
+        .map(|j| ww.col(j).norm_l2().max(Real::MIN_POSITIVE))
+        .collect();
+    let scaled = Mat::<Real>::from_fn(n, r, |i, j| ww[(i, j)] / d[j]);
+    let rr = scaled.qr().thin_R().to_owned();
+    // R⁻¹ by back substitution; cov = σ² D⁻¹ R⁻¹ R⁻ᵀ D⁻¹.
+    let mut rinv = Mat::<Real>::zeros(r, r);
+    for c in 0..r {
+        for i in (0..=c).rev() {
+            let mut acc = if i == c { 1.0 } else { 0.0 };
+            for j in i + 1..=c {
+                acc -= rr[(i, j)] * rinv[(j, c)];
+            }
+            rinv[(i, c)] = acc / rr[(i, i)];
+        }
+    }
+    let std_dev = (0..r)
+        .map(|i| (sigma2 * rinv.row(i).squared_norm_l2()).sqrt() / d[i])
+        .collect();
+    let singular = scaled.singular_values().unwrap_or_default();
+    let condition = match (singular.first(), singular.last()) {
+        (Some(&hi), Some(&lo)) if lo > 0.0 => hi / lo,
+        _ => Real::INFINITY,
+    };
+    Ok(Estimate {
+        values: x.col(0).iter().copied().collect(),
+        std_dev,
+        residual_rms: rms,
+        rows: n,
+        condition,
+    })
+}
+
+/// How a recording is turned into motion samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DataOptions {
+    /// Zero-phase low-pass cutoff (Hz); `None`: no filter.
+    pub cutoff: Option<Real>,
+    /// Samples between the measurement and the start of the hold of its
+    /// command (0: ideal; 1: the realistic preset's computation delay).
+    pub delay: usize,
+    /// Time discarded at the start and the end (s): the start transient
+    /// and the filter's edges.
+    pub trim: Real,
+    /// Keep every n-th sample.
+    pub decimation: usize,
+}
+
+impl Default for DataOptions {
+    fn default() -> Self {
+        Self {
+            cutoff: Some(20.0),
+            delay: 0,
+            trim: 1.0,
+            decimation: 5,
+        }
+    }
+}
+
+/// Forward-backward 4th-order Butterworth low-pass (two RBJ biquads, Q =
+/// 0.5412 and 1.3066) of `x` sampled at `rate`; the ends are padded by odd
+/// reflection so a linear trend passes unchanged.
+#[must_use]
+pub fn zero_phase_lowpass(x: &[Real], cutoff: Real, rate: Real) -> Vec<Real> {
+    let n = x.len();
+    if n < 3 {
+        return x.to_vec();
+    }
+    let pad = (3.0 * rate / cutoff).ceil() as usize;
+    let pad = pad.min(n - 1);
+    let mut y = Vec::with_capacity(n + 2 * pad);
+    y.extend((1..=pad).rev().map(|k| 2.0 * x[0] - x[k]));
+    y.extend_from_slice(x);
+    y.extend((1..=pad).map(|k| 2.0 * x[n - 1] - x[n - 1 - k]));
+    let w0 = 2.0 * core::f64::consts::PI * cutoff / rate;
+    let (sw, cw) = libm::sincos(w0);
+    for q in [0.541_196_100_146_197, 1.306_562_964_876_376_5] {
+        let alpha = sw / (2.0 * q);
+        let a0 = 1.0 + alpha;
+        let b0 = (1.0 - cw) / 2.0 / a0;
+        let b1 = (1.0 - cw) / a0;
+        let a1 = -2.0 * cw / a0;
+        let a2 = (1.0 - alpha) / a0;
+        for pass in 0..2 {
+            if pass == 1 {
+                y.reverse();
+            }
+            let (mut x1, mut x2) = (y[0], y[0]);
+            let (mut y1, mut y2) = (y[0], y[0]);
+            for v in &mut y {
+                let x0 = *v;
+                let out = b0 * x0 + b1 * x1 + b0 * x2 - a1 * y1 - a2 * y2;
+                (x2, x1, y2, y1) = (x1, x0, y1, out);
+                *v = out;
+            }
+            if pass == 1 {
+                y.reverse();
+            }
+        }
+    }
+    y[pad..pad + n].to_vec()
+}
+
+/// Motion samples from a recording's `/joints` and `/forces` (module docs).
+///
+/// # Errors
+/// [`IdentificationError::Recording`] for missing or misaligned topics;
+/// [`IdentificationError::Sample`] where forward kinematics fails;
+/// [`IdentificationError::Option`] for a non-positive cutoff or decimation.
+pub fn samples_from_recording(
+    recording: &Recording,
+    params: &Params,
+    options: &DataOptions,
+) -> Result<Vec<MotionSample>, IdentificationError> {
+    let joints = &recording.joints;
+    let forces = &recording.forces;
+    let n = joints.len().min(forces.len());
+    if n < 10 {
+        return Err(IdentificationError::Recording(format!(
+            "{} joint and {} force samples",
+            joints.len(),
+            forces.len()
+        )));
+    }
+    if options.decimation == 0 {
+        return Err(IdentificationError::Option("decimation"));
+    }
+    let h = (joints[n - 1].t - joints[0].t) / (n - 1) as Real;
+    if !(h.is_finite() && h > 0.0) {
+        return Err(IdentificationError::Recording("sample times".into()));
+    }
+    for k in 0..n {
+        if (joints[k].t - forces[k].t).abs() > 1e-9
+            || (joints[k].t - joints[0].t - k as Real * h).abs() > 1e-6
+        {
+            return Err(IdentificationError::Recording(format!(
+                "sample {k} is not on the uniform 1/{:.0} s grid of /joints and /forces",
+                1.0 / h
+            )));
+        }
+    }
+    let mut lengths: [Vec<Real>; LIMBS] = [
+        joints[..n].iter().map(|j| j.d1).collect(),
+        joints[..n].iter().map(|j| j.d2).collect(),
+        joints[..n].iter().map(|j| j.d3).collect(),
+        joints[..n].iter().map(|j| j.d4).collect(),
+    ];
+    // Zero-order hold: sample k's second difference spans the holds of the
+    // commands k−1 and k (shifted by the delay).
+    let command = |k: usize| {
+        let f = &forces[k];
+        JointVector::new(f.f1, f.f2, f.f3, f.f4)
+    };
+    let mut held: [Vec<Real>; LIMBS] = core::array::from_fn(|i| {
+        (0..n)
+            .map(|k| {
+                let a = command(k.saturating_sub(options.delay + 1));
+                let b = command(k.saturating_sub(options.delay));
+                0.5 * (a[i] + b[i])
+            })
+            .collect()
+    });
+    if let Some(fc) = options.cutoff {
+        if !(fc.is_finite() && fc > 0.0 && fc < 0.5 / h) {
+            return Err(IdentificationError::Option("cutoff"));
+        }
+        for i in 0..LIMBS {
+            lengths[i] = zero_phase_lowpass(&lengths[i], fc, 1.0 / h);
+            held[i] = zero_phase_lowpass(&held[i], fc, 1.0 / h);
+        }
+    }
+    let mut task = Vec::with_capacity(n);
+    let fk_options = FkOptions {
+        residual_tolerance: 1e-3,
+        ..FkOptions::default()
+    };
+    let mut guess = TaskVector::new(0.7, 0.0, 0.0);
+    for k in 0..n {
+        let d = JointVector::from_fn(|i, _| lengths[i][k]);
+        let fk = forward_kinematics(params, &d, &guess, &fk_options).map_err(|e| {
+            IdentificationError::Sample {
+                t: joints[k].t,
+                what: e.to_string(),
+            }
+        })?;
+        guess = fk.task();
+        task.push(guess);
+    }
+    let skip = ((options.trim / h).ceil() as usize).max(1);
+    if 2 * skip + 1 >= n {
+        return Err(IdentificationError::Recording(format!(
+            "{n} samples leave nothing after trimming {} s at each end",
+            options.trim
+        )));
+    }
+    Ok((skip..n - skip)
+        .step_by(options.decimation)
+        .map(|k| MotionSample {
+            t: joints[k].t,
+            task: task[k],
+            rate: (task[k + 1] - task[k - 1]) / (2.0 * h),
+            acceleration: (task[k + 1] - task[k] * 2.0 + task[k - 1]) / (h * h),
+            forces: JointVector::from_fn(|i, _| held[i][k]),
+        })
+        .collect())
+}
+
+/// Everything [`identify`] returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Identification {
+    /// The base parameters of the structured parameterisation.
+    pub base: BaseParameters,
+    /// Their estimate.
+    pub estimate: Estimate,
+    /// The identified model (unidentifiable parts at `nominal`).
+    pub params: Params,
+    /// The identified limb friction and offsets.
+    pub friction: LimbFrictions,
+    /// Motion samples used.
+    pub samples: usize,
+}
+
+/// Identifies the structured parameters from a recording: samples
+/// ([`samples_from_recording`]), base parameters of the structured
+/// parameterisation on `nominal`'s geometry, WLS ([`estimate`]), and the
+/// model they give ([`params_from_structured`]).
+///
+/// # Errors
+/// Those of the steps.
+pub fn identify(
+    recording: &Recording,
+    nominal: &Params,
+    options: &DataOptions,
+    smoothing_velocity: Real,
+) -> Result<Identification, IdentificationError> {
+    let samples = samples_from_recording(recording, nominal, options)?;
+    let map = structured_map();
+    let base =
+        BaseParameters::analyse(nominal, Some(&map), structured_names(), smoothing_velocity)?;
+    let (w, b) = stack(nominal, &samples, smoothing_velocity, Some(&map))?;
+    let estimate = estimate(&base.base_columns(&w), &b)?;
+    let theta_nominal = structured_parameters(nominal, &LimbFrictions::default());
+    let theta = base.complete(&estimate.values, &theta_nominal);
+    let (params, friction) = params_from_structured(&theta, nominal)?;
+    Ok(Identification {
+        base,
+        estimate,
+        params,
+        friction,
+        samples: samples.len(),
+    })
+}
+
+/// The standard π of a model as a `Vec` (for [`BaseParameters::base_values`]).
+#[must_use]
+pub fn standard_vec(pi: &ParamVector) -> Vec<Real> {
+    pi.iter().copied().collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pm_core::regressor::{LimbFriction, standard_parameters};
+
+    fn friction() -> LimbFrictions {
+        [LimbFriction {
+            viscous: 40.0,
+            coulomb: 15.0,
+            offset: 2.0,
+        }; LIMBS]
+    }
+
+    #[test]
+    fn base_regressor_reproduces_the_full_one_and_the_rank_is_reported() {
+        let params = Params::paper();
+        let base =
+            BaseParameters::analyse(&params, None, standard_names(), 1e-3).expect("analysis");
+        // A clear gap between the last kept and the first dropped pivot.
+        let last = base.pivots[base.rank - 1];
+        let next = base.pivots[base.rank];
+        assert!(last > 1e-6 && next < 1e-12, "pivots {last:e} / {next:e}");
+        // On fresh motions, Y π = Y_1 β for the true π and a random one.
+        let (w, _) = stack(&params, &random_motions(50, 99), 1e-3, None).expect("stack");
+        let w1 = base.base_columns(&w);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let random: Vec<Real> = (0..PARAMS).map(|_| rng.random_range(-1.0..1.0)).collect();
+        for pi in [
+            standard_vec(&standard_parameters(&params, &friction())),
+            random,
+        ] {
+            let full = &w * Mat::<Real>::from_fn(PARAMS, 1, |i, _| pi[i]);
+            let beta = base.base_values(&pi);
+            let reduced = &w1 * Mat::<Real>::from_fn(base.rank, 1, |i, _| beta[i]);
+            let err = (&full - &reduced).norm_max() / full.norm_max();
+            assert!(err < 1e-9, "relative |Yπ − Y₁β| = {err:e}");
+        }
+        // The fixed lower sublimbs' masses enter nothing.
+        let none = base.unidentifiable();
+        for i in [1, 2, 3, 4] {
+            assert!(none.contains(&format!("lower{i}.m").as_str()), "{none:?}");
+        }
+        assert!(base.rank < PARAMS);
+    }
+
+    #[test]
+    fn structured_map_and_back_reproduce_the_model() {
+        let params = Params::paper();
+        let theta = structured_parameters(&params, &friction());
+        let s = structured_map();
+        let pi = standard_parameters(&params, &friction());
+        // Every entry but the lower sublimbs' masses, which θ leaves out.
+        let lower_masses = [1, 3, 5, 7].map(|b| b * BODY_PARAMS);
+        for p in (0..PARAMS).filter(|p| !lower_masses.contains(p)) {
+            let v: Real = (0..STRUCTURED).map(|c| s[(p, c)] * theta[c]).sum();
+            assert!((v - pi[p]).abs() < 1e-15, "π[{p}]");
+        }
+        let (back, fr) = params_from_structured(&theta, &params).expect("valid");
+        let (a, b) = (back.values(), params.values());
+        assert!((a.lower_com - b.lower_com).abs() < 1e-15);
+        assert!((a.upper_com - b.upper_com).abs() < 1e-15);
+        assert!((a.lower_inertia - b.lower_inertia).amax() < 1e-15);
+        assert!((a.upper_inertia - b.upper_inertia).amax() < 1e-15);
+        assert_eq!(fr, friction());
+    }
+
+    #[test]
+    fn zero_phase_filter_passes_a_slow_sine_without_lag_and_kills_noise() {
+        let rate = 1000.0;
+        let x: Vec<Real> = (0..4000)
+            .map(|k| {
+                (2.0 * core::f64::consts::PI * 0.5 * k as Real / rate).sin()
+                    + if k % 2 == 0 { 0.01 } else { -0.01 }
+            })
+            .collect();
+        let y = zero_phase_lowpass(&x, 20.0, rate);
+        for (k, yk) in y.iter().enumerate().take(3500).skip(500) {
+            let clean = (2.0 * core::f64::consts::PI * 0.5 * k as Real / rate).sin();
+            assert!((yk - clean).abs() < 1e-6, "k = {k}: {}", yk - clean);
+        }
+    }
+
+    #[test]
+    fn exact_data_gives_the_true_base_parameters() {
+        let params = Params::paper();
+        let map = structured_map();
+        let base =
+            BaseParameters::analyse(&params, Some(&map), structured_names(), 1e-3).expect("ok");
+        let theta = structured_parameters(&params, &friction());
+        let pi = standard_parameters(&params, &friction());
+        let mut samples = random_motions(200, 3);
+        for s in &mut samples {
+            let limbs = inverse_kinematics(&params, &s.task).expect("pose");
+            let y = regressor(
+                &limbs,
+                &s.rate,
+                &s.acceleration,
+                &params.values().gravity,
+                1e-3,
+            )
+            .expect("y");
+            let f = y * pi;
+            let j0 = pm_core::jacobian::inverse_jacobian(&limbs);
+            s.forces = pm_core::distribution::minimum_norm(&j0, &f).expect("forces");
+        }
+        let (w, b) = stack(&params, &samples, 1e-3, Some(&map)).expect("stack");
+        let est = estimate(&base.base_columns(&w), &b).expect("estimate");
+        let truth = base.base_values(&theta);
+        for (j, (e, t)) in est.values.iter().zip(&truth).enumerate() {
+            assert!(
+                (e - t).abs() <= 1e-8 * t.abs().max(1e-3),
+                "{}: {e} vs {t}",
+                base.describe(j)
+            );
+        }
+    }
+}
