@@ -654,31 +654,40 @@ pub fn samples_from_recording(
         joints[..n].iter().map(|j| j.d3).collect(),
         joints[..n].iter().map(|j| j.d4).collect(),
     ];
-    // Zero-order hold: sample k's second difference spans the holds of the
-    // commands k−1 and k (shifted by the delay).
+    // Zero-order hold: the rate difference over [t_{k−1}, t_{k+1}] averages
+    // the holds of commands k−1 and k, the one over [t_{k−2}, t_{k+2}]
+    // commands k−2..k+1 (shifted by the delay); Richardson's (4 D_h − D_2h)/3
+    // of both sides cancels the h² term of each.
     let command = |k: usize| {
-        let f = &forces[k];
+        let f = &forces[k.min(n - 1)];
         JointVector::new(f.f1, f.f2, f.f3, f.f4)
     };
     let mut held: [Vec<Real>; LIMBS] = core::array::from_fn(|i| {
         (0..n)
             .map(|k| {
-                let a = command(k.saturating_sub(options.delay + 1));
-                let b = command(k.saturating_sub(options.delay));
-                0.5 * (a[i] + b[i])
+                let at = |back: usize| command((k + 1).saturating_sub(back + options.delay))[i];
+                (7.0 * (at(2) + at(1)) - (at(3) + at(0))) / 12.0
             })
             .collect()
     });
+    let mut rates: [Vec<Real>; LIMBS] = [
+        joints[..n].iter().map(|j| j.v1).collect(),
+        joints[..n].iter().map(|j| j.v2).collect(),
+        joints[..n].iter().map(|j| j.v3).collect(),
+        joints[..n].iter().map(|j| j.v4).collect(),
+    ];
     if let Some(fc) = options.cutoff {
         if !(fc.is_finite() && fc > 0.0 && fc < 0.5 / h) {
             return Err(IdentificationError::Option("cutoff"));
         }
         for i in 0..LIMBS {
             lengths[i] = zero_phase_lowpass(&lengths[i], fc, 1.0 / h);
+            rates[i] = zero_phase_lowpass(&rates[i], fc, 1.0 / h);
             held[i] = zero_phase_lowpass(&held[i], fc, 1.0 / h);
         }
     }
     let mut task = Vec::with_capacity(n);
+    let mut task_rate = Vec::with_capacity(n);
     let fk_options = FkOptions {
         residual_tolerance: 1e-3,
         ..FkOptions::default()
@@ -694,8 +703,15 @@ pub fn samples_from_recording(
         })?;
         guess = fk.task();
         task.push(guess);
+        let jf =
+            pm_core::jacobian::forward_jacobian(&pm_core::jacobian::inverse_jacobian(&fk.limbs))
+                .map_err(|e| IdentificationError::Sample {
+                    t: joints[k].t,
+                    what: e.to_string(),
+                })?;
+        task_rate.push(jf * JointVector::from_fn(|i, _| rates[i][k]));
     }
-    let skip = ((options.trim / h).ceil() as usize).max(1);
+    let skip = ((options.trim / h).ceil() as usize).max(2 + options.delay);
     if 2 * skip + 1 >= n {
         return Err(IdentificationError::Recording(format!(
             "{n} samples leave nothing after trimming {} s at each end",
@@ -704,12 +720,16 @@ pub fn samples_from_recording(
     }
     Ok((skip..n - skip)
         .step_by(options.decimation)
-        .map(|k| MotionSample {
-            t: joints[k].t,
-            task: task[k],
-            rate: (task[k + 1] - task[k - 1]) / (2.0 * h),
-            acceleration: (task[k + 1] - task[k] * 2.0 + task[k - 1]) / (h * h),
-            forces: JointVector::from_fn(|i, _| held[i][k]),
+        .map(|k| {
+            let d1 = (task_rate[k + 1] - task_rate[k - 1]) / (2.0 * h);
+            let d2 = (task_rate[k + 2] - task_rate[k - 2]) / (4.0 * h);
+            MotionSample {
+                t: joints[k].t,
+                task: task[k],
+                rate: task_rate[k],
+                acceleration: (d1 * 4.0 - d2) / 3.0,
+                forces: JointVector::from_fn(|i, _| held[i][k]),
+            }
         })
         .collect())
 }
