@@ -9,6 +9,8 @@
 use crate::identification::{
     BaseParameters, MotionSample, stack, structured_map, structured_names,
 };
+use crate::scenario::{ControllerKind, GainSet, Preset, Scenario, SimError, paper_scenario};
+use pm_core::control::hybrid::HybridMode;
 use pm_core::distribution::minimum_norm;
 use pm_core::dynamics::{Model, Wrench, body_jacobians, task_force};
 use pm_core::inverse_kinematics::inverse_kinematics;
@@ -144,6 +146,31 @@ pub fn design(params: &Params, seed: u64, candidates: u64) -> Option<(Excitation
             e.condition(params, &base).map(|c| (e, c))
         })
         .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// The identification run: the proposed controller (default gains,
+/// `WrenchConsistent`) on `preset` with plant parameters `plant`, tracking
+/// `excitation` for `duration` s; run it with
+/// [`crate::scenario::run_with_reference`] and `excitation.reference`.
+///
+/// # Errors
+/// As [`paper_scenario`].
+pub fn excitation_scenario(
+    preset: Preset,
+    plant: Params,
+    seed: u64,
+    duration: Real,
+) -> Result<Scenario, SimError> {
+    let mut s = paper_scenario(
+        ControllerKind::BpNetwork,
+        HybridMode::WrenchConsistent,
+        preset,
+        GainSet::Default,
+        plant,
+        seed,
+    )?;
+    s.duration = duration;
+    Ok(s)
 }
 
 #[cfg(test)]

@@ -30,6 +30,7 @@ pub mod identification;
 pub mod integrators;
 pub mod metrics;
 pub mod optimal;
+pub mod params_file;
 pub mod plant;
 pub mod record;
 pub mod recording;

@@ -3,12 +3,15 @@
 //! ```text
 //! cargo run --release -p pm-sim -- paper --controller bpnn --out run.mcap
 //! cargo run --release -p pm-sim -- table
+//! cargo run --release -p pm-sim -- excite --out run.mcap
+//! cargo run --release -p pm-sim -- identify run.mcap --out params.toml
 //! ```
 
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use pm_core::Params;
 use pm_core::control::hybrid::{HybridMode, PoseSource, PositionLaw};
+use pm_sim::params_file::ParamsFile;
 use pm_sim::plant::CuttingLoad;
 use pm_sim::record::{RunRecorder, write_figure_csv};
 use pm_sim::scenario::{
@@ -48,6 +51,12 @@ enum Command {
         #[arg(long, default_value_t = 2000.0)]
         limit: f64,
     },
+    /// Run the identification excitation (a Fourier series chosen for the
+    /// conditioning of the base regressor) and record it for `identify`.
+    Excite(ExciteArgs),
+    /// Identify the model's base parameters from a recording and write a
+    /// params file (TOML) that `paper --params` and the daemon load.
+    Identify(IdentifyArgs),
     Table {
         /// Gain set for every run.
         #[arg(long, value_enum, default_value_t = Gains::Default)]
@@ -140,6 +149,9 @@ struct PaperArgs {
     /// Write the run to this MCAP file (Foxglove-ready).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// The controller's model from this params file (e.g. written by `identify`).
+    #[arg(long)]
+    params: Option<PathBuf>,
     /// Write the metrics as JSON to this file.
     #[arg(long)]
     metrics_json: Option<PathBuf>,
@@ -194,6 +206,9 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
     if args.vision {
         scenario.controller.pose_source = PoseSource::Vision;
     }
+    if let Some(p) = &args.params {
+        scenario.controller.params = ParamsFile::read(p).map_err(|e| e.to_string())?.params;
+    }
     if args.distribution == Distribution::Qp {
         let mut bounds = pm_core::distribution::ForceBounds::symmetric(2000.0);
         if let Some(floor) = args.floor {
@@ -247,6 +262,146 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
     if let Some(why) = describe_stop(&result) {
         println!("{why}");
     }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+struct ExciteArgs {
+    /// Plant preset.
+    #[arg(long, value_enum, default_value_t = PresetArg::Ideal)]
+    preset: PresetArg,
+    /// Simulated time (s).
+    #[arg(long, default_value_t = 60.0)]
+    duration: f64,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Plant platform mass and inertia as a multiple of the paper's.
+    #[arg(long, default_value_t = 1.0)]
+    payload: f64,
+    /// Random candidates the excitation is chosen from.
+    #[arg(long, default_value_t = 8)]
+    candidates: u64,
+    /// The MCAP file to write.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+fn excite(args: &ExciteArgs) -> Result<(), String> {
+    let preset = match args.preset {
+        PresetArg::Ideal => Preset::Ideal,
+        PresetArg::Realistic => Preset::Realistic,
+    };
+    let (excitation, condition) = pm_sim::excitation::design(&Params::paper(), 1, args.candidates)
+        .ok_or("no feasible excitation candidate")?;
+    let scenario = pm_sim::excitation::excitation_scenario(
+        preset,
+        plant_params(args.payload)?,
+        args.seed,
+        args.duration,
+    )
+    .map_err(|e| e.to_string())?;
+    let mut recorder = RunRecorder::create(&args.out, &scenario)
+        .map_err(|e| format!("{}: {e}", args.out.display()))?;
+    let result = pm_sim::scenario::run_with_reference(
+        &scenario,
+        |t| excitation.reference(t),
+        |s| recorder.record(s),
+    )
+    .map_err(|e| e.to_string())?;
+    let summary = recorder
+        .finish(&result.metrics)
+        .map_err(|e| e.to_string())?;
+    println!(
+        "excitation: period {} s, {} harmonics, cond(base regressor) = {condition:.1}",
+        excitation.period,
+        pm_sim::excitation::HARMONICS
+    );
+    println!(
+        "wrote {} ({} messages)",
+        args.out.display(),
+        summary.messages
+    );
+    if let Some(why) = describe_stop(&result) {
+        println!("{why}");
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+struct IdentifyArgs {
+    /// The recording (pm-sim or pm-daemon MCAP).
+    recording: PathBuf,
+    /// The params file to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Nominal model (geometry, and the values that cannot be identified); default: the paper's.
+    #[arg(long)]
+    nominal: Option<PathBuf>,
+    /// Zero-phase low-pass cutoff (Hz).
+    #[arg(long, default_value_t = 20.0)]
+    cutoff: f64,
+    /// Use the lengths and rates unfiltered.
+    #[arg(long)]
+    no_filter: bool,
+    /// Samples from a measurement to the force that acts (computation delay plus drive lag).
+    #[arg(long, default_value_t = 0)]
+    delay: usize,
+    /// Seconds dropped at each end.
+    #[arg(long, default_value_t = 1.0)]
+    trim: f64,
+    /// Keep every n-th sample.
+    #[arg(long, default_value_t = 5)]
+    decimation: usize,
+    /// Coulomb smoothing velocity of the friction model (m/s).
+    #[arg(long, default_value_t = 1e-3)]
+    smoothing: f64,
+}
+
+fn identify(args: &IdentifyArgs) -> Result<(), String> {
+    use pm_sim::identification::{DataOptions, identify};
+    let nominal = match &args.nominal {
+        Some(p) => ParamsFile::read(p).map_err(|e| e.to_string())?.params,
+        None => Params::paper(),
+    };
+    let recording = pm_sim::recording::Recording::read(&args.recording)
+        .map_err(|e| format!("{}: {e}", args.recording.display()))?;
+    let options = DataOptions {
+        cutoff: (!args.no_filter).then_some(args.cutoff),
+        delay: args.delay,
+        trim: args.trim,
+        decimation: args.decimation,
+    };
+    let started = std::time::Instant::now();
+    let id = identify(&recording, &nominal, &options, args.smoothing).map_err(|e| e.to_string())?;
+    let elapsed = started.elapsed();
+    println!(
+        "{} samples, {} equations, rank {} of {} structured parameters, cond {:.1}, {:.0} ms",
+        id.samples,
+        id.estimate.rows,
+        id.base.rank,
+        id.base.names.len(),
+        id.estimate.condition,
+        elapsed.as_secs_f64() * 1e3
+    );
+    println!("| base parameter | estimate | σ |");
+    println!("|---|---|---|");
+    for j in 0..id.base.rank {
+        println!(
+            "| {} | {:.6e} | {:.2e} |",
+            id.base.describe(j),
+            id.estimate.values[j],
+            id.estimate.std_dev[j]
+        );
+    }
+    let none = id.base.unidentifiable();
+    if !none.is_empty() {
+        println!("not identifiable: {}", none.join(", "));
+    }
+    ParamsFile::identified(&id)
+        .write(&args.out)
+        .map_err(|e| e.to_string())?;
+    println!("wrote {}", args.out.display());
     Ok(())
 }
 
@@ -408,6 +563,8 @@ fn main() -> ExitCode {
     let outcome = match &cli.command {
         Command::Paper(args) => paper(args),
         Command::Table { gains, seed } => table(*gains, *seed),
+        Command::Excite(args) => excite(args),
+        Command::Identify(args) => identify(args),
         Command::Capability { out, points, limit } => capability(out, *points, *limit),
     };
     match outcome {

@@ -1,27 +1,17 @@
 //! Identification from real pm-sim MCAP recordings of an excitation run.
 
-use pm_core::control::hybrid::HybridMode;
 use pm_core::{Params, Real};
-use pm_sim::excitation::design;
+use pm_sim::excitation::{design, excitation_scenario};
 use pm_sim::identification::{DataOptions, LimbFrictions, identify, structured_parameters};
 use pm_sim::record::RunRecorder;
 use pm_sim::recording::Recording;
-use pm_sim::scenario::{ControllerKind, GainSet, Preset, paper_scenario, run_with_reference};
+use pm_sim::scenario::{Preset, run_with_reference};
 
 /// Runs the designed excitation on `preset` with plant parameters `plant`,
 /// records it to an MCAP file and reads it back.
 fn recorded_run(preset: Preset, plant: Params, seed: u64, duration: Real) -> Recording {
     let (excitation, _) = design(&Params::paper(), 1, 8).expect("excitation");
-    let mut scenario = paper_scenario(
-        ControllerKind::BpNetwork,
-        HybridMode::WrenchConsistent,
-        preset,
-        GainSet::Default,
-        plant,
-        seed,
-    )
-    .expect("scenario");
-    scenario.duration = duration;
+    let scenario = excitation_scenario(preset, plant, seed, duration).expect("scenario");
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("excite.mcap");
     let mut recorder = RunRecorder::create(&path, &scenario).expect("recorder");
