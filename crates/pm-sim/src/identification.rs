@@ -203,6 +203,13 @@ pub fn params_from_structured(
         0.0
     };
     v.upper_inertia = sym(&theta[16..22]) - axial * (v.upper_com * h2);
+    // Weakly identified entries (the sublimbs' tiny axial inertias and their
+    // products) can leave an inertia slightly indefinite within its σ: take
+    // the nearest positive semidefinite one (eigenvalues clipped; the
+    // platform's to 1e-6 kg·m² for definiteness).
+    v.platform_inertia = nearest_psd(&v.platform_inertia, 1e-6);
+    v.lower_inertia = nearest_psd(&v.lower_inertia, 0.0);
+    v.upper_inertia = nearest_psd(&v.upper_inertia, 0.0);
     let params = Params::new(v)?;
     let mut friction = LimbFrictions::default();
     for (i, f) in friction.iter_mut().enumerate() {
@@ -212,6 +219,18 @@ pub fn params_from_structured(
         f.offset = theta[c + 2];
     }
     Ok((params, friction))
+}
+
+/// The symmetric matrix nearest to `m` (Frobenius) with eigenvalues ≥ `floor`;
+/// `m` itself (symmetrised) if it already has them.
+fn nearest_psd(m: &Mat3, floor: Real) -> Mat3 {
+    let sym = (m + m.transpose()) * 0.5;
+    let eig = nalgebra::SymmetricEigen::new(sym);
+    if eig.eigenvalues.iter().all(|&l| l >= floor) {
+        return sym;
+    }
+    let clipped = eig.eigenvalues.map(|l| l.max(floor));
+    eig.eigenvectors * Mat3::from_diagonal(&clipped) * eig.eigenvectors.transpose()
 }
 
 /// One motion sample and the drive forces that produced it.
@@ -440,14 +459,27 @@ impl BaseParameters {
             .collect()
     }
 
-    /// One θ reproducing base values `beta`: `θ[P2] = nominal[P2]`,
-    /// `θ[P1] = β − K nominal[P2]`.
+    /// One θ reproducing base values `beta`, the rest at `nominal`: each
+    /// base parameter's change from its nominal value goes to the member of
+    /// its combination with the largest nominal contribution that enters no
+    /// other combination (so a tiny nominal value, e.g. an axial inertia, is
+    /// not asked to absorb it), else to its independent parameter.
     #[must_use]
     pub fn complete(&self, beta: &[Real], nominal: &[Real]) -> Vec<Real> {
         let mut theta = nominal.to_vec();
         let at_nominal = self.base_values(nominal);
         for i in 0..self.rank {
-            theta[self.independent[i]] += beta[i] - at_nominal[i];
+            let mut target = (self.independent[i], 1.0);
+            let mut best = nominal[self.independent[i]].abs();
+            for (c, &d) in self.dependent.iter().enumerate() {
+                let k = self.combination[(i, c)];
+                let alone = (0..self.rank).all(|r| r == i || self.combination[(r, c)] == 0.0);
+                if k != 0.0 && alone && (k * nominal[d]).abs() > best {
+                    best = (k * nominal[d]).abs();
+                    target = (d, k);
+                }
+            }
+            theta[target.0] += (beta[i] - at_nominal[i]) / target.1;
         }
         theta
     }
@@ -548,6 +580,13 @@ pub struct DataOptions {
     /// Samples between the measurement and the start of the hold of its
     /// command (0: ideal; 1: the realistic preset's computation delay).
     pub delay: usize,
+    /// The drives' force-loop time constant (s; 0: ideal drives).
+    pub drive_time_constant: Real,
+    /// Take `Ẋ` from the drives' measured rates (`/joints` v1…v4) instead
+    /// of differentiating the lengths. In closed loop the rate noise also
+    /// drives the command (derivative action), so measured rates bias the
+    /// estimate; the default differentiates the lengths.
+    pub measured_rates: bool,
     /// Time discarded at the start and the end (s): the start transient
     /// and the filter's edges.
     pub trim: Real,
@@ -560,6 +599,8 @@ impl Default for DataOptions {
         Self {
             cutoff: Some(20.0),
             delay: 0,
+            drive_time_constant: 0.0,
+            measured_rates: false,
             trim: 1.0,
             decimation: 5,
         }
@@ -654,19 +695,40 @@ pub fn samples_from_recording(
         joints[..n].iter().map(|j| j.d3).collect(),
         joints[..n].iter().map(|j| j.d4).collect(),
     ];
-    // Zero-order hold: the rate difference over [t_{k−1}, t_{k+1}] averages
-    // the holds of commands k−1 and k, the one over [t_{k−2}, t_{k+2}]
-    // commands k−2..k+1 (shifted by the delay); Richardson's (4 D_h − D_2h)/3
-    // of both sides cancels the h² term of each.
+    // The force over each hold period [t_j, t_{j+1}]: the command of sample
+    // j − delay, held (zero-order hold), through the drive's first-order lag
+    // `T ḟ = u − f` integrated exactly: `f_{j+1} = e^{−h/T} f_j + (1 − e^{−h/T}) u_j`,
+    // mean over the period `u_j + (f_j − u_j) (T/h)(1 − e^{−h/T})`.
     let command = |k: usize| {
         let f = &forces[k.min(n - 1)];
         JointVector::new(f.f1, f.f2, f.f3, f.f4)
     };
+    let tau = options.drive_time_constant;
+    if !(tau.is_finite() && tau >= 0.0) {
+        return Err(IdentificationError::Option("drive_time_constant"));
+    }
+    let decay = if tau > 0.0 { libm::exp(-h / tau) } else { 0.0 };
+    let mean_weight = if tau > 0.0 {
+        tau / h * (1.0 - decay)
+    } else {
+        0.0
+    };
+    let mut actual = command(0);
+    let mut period_mean = Vec::with_capacity(n + 1);
+    for j in 0..=n {
+        let u = command(j.saturating_sub(options.delay));
+        period_mean.push(u + (actual - u) * mean_weight);
+        actual = actual * decay + u * (1.0 - decay);
+    }
+    // The rate difference over [t_{k−1}, t_{k+1}] averages periods k−1 and
+    // k, the one over [t_{k−2}, t_{k+2}] periods k−2..k+1; Richardson's
+    // (4 D_h − D_2h)/3 of both sides cancels the h² term of each.
     let mut held: [Vec<Real>; LIMBS] = core::array::from_fn(|i| {
         (0..n)
             .map(|k| {
-                let at = |back: usize| command((k + 1).saturating_sub(back + options.delay))[i];
-                (7.0 * (at(2) + at(1)) - (at(3) + at(0))) / 12.0
+                let at = |j: usize| period_mean[j.min(n)][i];
+                let (m2, m1) = (k.saturating_sub(2), k.saturating_sub(1));
+                (7.0 * (at(m1) + at(k)) - (at(m2) + at(k + 1))) / 12.0
             })
             .collect()
     });
@@ -711,7 +773,15 @@ pub fn samples_from_recording(
                 })?;
         task_rate.push(jf * JointVector::from_fn(|i, _| rates[i][k]));
     }
-    let skip = ((options.trim / h).ceil() as usize).max(2 + options.delay);
+    if !options.measured_rates {
+        // Richardson-extrapolated central differences of X, O(h⁴).
+        for k in 2..n - 2 {
+            let d1 = (task[k + 1] - task[k - 1]) / (2.0 * h);
+            let d2 = (task[k + 2] - task[k - 2]) / (4.0 * h);
+            task_rate[k] = (d1 * 4.0 - d2) / 3.0;
+        }
+    }
+    let skip = ((options.trim / h).ceil() as usize).max(4 + options.delay);
     if 2 * skip + 1 >= n {
         return Err(IdentificationError::Recording(format!(
             "{n} samples leave nothing after trimming {} s at each end",
@@ -741,18 +811,26 @@ pub struct Identification {
     pub base: BaseParameters,
     /// Their estimate.
     pub estimate: Estimate,
-    /// The identified model (unidentifiable parts at `nominal`).
-    pub params: Params,
-    /// The identified limb friction and offsets.
-    pub friction: LimbFrictions,
+    /// A structured θ with those base values (the rest at the nominal's).
+    pub theta: Vec<Real>,
     /// Motion samples used.
     pub samples: usize,
 }
 
+impl Identification {
+    /// The identified model and limb friction ([`params_from_structured`]).
+    ///
+    /// # Errors
+    /// [`IdentificationError::Model`] if the estimate is not a valid model.
+    pub fn model(&self, nominal: &Params) -> Result<(Params, LimbFrictions), IdentificationError> {
+        params_from_structured(&self.theta, nominal)
+    }
+}
+
 /// Identifies the structured parameters from a recording: samples
 /// ([`samples_from_recording`]), base parameters of the structured
-/// parameterisation on `nominal`'s geometry, WLS ([`estimate`]), and the
-/// model they give ([`params_from_structured`]).
+/// parameterisation on `nominal`'s geometry, WLS ([`estimate`]), and a θ
+/// with those base values ([`BaseParameters::complete`]).
 ///
 /// # Errors
 /// Those of the steps.
@@ -770,12 +848,10 @@ pub fn identify(
     let estimate = estimate(&base.base_columns(&w), &b)?;
     let theta_nominal = structured_parameters(nominal, &LimbFrictions::default());
     let theta = base.complete(&estimate.values, &theta_nominal);
-    let (params, friction) = params_from_structured(&theta, nominal)?;
     Ok(Identification {
         base,
         estimate,
-        params,
-        friction,
+        theta,
         samples: samples.len(),
     })
 }

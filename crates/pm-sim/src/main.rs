@@ -347,6 +347,12 @@ struct IdentifyArgs {
     /// Samples from a measurement to the force that acts (computation delay plus drive lag).
     #[arg(long, default_value_t = 0)]
     delay: usize,
+    /// The drives' force-loop time constant (s; the realistic preset's is 0.002).
+    #[arg(long, default_value_t = 0.0)]
+    drive_lag: f64,
+    /// Take Ẋ from the recorded rates instead of differentiating the lengths.
+    #[arg(long)]
+    measured_rates: bool,
     /// Seconds dropped at each end.
     #[arg(long, default_value_t = 1.0)]
     trim: f64,
@@ -369,6 +375,8 @@ fn identify(args: &IdentifyArgs) -> Result<(), String> {
     let options = DataOptions {
         cutoff: (!args.no_filter).then_some(args.cutoff),
         delay: args.delay,
+        drive_time_constant: args.drive_lag,
+        measured_rates: args.measured_rates,
         trim: args.trim,
         decimation: args.decimation,
     };
@@ -398,7 +406,8 @@ fn identify(args: &IdentifyArgs) -> Result<(), String> {
     if !none.is_empty() {
         println!("not identifiable: {}", none.join(", "));
     }
-    ParamsFile::identified(&id)
+    ParamsFile::identified(&id, &nominal)
+        .map_err(|e| e.to_string())?
         .write(&args.out)
         .map_err(|e| e.to_string())?;
     println!("wrote {}", args.out.display());

@@ -182,11 +182,18 @@ impl ParamsFile {
     }
 
     /// A file of an identification's model, friction and provenance.
-    #[must_use]
-    pub fn identified(id: &Identification) -> Self {
-        Self {
-            params: id.params,
-            friction: id.friction,
+    ///
+    /// # Errors
+    /// [`crate::identification::IdentificationError::Model`] if the estimate
+    /// is not a valid model.
+    pub fn identified(
+        id: &Identification,
+        nominal: &Params,
+    ) -> Result<Self, crate::identification::IdentificationError> {
+        let (params, friction) = id.model(nominal)?;
+        Ok(Self {
+            params,
+            friction,
             identification: Some(Provenance {
                 rank: id.base.rank,
                 condition: id.estimate.condition,
@@ -200,7 +207,7 @@ impl ParamsFile {
                     })
                     .collect(),
             }),
-        }
+        })
     }
 
     /// Parses and validates TOML text; `path` only labels errors.

@@ -30,8 +30,11 @@ fn recorded_run(preset: Preset, plant: Params, seed: u64, duration: Real) -> Rec
 fn noise_free_excitation_recovers_the_base_parameters() {
     let truth_params = Params::paper();
     let recording = recorded_run(Preset::Ideal, truth_params, 1, 20.0);
+    // No noise: unfiltered, and the recorded rates (exact here) rather than
+    // differentiated lengths, whose O(h⁴) error would dominate.
     let options = DataOptions {
         cutoff: None,
+        measured_rates: true,
         ..DataOptions::default()
     };
     let id = identify(&recording, &truth_params, &options, 1e-3).expect("identify");
@@ -60,4 +63,48 @@ fn noise_free_excitation_recovers_the_base_parameters() {
     // O(h²) sawtooth at 1 kHz, which no stencil removes (README).
     assert!(worst_mass <= 1e-6, "mass combination {worst_mass:e}");
     assert!(worst <= 2e-3, "worst relative error {worst:e}");
+}
+
+/// Issue 10's closed-loop bar on the ideal plant with a +20 % payload: the
+/// proposed controller with the identified model tracks the paper
+/// trajectory within 10 % of the one that knows the true model, and better
+/// than the one with the nominal model.
+#[test]
+fn identified_model_tracks_like_the_true_one_under_payload() {
+    let plant = pm_sim::scenario::payload_params(1.2).expect("payload");
+    let recording = recorded_run(Preset::Ideal, plant, 1, 20.0);
+    let options = DataOptions {
+        cutoff: None,
+        measured_rates: true,
+        ..DataOptions::default()
+    };
+    let id = identify(&recording, &Params::paper(), &options, 1e-3).expect("identify");
+    let (identified, _) = id.model(&Params::paper()).expect("valid model");
+    let worst_rms = |controller: Params| {
+        let mut s = pm_sim::scenario::paper_scenario(
+            pm_sim::scenario::ControllerKind::BpNetwork,
+            pm_core::control::hybrid::HybridMode::WrenchConsistent,
+            Preset::Ideal,
+            pm_sim::scenario::GainSet::Default,
+            plant,
+            1,
+        )
+        .expect("scenario");
+        s.controller.params = controller;
+        let r = pm_sim::scenario::run(&s, |_| {}).expect("run");
+        r.metrics
+            .joint_rms_1_5
+            .iter()
+            .fold(0.0_f64, |a, b| a.max(*b))
+    };
+    let (with_id, with_true, with_nominal) = (
+        worst_rms(identified),
+        worst_rms(plant),
+        worst_rms(Params::paper()),
+    );
+    eprintln!(
+        "worst joint RMS [1,5]: identified {with_id:.4e}, true {with_true:.4e}, nominal {with_nominal:.4e}"
+    );
+    assert!(with_id <= 1.1 * with_true, "{with_id:e} vs {with_true:e}");
+    assert!(with_id < with_nominal, "{with_id:e} vs {with_nominal:e}");
 }
