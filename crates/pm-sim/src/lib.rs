@@ -25,6 +25,7 @@
 //! (MCAP log times).
 #![deny(missing_docs)]
 
+pub mod calibration;
 pub mod excitation;
 pub mod identification;
 pub mod integrators;
