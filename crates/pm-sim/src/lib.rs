@@ -27,9 +27,13 @@
 //! (MCAP log times).
 #![deny(missing_docs)]
 
+pub mod calibration;
+pub mod excitation;
+pub mod identification;
 pub mod integrators;
 pub mod metrics;
 pub mod optimal;
+pub mod params_file;
 pub mod plant;
 pub mod record;
 pub mod recording;

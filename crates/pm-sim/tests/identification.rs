@@ -1,0 +1,110 @@
+//! Identification from real pm-sim MCAP recordings of an excitation run.
+
+use pm_core::{Params, Real};
+use pm_sim::excitation::{design, excitation_scenario};
+use pm_sim::identification::{DataOptions, LimbFrictions, identify, structured_parameters};
+use pm_sim::record::RunRecorder;
+use pm_sim::recording::Recording;
+use pm_sim::scenario::{Preset, run_with_reference};
+
+/// Runs the designed excitation on `preset` with plant parameters `plant`,
+/// records it to an MCAP file and reads it back.
+fn recorded_run(preset: Preset, plant: Params, seed: u64, duration: Real) -> Recording {
+    let (excitation, _) = design(&Params::paper(), 1, 8).expect("excitation");
+    let scenario = excitation_scenario(preset, plant, seed, duration).expect("scenario");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("excite.mcap");
+    let mut recorder = RunRecorder::create(&path, &scenario).expect("recorder");
+    let result = run_with_reference(
+        &scenario,
+        |t| excitation.reference(t),
+        |s| recorder.record(s),
+    )
+    .expect("run");
+    assert!(result.stopped.is_none(), "{:?}", result.stopped);
+    recorder.finish(&result.metrics).expect("finish");
+    Recording::read(&path).expect("read back")
+}
+
+#[test]
+fn noise_free_excitation_recovers_the_base_parameters() {
+    let truth_params = Params::paper();
+    let recording = recorded_run(Preset::Ideal, truth_params, 1, 20.0);
+    // No noise: unfiltered, and the recorded rates (exact here) rather than
+    // differentiated lengths, whose O(h⁴) error would dominate.
+    let options = DataOptions {
+        cutoff: None,
+        measured_rates: true,
+        ..DataOptions::default()
+    };
+    let id = identify(&recording, &truth_params, &options, 1e-3).expect("identify");
+    let truth = id.base.base_values(&structured_parameters(
+        &truth_params,
+        &LimbFrictions::default(),
+    ));
+    // Relative errors, against 0.01 (kg, kg·m, kg·m², N·s/m, N) for the
+    // parameters that are zero on this plant (no friction, no offsets).
+    let mut worst: Real = 0.0;
+    let mut worst_mass: Real = 0.0;
+    for (j, (e, t)) in id.estimate.values.iter().zip(&truth).enumerate() {
+        let rel = (e - t).abs() / t.abs().max(1e-2);
+        let name = id.base.describe(j);
+        if name.starts_with("platform.m ") {
+            worst_mass = worst_mass.max(rel);
+        }
+        worst = worst.max(rel);
+    }
+    eprintln!(
+        "noise-free: worst relative error {worst:.2e}, masses {worst_mass:.2e}, cond {:.0}",
+        id.estimate.condition
+    );
+    // Measured: masses 9e-8, worst 8.5e-4 (the spin-inertia difference and
+    // the zero friction/offset entries); the floor is the zero-order hold's
+    // O(h²) sawtooth at 1 kHz, which no stencil removes (README).
+    assert!(worst_mass <= 1e-6, "mass combination {worst_mass:e}");
+    assert!(worst <= 2e-3, "worst relative error {worst:e}");
+}
+
+/// Issue 10's closed-loop bar on the ideal plant with a +20 % payload: the
+/// proposed controller with the identified model tracks the paper
+/// trajectory within 10 % of the one that knows the true model, and better
+/// than the one with the nominal model.
+#[test]
+fn identified_model_tracks_like_the_true_one_under_payload() {
+    let plant = pm_sim::scenario::payload_params(1.2).expect("payload");
+    let recording = recorded_run(Preset::Ideal, plant, 1, 20.0);
+    let options = DataOptions {
+        cutoff: None,
+        measured_rates: true,
+        ..DataOptions::default()
+    };
+    let id = identify(&recording, &Params::paper(), &options, 1e-3).expect("identify");
+    let (identified, _) = id.model(&Params::paper()).expect("valid model");
+    let worst_rms = |controller: Params| {
+        let mut s = pm_sim::scenario::paper_scenario(
+            pm_sim::scenario::ControllerKind::BpNetwork,
+            pm_core::control::hybrid::HybridMode::WrenchConsistent,
+            Preset::Ideal,
+            pm_sim::scenario::GainSet::Default,
+            plant,
+            1,
+        )
+        .expect("scenario");
+        s.controller.params = controller;
+        let r = pm_sim::scenario::run(&s, |_| {}).expect("run");
+        r.metrics
+            .joint_rms_1_5
+            .iter()
+            .fold(0.0_f64, |a, b| a.max(*b))
+    };
+    let (with_id, with_true, with_nominal) = (
+        worst_rms(identified),
+        worst_rms(plant),
+        worst_rms(Params::paper()),
+    );
+    eprintln!(
+        "worst joint RMS [1,5]: identified {with_id:.4e}, true {with_true:.4e}, nominal {with_nominal:.4e}"
+    );
+    assert!(with_id <= 1.1 * with_true, "{with_id:e} vs {with_true:e}");
+    assert!(with_id < with_nominal, "{with_id:e} vs {with_nominal:e}");
+}
