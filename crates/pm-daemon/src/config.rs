@@ -45,6 +45,7 @@
 //! safe_command = "hold"          # "hold" (static forces, limited) or "zero-force"
 //! hold_force_limit_n = 500.0
 //! start_tolerance = 0.001        # |X − X_d(0)| allowed when going Running (m, rad)
+//! stuck_force_periods = 0        # limb 4's force bit-identical this many periods while released → SafeStop (0: off)
 //!
 //! [recording]
 //! enabled = true
@@ -357,6 +358,11 @@ pub struct Watchdog {
     pub hold_force_limit_n: Real,
     /// Largest `|X − X_d(0)|` (m, rad) allowed when going Running.
     pub start_tolerance: Real,
+    /// Periods with limb 4's force bit-identical, drives released,
+    /// after which the load cell counts as stuck → SafeStop; 0: off. Off
+    /// by default because the `ideal` emulator's exact sensor repeats
+    /// itself at rest; on a real load cell (noise in the last bits) 20–50.
+    pub stuck_force_periods: u32,
 }
 
 impl Default for Watchdog {
@@ -368,6 +374,7 @@ impl Default for Watchdog {
             safe_command: SafeCommand::Hold,
             hold_force_limit_n: 500.0,
             start_tolerance: 1e-3,
+            stuck_force_periods: 0,
         }
     }
 }
@@ -434,6 +441,17 @@ pub struct Config {
 /// Largest drive cycle rate (Hz).
 pub const MAX_RATE_HZ: u32 = 20_000;
 
+/// Longest run (s): 30 days. Longer ones would overflow the derived
+/// deadlines (issue 12's fuzzing found `1e300` panicking at start-up).
+pub const MAX_DURATION_S: Real = 30.0 * 86_400.0;
+
+/// Longest hand-shake wait (s).
+pub const MAX_HANDSHAKE_S: Real = 3600.0;
+
+/// Largest recording queue (records, about 1 kB each): the queue is
+/// allocated whole at start-up.
+pub const MAX_QUEUE_CAPACITY: usize = 1 << 20;
+
 /// Whether `prefix` makes valid service names: 1–64 characters of
 /// `[A-Za-z0-9_-]`.
 #[must_use]
@@ -494,6 +512,13 @@ impl Config {
                 "must be finite and positive (s)",
             ));
         }
+        if self.run.duration_s > MAX_DURATION_S {
+            return Err(bad(
+                "run.duration_s",
+                self.run.duration_s,
+                "must be at most 30 days (2592000 s)",
+            ));
+        }
         if !(1..=MAX_RATE_HZ).contains(&self.run.rate_hz) {
             return Err(bad("run.rate_hz", self.run.rate_hz, "must be 1–20000 (Hz)"));
         }
@@ -518,6 +543,13 @@ impl Config {
                 "drives.handshake_timeout_s",
                 self.drives.handshake_timeout_s,
                 "must be finite and positive (s)",
+            ));
+        }
+        if self.drives.handshake_timeout_s > MAX_HANDSHAKE_S {
+            return Err(bad(
+                "drives.handshake_timeout_s",
+                self.drives.handshake_timeout_s,
+                "must be at most 3600 s",
             ));
         }
         if self.drives.command_timeout_periods == 0 {
@@ -573,6 +605,13 @@ impl Config {
         let r = &self.recording;
         if r.queue_capacity == 0 {
             return Err(bad("recording.queue_capacity", 0, "must be at least 1"));
+        }
+        if r.queue_capacity > MAX_QUEUE_CAPACITY {
+            return Err(bad(
+                "recording.queue_capacity",
+                r.queue_capacity,
+                "must be at most 1048576 records",
+            ));
         }
         if r.every == 0 {
             return Err(bad("recording.every", 0, "must be at least 1"));

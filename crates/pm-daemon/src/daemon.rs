@@ -21,7 +21,7 @@
 //!    at most `max_frame_age_periods` ([`crate::frames::check_age`]); the
 //!    controller then checks forward kinematics (its residual) and faults
 //!    if it fails. A rejected frame is counted by reason; after
-//!    `max_consecutive_rejected` in a row, SafeStop.
+//!    `max_consecutive_rejected` in a row while Running, SafeStop.
 //! 3. Step the pm-core controller (Running) with the reference at
 //!    `t = (sequence − start) · T_s`.
 //! 4. Publish the command (or the safe command), queue the record, update
@@ -151,6 +151,8 @@ pub struct Daemon<'a> {
     stopped_cycles: u64,
     last_t: Real,
     allocations_at_start: u64,
+    /// Limb 4's last force (bits) and the sequence of its first frame.
+    force_repeats: (u64, u64),
 }
 
 impl core::fmt::Debug for Daemon<'_> {
@@ -216,6 +218,7 @@ impl<'a> Daemon<'a> {
             stopped_cycles: 0,
             last_t: 0.0,
             allocations_at_start: 0,
+            force_repeats: (0, 0),
         })
     }
 
@@ -322,7 +325,15 @@ impl<'a> Daemon<'a> {
                 Err(e) => {
                     self.rejected[e.counter()] += 1;
                     self.consecutive_rejected += 1;
-                    if self.consecutive_rejected >= self.config.watchdog.max_consecutive_rejected {
+                    // Only Running stops on rejected frames: during the
+                    // hand-shake the drives are braked, and the frames a
+                    // loaded start-up finds buffered are stale (issue 12's
+                    // fault tests found this); the hand-shake timeout
+                    // bounds the wait for a valid one.
+                    if self.machine.state() == State::Running
+                        && self.consecutive_rejected
+                            >= self.config.watchdog.max_consecutive_rejected
+                    {
                         self.machine.stop(StopReason::RejectedFrames);
                     }
                     rejected = Some((f.sequence, e));
@@ -435,6 +446,7 @@ impl<'a> Daemon<'a> {
         if (self.released && braked) || (!self.released && k > limit) {
             self.machine.stop(StopReason::DrivesStopped);
         }
+        self.check_force_sensor(f, braked);
         let reference = self.reference_at(t);
         if self.machine.state().stopped() {
             let command = self.stopped_command(f.sequence);
@@ -486,6 +498,21 @@ impl<'a> Daemon<'a> {
                 let command = self.stopped_command(f.sequence);
                 self.finish_cycle(t, Some(f), None, command, None, wake_ns, Some(reference));
             }
+        }
+    }
+
+    /// The stuck-sensor watchdog (`watchdog.stuck_force_periods`): a load
+    /// cell that repeats its value bit for bit while the platform moves
+    /// has stopped measuring. Counted in periods (feedback sequence), so
+    /// frames skipped under load do not stretch it.
+    fn check_force_sensor(&mut self, f: &DriveFeedback, braked: bool) {
+        let limit = u64::from(self.config.watchdog.stuck_force_periods);
+        let bits = f.force[3].to_bits();
+        let (last, since) = self.force_repeats;
+        if braked || bits != last {
+            self.force_repeats = (bits, f.sequence);
+        } else if limit > 0 && f.sequence - since >= limit {
+            self.machine.stop(StopReason::StuckSensor);
         }
     }
 

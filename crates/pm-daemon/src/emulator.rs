@@ -34,8 +34,11 @@
 //! line `emulator: event=… seq=…` on stdout.
 //!
 //! ## Fault injection (tests)
-//! [`Injection`] corrupts chosen feedback frames after the release, so the
-//! daemon's checks can be exercised over real services.
+//! A [`FaultPlan`] (TOML) drops, delays, duplicates, reorders or corrupts
+//! chosen feedback frames after the release, freezes a drive, sticks the
+//! force sensor, jumps an encoder or stops publishing, so the daemon's
+//! checks and watchdogs can be exercised over real services. The first
+//! frame of each fault prints `emulator: event=fault kind=… seq=…`.
 
 use crate::clock::{monotonic_ns, sleep_until};
 use crate::frames::{
@@ -52,7 +55,8 @@ use pm_sim::scenario::static_forces;
 use pm_sim::scenario::{Preset, plant_preset};
 
 /// How a feedback frame is corrupted.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum InjectKind {
     /// Limb 1's rate becomes NaN.
     Nan,
@@ -67,16 +71,167 @@ pub enum InjectKind {
     Version,
 }
 
-/// Corrupt `count` frames from the `start`-th frame after the release.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Injection {
-    /// What to corrupt.
-    pub kind: InjectKind,
-    /// First corrupted frame, counted from the release (0 = the first
-    /// frame after it).
+/// What a [`FaultSpec`] does to the feedback of the frames it covers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FaultKind {
+    /// The frames are not published (lost on the bus).
+    Drop,
+    /// Each frame is published `periods` ticks late, in order (a backlog
+    /// that flushes in a burst when the window ends).
+    Delay,
+    /// Each frame is published twice.
+    Duplicate,
+    /// Pairs of frames are swapped: `k + 1` is published before `k`.
+    Reorder,
+    /// The frames are corrupted as [`FaultSpec::corruption`] says.
+    Corrupt,
+    /// Limb `limb`'s length, rate and force stay at their values of the
+    /// window's first frame (a frozen drive: its encoder and estimate no
+    /// longer update).
+    FreezeDrive,
+    /// Limb 4's force sensor repeats its value of the window's first frame.
+    StickForce,
+    /// Limb `limb`'s length reads `jump_m` off (an encoder that jumped).
+    JumpEncoder,
+    /// Nothing is published any more (the drives' bus died).
+    StopPublishing,
+}
+
+impl FaultKind {
+    /// The plan's name of the kind.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Drop => "drop",
+            Self::Delay => "delay",
+            Self::Duplicate => "duplicate",
+            Self::Reorder => "reorder",
+            Self::Corrupt => "corrupt",
+            Self::FreezeDrive => "freeze-drive",
+            Self::StickForce => "stick-force",
+            Self::JumpEncoder => "jump-encoder",
+            Self::StopPublishing => "stop-publishing",
+        }
+    }
+}
+
+const fn forever() -> u64 {
+    u64::MAX
+}
+
+const fn first_limb() -> usize {
+    1
+}
+
+/// One fault of a [`FaultPlan`]: `kind` on `count` frames from the
+/// `start`-th frame after the release (0 = the first frame after it).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSpec {
+    /// What happens.
+    pub kind: FaultKind,
+    /// First frame affected, counted from the release.
+    #[serde(default)]
     pub start: u64,
-    /// Frames corrupted.
+    /// Frames affected (default: all from `start` on).
+    #[serde(default = "forever")]
     pub count: u64,
+    /// The limb (1–4) of `freeze-drive` and `jump-encoder`.
+    #[serde(default = "first_limb")]
+    pub limb: usize,
+    /// The delay of `delay` (periods).
+    #[serde(default)]
+    pub periods: u64,
+    /// The jump of `jump-encoder` (m).
+    #[serde(default)]
+    pub jump_m: Real,
+    /// The corruption of `corrupt`.
+    #[serde(default)]
+    pub corruption: Option<InjectKind>,
+}
+
+impl FaultSpec {
+    fn covers(&self, n: u64) -> bool {
+        n >= self.start && n - self.start < self.count
+    }
+}
+
+/// The emulator's fault plan (TOML, `pm-daemon emulator --fault-plan
+/// FILE`): a list of `[[fault]]` tables, applied in order to each frame
+/// after the drives released (a braked drive publishes honestly).
+///
+/// ```toml
+/// [[fault]]
+/// kind = "drop"          # drop, delay, duplicate, reorder, corrupt, freeze-drive,
+///                        # stick-force, jump-encoder, stop-publishing
+/// start = 100            # frames after the release
+/// count = 5              # frames affected (default: all from start on)
+/// # limb = 2             # freeze-drive, jump-encoder (1–4)
+/// # periods = 3          # delay
+/// # jump_m = 0.002       # jump-encoder
+/// # corruption = "nan"   # corrupt: nan, repeat, old, stroke, version
+/// ```
+#[derive(Debug, Clone, PartialEq, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultPlan {
+    /// The faults.
+    #[serde(default)]
+    pub fault: Vec<FaultSpec>,
+}
+
+/// Why a fault plan is unusable.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum FaultPlanError {
+    /// Not TOML of the plan's schema (the message names key and line).
+    #[error("fault plan: {0}")]
+    Parse(String),
+    /// A fault's field is out of range.
+    #[error("fault plan: fault {index} ({kind}): {why}")]
+    Invalid {
+        /// Index of the `[[fault]]` (from 0).
+        index: usize,
+        /// Its kind.
+        kind: &'static str,
+        /// What is wrong.
+        why: &'static str,
+    },
+}
+
+impl FaultPlan {
+    /// Parses and checks a plan.
+    ///
+    /// # Errors
+    /// [`FaultPlanError`].
+    pub fn from_toml(text: &str) -> Result<Self, FaultPlanError> {
+        let plan: Self = toml::from_str(text).map_err(|e| FaultPlanError::Parse(e.to_string()))?;
+        for (index, f) in plan.fault.iter().enumerate() {
+            let bad = |why| {
+                Err(FaultPlanError::Invalid {
+                    index,
+                    kind: f.kind.name(),
+                    why,
+                })
+            };
+            match f.kind {
+                FaultKind::FreezeDrive | FaultKind::JumpEncoder if !(1..=4).contains(&f.limb) => {
+                    return bad("limb must be 1–4");
+                }
+                FaultKind::JumpEncoder if !f.jump_m.is_finite() => {
+                    return bad("jump_m must be finite");
+                }
+                FaultKind::Delay if !(1..=1000).contains(&f.periods) => {
+                    return bad("periods must be 1–1000");
+                }
+                FaultKind::Corrupt if f.corruption.is_none() => {
+                    return bad("corruption is required");
+                }
+                _ => {}
+            }
+        }
+        Ok(plan)
+    }
 }
 
 /// The emulator's settings.
@@ -99,8 +254,8 @@ pub struct EmulatorConfig {
     pub parent_pid: Option<u32>,
     /// Exit after this long in any case (s): a bound for tests.
     pub max_duration_s: Real,
-    /// Optional fault injection.
-    pub inject: Option<Injection>,
+    /// The fault plan (empty: honest drives).
+    pub faults: FaultPlan,
     /// Lock-step (simulation in the loop, not real time): once released,
     /// a tick waits (polling at a tenth of the period, up to the command
     /// timeout) until the command computed from the previous frame has
@@ -301,23 +456,144 @@ impl Drives {
     }
 }
 
-fn inject(f: &mut DriveFeedback, injection: Option<Injection>, braked: bool, released_at: u64) {
-    let Some(i) = injection else { return };
-    if braked || f.sequence <= released_at {
-        return;
-    }
-    let n = f.sequence - released_at - 1;
-    if n < i.start || n >= i.start + i.count {
-        return;
-    }
-    let before = released_at + i.start;
-    match i.kind {
+fn corrupt(f: &mut DriveFeedback, kind: InjectKind, before: u64) {
+    match kind {
         InjectKind::Nan => f.rate[0] = Real::NAN,
         InjectKind::Repeat => f.sequence = before,
         InjectKind::Old => f.sequence = before.saturating_sub(5),
         InjectKind::Stroke => f.length[0] = 10.0,
         InjectKind::Version => f.version = 99,
     }
+}
+
+/// What happens to one frame on the bus.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Delivery {
+    Publish,
+    Drop,
+    Duplicate,
+    Delay(u64),
+    /// Keep it, publish it after the next frame.
+    Hold,
+}
+
+/// The fault plan's state over a run.
+struct Faults {
+    plan: FaultPlan,
+    /// The first frame of each fault's window (freeze, stick).
+    captured: Vec<Option<DriveFeedback>>,
+    /// A frame held back by `reorder`.
+    held: Option<(DriveFeedback, PoseFeedback)>,
+    /// Frames delayed by `delay`, with the tick they go out, in order.
+    backlog: std::collections::VecDeque<(u64, DriveFeedback, PoseFeedback)>,
+}
+
+impl Faults {
+    fn new(plan: FaultPlan) -> Self {
+        let n = plan.fault.len();
+        Self {
+            plan,
+            captured: vec![None; n],
+            held: None,
+            backlog: std::collections::VecDeque::with_capacity(1024),
+        }
+    }
+
+    /// Applies the plan to the frame `f` of tick `sequence`; returns its
+    /// delivery. Frames are counted from the release (`released_at`).
+    fn apply(&mut self, f: &mut DriveFeedback, braked: bool, released_at: u64) -> Delivery {
+        let mut delivery = Delivery::Publish;
+        if braked || f.sequence <= released_at {
+            return delivery;
+        }
+        let n = f.sequence - released_at - 1;
+        for (i, spec) in self.plan.fault.iter().enumerate() {
+            if !spec.covers(n) {
+                continue;
+            }
+            if n == spec.start {
+                println!(
+                    "emulator: event=fault kind={} seq={} frames={}",
+                    spec.kind.name(),
+                    f.sequence,
+                    spec.count
+                );
+            }
+            let first = *self.captured[i].get_or_insert(*f);
+            let limb = spec.limb.clamp(1, 4) - 1;
+            match spec.kind {
+                FaultKind::Drop | FaultKind::StopPublishing => delivery = Delivery::Drop,
+                FaultKind::Delay => delivery = Delivery::Delay(spec.periods),
+                FaultKind::Duplicate => delivery = Delivery::Duplicate,
+                FaultKind::Reorder if (n - spec.start).is_multiple_of(2) => {
+                    delivery = Delivery::Hold
+                }
+                FaultKind::Reorder => {}
+                FaultKind::Corrupt => {
+                    if let Some(kind) = spec.corruption {
+                        corrupt(f, kind, released_at + spec.start);
+                    }
+                }
+                FaultKind::FreezeDrive => {
+                    f.length[limb] = first.length[limb];
+                    f.rate[limb] = first.rate[limb];
+                    f.force[limb] = first.force[limb];
+                }
+                FaultKind::StickForce => f.force[3] = first.force[3],
+                FaultKind::JumpEncoder => f.length[limb] += spec.jump_m,
+            }
+        }
+        delivery
+    }
+
+    /// Puts the frames of tick `tick` on the bus; returns how many went.
+    fn deliver(
+        &mut self,
+        ports: &DrivePorts,
+        tick: u64,
+        frame: (DriveFeedback, PoseFeedback),
+        delivery: Delivery,
+    ) -> usize {
+        let mut out: [Option<(DriveFeedback, PoseFeedback)>; 3] = [None; 3];
+        match delivery {
+            Delivery::Drop => {}
+            Delivery::Hold => {
+                // A second hold in a row: the first goes out now.
+                out[0] = self.held.replace(frame);
+            }
+            Delivery::Delay(d) => self.backlog.push_back((tick + d, frame.0, frame.1)),
+            Delivery::Publish | Delivery::Duplicate if !self.backlog.is_empty() => {
+                // Behind the backlog, in order.
+                self.backlog.push_back((tick, frame.0, frame.1));
+            }
+            Delivery::Publish => {
+                out[0] = Some(frame);
+                out[1] = self.held.take();
+            }
+            Delivery::Duplicate => {
+                out[0] = Some(frame);
+                out[1] = Some(frame);
+                out[2] = self.held.take();
+            }
+        }
+        let mut sent = 0;
+        while self.backlog.front().is_some_and(|(at, _, _)| *at <= tick) {
+            if let Some((_, f, p)) = self.backlog.pop_front() {
+                sent += publish(ports, f, p);
+            }
+        }
+        for (f, p) in out.into_iter().flatten() {
+            sent += publish(ports, f, p);
+        }
+        sent
+    }
+}
+
+/// Lost frames are the daemon's to detect (sequence gaps, watchdog).
+fn publish(ports: &DrivePorts, feedback: DriveFeedback, pose: PoseFeedback) -> usize {
+    let _ = send(&ports.feedback, feedback);
+    let _ = send(&ports.pose, pose);
+    1
 }
 
 /// Runs the emulator until `stop` is set, the parent process is gone or
@@ -351,7 +627,7 @@ pub fn run_emulator(
     let period_ns = crate::clock::NANOS_PER_SEC / u64::from(config.rate_hz.max(1));
     let ts = 1.0 / Real::from(config.rate_hz.max(1));
     let timeout = u64::from(config.command_timeout_periods);
-    let end = monotonic_ns() + (config.max_duration_s * 1e9) as u64;
+    let end = monotonic_ns().saturating_add((config.max_duration_s * 1e9) as u64);
     println!(
         "emulator: ready prefix={} rate_hz={} preset={} pid={}",
         config.prefix,
@@ -359,6 +635,7 @@ pub fn run_emulator(
         config.preset.name(),
         std::process::id()
     );
+    let mut faults = Faults::new(config.faults.clone());
     let mut next = monotonic_ns() + period_ns;
     let mut sequence = 0u64;
     while !stop.load(Ordering::Relaxed) {
@@ -387,16 +664,10 @@ pub fn run_emulator(
         }
         drives.tick(fresh, sequence, timeout, ts);
         let (mut feedback, pose) = drives.frame(sequence, period_ns);
-        inject(
-            &mut feedback,
-            config.inject,
-            drives.braked,
-            drives.released_at,
-        );
-        // Lost frames are the daemon's to detect (sequence gaps, watchdog).
-        let _ = send(&ports.feedback, feedback);
-        let _ = send(&ports.pose, pose);
-        let _ = ports.feedback_notifier.notify();
+        let delivery = faults.apply(&mut feedback, drives.braked, drives.released_at);
+        if faults.deliver(&ports, sequence, (feedback, pose), delivery) > 0 {
+            let _ = ports.feedback_notifier.notify();
+        }
         drives.summary.frames += 1;
         next += period_ns;
         let now = monotonic_ns();

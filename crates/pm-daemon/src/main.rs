@@ -21,7 +21,9 @@ use pm_core::control::hybrid::PoseSource;
 use pm_daemon::alloc_count::CountingAllocator;
 use pm_daemon::config::{Config, ConfigError, DriveSource, PoseSourceName, PresetName};
 use pm_daemon::daemon::{Daemon, Outcome};
-use pm_daemon::emulator::{EmulatorConfig, InjectKind, Injection, run_emulator};
+use pm_daemon::emulator::{
+    EmulatorConfig, FaultKind, FaultPlan, FaultSpec, InjectKind, run_emulator,
+};
 use pm_daemon::frames::REJECTION_NAMES;
 use pm_daemon::process::ChildProcess;
 use pm_daemon::realtime::{RealtimeRequest, apply};
@@ -139,6 +141,35 @@ struct EmulatorArgs {
     /// Frames corrupted.
     #[arg(long, default_value_t = 1)]
     inject_count: u64,
+    /// Fault plan (TOML, see the emulator module docs): drop, delay,
+    /// duplicate, reorder, corrupt, freeze a drive, stick the force
+    /// sensor, jump an encoder, stop publishing.
+    #[arg(long, value_name = "FILE")]
+    fault_plan: Option<PathBuf>,
+}
+
+/// The plan of `--fault-plan` plus the one fault of `--inject`.
+fn fault_plan(args: &EmulatorArgs) -> Result<FaultPlan, String> {
+    let mut plan = match &args.fault_plan {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+            FaultPlan::from_toml(&text).map_err(|e| format!("{}: {e}", path.display()))?
+        }
+        None => FaultPlan::default(),
+    };
+    if let Some(kind) = args.inject {
+        plan.fault.push(FaultSpec {
+            kind: FaultKind::Corrupt,
+            start: args.inject_start,
+            count: args.inject_count,
+            limb: 1,
+            periods: 0,
+            jump_m: 0.0,
+            corruption: Some(kind),
+        });
+    }
+    Ok(plan)
 }
 
 fn install_signal_handler() -> Arc<AtomicBool> {
@@ -171,6 +202,13 @@ fn emulator(args: &EmulatorArgs) -> ExitCode {
         );
         return ExitCode::from(EXIT_CONFIG);
     }
+    let faults = match fault_plan(args) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("pm-daemon emulator: {e}");
+            return ExitCode::from(EXIT_CONFIG);
+        }
+    };
     let stop = install_signal_handler();
     for warning in apply(&RealtimeRequest {
         lock_memory: args.lock_memory,
@@ -189,11 +227,7 @@ fn emulator(args: &EmulatorArgs) -> ExitCode {
         parent_pid: args.parent_pid,
         max_duration_s: args.max_duration,
         lockstep: args.lockstep,
-        inject: args.inject.map(|kind| Injection {
-            kind,
-            start: args.inject_start,
-            count: args.inject_count,
-        }),
+        faults,
     };
     match run_emulator(&config, &stop) {
         Ok(_) => ExitCode::SUCCESS,

@@ -93,6 +93,10 @@ pub enum StopReason {
     DriveFault = 8,
     /// An iceoryx2 operation failed in the loop (Fault).
     Ipc = 9,
+    /// The force sensor (limb 4's load cell) repeated the same value
+    /// bit for bit for `watchdog.stuck_force_periods` frames while the
+    /// drives were released (SafeStop).
+    StuckSensor = 10,
 }
 
 impl StopReason {
@@ -109,6 +113,7 @@ impl StopReason {
             Self::StartPose => "start-pose",
             Self::DriveFault => "drive-fault",
             Self::Ipc => "ipc",
+            Self::StuckSensor => "stuck-sensor",
         }
     }
 

@@ -53,3 +53,17 @@ fn command_line_overrides_are_validated_too() {
     assert_eq!(p.exit_code(), 2, "{}", p.output());
     assert!(p.output().contains("`run.duration_s`"), "{}", p.output());
 }
+
+/// Regression (found by `tests/proptest_inputs.rs`): a huge but finite
+/// `drives.handshake_timeout_s` passed validation and then panicked in
+/// `Duration::from_secs_f64`; a huge `recording.queue_capacity` aborted
+/// on allocating the queue. Both are now bounded and named.
+#[test]
+fn huge_timeouts_and_queues_are_rejected_by_name_not_a_panic() {
+    let out = rejected("[drives]\nhandshake_timeout_s = 1e20\n");
+    assert!(out.contains("`drives.handshake_timeout_s`"), "{out}");
+    let out = rejected("[run]\nduration_s = 1e300\n");
+    assert!(out.contains("`run.duration_s`"), "{out}");
+    let out = rejected("[recording]\nqueue_capacity = 1000000000000\n");
+    assert!(out.contains("`recording.queue_capacity`"), "{out}");
+}

@@ -299,6 +299,19 @@ fn stale_services_of_killed_processes_are_cleaned_up_at_the_next_start() {
         !salvaged.recording.joints.is_empty(),
         "complete chunks read back"
     );
+    // The figure of docs/robustness.md (`-- --nocapture`).
+    let r = &salvaged.recording;
+    let last_t = r.joints.last().map_or(0.0, |j| j.t);
+    println!(
+        "sigkill-salvage: {} messages survive ({} /joints, last t = {last_t:.3} s; killed 2.5 s wall after Running)",
+        r.task.len()
+            + r.joints.len()
+            + r.forces.len()
+            + r.controller.len()
+            + r.loop_stats.len()
+            + r.tf.len(),
+        r.joints.len(),
+    );
 
     let out2 = dir.path().join("next.mcap");
     let mut next = daemon(&cfg, &names, &out2, &["--duration", "0.5"]);
