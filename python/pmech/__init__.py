@@ -98,8 +98,8 @@ from pmech._native import (
     task_from_rotation_height,
 )
 from pmech.recording import Recording, read_mcap
-from pmech.sweep import plot_sweep_map, sweep
-from pmech.sweep import read_csv as sweep_read_csv
+from pmech.sweeps import plot_sweep_map, sweep
+from pmech.sweeps import read_csv as sweep_read_csv
 
 __all__ = [
     "COS_ALPHA_MIN",

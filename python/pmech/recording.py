@@ -85,9 +85,19 @@ def _read(stream: BinaryIO) -> tuple[dict[str, list[dict[str, Any]]], dict[str, 
 
 
 def _column(rows: list[dict[str, Any]], fields: list[str]) -> NDArray[np.float64]:
-    """The named fields of every row as float64 (N, len(fields)); null reads as NaN."""
-    values = [[np.nan if row[f] is None else row[f] for f in fields] for row in rows]
-    return np.array(values, dtype=np.float64).reshape(len(rows), len(fields))
+    """The named fields of every row as float64 (N, len(fields)); null reads as NaN.
+
+    Raises:
+        ValueError: a message lacks one of the fields, is not a JSON object, or
+            holds a value that is not a number.
+    """
+    try:
+        values = [[np.nan if row[f] is None else row[f] for f in fields] for row in rows]
+        return np.array(values, dtype=np.float64).reshape(len(rows), len(fields))
+    except KeyError as e:
+        raise ValueError(f"not a pm-sim recording: a message lacks the field {e}") from e
+    except TypeError as e:
+        raise ValueError(f"not a pm-sim recording: a message is malformed ({e})") from e
 
 
 def read_mcap(path: str | os.PathLike[str]) -> Recording:

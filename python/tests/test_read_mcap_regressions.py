@@ -15,16 +15,10 @@ import pytest
 _REGRESSIONS = Path(__file__).resolve().parents[2] / "fuzz" / "regressions" / "read_mcap"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=KeyError,
-    reason="pmech.recording bug found by atheris (issue 12), reported, not fixed here: a /task "
-    "message whose JSON lacks a field ('alpha' mutated by one byte) raises KeyError from "
-    "_column instead of ValueError",
-)
 def test_a_message_missing_a_field_is_a_value_error() -> None:
+    """A /task message whose JSON lacks a field ('alpha' mutated by one byte)
+    used to raise KeyError from _column."""
     path = _REGRESSIONS / "missing-field-keyerror.mcap"
-    try:
+    assert path.is_file()
+    with pytest.raises(ValueError, match="lacks the field"):
         pmech.read_mcap(path)
-    except ValueError:
-        pass

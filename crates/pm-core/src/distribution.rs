@@ -84,8 +84,9 @@ pub fn null_space(j0: &InverseJacobian) -> Result<JointVector, KinematicsError> 
 /// paper's Moore–Penrose choice.
 ///
 /// # Errors
-/// [`DistributionError::NotFinite`] for a non-finite force;
-/// [`DistributionError::Kinematics`] for a singular `J_0`.
+/// [`DistributionError::NotFinite`] for a non-finite force, or a finite one
+/// so large that the forces overflow; [`DistributionError::Kinematics`] for
+/// a singular `J_0`.
 pub fn minimum_norm(
     j0: &InverseJacobian,
     task_force: &TaskVector,
@@ -93,7 +94,12 @@ pub fn minimum_norm(
     if task_force.iter().any(|v| !v.is_finite()) {
         return Err(DistributionError::NotFinite);
     }
-    Ok(forward_jacobian(j0)?.transpose() * task_force)
+    let tau = forward_jacobian(j0)?.transpose() * task_force;
+    // A huge finite force can overflow in the product.
+    if tau.iter().any(|v| !v.is_finite()) {
+        return Err(DistributionError::NotFinite);
+    }
+    Ok(tau)
 }
 
 /// The minimum-norm τ with `J_0ᵀ τ = F_X` and `bounds.min ≤ τ ≤ bounds.max`.

@@ -236,15 +236,11 @@ fn overflowing_case() -> (pm_core::jacobian::InverseJacobian, TaskVector) {
     )
 }
 
-/// REGRESSION (pm-core bug found by `bounded_distribution_of_arbitrary_input`,
-/// reported, not fixed here: pm-core's sources belong to another helper):
-/// `minimum_norm` checks that the task force is finite but not that the
-/// product `J_fᵀ F` is, so a huge finite force comes back `Ok` with
+/// Regression (found by `bounded_distribution_of_arbitrary_input`, fixed):
+/// `minimum_norm` checked that the task force is finite but not that the
+/// product `J_fᵀ F` is, so a huge finite force came back `Ok` with
 /// infinite actuator forces instead of `DistributionError::NotFinite`.
-/// The hybrid controller is not affected (its `NonFiniteCommand` check
-/// catches the overflow), but a caller of `distribution` directly is.
 #[test]
-#[ignore = "pm-core bug, see doc comment: fails until minimum_norm checks its result"]
 fn regression_minimum_norm_of_a_huge_finite_force_is_a_typed_error() {
     let (j0, f) = overflowing_case();
     match minimum_norm(&j0, &f) {

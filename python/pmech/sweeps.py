@@ -6,7 +6,7 @@
 
     df = pmech.sweep_read_csv("results.csv")             # the CSV of `pm-sim sweep`
 
-    python -m pmech.sweep SPEC.toml|RESULTS.csv --out map.png --x bandwidth --y payload \\
+    python -m pmech.sweeps SPEC.toml|RESULTS.csv --out map.png --x bandwidth --y payload \\
         [--value joint_rms_1_5] [--facet controller] [--csv results.csv]
 
 A spec is the TOML of ``pm-sim sweep`` (a path or its text) or the same
@@ -149,8 +149,8 @@ def plot_sweep_map(df: Any, x: str, y: str, value: str = "joint_rms_1_5", ax: An
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m pmech.sweep``: run a sweep in process and draw its map."""
-    p = argparse.ArgumentParser(prog="python -m pmech.sweep", description=main.__doc__)
+    """``python -m pmech.sweeps``: run a sweep in process and draw its map."""
+    p = argparse.ArgumentParser(prog="python -m pmech.sweeps", description=main.__doc__)
     p.add_argument("spec", help="sweep spec (TOML), or the CSV of a finished `pm-sim sweep`")
     p.add_argument("--out", type=Path, required=True, help="PNG file")
     p.add_argument("--x", required=True)
