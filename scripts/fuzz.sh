@@ -32,8 +32,10 @@ for t in "${TARGETS[@]}"; do
             python3 -m venv fuzz/.venv
             fuzz/.venv/bin/pip install -q atheris mcap numpy
         fi
+        # 12 KB holds the truncated seed recording; at 32 KB the reader ran
+        # 40-100 executions/s, at 12 KB about 1,100 (10^6 in 15 minutes).
         fuzz/.venv/bin/python fuzz/python/read_mcap.py "fuzz/corpus/$t" \
-            -runs="$RUNS" -max_len=32768 -artifact_prefix="fuzz/artifacts/$t/" 2>&1 | tail -n 3
+            -runs="$RUNS" -max_len=12288 -artifact_prefix="fuzz/artifacts/$t/" 2>&1 | tail -n 3
     else
         # --sanitizer none: safe Rust, and the address sanitizer halves the rate.
         (cd fuzz && cargo +nightly fuzz run --sanitizer none "$t" "corpus/$t" -- \

@@ -36,8 +36,6 @@ struct Cli {
 enum Command {
     /// The paper's scenario: trajectory eq 44, 5 s at 1 ms, one controller.
     Paper(PaperArgs),
-    /// Every controller × mode × preset, plus a +20 % payload case: a
-    /// markdown table of the metrics.
     /// Force capability over a workspace grid (z, α, β) as CSV: the largest
     /// cutting force along −z and moment about x the drives hold, with and
     /// without the redundant limb 4, beside σ_min and cond(J_0).
@@ -62,6 +60,8 @@ enum Command {
     /// Identify the model's base parameters from a recording and write a
     /// params file (TOML) that `paper --params` loads.
     Identify(IdentifyArgs),
+    /// Every controller × mode × preset, plus a +20 % payload case: a
+    /// markdown table of the metrics.
     Table {
         /// Gain set for every run.
         #[arg(long, value_enum, default_value_t = Gains::Default)]
