@@ -26,7 +26,7 @@ use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::pose::pose;
 use pm_core::trajectory::Reference;
 use pm_core::{JointVector, Real};
-use pm_sim::metrics::{Metrics, compute_metrics};
+use pm_sim::metrics::{Metrics, MetricsAccumulator};
 use pm_sim::recording::{
     ControllerSample, FileSummary, ForceSample, FrameTransform, JointSample, LoopSample, Recorder,
     RecordingError, TaskSample, Time,
@@ -186,7 +186,8 @@ fn write_all(
 ) -> WriterResult {
     let mut previous_state = State::Init;
     let mut error: Option<RecordingError> = None;
-    let mut samples: Vec<Sample> = Vec::new();
+    // Bounded memory however long the run (issue: the soak's growth).
+    let mut metrics = MetricsAccumulator::new(&config.scenario);
     let mut completed = false;
     let mut rejected_printed = 0;
     let mut metadata = BTreeMap::new();
@@ -211,7 +212,7 @@ fn write_all(
         completed |= record.reason == Some(StopReason::Completed);
         if record.state != State::Init && record.state != State::Ready {
             if let (Some(f), Some(s)) = (&record.feedback, &record.status) {
-                samples.push(sample(&config.scenario, &record, f, s));
+                metrics.push(&sample(&config.scenario, &record, f, s));
             }
             if let Some(r) = recorder.as_mut()
                 && error.is_none()
@@ -221,7 +222,7 @@ fn write_all(
             }
         }
     }
-    let metrics = compute_metrics(&samples, &config.scenario, completed);
+    let metrics = metrics.finish(completed);
     let file = match recorder {
         None => Err(RecordingError::Io {
             path: PathBuf::from("<recording disabled>"),

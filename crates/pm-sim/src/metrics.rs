@@ -5,6 +5,7 @@
 
 use crate::scenario::{Sample, Scenario};
 use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
 
 /// Joint error band for [`Metrics::settling_time`] (m).
 pub const SETTLING_BAND: f64 = 1e-5;
@@ -58,80 +59,234 @@ pub struct Metrics {
     pub stable: bool,
 }
 
-fn rms<const N: usize>(rows: impl Iterator<Item = [f64; N]>) -> [f64; N] {
-    let (mut sum, mut n) = ([0.0; N], 0usize);
-    for r in rows {
-        for i in 0..N {
-            sum[i] += r[i] * r[i];
-        }
-        n += 1;
-    }
-    if n == 0 {
-        return [f64::NAN; N];
-    }
-    sum.map(|s| (s / n as f64).sqrt())
+/// A running root mean square: squares summed in push order (so the
+/// result is the same, bit for bit, whatever the length of the run).
+#[derive(Debug, Clone, Copy)]
+struct Rms<const N: usize> {
+    sum: [f64; N],
+    n: usize,
 }
 
-fn max_abs<const N: usize>(rows: impl Iterator<Item = [f64; N]>) -> [f64; N] {
-    let mut m = [0.0_f64; N];
-    for r in rows {
-        for i in 0..N {
-            m[i] = m[i].max(r[i].abs());
+impl<const N: usize> Rms<N> {
+    const fn new() -> Self {
+        Self {
+            sum: [0.0; N],
+            n: 0,
         }
     }
-    m
+
+    fn push(&mut self, r: [f64; N]) {
+        for (s, x) in self.sum.iter_mut().zip(r) {
+            *s += x * x;
+        }
+        self.n += 1;
+    }
+
+    /// `sqrt(Σ x² / n)`; NaN for no samples.
+    fn value(&self) -> [f64; N] {
+        if self.n == 0 {
+            return [f64::NAN; N];
+        }
+        self.sum.map(|s| (s / self.n as f64).sqrt())
+    }
+}
+
+/// Folds `|r|` into the running maxima `m` (a NaN entry leaves it alone).
+fn fold_max_abs<const N: usize>(m: &mut [f64; N], r: &[f64; N]) {
+    for (m, x) in m.iter_mut().zip(r) {
+        *m = m.max(x.abs());
+    }
 }
 
 fn joint_error(s: &Sample) -> [f64; 4] {
     (s.lengths - s.lengths_d).into()
 }
 
+/// Whether a sample at `t` lies in the window `[t0, T]` (with a 1e-12 s
+/// tolerance for the sample times' rounding).
+fn in_window(t: f64, t0: f64) -> bool {
+    t >= t0 - 1e-12
+}
+
+/// The start of the "last second" window of a run whose last sample is at
+/// `t_last`: `T − 1 s` with `T = t_last + Ts`.
+fn last_second_start(t_last: f64, ts: f64) -> f64 {
+    t_last + ts - 1.0
+}
+
+/// The run's metrics, accumulated one sample at a time in bounded memory:
+/// running sums, maxima and counts, the settling time, and a ring buffer of
+/// the joint errors of the last second (its capacity, `⌈1 s / Ts⌉ + 2`
+/// samples, is fixed at construction and never grows). [`compute_metrics`]
+/// is this accumulator run over a slice.
+///
+/// Samples are expected in time order, at most one per `Ts` (as a run or
+/// the daemon produces them); then [`MetricsAccumulator::finish`] returns
+/// exactly what [`compute_metrics`] returns for the same samples. If more
+/// samples than the capacity fall inside one second, the oldest of them
+/// leave the ring buffer (the last-second check then covers the most
+/// recent `capacity` samples).
+#[derive(Debug, Clone)]
+pub struct MetricsAccumulator {
+    controller: &'static str,
+    mode: &'static str,
+    preset: &'static str,
+    sample_time: f64,
+    samples: usize,
+    first_t: Option<f64>,
+    last_t: Option<f64>,
+    joint_0_5: Rms<4>,
+    joint_1_5: Rms<4>,
+    joint_max_1_5: [f64; 4],
+    force_err_1_5: Rms<4>,
+    peak_force: [f64; 4],
+    force_1_5: Rms<4>,
+    preload_1_5: Rms<1>,
+    task_1_5: Rms<3>,
+    saturated: usize,
+    infeasible: usize,
+    finite: bool,
+    any_outside: bool,
+    last_outside: bool,
+    after_last_outside: Option<f64>,
+    recent: VecDeque<(f64, [f64; 4])>,
+    recent_capacity: usize,
+}
+
+impl MetricsAccumulator {
+    /// An empty accumulator for a run of `scenario` (its labels and sample
+    /// time `Ts`, which fixes the ring buffer's capacity).
+    #[must_use]
+    pub fn new(scenario: &Scenario) -> Self {
+        let ts = scenario.controller.sample_time;
+        // `as` saturates (and maps NaN to 0); Ts is validated positive.
+        let recent_capacity = ((1.0 / ts).ceil() as usize).saturating_add(2);
+        Self {
+            controller: scenario.labels.controller,
+            mode: scenario.labels.mode,
+            preset: scenario.labels.preset,
+            sample_time: ts,
+            samples: 0,
+            first_t: None,
+            last_t: None,
+            joint_0_5: Rms::new(),
+            joint_1_5: Rms::new(),
+            joint_max_1_5: [0.0; 4],
+            force_err_1_5: Rms::new(),
+            peak_force: [0.0; 4],
+            force_1_5: Rms::new(),
+            preload_1_5: Rms::new(),
+            task_1_5: Rms::new(),
+            saturated: 0,
+            infeasible: 0,
+            finite: true,
+            any_outside: false,
+            last_outside: false,
+            after_last_outside: None,
+            recent: VecDeque::with_capacity(recent_capacity),
+            recent_capacity,
+        }
+    }
+
+    /// Adds the next sample of the run.
+    pub fn push(&mut self, s: &Sample) {
+        let e = joint_error(s);
+        let command: [f64; 4] = s.command.into();
+        self.samples += 1;
+        self.first_t.get_or_insert(s.t);
+        self.last_t = Some(s.t);
+        self.joint_0_5.push(e);
+        fold_max_abs(&mut self.peak_force, &command);
+        if in_window(s.t, 1.0) {
+            self.joint_1_5.push(e);
+            fold_max_abs(&mut self.joint_max_1_5, &e);
+            self.force_err_1_5
+                .push((s.command - s.desired_forces).into());
+            self.force_1_5.push(command);
+            self.preload_1_5.push([s.status.preload]);
+            self.task_1_5.push((s.reference.position - s.task).into());
+        }
+        self.saturated += usize::from(s.status.saturated.iter().any(|x| *x));
+        self.infeasible += usize::from(s.status.distribution_infeasible);
+        self.finite &= e.iter().all(|x| x.is_finite());
+        if e.iter().any(|x| !(x.abs() <= SETTLING_BAND)) {
+            self.any_outside = true;
+            self.last_outside = true;
+        } else if self.last_outside {
+            self.last_outside = false;
+            self.after_last_outside = Some(s.t);
+        }
+        // The last second's window only moves forward: what leaves it now
+        // never comes back.
+        let t0 = last_second_start(s.t, self.sample_time);
+        while self.recent.front().is_some_and(|(t, _)| !in_window(*t, t0)) {
+            self.recent.pop_front();
+        }
+        if self.recent.len() >= self.recent_capacity {
+            self.recent.pop_front();
+        }
+        self.recent.push_back((s.t, e));
+    }
+
+    /// Samples the ring buffer of the last second currently retains (at
+    /// most `⌈1 s / Ts⌉ + 2`, however long the run): the accumulator's only
+    /// memory that depends on the samples.
+    #[must_use]
+    pub fn retained(&self) -> usize {
+        self.recent.len()
+    }
+
+    /// The metrics of the samples pushed so far (module docs); `completed`
+    /// says whether the run reached its end.
+    #[must_use]
+    pub fn finish(&self, completed: bool) -> Metrics {
+        let end = self.last_t.map_or(0.0, |t| t + self.sample_time);
+        let mut last_second = [0.0; 4];
+        if let Some(t) = self.last_t {
+            let t0 = last_second_start(t, self.sample_time);
+            for (_, e) in self.recent.iter().filter(|(t, _)| in_window(*t, t0)) {
+                fold_max_abs(&mut last_second, e);
+            }
+        }
+        let settling_time = if !self.any_outside {
+            self.first_t
+        } else if self.last_outside {
+            None
+        } else {
+            self.after_last_outside
+        };
+        Metrics {
+            controller: self.controller.into(),
+            mode: self.mode.into(),
+            preset: self.preset.into(),
+            duration: end,
+            samples: self.samples,
+            joint_rms_0_5: self.joint_0_5.value(),
+            joint_rms_1_5: self.joint_1_5.value(),
+            joint_max_1_5: self.joint_max_1_5,
+            force_err_rms_1_5: self.force_err_1_5.value(),
+            peak_force: self.peak_force,
+            force_rms_1_5: self.force_1_5.value(),
+            preload_rms_1_5: self.preload_1_5.value()[0],
+            task_rms_1_5: self.task_1_5.value(),
+            saturated_samples: self.saturated,
+            distribution_infeasible_samples: self.infeasible,
+            settling_time,
+            stable: completed && self.finite && last_second.iter().all(|e| *e <= STABLE_BAND),
+        }
+    }
+}
+
 /// Metrics of `samples` (module docs); `completed` says whether the run
-/// reached its end.
+/// reached its end. The samples are pushed through a
+/// [`MetricsAccumulator`].
 #[must_use]
 pub fn compute_metrics(samples: &[Sample], scenario: &Scenario, completed: bool) -> Metrics {
-    let ts = scenario.controller.sample_time;
-    let after = |t0: f64| samples.iter().filter(move |s| s.t >= t0 - 1e-12);
-    let end = samples.last().map_or(0.0, |s| s.t + ts);
-    let settling_time = {
-        let last_outside = samples
-            .iter()
-            .rposition(|s| joint_error(s).iter().any(|e| !(e.abs() <= SETTLING_BAND)));
-        match last_outside {
-            None => samples.first().map(|s| s.t),
-            Some(i) if i + 1 < samples.len() => Some(samples[i + 1].t),
-            Some(_) => None,
-        }
-    };
-    let last_second = max_abs(after(end - 1.0).map(joint_error));
-    let finite = samples
-        .iter()
-        .all(|s| joint_error(s).iter().all(|e| e.is_finite()));
-    Metrics {
-        controller: scenario.labels.controller.into(),
-        mode: scenario.labels.mode.into(),
-        preset: scenario.labels.preset.into(),
-        duration: end,
-        samples: samples.len(),
-        joint_rms_0_5: rms(samples.iter().map(joint_error)),
-        joint_rms_1_5: rms(after(1.0).map(joint_error)),
-        joint_max_1_5: max_abs(after(1.0).map(joint_error)),
-        force_err_rms_1_5: rms(after(1.0).map(|s| (s.command - s.desired_forces).into())),
-        peak_force: max_abs(samples.iter().map(|s| s.command.into())),
-        force_rms_1_5: rms(after(1.0).map(|s| s.command.into())),
-        preload_rms_1_5: rms(after(1.0).map(|s| [s.status.preload]))[0],
-        task_rms_1_5: rms(after(1.0).map(|s| (s.reference.position - s.task).into())),
-        saturated_samples: samples
-            .iter()
-            .filter(|s| s.status.saturated.iter().any(|x| *x))
-            .count(),
-        distribution_infeasible_samples: samples
-            .iter()
-            .filter(|s| s.status.distribution_infeasible)
-            .count(),
-        settling_time,
-        stable: completed && finite && last_second.iter().all(|e| *e <= STABLE_BAND),
+    let mut acc = MetricsAccumulator::new(scenario);
+    for s in samples {
+        acc.push(s);
     }
+    acc.finish(completed)
 }
 
 /// The metrics as the table the CLIs print (`pm-sim paper`, `pm-daemon`).
