@@ -677,6 +677,7 @@ impl<'a> Daemon<'a> {
             jitter_ns: self.stats.jitter.summary(),
             compute_ns: self.stats.compute.summary(),
             latency_ns: self.stats.latency.summary(),
+            ..DaemonStatus::default()
         }
     }
 

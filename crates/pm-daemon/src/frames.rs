@@ -177,7 +177,7 @@ pub struct ReferenceInput {
 /// at about 10 Hz and once more on exit.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("pm::DaemonStatus::v1")]
+#[type_name("pm::DaemonStatus::v2")]
 pub struct DaemonStatus {
     /// [`WIRE_VERSION`].
     pub version: u32,
@@ -213,6 +213,252 @@ pub struct DaemonStatus {
     pub compute_ns: [u64; 3],
     /// Feedback-to-command latency p50, p99, max (ns).
     pub latency_ns: [u64; 3],
+    /// Reference samples accepted from `pm/<prefix>/reference`.
+    pub reference_accepted: u64,
+    /// Reference samples refused.
+    pub reference_rejected: u64,
+    /// The latest refused reference sample.
+    pub reference_rejection: Rejection,
+    /// `sequence` of the parameter update in effect (0: the configuration's).
+    pub parameter_sequence: u64,
+    /// The cycle at whose start it took effect.
+    pub parameter_cycle: u64,
+    /// Parameter updates refused.
+    pub parameter_rejected: u64,
+    /// The latest refused parameter update.
+    pub parameter_rejection: Rejection,
+    /// `sequence` of the latest request handled (accepted or refused).
+    pub request_sequence: u64,
+    /// The latest refused request (its `sequence` equals
+    /// `request_sequence` when that request was refused).
+    pub request_rejection: Rejection,
+}
+
+/// Why the daemon refused a reference sample, a parameter update or a
+/// request ([`Rejection::reason`]); wire values from 1, 0 meaning none.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+#[non_exhaustive]
+pub enum RejectionReason {
+    /// Wrong layout version or an undefined enumerated value.
+    Version = 1,
+    /// Sequence not newer than the last accepted one.
+    Sequence = 2,
+    /// A NaN or an infinity.
+    NotFinite = 3,
+    /// The reference pose has no inverse kinematics.
+    Unreachable = 4,
+    /// The reference pose needs a limb length outside the stroke (less
+    /// the configured margin); [`Rejection::index`] is the limb, 1–4.
+    OutOfStroke = 5,
+    /// `|Ẋ_d|` above the configured limit; index is the coordinate 0–2.
+    VelocityLimit = 6,
+    /// `|Ẍ_d|` above the configured limit; index is the coordinate 0–2.
+    AccelerationLimit = 7,
+    /// The reference jumps from the last accepted sample by more than the
+    /// velocity limit allows in the time between them.
+    Discontinuous = 8,
+    /// A parameter out of its valid range (the controller's own
+    /// validation); index is the [`ParameterUpdate`] group bit.
+    InvalidParameter = 9,
+    /// The daemon's configuration does not allow this request from a
+    /// client (`[remote]`).
+    NotAllowed = 10,
+    /// The request does not apply in the daemon's current state (enable
+    /// while running, clear while no fault, ...).
+    WrongState = 11,
+}
+
+impl RejectionReason {
+    /// Every reason, in wire order.
+    pub const ALL: [Self; 11] = [
+        Self::Version,
+        Self::Sequence,
+        Self::NotFinite,
+        Self::Unreachable,
+        Self::OutOfStroke,
+        Self::VelocityLimit,
+        Self::AccelerationLimit,
+        Self::Discontinuous,
+        Self::InvalidParameter,
+        Self::NotAllowed,
+        Self::WrongState,
+    ];
+
+    /// The reason with this wire value.
+    #[must_use]
+    pub fn from_wire(value: u32) -> Option<Self> {
+        Self::ALL.into_iter().find(|r| *r as u32 == value)
+    }
+
+    /// Its name in logs, recordings and the Python package.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Version => "version",
+            Self::Sequence => "sequence",
+            Self::NotFinite => "not-finite",
+            Self::Unreachable => "unreachable",
+            Self::OutOfStroke => "out-of-stroke",
+            Self::VelocityLimit => "velocity-limit",
+            Self::AccelerationLimit => "acceleration-limit",
+            Self::Discontinuous => "discontinuous",
+            Self::InvalidParameter => "invalid-parameter",
+            Self::NotAllowed => "not-allowed",
+            Self::WrongState => "wrong-state",
+        }
+    }
+}
+
+/// The latest refusal of one kind of client input, latched in
+/// [`DaemonStatus`] until the next one (so that a monitor polling the
+/// status at its 10 Hz sees every rejection's latest instance, and the
+/// count tells it how many it missed).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("pm::Rejection::v1")]
+pub struct Rejection {
+    /// `sequence` of the refused frame.
+    pub sequence: u64,
+    /// [`RejectionReason`] wire value (0: nothing refused yet).
+    pub reason: u32,
+    /// Which limb (1–4), coordinate (0–2) or parameter group the reason is
+    /// about; 0 where it does not apply.
+    pub index: u32,
+    /// The offending value (SI units), NaN where it does not apply.
+    pub value: f64,
+    /// The limit it broke, NaN where it does not apply.
+    pub limit: f64,
+}
+
+/// [`ParameterUpdate::groups`] bit: [`ParameterUpdate::force_kv`] and
+/// [`ParameterUpdate::force_ki`] (the force law of limb 4).
+pub const PARAM_FORCE_LAW: u32 = 1 << 0;
+/// Group bit: [`ParameterUpdate::pid_gains`] (the conventional joint PID).
+pub const PARAM_PID_GAINS: u32 = 1 << 1;
+/// Group bit: [`ParameterUpdate::learning_rate`] and
+/// [`ParameterUpdate::amplification`] (the BP-network PID).
+pub const PARAM_BP_NETWORK: u32 = 1 << 2;
+/// Group bit: [`ParameterUpdate::force_min`], [`ParameterUpdate::force_max`]
+/// (the bounded force distribution; both zero: minimum norm).
+pub const PARAM_DISTRIBUTION: u32 = 1 << 3;
+/// Group bit: [`ParameterUpdate::force_limit`] (command saturation).
+pub const PARAM_FORCE_LIMIT: u32 = 1 << 4;
+/// Every defined group bit.
+pub const PARAM_ALL: u32 = 0b1_1111;
+
+/// `pm/<prefix>/parameters`: a change of the controller's tunable
+/// parameters, from a client to the daemon. Only the groups whose bit is set
+/// in `groups` are changed; the rest of the frame is ignored. The daemon
+/// validates the whole update against the controller's own validation,
+/// applies it between two cycles (bumpless: the command does not jump), or
+/// refuses all of it ([`DaemonStatus::parameter_rejection`]).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pm::ParameterUpdate::v1")]
+pub struct ParameterUpdate {
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// Which groups change (`PARAM_*` bits).
+    pub groups: u32,
+    /// Frame number, increasing.
+    pub sequence: u64,
+    /// When the update was made (`CLOCK_MONOTONIC`, ns).
+    pub timestamp_ns: u64,
+    /// Force law `K_v` (dimensionless).
+    pub force_kv: f64,
+    /// Force law `K_i` (1/s).
+    pub force_ki: f64,
+    /// Joint PID gains, row per limb 1–3: `[K_p, K_i, K_d]`.
+    pub pid_gains: [[f64; 3]; 3],
+    /// BP-network learning rate η.
+    pub learning_rate: f64,
+    /// BP-network output amplification, row per coordinate (z, α, β):
+    /// `[K_p, K_i, K_d]` ranges.
+    pub amplification: [[f64; 3]; 3],
+    /// Lower force bound per limb (N).
+    pub force_min: [f64; 4],
+    /// Upper force bound per limb (N).
+    pub force_max: [f64; 4],
+    /// Command saturation per limb (N, > 0).
+    pub force_limit: [f64; 4],
+}
+
+/// [`Request::kind`]: enable the drives (leave Ready for Running) when the
+/// daemon waits for it (`[remote] start = "on-request"`).
+pub const REQUEST_ENABLE: u32 = 1;
+/// [`Request::kind`]: clear a latched SafeStop or Fault and go back to
+/// Ready (the hand-shake repeats; the trajectory restarts).
+pub const REQUEST_CLEAR_FAULT: u32 = 2;
+/// [`Request::kind`]: stop (SafeStop), always allowed.
+pub const REQUEST_STOP: u32 = 3;
+
+/// `pm/<prefix>/request`: a client's request to change the daemon's state.
+/// Whether a client may enable or clear is the daemon's configuration's
+/// decision (`[remote]`); the answer is in
+/// [`DaemonStatus::request_sequence`] and
+/// [`DaemonStatus::request_rejection`].
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pm::Request::v1")]
+pub struct Request {
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// `REQUEST_*`.
+    pub kind: u32,
+    /// Frame number, increasing.
+    pub sequence: u64,
+    /// When the request was made (`CLOCK_MONOTONIC`, ns).
+    pub timestamp_ns: u64,
+}
+
+/// `pm/<prefix>/cycle`: what the daemon saw and did in one loop cycle,
+/// published every cycle for monitors (never read by the loop; a slow or
+/// absent reader loses frames, the loop never waits).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("pm::CycleFrame::v1")]
+pub struct CycleFrame {
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// [`crate::state::State`] wire value after the cycle.
+    pub state: u32,
+    /// The daemon's cycle number (as in [`DaemonStatus::cycles`]).
+    pub sequence: u64,
+    /// When the command was sent (`CLOCK_MONOTONIC`, ns).
+    pub timestamp_ns: u64,
+    /// Trajectory time `t` (s).
+    pub t: f64,
+    /// `sequence` of the feedback frame used (0: none, a watchdog wake-up).
+    pub feedback_sequence: u64,
+    /// `sequence` of the command sent.
+    pub command_sequence: u64,
+    /// `sequence` of the parameter update in effect (0: the configuration's).
+    pub parameter_sequence: u64,
+    /// Measured lengths `d_i` (m).
+    pub lengths: [f64; 4],
+    /// Measured rates `ḋ_i` (m/s).
+    pub rates: [f64; 4],
+    /// Measured forces (N).
+    pub measured_force: [f64; 4],
+    /// Commanded forces `Γ_i` (N).
+    pub command_force: [f64; 4],
+    /// Reference lengths `d_d,i` (m): the inverse kinematics of `X_d`.
+    pub reference_lengths: [f64; 4],
+    /// `X_d` (m, rad, rad).
+    pub reference_position: [f64; 3],
+    /// `Ẋ_d`.
+    pub reference_velocity: [f64; 3],
+    /// `Ẍ_d`.
+    pub reference_acceleration: [f64; 3],
+    /// The controller's pose estimate `X` (forward kinematics).
+    pub task: [f64; 3],
+    /// Period jitter of this cycle (ns, signed: late positive).
+    pub jitter_ns: i64,
+    /// Compute time of this cycle (ns).
+    pub compute_ns: u64,
+    /// Feedback-to-command latency of this cycle (ns).
+    pub latency_ns: u64,
 }
 
 /// Why a frame was rejected.

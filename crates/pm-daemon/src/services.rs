@@ -12,6 +12,9 @@
 //! | `pm/<prefix>/command` | publish-subscribe | [`DriveCommand`] | **exactly one**: the daemon | drives |
 //! | `pm/<prefix>/reference` | publish-subscribe | [`ReferenceInput`] | one planner | daemon |
 //! | `pm/<prefix>/status` | publish-subscribe | [`DaemonStatus`] | the daemon (one), history 1 | monitors |
+//! | `pm/<prefix>/cycle` | publish-subscribe | [`CycleFrame`] | the daemon (one), every cycle | monitors (buffer [`CYCLE_BUFFER`]) |
+//! | `pm/<prefix>/parameters` | publish-subscribe | [`ParameterUpdate`] | one steering client | daemon |
+//! | `pm/<prefix>/request` | publish-subscribe | [`Request`] | one steering client | daemon |
 //!
 //! The command service admits one publisher (`max_publishers(1)`): while a
 //! daemon runs, a second daemon, or any other process, fails to create a
@@ -25,7 +28,10 @@
 //! ([`create_node`]), which frees the single command-publisher slot a
 //! killed daemon held.
 
-use crate::frames::{DaemonStatus, DriveCommand, DriveFeedback, PoseFeedback, ReferenceInput};
+use crate::frames::{
+    CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, ParameterUpdate, PoseFeedback,
+    ReferenceInput, Request,
+};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -44,6 +50,10 @@ pub type Sub<T> = Subscriber<Ipc, T, ()>;
 pub const SUBSCRIBER_BUFFER: usize = 16;
 /// Subscribers a service admits (daemon, monitors, tests).
 pub const MAX_SUBSCRIBERS: usize = 8;
+/// Frames a monitor of `pm/<prefix>/cycle` buffers: a quarter of a second
+/// at 1 kHz, so that a reader that wakes at a few hertz loses nothing
+/// (a slower one loses the oldest; the daemon never waits).
+pub const CYCLE_BUFFER: usize = 256;
 
 /// Why an iceoryx2 service or port could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -171,7 +181,10 @@ pub fn create_node(
 }
 
 macro_rules! pubsub {
-    ($node:expr, $prefix:expr, $leaf:expr, $ty:ty, $history:expr) => {{
+    ($node:expr, $prefix:expr, $leaf:expr, $ty:ty, $history:expr) => {
+        pubsub!($node, $prefix, $leaf, $ty, $history, SUBSCRIBER_BUFFER)
+    };
+    ($node:expr, $prefix:expr, $leaf:expr, $ty:ty, $history:expr, $buffer:expr) => {{
         let n = name($prefix, $leaf)?;
         $node
             .service_builder(&n)
@@ -179,7 +192,7 @@ macro_rules! pubsub {
             .max_publishers(1)
             .max_subscribers(MAX_SUBSCRIBERS)
             .history_size($history)
-            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .subscriber_max_buffer_size($buffer)
             .enable_safe_overflow(true)
             .open_or_create()
             .map_err(|e| ipc_error(format!("service {}", service_name($prefix, $leaf)), e))?
@@ -257,6 +270,12 @@ pub struct DaemonPorts {
     pub reference: Sub<ReferenceInput>,
     /// The daemon's status.
     pub status: Pub<DaemonStatus>,
+    /// One frame per cycle for monitors.
+    pub cycle: Pub<CycleFrame>,
+    /// Parameter updates from a steering client.
+    pub parameters: Sub<ParameterUpdate>,
+    /// Requests from a steering client.
+    pub request: Sub<Request>,
 }
 
 impl DaemonPorts {
@@ -272,6 +291,9 @@ impl DaemonPorts {
         let pose = pubsub!(node, prefix, "pose", PoseFeedback, 0);
         let reference = pubsub!(node, prefix, "reference", ReferenceInput, 0);
         let status = pubsub!(node, prefix, "status", DaemonStatus, 1);
+        let cycle = pubsub!(node, prefix, "cycle", CycleFrame, 0, CYCLE_BUFFER);
+        let parameters = pubsub!(node, prefix, "parameters", ParameterUpdate, 0);
+        let request = pubsub!(node, prefix, "request", Request, 0);
         let event = feedback_event(node, prefix)?;
         Ok(Self {
             command,
@@ -283,6 +305,9 @@ impl DaemonPorts {
             pose: subscriber(&pose, prefix, "pose")?,
             reference: subscriber(&reference, prefix, "reference")?,
             status: publisher(&status, prefix, "status")?,
+            cycle: publisher(&cycle, prefix, "cycle")?,
+            parameters: subscriber(&parameters, prefix, "parameters")?,
+            request: subscriber(&request, prefix, "request")?,
         })
     }
 }
@@ -353,6 +378,8 @@ pub struct MonitorPorts {
     pub command: Sub<DriveCommand>,
     /// Daemon status (history 1: the latest status at connection).
     pub status: Sub<DaemonStatus>,
+    /// The daemon's cycle frames.
+    pub cycle: Sub<CycleFrame>,
 }
 
 impl MonitorPorts {
@@ -364,10 +391,42 @@ impl MonitorPorts {
         let feedback = pubsub!(node, prefix, "feedback", DriveFeedback, 0);
         let command = pubsub!(node, prefix, "command", DriveCommand, 0);
         let status = pubsub!(node, prefix, "status", DaemonStatus, 1);
+        let cycle = pubsub!(node, prefix, "cycle", CycleFrame, 0, CYCLE_BUFFER);
         Ok(Self {
             feedback: subscriber(&feedback, prefix, "feedback")?,
             command: subscriber(&command, prefix, "command")?,
             status: subscriber(&status, prefix, "status")?,
+            cycle: subscriber(&cycle, prefix, "cycle")?,
+        })
+    }
+}
+
+/// A steering client's ports (one client per prefix: each service admits
+/// one publisher): the reference stream, parameter updates and requests.
+#[derive(Debug)]
+pub struct SteeringPorts {
+    /// Reference samples to the daemon.
+    pub reference: Pub<ReferenceInput>,
+    /// Parameter updates to the daemon.
+    pub parameters: Pub<ParameterUpdate>,
+    /// Requests to the daemon.
+    pub request: Pub<Request>,
+}
+
+impl SteeringPorts {
+    /// Opens (or creates) the services of `prefix` and publishes.
+    ///
+    /// # Errors
+    /// [`ServiceError`]; another steering client (or planner) of `prefix`
+    /// makes the publisher creation fail.
+    pub fn open(node: &Node<Ipc>, prefix: &str) -> Result<Self, ServiceError> {
+        let reference = pubsub!(node, prefix, "reference", ReferenceInput, 0);
+        let parameters = pubsub!(node, prefix, "parameters", ParameterUpdate, 0);
+        let request = pubsub!(node, prefix, "request", Request, 0);
+        Ok(Self {
+            reference: publisher(&reference, prefix, "reference")?,
+            parameters: publisher(&parameters, prefix, "parameters")?,
+            request: publisher(&request, prefix, "request")?,
         })
     }
 }
