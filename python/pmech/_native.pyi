@@ -6,6 +6,7 @@
 # scalars come back as Python floats/ints for one item and as (N,) arrays
 # for N items, hence the `float | NDArray` unions.
 
+import os
 from typing import Any, Final, Literal, TypeAlias, final
 
 import numpy as np
@@ -63,6 +64,8 @@ __all__ = [
     "sweep_expand",
     "sweep_local",
     "sweep_run",
+    "sweep_to_csv",
+    "SweepOutput",
     "task_force",
     "Command",
     "ControlError",
@@ -532,3 +535,10 @@ def sweep_expand(spec: str, format: Literal["toml", "json"] = "toml") -> list[st
 def sweep_columns() -> list[str]: ...
 def sweep_run(run: str) -> dict[str, Any]: ...
 def sweep_local(runs: list[str], threads: int | None = None) -> list[dict[str, Any]]: ...
+def sweep_to_csv(runs: list[str], out: str | os.PathLike[str], threads: int | None = None) -> dict[str, int]: ...
+
+@final
+class SweepOutput:
+    def __new__(cls, path: str | os.PathLike[str]) -> SweepOutput: ...
+    def holds(self, id: str) -> bool: ...
+    def append(self, row: dict[str, Any]) -> None: ...

@@ -3,6 +3,7 @@
     df = pmech.sweep("examples/sweep_map.toml")          # in process, on rayon
     df = pmech.sweep(spec, client=Client(LocalCluster()))  # over a Dask cluster
     df = pmech.sweep(spec, client="tcp://scheduler:8786")
+    df = pmech.sweep(spec, out="results.csv")             # resumable: keeps every finished run
 
     df = pmech.sweep_read_csv("results.csv")             # the CSV of `pm-sim sweep`
 
@@ -55,6 +56,7 @@ def sweep(
     spec: str | Path | Mapping[str, Any],
     client: Any = None,
     threads: int | None = None,
+    out: str | Path | None = None,
 ) -> Any:
     """Runs a sweep and returns a ``pandas.DataFrame``, one row per run in
     expansion order, columns ``pmech._native.sweep_columns()`` (``id``,
@@ -68,13 +70,25 @@ def sweep(
             runs over its cluster (one task per run); a scheduler address
             (str) connects a client to it for this call.
         threads: rayon threads for the in-process run.
+        out: a CSV file (the format of ``pm-sim sweep --out``) that keeps
+            every finished run: each row is appended and flushed as its run
+            finishes, and a sweep started again with the same ``out`` runs
+            only the runs the file does not hold (an interrupted sweep, or a
+            spec that grew). The frame returned is then the file's rows of
+            this spec.
 
     Raises:
-        PmechError: a malformed spec.
+        PmechError: a malformed spec, or an ``out`` that is not a sweep CSV
+            of this version.
     """
     import pandas as pd  # type: ignore[import-untyped]
 
     runs = _runs(spec)
+    if out is not None:
+        _to_csv(runs, Path(out), client, threads)
+        ids = [json.loads(r)["id"] for r in runs]
+        df = read_csv(out).drop_duplicates("id").set_index("id").loc[ids].reset_index()
+        return df[_native.sweep_columns()]
     if client is None:
         rows = _native.sweep_local(runs, threads)
     elif isinstance(client, str):
@@ -85,6 +99,25 @@ def sweep(
     else:
         rows = client.gather(client.map(_run_one, runs, pure=True))
     return pd.DataFrame.from_records(rows, columns=_native.sweep_columns())
+
+
+def _to_csv(runs: list[str], out: Path, client: Any, threads: int | None) -> None:
+    """Appends to ``out`` the rows of the runs it does not hold yet."""
+    if client is None:
+        _native.sweep_to_csv(runs, out, threads)
+        return
+    if isinstance(client, str):
+        from dask.distributed import Client
+
+        with Client(client) as c:
+            _to_csv(runs, out, c, threads)
+        return
+    from dask.distributed import as_completed
+
+    output = _native.SweepOutput(out)
+    todo = [r for r in runs if not output.holds(json.loads(r)["id"])]
+    for future in as_completed(client.map(_run_one, todo, pure=True)):
+        output.append(future.result())
 
 
 def read_csv(path: str | Path) -> Any:

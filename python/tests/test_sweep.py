@@ -62,14 +62,74 @@ def test_a_sweep_across_the_stability_boundary_records_the_unstable_runs(serial)
     assert pd.isna(bad["joint_rms_0_5_1"][0])
 
 
-def test_dask_local_cluster_gives_the_same_rows_bit_for_bit(serial):
+def test_dask_local_cluster_gives_the_same_rows_bit_for_bit(serial, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with distributed.Client(cluster) as client:
             df = pmech.sweep(SPEC, client=client)
             pids = set(client.run(lambda: __import__("os").getpid()).values())
+            # Resumable through the cluster too: the first half is in the
+            # file, the cluster runs the rest and the rows are appended.
+            out = tmp_path / "dask.csv"
+            pmech.sweep(half_spec(), out=out, threads=1)
+            resumed = pmech.sweep(SPEC, client=client, out=out)
     assert len(pids) == 2
     pd.testing.assert_frame_equal(df, serial, check_exact=True)
+    same_rows(resumed, serial)
+    assert len(pmech.sweep_read_csv(out)) == 8
+
+
+def half_spec() -> dict:
+    """The first controller of SPEC: 4 of its 8 runs, with the same ids."""
+    return {**SPEC, "grid": {**SPEC["grid"], "controller": ["bpnn"]}}
+
+
+def same_rows(df, serial) -> None:
+    """Cell by cell, bit for bit, empty cells equal (a CSV read back holds
+    NaN where the frame holds None)."""
+    assert list(df.columns) == list(serial.columns)
+    for c in serial.columns:
+        for x, y in zip(serial[c].tolist(), df[c].tolist(), strict=True):
+            if empty(x):
+                assert empty(y), (c, x, y)
+            else:
+                assert x == y, (c, x, y)
+
+
+def test_a_sweep_with_out_resumes_and_keeps_every_finished_run(serial, tmp_path):
+    out = tmp_path / "runs.csv"
+    first = pmech.sweep(half_spec(), out=out, threads=1)
+    assert len(first) == 4 and set(first["controller"]) == {"bpnn"}
+    # An interrupted write leaves a partial last line: it is cut on resume.
+    with open(out, "a") as f:
+        f.write("deadbeef,3,ok,,0.3")
+    runs = pmech._native.sweep_expand(__import__("json").dumps(SPEC), format="json")
+    summary = pmech._native.sweep_to_csv(runs, out, 2)
+    assert summary["ran"] == 4, summary  # only the runs the file lacked
+    size = out.stat().st_size
+    resumed = pmech.sweep(SPEC, out=out)
+    assert out.stat().st_size == size  # nothing left to run
+    same_rows(resumed, serial)
+    assert pmech.sweep_read_csv(out)["id"].is_unique
+    # Not a sweep CSV: refused, the file untouched.
+    other = tmp_path / "other.csv"
+    other.write_text("a,b\n1,2\n")
+    with pytest.raises(pmech.PmechError, match="header"):
+        pmech.sweep(SPEC, out=other)
+    assert other.read_text() == "a,b\n1,2\n"
+
+
+def test_sweep_output_refuses_a_malformed_row(tmp_path):
+    output = pmech._native.SweepOutput(tmp_path / "o.csv")
+    row = dict.fromkeys(pmech._native.sweep_columns(), None)
+    row["id"] = "x"
+    row["reason"] = object()
+    with pytest.raises(TypeError, match="reason"):
+        output.append(row)
+    del row["reason"]
+    with pytest.raises(KeyError):
+        output.append(row)
+    assert not output.holds("x")
 
 
 def empty(v: object) -> bool:
@@ -88,15 +148,7 @@ def test_the_cli_csv_has_the_same_rows(serial, tmp_path):
     assert pmech._native.sweep_expand(toml.read_text()) == pmech._native.sweep_expand(json.dumps(SPEC), format="json")
     out = tmp_path / "out.csv"
     pm_sim("sweep", str(toml), "--out", str(out), "--quiet")
-    csv = pmech.sweep_read_csv(out)
-    assert list(csv.columns) == list(serial.columns)
-    for c in serial.columns:
-        a, b = serial[c].tolist(), csv[c].tolist()
-        for x, y in zip(a, b, strict=True):
-            if empty(x):
-                assert empty(y), (c, x, y)
-            else:
-                assert x == y, (c, x, y)
+    same_rows(pmech.sweep_read_csv(out), serial)
 
 
 def test_bad_specs_raise():

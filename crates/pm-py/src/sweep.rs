@@ -2,9 +2,14 @@
 //! run one (what a Dask task calls) or all of them on rayon, each with the
 //! GIL released. `pmech.sweep` builds on these.
 
-use pm_sim::sweep::{Cell, Run, SweepSpec, columns, execute, execute_all, expand};
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use pm_sim::sweep::{
+    Cell, CsvOutput, Run, Summary, SweepError, SweepSpec, columns, execute, execute_all, expand,
+};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
 
 use crate::errors::{PmechError, guarded};
 
@@ -105,8 +110,132 @@ fn sweep_local<'py>(
         .collect()
 }
 
+fn summary_dict<'py>(py: Python<'py>, s: &Summary) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("ran", s.ran())?;
+    d.set_item("ok", s.ok)?;
+    d.set_item("unstable", s.unstable)?;
+    d.set_item("error", s.error)?;
+    Ok(d)
+}
+
+/// Runs the runs of ``sweep_expand`` that the sweep CSV at ``out`` does not
+/// hold yet, on rayon with the GIL released, appending each row to ``out``
+/// as it finishes (pm_sim::sweep::CsvOutput: the format of ``pm-sim sweep
+/// --out``, resumable). Returns ``{"ran", "ok", "unstable", "error"}``.
+///
+/// Raises:
+///     PmechError: a malformed run, an ``out`` that is not a sweep CSV of
+///         this version, or an I/O failure.
+#[pyfunction]
+#[pyo3(signature = (runs, out, threads=None))]
+fn sweep_to_csv<'py>(
+    py: Python<'py>,
+    runs: Vec<String>,
+    out: PathBuf,
+    threads: Option<usize>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let runs: Vec<Run> = runs.iter().map(|r| parse_run(r)).collect::<PyResult<_>>()?;
+    let summary = guarded(py, true, || -> Result<Summary, SweepError> {
+        let output = CsvOutput::open(&out)?;
+        let todo: Vec<Run> = runs.into_iter().filter(|r| !output.holds(&r.id)).collect();
+        let state = Mutex::new((output, Summary::default(), None::<SweepError>));
+        execute_all(&todo, threads, |o| {
+            let mut guard = state
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            let (output, summary, failed) = &mut *guard;
+            summary.count(o.status);
+            if let Err(e) = output.append(o)
+                && failed.is_none()
+            {
+                *failed = Some(e);
+            }
+        })?;
+        let (_, summary, failed) = state
+            .into_inner()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        failed.map_or(Ok(summary), Err)
+    })?
+    .map_err(|e| spec_err(&e))?;
+    summary_dict(py, &summary)
+}
+
+/// A sweep CSV open for appending rows that come back one by one (from a
+/// Dask cluster): ``SweepOutput(path)`` creates it with its header or
+/// resumes it (cutting a partial last line), ``holds(id)`` tells whether a
+/// run is in it, ``append(row)`` writes a row of ``sweep_run`` and flushes.
+#[pyclass(module = "pmech._native", name = "SweepOutput")]
+pub struct PySweepOutput {
+    output: CsvOutput,
+}
+
+fn cell(value: &Bound<'_, PyAny>, column: &str) -> PyResult<Cell> {
+    Ok(if value.is_none() {
+        Cell::Empty
+    } else if value.is_instance_of::<PyBool>() {
+        Cell::Bool(value.extract()?)
+    } else if value.is_instance_of::<PyInt>() {
+        match value.extract::<u64>() {
+            Ok(x) => Cell::UInt(x),
+            Err(_) => Cell::Int(value.extract()?),
+        }
+    } else if value.is_instance_of::<PyFloat>() {
+        Cell::Float(value.extract()?)
+    } else if value.is_instance_of::<PyString>() {
+        Cell::Text(value.extract()?)
+    } else {
+        return Err(pyo3::exceptions::PyTypeError::new_err(format!(
+            "column {column:?}: a {} is not a sweep cell (None, bool, int, float or str)",
+            value.get_type().name()?
+        )));
+    })
+}
+
+#[pymethods]
+impl PySweepOutput {
+    #[new]
+    fn new(path: PathBuf) -> PyResult<Self> {
+        CsvOutput::open(&path)
+            .map(|output| Self { output })
+            .map_err(|e| spec_err(&e))
+    }
+
+    /// Whether the file holds the run with this id.
+    fn holds(&self, id: &str) -> bool {
+        self.output.holds(id)
+    }
+
+    /// Appends a row of ``sweep_run`` (a dict over ``sweep_columns()``).
+    ///
+    /// Raises:
+    ///     KeyError: a column is missing; TypeError: a value is not a cell;
+    ///     PmechError: an I/O failure.
+    fn append(&mut self, row: &Bound<'_, PyDict>) -> PyResult<()> {
+        let cols = columns();
+        let mut cells = Vec::with_capacity(cols.len());
+        for c in &cols {
+            let v = row
+                .get_item(c)?
+                .ok_or_else(|| pyo3::exceptions::PyKeyError::new_err(c.clone()))?;
+            cells.push(cell(&v, c)?);
+        }
+        let Cell::Text(id) = &cells[0] else {
+            return Err(pyo3::exceptions::PyTypeError::new_err(
+                "column \"id\" must be a str",
+            ));
+        };
+        let id = id.clone();
+        self.output
+            .append_row(&id, &cells)
+            .map_err(|e| spec_err(&e))
+    }
+}
+
 /// Adds the sweep functions.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(sweep_to_csv, m)?)?;
+    m.add_class::<PySweepOutput>()?;
     m.add_function(wrap_pyfunction!(sweep_expand, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_columns, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_run, m)?)?;

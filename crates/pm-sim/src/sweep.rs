@@ -801,6 +801,15 @@ impl Summary {
     pub const fn ran(&self) -> usize {
         self.ok + self.unstable + self.error
     }
+
+    /// Counts one run of this status.
+    pub const fn count(&mut self, status: Status) {
+        match status {
+            Status::Ok => self.ok += 1,
+            Status::Unstable => self.unstable += 1,
+            Status::Error => self.error += 1,
+        }
+    }
 }
 
 /// The ids already in `path` (a sweep CSV with `header`), after cutting a
@@ -848,6 +857,84 @@ fn existing_ids(
     Ok(ids)
 }
 
+/// A sweep CSV opened for appending (module docs): created with its header,
+/// or resumed after cutting a partial last line. The one writer of the
+/// format, used by [`run_to_csv`] and by the Python package (whose Dask
+/// runs come back one by one).
+#[derive(Debug)]
+pub struct CsvOutput {
+    writer: csv::Writer<std::fs::File>,
+    done: std::collections::HashSet<String>,
+}
+
+impl CsvOutput {
+    /// Opens `path` (creating it with the header of [`columns`]).
+    ///
+    /// # Errors
+    /// [`SweepError::Output`] for a file that is not a sweep CSV of this
+    /// version; [`SweepError::Io`] otherwise.
+    pub fn open(path: &Path) -> Result<Self, SweepError> {
+        let header = columns();
+        let done = if path.exists() {
+            existing_ids(path, &header)?
+        } else {
+            std::collections::HashSet::new()
+        };
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)?;
+        let fresh = file.metadata()?.len() == 0;
+        let mut writer = csv::WriterBuilder::new()
+            .has_headers(false)
+            .from_writer(file);
+        if fresh {
+            writer
+                .write_record(&header)
+                .and_then(|()| writer.flush().map_err(csv::Error::from))
+                .map_err(|e| std::io::Error::other(e.to_string()))?;
+        }
+        Ok(Self { writer, done })
+    }
+
+    /// Whether the file holds the run with this id.
+    #[must_use]
+    pub fn holds(&self, id: &str) -> bool {
+        self.done.contains(id)
+    }
+
+    /// Appends the outcome's row and flushes it to the file.
+    ///
+    /// # Errors
+    /// The I/O failure.
+    pub fn append(&mut self, outcome: &Outcome) -> Result<(), SweepError> {
+        self.append_row(&outcome.run.id, &outcome.row())
+    }
+
+    /// Appends a row (in the order of [`columns`]) of the run `id` and
+    /// flushes it to the file.
+    ///
+    /// # Errors
+    /// [`SweepError::Output`] if the row has the wrong number of cells; the
+    /// I/O failure.
+    pub fn append_row(&mut self, id: &str, row: &[Cell]) -> Result<(), SweepError> {
+        let width = columns().len();
+        if row.len() != width {
+            return Err(SweepError::Output {
+                path: "sweep CSV".into(),
+                message: format!("a row of {} cells, the columns are {width}", row.len()),
+            });
+        }
+        let cells: Vec<String> = row.iter().map(Cell::to_csv).collect();
+        self.writer
+            .write_record(&cells)
+            .and_then(|()| self.writer.flush().map_err(csv::Error::from))
+            .map_err(|e| std::io::Error::other(e.to_string()))?;
+        self.done.insert(id.to_owned());
+        Ok(())
+    }
+}
+
 /// Runs the missing runs of `spec` into the CSV at `path` (module docs):
 /// creates it with its header, or resumes it, skipping the runs it holds;
 /// each row is flushed as its run finishes, so an interrupted sweep keeps
@@ -862,34 +949,15 @@ pub fn run_to_csv(
     options: &CsvOptions,
 ) -> Result<Summary, SweepError> {
     let runs = expand(spec)?;
-    let header = columns();
-    let done = if path.exists() {
-        existing_ids(path, &header)?
-    } else {
-        std::collections::HashSet::new()
-    };
+    let output = CsvOutput::open(path)?;
     let mut todo: Vec<Run> = runs
         .iter()
-        .filter(|r| !done.contains(&r.id))
+        .filter(|r| !output.holds(&r.id))
         .cloned()
         .collect();
     let skipped = runs.len() - todo.len();
     if let Some(limit) = options.limit {
         todo.truncate(limit);
-    }
-    let file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)?;
-    let fresh = file.metadata()?.len() == 0;
-    let mut writer = csv::WriterBuilder::new()
-        .has_headers(false)
-        .from_writer(file);
-    if fresh {
-        writer
-            .write_record(&header)
-            .and_then(|()| writer.flush().map_err(csv::Error::from))
-            .map_err(|e| std::io::Error::other(e.to_string()))?;
     }
     let bar = if options.progress {
         indicatif::ProgressBar::new(todo.len() as u64)
@@ -902,24 +970,17 @@ pub fn run_to_csv(
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let state = Mutex::new((writer, Summary::default(), None::<std::io::Error>));
+    let state = Mutex::new((output, Summary::default(), None::<SweepError>));
     execute_all(&todo, options.threads, |o| {
         let mut guard = state
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
-        let (w, summary, failed) = &mut *guard;
-        match o.status {
-            Status::Ok => summary.ok += 1,
-            Status::Unstable => summary.unstable += 1,
-            Status::Error => summary.error += 1,
-        }
-        let cells: Vec<String> = o.row().iter().map(Cell::to_csv).collect();
-        if let Err(e) = w
-            .write_record(&cells)
-            .and_then(|()| w.flush().map_err(csv::Error::from))
+        let (out, summary, failed) = &mut *guard;
+        summary.count(o.status);
+        if let Err(e) = out.append(o)
             && failed.is_none()
         {
-            *failed = Some(std::io::Error::other(e.to_string()));
+            *failed = Some(e);
         }
         bar.set_message(format!(
             "{} unstable, {} error",
@@ -928,13 +989,12 @@ pub fn run_to_csv(
         bar.inc(1);
     })?;
     bar.finish_and_clear();
-    let (mut w, summary, failed) = state
+    let (_, summary, failed) = state
         .into_inner()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
     if let Some(e) = failed {
-        return Err(e.into());
+        return Err(e);
     }
-    w.flush()?;
     Ok(Summary {
         total: runs.len(),
         skipped,
