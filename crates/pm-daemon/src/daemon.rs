@@ -45,8 +45,8 @@ use crate::alloc_count::thread_allocations;
 use crate::clock::{monotonic_ns, wait_readable};
 use crate::config::{Config, ReferenceSource, SafeCommand};
 use crate::frames::{
-    DaemonStatus, DriveCommand, DriveFeedback, DriveMode, ENABLE_ALL, FrameError, STATUS_BRAKED,
-    STATUS_FAULT, WIRE_VERSION, check_age, check_sequence,
+    CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, DriveMode, ENABLE_ALL, FrameError,
+    STATUS_BRAKED, STATUS_FAULT, WIRE_VERSION, check_age, check_sequence,
 };
 use crate::record::{CycleTiming, Record, RecordSender};
 use crate::services::{DaemonPorts, drain, send};
@@ -55,6 +55,7 @@ use crate::stats::LoopStats;
 use core::sync::atomic::{AtomicBool, Ordering};
 use iceoryx2::prelude::FileDescriptorBased;
 use pm_core::control::hybrid::{Fault, HybridConfig, HybridController, Status};
+use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::trajectory::{Reference, paper_trajectory};
 use pm_core::{JointVector, Params, Real, TaskVector};
 use pm_sim::scenario::static_forces;
@@ -153,6 +154,8 @@ pub struct Daemon<'a> {
     allocations_at_start: u64,
     /// Limb 4's last force (bits) and the sequence of its first frame.
     force_repeats: (u64, u64),
+    /// `sequence` of the parameter update in effect (0: the configuration's).
+    parameter_sequence: u64,
 }
 
 impl core::fmt::Debug for Daemon<'_> {
@@ -219,6 +222,7 @@ impl<'a> Daemon<'a> {
             last_t: 0.0,
             allocations_at_start: 0,
             force_repeats: (0, 0),
+            parameter_sequence: 0,
         })
     }
 
@@ -621,12 +625,69 @@ impl<'a> Daemon<'a> {
         }
         self.cycle += 1;
         let reference = reference.unwrap_or_else(|| Reference::hold(self.last_task));
+        self.publish_cycle(
+            t,
+            feedback,
+            command.as_ref(),
+            sent_ns,
+            status.as_ref(),
+            &reference,
+            &timing,
+        );
         let rejected = rejected.or(self.cycle_rejected);
         let mut record = self.record(t, feedback, rejected, command, status, timing);
         record.reference = reference;
         let every = u64::from(self.config.recording.every);
         let always = !running || rejected.is_some();
         self.send_record(&record, always || self.cycle.is_multiple_of(every));
+    }
+
+    /// Publishes this cycle's [`CycleFrame`] for monitors, after the
+    /// command went out (outside the timed part). A frame that cannot be
+    /// sent is lost; the loop never waits for a reader (the service's
+    /// overflow drops a slow reader's oldest frame).
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "one cycle's facts, gathered in one place"
+    )]
+    fn publish_cycle(
+        &self,
+        t: Real,
+        feedback: Option<&DriveFeedback>,
+        command: Option<&DriveCommand>,
+        sent_ns: Option<u64>,
+        status: Option<&Status>,
+        reference: &Reference,
+        timing: &CycleTiming,
+    ) {
+        let nan = [Real::NAN; 4];
+        let reference_lengths =
+            inverse_kinematics(&self.params, &reference.position).map_or(nan, |l| l.lengths.into());
+        let frame = CycleFrame {
+            version: WIRE_VERSION,
+            state: self.machine.state() as u32,
+            // The cycle number before finish_cycle's increment: the count of
+            // cycles before this one, as the status's `cycles` afterwards.
+            sequence: self.cycle,
+            timestamp_ns: sent_ns.unwrap_or_else(monotonic_ns),
+            t,
+            feedback_sequence: feedback.map_or(0, |f| f.sequence),
+            command_sequence: command.map_or(0, |c| c.sequence),
+            parameter_sequence: self.parameter_sequence,
+            lengths: feedback.map_or(nan, |f| f.length),
+            rates: feedback.map_or(nan, |f| f.rate),
+            measured_force: feedback.map_or(nan, |f| f.force),
+            command_force: command.map_or(nan, |c| c.force),
+            reference_lengths,
+            reference_position: reference.position.into(),
+            reference_velocity: reference.velocity.into(),
+            reference_acceleration: reference.acceleration.into(),
+            task: status.map_or(self.last_task, |s| s.task).into(),
+            jitter_ns: timing.jitter_ns,
+            compute_ns: timing.compute_ns,
+            latency_ns: timing.latency_ns,
+        };
+        let _ = send(&self.ports.cycle, frame);
     }
 
     fn record(
