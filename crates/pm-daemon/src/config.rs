@@ -37,6 +37,18 @@
 //!
 //! [reference]
 //! source = "paper"          # "paper" (eq 44) or "external" (pm/<prefix>/reference)
+//! # Checks of every external sample (crate::steering); a refused one is
+//! # reported on the status and the last accepted position is held.
+//! max_velocity = [0.08, 2.1, 2.1]      # |Ẋ_d| per coordinate (m/s, rad/s, rad/s)
+//! max_acceleration = [0.16, 4.2, 4.2]  # |Ẍ_d| per coordinate (m/s², rad/s², rad/s²)
+//! stroke_margin_m = 0.01               # IK(X_d) must stay this far inside the stroke (m)
+//! continuity_tolerance = [1e-4, 1e-3, 1e-3]  # allowed step beyond max_velocity·Δt (m, rad, rad)
+//!
+//! [remote]
+//! start = "auto"            # "auto": run after the hand-shake; "on-request": wait in Ready for REQUEST_ENABLE
+//! allow_enable = false      # may a client's REQUEST_ENABLE start the run (with start = "on-request")
+//! allow_clear_fault = false # may a client's REQUEST_CLEAR_FAULT bring SafeStop/Fault back to Ready
+//! # REQUEST_STOP (SafeStop) is always allowed.
 //!
 //! [watchdog]
 //! feedback_timeout_periods = 250 # no feedback for this many periods → SafeStop
@@ -315,18 +327,71 @@ pub enum ReferenceSource {
     External,
 }
 
-/// `[reference]`.
+/// `[reference]`: the source, and the limits every external sample is
+/// checked against ([`crate::steering::check_reference`]).
+///
+/// The default limits are twice the paper trajectory's envelope (eq 44:
+/// `|ż| ≤ 0.04 m/s`, `|α̇|, |β̇| ≤ π/3 rad/s`, `|z̈| ≤ 0.08 m/s²`,
+/// `|α̈|, |β̈| ≤ 2π/3 rad/s²`), rounded up: the paper's own trajectory,
+/// streamed, passes with a factor two of margin.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReferenceConfig {
     /// Where the reference comes from.
     pub source: ReferenceSource,
+    /// Largest `|Ẋ_d|` per coordinate (m/s, rad/s, rad/s).
+    pub max_velocity: [Real; 3],
+    /// Largest `|Ẍ_d|` per coordinate (m/s², rad/s², rad/s²).
+    pub max_acceleration: [Real; 3],
+    /// Every limb length of `IK(X_d)` must lie this far inside the stroke (m).
+    pub stroke_margin_m: Real,
+    /// Step of `X_d` from the last accepted sample allowed beyond
+    /// `max_velocity · Δt` (m, rad, rad).
+    pub continuity_tolerance: [Real; 3],
 }
 
 impl Default for ReferenceConfig {
     fn default() -> Self {
         Self {
             source: ReferenceSource::Paper,
+            max_velocity: [0.08, 2.1, 2.1],
+            max_acceleration: [0.16, 4.2, 4.2],
+            stroke_margin_m: 0.01,
+            continuity_tolerance: [1e-4, 1e-3, 1e-3],
+        }
+    }
+}
+
+/// `[remote] start`: when the run starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Start {
+    /// Running as soon as the hand-shake is done (the default).
+    Auto,
+    /// Stay in Ready, sending disabled commands, until an accepted
+    /// `REQUEST_ENABLE` (which needs `allow_enable`).
+    OnRequest,
+}
+
+/// `[remote]`: what a steering client may ask of the daemon
+/// (`pm/<prefix>/request`, [`crate::steering::decide_request`]).
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Remote {
+    /// When the run starts.
+    pub start: Start,
+    /// A client may enable the drives (`REQUEST_ENABLE`).
+    pub allow_enable: bool,
+    /// A client may clear a SafeStop or Fault (`REQUEST_CLEAR_FAULT`).
+    pub allow_clear_fault: bool,
+}
+
+impl Default for Remote {
+    fn default() -> Self {
+        Self {
+            start: Start::Auto,
+            allow_enable: false,
+            allow_clear_fault: false,
         }
     }
 }
@@ -430,6 +495,8 @@ pub struct Config {
     pub controller: Controller,
     /// `[reference]`.
     pub reference: ReferenceConfig,
+    /// `[remote]`.
+    pub remote: Remote,
     /// `[watchdog]`.
     pub watchdog: Watchdog,
     /// `[recording]`.
@@ -566,6 +633,7 @@ impl Config {
                 "must be finite and positive (N)",
             ));
         }
+        self.validate_reference()?;
         let w = &self.watchdog;
         if w.feedback_timeout_periods == 0 {
             return Err(bad(
@@ -628,9 +696,73 @@ impl Config {
     }
 }
 
+impl Config {
+    fn validate_reference(&self) -> Result<(), ConfigError> {
+        let r = &self.reference;
+        let positive = |v: &[Real; 3]| v.iter().all(|x| x.is_finite() && *x > 0.0);
+        let invalid = |key, value: &dyn core::fmt::Debug, why| ConfigError::Invalid {
+            key,
+            value: format!("{value:?}"),
+            why,
+        };
+        if !positive(&r.max_velocity) {
+            return Err(invalid(
+                "reference.max_velocity",
+                &r.max_velocity,
+                "must be three finite positive values",
+            ));
+        }
+        if !positive(&r.max_acceleration) {
+            return Err(invalid(
+                "reference.max_acceleration",
+                &r.max_acceleration,
+                "must be three finite positive values",
+            ));
+        }
+        if !r
+            .continuity_tolerance
+            .iter()
+            .all(|x| x.is_finite() && *x >= 0.0)
+        {
+            return Err(invalid(
+                "reference.continuity_tolerance",
+                &r.continuity_tolerance,
+                "must be three finite non-negative values",
+            ));
+        }
+        if !(r.stroke_margin_m.is_finite() && (0.0..0.1).contains(&r.stroke_margin_m)) {
+            return Err(invalid(
+                "reference.stroke_margin_m",
+                &r.stroke_margin_m,
+                "must be finite, at least 0 and below 0.1 m",
+            ));
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reference_limits_are_checked() {
+        let c = Config::from_toml(
+            "[reference]\nmax_velocity = [0.1, -1.0, 1.0]\n",
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("`reference.max_velocity`"), "{e}");
+        let c = Config::from_toml(
+            "[remote]\nstart = \"on-request\"\nallow_enable = true\n",
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        c.validate().unwrap();
+        assert_eq!(c.remote.start, Start::OnRequest);
+        assert!(Config::from_toml("[remote]\nstart = \"later\"\n", Path::new("x.toml")).is_err());
+    }
 
     #[test]
     fn empty_file_is_the_default_and_valid() {

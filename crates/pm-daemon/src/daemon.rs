@@ -46,12 +46,14 @@ use crate::clock::{monotonic_ns, wait_readable};
 use crate::config::{Config, ReferenceSource, SafeCommand};
 use crate::frames::{
     CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, DriveMode, ENABLE_ALL, FrameError,
-    STATUS_BRAKED, STATUS_FAULT, WIRE_VERSION, check_age, check_sequence,
+    ReferenceInput, Rejection, STATUS_BRAKED, STATUS_FAULT, WIRE_VERSION, check_age,
+    check_sequence,
 };
-use crate::record::{CycleTiming, Record, RecordSender};
+use crate::record::{CycleTiming, Record, RecordSender, SteeringEvents};
 use crate::services::{DaemonPorts, drain, send};
 use crate::state::{State, StateMachine, StopReason};
 use crate::stats::LoopStats;
+use crate::steering::{ReferenceInEffect, check_reference};
 use core::sync::atomic::{AtomicBool, Ordering};
 use iceoryx2::prelude::FileDescriptorBased;
 use pm_core::control::hybrid::{Fault, HybridConfig, HybridController, Status};
@@ -147,8 +149,14 @@ pub struct Daemon<'a> {
     start_sequence: u64,
     released: bool,
     last_task: TaskVector,
-    external_reference: Option<Reference>,
-    reference_sequence: Option<u64>,
+    reference: ReferenceInEffect,
+    reference_accepted: u64,
+    reference_rejected: u64,
+    reference_rejection: Rejection,
+    /// Steering events of this cycle, for the record.
+    events: SteeringEvents,
+    /// Publish the status at the end of this cycle (a refusal happened).
+    status_now: bool,
     stopped_cycles: u64,
     last_t: Real,
     allocations_at_start: u64,
@@ -216,8 +224,12 @@ impl<'a> Daemon<'a> {
             start_sequence: 0,
             released: false,
             last_task: start,
-            external_reference: None,
-            reference_sequence: None,
+            reference: ReferenceInEffect::hold(start),
+            reference_accepted: 0,
+            reference_rejected: 0,
+            reference_rejection: Rejection::default(),
+            events: SteeringEvents::default(),
+            status_now: false,
             stopped_cycles: 0,
             last_t: 0.0,
             allocations_at_start: 0,
@@ -265,7 +277,8 @@ impl<'a> Daemon<'a> {
                 None if matches!(self.machine.state(), State::Init | State::Ready) => break,
                 None => self.on_missed(),
             }
-            if self.cycle.is_multiple_of(status_every) {
+            if self.cycle.is_multiple_of(status_every) || self.status_now {
+                self.status_now = false;
                 self.publish_status();
             }
         }
@@ -411,15 +424,43 @@ impl<'a> Daemon<'a> {
         match self.config.reference.source {
             ReferenceSource::Paper => paper_trajectory(t),
             ReferenceSource::External => {
-                if let Ok((Some(r), _)) = drain(&self.ports.reference)
-                    && r.validate().is_ok()
-                    && check_sequence(self.reference_sequence, r.sequence).is_ok()
-                {
-                    self.reference_sequence = Some(r.sequence);
-                    self.external_reference = Some(r.reference());
+                self.receive_references();
+                self.reference.reference
+            }
+        }
+    }
+
+    /// Checks every buffered reference sample in order
+    /// ([`crate::steering::check_reference`]); a refusal is counted,
+    /// latched in the status (published at once) and recorded, and the
+    /// position in effect is held.
+    fn receive_references(&mut self) {
+        loop {
+            let input: ReferenceInput = match self.ports.reference.receive() {
+                Ok(Some(sample)) => *sample,
+                Ok(None) => return,
+                Err(_) => {
+                    self.machine.stop(StopReason::Ipc);
+                    return;
                 }
-                self.external_reference
-                    .unwrap_or_else(|| Reference::hold(paper_trajectory(0.0).position))
+            };
+            match check_reference(
+                &input,
+                &self.reference,
+                &self.params,
+                &self.config.reference,
+            ) {
+                Ok(r) => {
+                    self.reference.accepted(&input, r);
+                    self.reference_accepted += 1;
+                }
+                Err(rejection) => {
+                    self.reference.refused();
+                    self.reference_rejected += 1;
+                    self.reference_rejection = rejection;
+                    self.events.reference_rejection = Some(rejection);
+                    self.status_now = true;
+                }
             }
         }
     }
@@ -637,8 +678,9 @@ impl<'a> Daemon<'a> {
         let rejected = rejected.or(self.cycle_rejected);
         let mut record = self.record(t, feedback, rejected, command, status, timing);
         record.reference = reference;
+        record.steering = core::mem::take(&mut self.events);
         let every = u64::from(self.config.recording.every);
-        let always = !running || rejected.is_some();
+        let always = !running || rejected.is_some() || record.steering.any();
         self.send_record(&record, always || self.cycle.is_multiple_of(every));
     }
 
@@ -711,6 +753,7 @@ impl<'a> Daemon<'a> {
             status,
             fault: self.fault,
             timing,
+            steering: SteeringEvents::default(),
         }
     }
 
@@ -738,6 +781,9 @@ impl<'a> Daemon<'a> {
             jitter_ns: self.stats.jitter.summary(),
             compute_ns: self.stats.compute.summary(),
             latency_ns: self.stats.latency.summary(),
+            reference_accepted: self.reference_accepted,
+            reference_rejected: self.reference_rejected,
+            reference_rejection: self.reference_rejection,
             ..DaemonStatus::default()
         }
     }

@@ -43,3 +43,4 @@ pub mod record;
 pub mod services;
 pub mod state;
 pub mod stats;
+pub mod steering;

@@ -8,7 +8,9 @@
 //! X_d), `/joints` (measured lengths and rates against `IK(X_d)`), `/forces`
 //! (commanded Γ, desired τ_d, the drives' reported forces), `/controller`
 //! (state machine state, BP-network gains), `/loop` (period, jitter,
-//! compute, latency, overruns) and `/tf`. A cycle without feedback (a
+//! compute, latency, overruns) and `/tf`; and, in the cycle they happen,
+//! `/reference_rejections` (a refused reference sample) and `/parameters`
+//! (a parameter update applied or refused). A cycle without feedback (a
 //! watchdog wake-up) records `/forces`, `/controller` and `/loop` only;
 //! `/joints` is written exactly for the cycles that had feedback.
 //! At the end, metadata records `metrics` (pm-sim's [`Metrics`] JSON, as
@@ -19,7 +21,7 @@
 //! of log time (pm-sim's recorder), so a killed daemon leaves a file that
 //! reads up to its last complete chunk.
 
-use crate::frames::{DriveCommand, DriveFeedback, FrameError};
+use crate::frames::{DriveCommand, DriveFeedback, FrameError, Rejection, RejectionReason};
 use crate::state::{State, StopReason};
 use pm_core::control::hybrid::Status;
 use pm_core::inverse_kinematics::inverse_kinematics;
@@ -29,7 +31,7 @@ use pm_core::{JointVector, Real};
 use pm_sim::metrics::{Metrics, MetricsAccumulator};
 use pm_sim::recording::{
     ControllerSample, FileSummary, ForceSample, FrameTransform, JointSample, LoopSample, Recorder,
-    RecordingError, TaskSample, Time,
+    RecordingError, ReferenceRejectionSample, TaskSample, Time,
 };
 use pm_sim::scenario::{Sample, Scenario};
 use std::collections::BTreeMap;
@@ -79,6 +81,24 @@ pub struct Record {
     pub fault: Option<pm_core::control::hybrid::Fault>,
     /// Timing.
     pub timing: CycleTiming,
+    /// What steering clients caused this cycle.
+    pub steering: SteeringEvents,
+}
+
+/// What steering clients caused in one cycle (issue 13), recorded on
+/// `/steering` and printed by the recording thread.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SteeringEvents {
+    /// The last reference sample refused this cycle.
+    pub reference_rejection: Option<Rejection>,
+}
+
+impl SteeringEvents {
+    /// Whether anything happened.
+    #[must_use]
+    pub fn any(&self) -> bool {
+        self.reference_rejection.is_some()
+    }
 }
 
 /// What the loop sends.
@@ -209,6 +229,16 @@ fn write_all(
             println!("rejected feedback frame {sequence}: {e}");
             rejected_printed += 1;
         }
+        if let Some(e) = &record.steering.reference_rejection {
+            println!(
+                "refused reference sample {}: {} (index {}, value {}, limit {})",
+                e.sequence,
+                reason_name(e.reason),
+                e.index,
+                e.value,
+                e.limit
+            );
+        }
         completed |= record.reason == Some(StopReason::Completed);
         if record.state != State::Init && record.state != State::Ready {
             if let (Some(f), Some(s)) = (&record.feedback, &record.status) {
@@ -240,6 +270,11 @@ fn write_all(
         },
     };
     WriterResult { file, metrics }
+}
+
+/// The name of a [`crate::frames::RejectionReason`] wire value.
+fn reason_name(reason: u32) -> &'static str {
+    RejectionReason::from_wire(reason).map_or("unknown", RejectionReason::name)
 }
 
 fn desired_lengths(scenario: &Scenario, reference: &Reference) -> JointVector {
@@ -319,6 +354,20 @@ fn write(rec: &mut Recorder, r: &Record, scenario: &Scenario) -> Result<(), Reco
             overruns: t.overruns,
         },
     )?;
+    if let Some(e) = &r.steering.reference_rejection {
+        rec.write(
+            ns,
+            &ReferenceRejectionSample {
+                t: r.t,
+                cycle: r.cycle,
+                sequence: e.sequence,
+                reason: reason_name(e.reason).to_owned(),
+                index: e.index,
+                value: e.value,
+                limit: e.limit,
+            },
+        )?;
+    }
     if let Some(s) = &r.status
         && let Ok(p) = pose(&s.task)
     {

@@ -287,3 +287,20 @@ pub fn daemon(config: &Path, names: &Names, out: &Path, extra: &[&str]) -> Proc 
     args.extend_from_slice(extra);
     Proc::spawn(&args, dir)
 }
+
+/// A smooth lift of the start pose's z by `lift` (m) over `duration` (s),
+/// `z = z_0 + lift (1 − cos(π t / T)) / 2`, then held: a reference that
+/// starts at the daemon's held start pose and stays well inside the
+/// default `[reference]` limits for lifts of millimetres over 0.5 s.
+pub fn lift(lift: f64, duration: f64, t: f64) -> pm_core::trajectory::Reference {
+    use core::f64::consts::PI;
+    let start = pm_core::trajectory::paper_trajectory(0.0).position;
+    let s = (t / duration).clamp(0.0, 1.0);
+    let w = PI / duration;
+    let moving = if s < 1.0 { 1.0 } else { 0.0 };
+    let mut r = pm_core::trajectory::Reference::hold(start);
+    r.position[0] += lift * 0.5 * (1.0 - (PI * s).cos());
+    r.velocity[0] = moving * lift * 0.5 * w * (PI * s).sin();
+    r.acceleration[0] = moving * lift * 0.5 * w * w * (PI * s).cos();
+    r
+}

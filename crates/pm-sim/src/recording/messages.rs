@@ -30,6 +30,8 @@ pub const PLATFORM_FRAME: &str = "platform";
 /// | `/controller` | `pm.Controller` | [`ControllerSample`] |
 /// | `/loop` | `pm.Loop` | [`LoopSample`] |
 /// | `/tf` | `foxglove.FrameTransform` | [`FrameTransform`] |
+/// | `/reference_rejections` | `pm.ReferenceRejection` | [`ReferenceRejectionSample`] |
+/// | `/parameters` | `pm.Parameters` | [`ParameterSample`] |
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {
     /// Task-space pose, reference and error.
@@ -44,11 +46,15 @@ pub enum Topic {
     Loop,
     /// Platform pose for Foxglove's 3D panel.
     Tf,
+    /// Reference samples a daemon refused (issue 13).
+    ReferenceRejections,
+    /// Parameter updates a daemon applied or refused (issue 13).
+    Parameters,
 }
 
 impl Topic {
     /// Number of topics.
-    pub const COUNT: usize = 6;
+    pub const COUNT: usize = 8;
     /// Every topic, in channel-registration order.
     pub const ALL: [Self; Self::COUNT] = [
         Self::Task,
@@ -57,6 +63,8 @@ impl Topic {
         Self::Controller,
         Self::Loop,
         Self::Tf,
+        Self::ReferenceRejections,
+        Self::Parameters,
     ];
 
     /// The MCAP channel topic, e.g. `"/task"`.
@@ -69,6 +77,8 @@ impl Topic {
             Self::Controller => "/controller",
             Self::Loop => "/loop",
             Self::Tf => "/tf",
+            Self::ReferenceRejections => "/reference_rejections",
+            Self::Parameters => "/parameters",
         }
     }
 
@@ -83,6 +93,8 @@ impl Topic {
             Self::Controller => "pm.Controller",
             Self::Loop => "pm.Loop",
             Self::Tf => "foxglove.FrameTransform",
+            Self::ReferenceRejections => "pm.ReferenceRejection",
+            Self::Parameters => "pm.Parameters",
         }
     }
 
@@ -102,6 +114,8 @@ impl Topic {
             Self::Controller => json_schema::<ControllerSample>(),
             Self::Loop => json_schema::<LoopSample>(),
             Self::Tf => json_schema::<FrameTransform>(),
+            Self::ReferenceRejections => json_schema::<ReferenceRejectionSample>(),
+            Self::Parameters => json_schema::<ParameterSample>(),
         }
     }
 
@@ -477,6 +491,122 @@ json_struct! {
 
 impl Message for LoopSample {
     const TOPIC: Topic = Topic::Loop;
+}
+
+json_struct! {
+    /// `/reference_rejections` (`pm.ReferenceRejection`): a reference sample
+    /// the daemon refused (pm-daemon's `steering` module: the reasons, and
+    /// what `index`, `value` and `limit` mean for each).
+    pub struct ReferenceRejectionSample {
+        /// Time since the start of the run (s).
+        pub t: f64,
+        /// The daemon's cycle at which it was refused.
+        pub cycle: u64,
+        /// `sequence` of the refused sample.
+        pub sequence: u64,
+        /// Why, e.g. `"velocity-limit"`.
+        pub reason: String,
+        /// The limb (1–4), coordinate (0–2) or value the reason is about.
+        pub index: u32,
+        /// The offending value (SI), `null` where it does not apply.
+        pub value: f64,
+        /// The limit it broke, `null` where it does not apply.
+        pub limit: f64,
+    }
+}
+
+impl Message for ReferenceRejectionSample {
+    const TOPIC: Topic = Topic::ReferenceRejections;
+}
+
+json_struct! {
+    /// `/parameters` (`pm.Parameters`): a parameter update a daemon applied
+    /// (at the start of cycle `cycle`) or refused, with every value in effect
+    /// after it (the groups it did not change keep their values).
+    pub struct ParameterSample {
+        /// Time since the start of the run (s).
+        pub t: f64,
+        /// The cycle at whose start it took effect (or was refused).
+        pub cycle: u64,
+        /// `sequence` of the update.
+        pub sequence: u64,
+        /// `"applied"`, or the refusal's reason, e.g. `"invalid-parameter"`.
+        pub outcome: String,
+        /// The update's group bits.
+        pub groups: u32,
+        /// The refused group bit (0 when applied).
+        pub index: u32,
+        /// Force law `K_v` (dimensionless).
+        pub force_kv: f64,
+        /// Force law `K_i` (1/s).
+        pub force_ki: f64,
+        /// Joint PID `Kp` of limb 1 (N/m).
+        pub pid_kp_1: f64,
+        /// Joint PID `Ki` of limb 1 (N/(m·s)).
+        pub pid_ki_1: f64,
+        /// Joint PID `Kd` of limb 1 (N·s/m).
+        pub pid_kd_1: f64,
+        /// Joint PID `Kp` of limb 2 (N/m).
+        pub pid_kp_2: f64,
+        /// Joint PID `Ki` of limb 2 (N/(m·s)).
+        pub pid_ki_2: f64,
+        /// Joint PID `Kd` of limb 2 (N·s/m).
+        pub pid_kd_2: f64,
+        /// Joint PID `Kp` of limb 3 (N/m).
+        pub pid_kp_3: f64,
+        /// Joint PID `Ki` of limb 3 (N/(m·s)).
+        pub pid_ki_3: f64,
+        /// Joint PID `Kd` of limb 3 (N·s/m).
+        pub pid_kd_3: f64,
+        /// BP-network learning rate η.
+        pub learning_rate: f64,
+        /// BP-network amplification of `kp` on z.
+        pub amp_kp_z: f64,
+        /// BP-network amplification of `ki` on z.
+        pub amp_ki_z: f64,
+        /// BP-network amplification of `kd` on z.
+        pub amp_kd_z: f64,
+        /// BP-network amplification of `kp` on alpha.
+        pub amp_kp_alpha: f64,
+        /// BP-network amplification of `ki` on alpha.
+        pub amp_ki_alpha: f64,
+        /// BP-network amplification of `kd` on alpha.
+        pub amp_kd_alpha: f64,
+        /// BP-network amplification of `kp` on beta.
+        pub amp_kp_beta: f64,
+        /// BP-network amplification of `ki` on beta.
+        pub amp_ki_beta: f64,
+        /// BP-network amplification of `kd` on beta.
+        pub amp_kd_beta: f64,
+        /// Lower force bound of limb 1 (N; 0 with force_max 0: minimum norm).
+        pub force_min_1: f64,
+        /// Lower force bound of limb 2 (N; 0 with force_max 0: minimum norm).
+        pub force_min_2: f64,
+        /// Lower force bound of limb 3 (N; 0 with force_max 0: minimum norm).
+        pub force_min_3: f64,
+        /// Lower force bound of limb 4 (N; 0 with force_max 0: minimum norm).
+        pub force_min_4: f64,
+        /// Upper force bound of limb 1 (N).
+        pub force_max_1: f64,
+        /// Upper force bound of limb 2 (N).
+        pub force_max_2: f64,
+        /// Upper force bound of limb 3 (N).
+        pub force_max_3: f64,
+        /// Upper force bound of limb 4 (N).
+        pub force_max_4: f64,
+        /// Command saturation of limb 1 (N).
+        pub force_limit_1: f64,
+        /// Command saturation of limb 2 (N).
+        pub force_limit_2: f64,
+        /// Command saturation of limb 3 (N).
+        pub force_limit_3: f64,
+        /// Command saturation of limb 4 (N).
+        pub force_limit_4: f64,
+    }
+}
+
+impl Message for ParameterSample {
+    const TOPIC: Topic = Topic::Parameters;
 }
 
 json_struct! {

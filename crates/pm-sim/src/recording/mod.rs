@@ -15,6 +15,8 @@
 //! | `/controller` | `pm.Controller` | [`ControllerSample`] | `t`, `controller`, `mode`, `state`, `kp_z` … `kd_beta` |
 //! | `/loop` | `pm.Loop` | [`LoopSample`] | `t`, `cycle`, `period_ns`, `jitter_ns`, `compute_ns`, `latency_ns`, `overruns` |
 //! | `/tf` | `foxglove.FrameTransform` | [`FrameTransform`] | `base` → `platform` pose |
+//! | `/reference_rejections` | `pm.ReferenceRejection` | [`ReferenceRejectionSample`] | `t`, `cycle`, `sequence`, `reason`, `index`, `value`, `limit` (pm-daemon only) |
+//! | `/parameters` | `pm.Parameters` | [`ParameterSample`] | `t`, `cycle`, `sequence`, `outcome`, `groups`, every tunable value (pm-daemon only) |
 //!
 //! * Every message carries its time: `t` (s since the start of the run) or,
 //!   for `/tf`, Foxglove's `timestamp {sec, nsec}`. The MCAP log time of a
@@ -43,7 +45,8 @@ mod recorder;
 pub use error::RecordingError;
 pub use messages::{
     BASE_FRAME, ControllerSample, ForceSample, FrameTransform, JointSample, LoopSample, Message,
-    PLATFORM_FRAME, Quaternion, TaskSample, Time, Topic, Vector3, json_schema,
+    PLATFORM_FRAME, ParameterSample, Quaternion, ReferenceRejectionSample, TaskSample, Time, Topic,
+    Vector3, json_schema,
 };
 pub use reader::{MetadataRecord, Recording, Salvaged};
 pub use recorder::{Compression, FileSummary, Recorder, RecorderOptions};

@@ -10,7 +10,8 @@ use serde::de::DeserializeOwned;
 
 use super::error::RecordingError;
 use super::messages::{
-    ControllerSample, ForceSample, FrameTransform, JointSample, LoopSample, TaskSample, Topic,
+    ControllerSample, ForceSample, FrameTransform, JointSample, LoopSample, ParameterSample,
+    ReferenceRejectionSample, TaskSample, Topic,
 };
 use super::recorder::{MESSAGE_ENCODING, SCHEMA_ENCODING};
 
@@ -38,6 +39,10 @@ pub struct Recording {
     pub loop_stats: Vec<LoopSample>,
     /// `/tf` messages.
     pub tf: Vec<FrameTransform>,
+    /// `/reference_rejections` messages (pm-daemon).
+    pub reference_rejections: Vec<ReferenceRejectionSample>,
+    /// `/parameters` messages (pm-daemon).
+    pub parameters: Vec<ParameterSample>,
     /// Metadata records, in file order.
     pub metadata: Vec<MetadataRecord>,
     /// Message counts of channels whose topic is not a [`Topic`] (skipped).
@@ -142,6 +147,10 @@ impl Recording {
                 Topic::Controller => push(&mut recording.controller, topic, data)?,
                 Topic::Loop => push(&mut recording.loop_stats, topic, data)?,
                 Topic::Tf => push(&mut recording.tf, topic, data)?,
+                Topic::ReferenceRejections => {
+                    push(&mut recording.reference_rejections, topic, data)?;
+                }
+                Topic::Parameters => push(&mut recording.parameters, topic, data)?,
             }
         }
         // Metadata records sit between chunks; read them up to the damage.
@@ -174,6 +183,8 @@ impl Recording {
             Topic::Controller => self.controller.len(),
             Topic::Loop => self.loop_stats.len(),
             Topic::Tf => self.tf.len(),
+            Topic::ReferenceRejections => self.reference_rejections.len(),
+            Topic::Parameters => self.parameters.len(),
         }
     }
 

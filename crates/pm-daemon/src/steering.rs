@@ -1,0 +1,309 @@
+//! The checks of what a steering client sends (issue 13): reference
+//! samples (`pm/<prefix>/reference`), parameter updates
+//! (`pm/<prefix>/parameters`) and requests (`pm/<prefix>/request`). Pure
+//! functions, no allocation: the loop calls them at a cycle boundary and
+//! puts a refusal, a [`Rejection`], into its status.
+//!
+//! ## Reference samples ([`check_reference`])
+//! In order, the first failure refusing the sample:
+//! 1. version ([`RejectionReason::Version`]; value: the frame's version);
+//! 2. sequence newer than the last accepted one ([`RejectionReason::Sequence`];
+//!    value: the sequence, limit: the last accepted);
+//! 3. every value finite ([`RejectionReason::NotFinite`]; index: position
+//!    0–2, velocity 3–5, acceleration 6–8);
+//! 4. inverse kinematics of `X_d` exists ([`RejectionReason::Unreachable`]);
+//! 5. every limb length inside `[stroke_min + margin, stroke_max − margin]`
+//!    ([`RejectionReason::OutOfStroke`]; index: limb 1–4, value: the length,
+//!    limit: the bound it crossed);
+//! 6. `|Ẋ_d,j| ≤ max_velocity_j` ([`RejectionReason::VelocityLimit`]; index:
+//!    coordinate 0–2);
+//! 7. `|Ẍ_d,j| ≤ max_acceleration_j` ([`RejectionReason::AccelerationLimit`]);
+//! 8. continuity with the reference in effect (the last accepted sample, or
+//!    the held start pose before any): `|X_d,j − X_last,j| ≤ max_velocity_j ·
+//!    Δt + continuity_tolerance_j`, `Δt` the time between the two samples'
+//!    timestamps (0 for the first sample, which must therefore start at
+//!    the held pose; a planner reads it from the cycle frames'
+//!    `reference_position`) ([`RejectionReason::Discontinuous`]; value: the
+//!    step, limit: the allowed step).
+//!
+//! **After a refusal** the daemon holds the position of the reference in
+//! effect with zero velocity and acceleration ([`Reference::hold`]): a
+//! sample refused in motion must not leave a velocity feed-forward acting
+//! on a position that no longer moves. The position is continuous; the
+//! next accepted sample is checked for continuity against the held
+//! position and the last accepted sample's timestamp.
+
+use crate::config::ReferenceConfig;
+use crate::frames::{ReferenceInput, Rejection, RejectionReason, WIRE_VERSION};
+use pm_core::inverse_kinematics::inverse_kinematics;
+use pm_core::trajectory::Reference;
+use pm_core::{Params, Real, TaskVector};
+
+/// A [`Rejection`] of the frame `sequence`.
+#[must_use]
+pub fn rejection(
+    sequence: u64,
+    reason: RejectionReason,
+    index: u32,
+    value: Real,
+    limit: Real,
+) -> Rejection {
+    Rejection {
+        sequence,
+        reason: reason as u32,
+        index,
+        value,
+        limit,
+    }
+}
+
+/// The reference in effect, against which a new sample is checked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceInEffect {
+    /// The reference the controller tracks now.
+    pub reference: Reference,
+    /// `timestamp_ns` of the sample it came from (`None`: the held start
+    /// pose).
+    pub timestamp_ns: Option<u64>,
+    /// `sequence` of the last accepted sample.
+    pub sequence: Option<u64>,
+}
+
+impl ReferenceInEffect {
+    /// Holding `position`, before any sample.
+    #[must_use]
+    pub fn hold(position: TaskVector) -> Self {
+        Self {
+            reference: Reference::hold(position),
+            timestamp_ns: None,
+            sequence: None,
+        }
+    }
+
+    /// After `input` was refused: hold the position in effect (module docs).
+    pub fn refused(&mut self) {
+        self.reference = Reference::hold(self.reference.position);
+    }
+
+    /// After `input` was accepted as `reference`.
+    pub fn accepted(&mut self, input: &ReferenceInput, reference: Reference) {
+        self.reference = reference;
+        self.timestamp_ns = Some(input.timestamp_ns);
+        self.sequence = Some(input.sequence);
+    }
+}
+
+/// Checks one reference sample against `limits` (module docs).
+///
+/// # Errors
+/// The first check that fails, as a [`Rejection`].
+pub fn check_reference(
+    input: &ReferenceInput,
+    in_effect: &ReferenceInEffect,
+    params: &Params,
+    limits: &ReferenceConfig,
+) -> Result<Reference, Rejection> {
+    let refuse = |reason, index: usize, value: Real, limit: Real| {
+        rejection(input.sequence, reason, index as u32, value, limit)
+    };
+    if input.version != WIRE_VERSION {
+        return Err(refuse(
+            RejectionReason::Version,
+            0,
+            Real::from(input.version),
+            Real::from(WIRE_VERSION),
+        ));
+    }
+    if let Some(last) = in_effect.sequence
+        && input.sequence <= last
+    {
+        return Err(refuse(
+            RejectionReason::Sequence,
+            0,
+            input.sequence as Real,
+            last as Real,
+        ));
+    }
+    let values = input
+        .position
+        .iter()
+        .chain(&input.velocity)
+        .chain(&input.acceleration);
+    if let Some(i) = values.clone().position(|v| !v.is_finite()) {
+        let value = values.clone().nth(i).copied().unwrap_or(Real::NAN);
+        return Err(refuse(RejectionReason::NotFinite, i, value, Real::NAN));
+    }
+    let reference = input.reference();
+    let limbs = inverse_kinematics(params, &reference.position)
+        .map_err(|_| refuse(RejectionReason::Unreachable, 0, Real::NAN, Real::NAN))?;
+    let v = params.values();
+    let (low, high) = (
+        v.stroke_min + limits.stroke_margin_m,
+        v.stroke_max - limits.stroke_margin_m,
+    );
+    for (i, d) in limbs.lengths.iter().enumerate() {
+        if *d < low || *d > high {
+            let limit = if *d < low { low } else { high };
+            return Err(refuse(RejectionReason::OutOfStroke, i + 1, *d, limit));
+        }
+    }
+    for j in 0..3 {
+        if reference.velocity[j].abs() > limits.max_velocity[j] {
+            return Err(refuse(
+                RejectionReason::VelocityLimit,
+                j,
+                reference.velocity[j],
+                limits.max_velocity[j],
+            ));
+        }
+    }
+    for j in 0..3 {
+        if reference.acceleration[j].abs() > limits.max_acceleration[j] {
+            return Err(refuse(
+                RejectionReason::AccelerationLimit,
+                j,
+                reference.acceleration[j],
+                limits.max_acceleration[j],
+            ));
+        }
+    }
+    let dt = in_effect
+        .timestamp_ns
+        .map_or(0.0, |t| input.timestamp_ns.saturating_sub(t) as Real * 1e-9);
+    for j in 0..3 {
+        let step = (reference.position[j] - in_effect.reference.position[j]).abs();
+        let allowed = limits.max_velocity[j] * dt + limits.continuity_tolerance[j];
+        if step > allowed {
+            return Err(refuse(RejectionReason::Discontinuous, j, step, allowed));
+        }
+    }
+    Ok(reference)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pm_core::trajectory::paper_trajectory;
+
+    fn sample(sequence: u64, t: Real) -> ReferenceInput {
+        let timestamp = (t * 1e9).round() as u64;
+        ReferenceInput::new(sequence, timestamp, &paper_trajectory(t))
+    }
+
+    fn start() -> ReferenceInEffect {
+        ReferenceInEffect::hold(paper_trajectory(0.0).position)
+    }
+
+    fn reason(r: Result<Reference, Rejection>) -> (RejectionReason, u32) {
+        let e = r.expect_err("refused");
+        (RejectionReason::from_wire(e.reason).unwrap(), e.index)
+    }
+
+    /// The paper trajectory streamed at 1 kHz passes every check (the
+    /// default limits are twice its envelope).
+    #[test]
+    fn the_paper_trajectory_passes() {
+        let (params, limits) = (Params::paper(), ReferenceConfig::default());
+        let mut in_effect = start();
+        for k in 0..5000 {
+            let input = sample(k + 1, k as Real * 1e-3);
+            let r = check_reference(&input, &in_effect, &params, &limits)
+                .unwrap_or_else(|e| panic!("sample {k}: {e:?}"));
+            assert_eq!(r, input.reference());
+            in_effect.accepted(&input, r);
+        }
+    }
+
+    #[test]
+    fn each_check_refuses_with_its_reason_and_index() {
+        let (params, limits) = (Params::paper(), ReferenceConfig::default());
+        let s = start();
+        let check = |input: &ReferenceInput| check_reference(input, &s, &params, &limits);
+        let mut i = sample(1, 0.0);
+        i.version = 7;
+        assert_eq!(reason(check(&i)), (RejectionReason::Version, 0));
+        let mut i = sample(1, 0.0);
+        i.velocity[2] = Real::NAN;
+        assert_eq!(reason(check(&i)), (RejectionReason::NotFinite, 5));
+        let mut i = sample(1, 0.0);
+        i.position = [3.0, 0.0, 0.0];
+        assert_eq!(reason(check(&i)).0, RejectionReason::OutOfStroke);
+        let mut i = sample(1, 0.0);
+        i.position[0] = -5.0;
+        assert!(matches!(
+            reason(check(&i)).0,
+            RejectionReason::Unreachable | RejectionReason::OutOfStroke
+        ));
+        let mut i = sample(1, 0.0);
+        i.velocity[1] = 2.5;
+        assert_eq!(reason(check(&i)), (RejectionReason::VelocityLimit, 1));
+        let mut i = sample(1, 0.0);
+        i.acceleration[0] = -0.2;
+        let e = check(&i).unwrap_err();
+        assert_eq!(e.reason, RejectionReason::AccelerationLimit as u32);
+        assert_eq!((e.value, e.limit), (-0.2, 0.16));
+        // A 5 mm step from the held start pose.
+        let mut i = sample(1, 0.0);
+        i.position[0] += 5e-3;
+        let e = check(&i).unwrap_err();
+        assert_eq!(e.reason, RejectionReason::Discontinuous as u32);
+        assert!((e.value - 5e-3).abs() < 1e-12 && e.limit == 1e-4, "{e:?}");
+    }
+
+    /// Lowering the platform from the start height, the check refuses
+    /// exactly where an independent look at the inverse kinematics puts a
+    /// limb inside the margin, and names that limb and bound.
+    #[test]
+    fn out_of_stroke_names_the_limb_and_the_bound() {
+        let (params, limits) = (Params::paper(), ReferenceConfig::default());
+        let low = params.values().stroke_min + limits.stroke_margin_m;
+        let mut found = false;
+        for k in 0..4000 {
+            let x = TaskVector::new(0.7 - k as Real * 1e-4, 0.3, 0.0);
+            let Ok(limbs) = inverse_kinematics(&params, &x) else {
+                break;
+            };
+            let i = ReferenceInput::new(1, 0, &Reference::hold(x));
+            let r = check_reference(&i, &ReferenceInEffect::hold(x), &params, &limits);
+            match limbs.lengths.iter().position(|d| *d < low) {
+                None => assert!(r.is_ok(), "{x:?}: {r:?}"),
+                Some(first) => {
+                    let e = r.unwrap_err();
+                    assert_eq!(e.reason, RejectionReason::OutOfStroke as u32);
+                    assert_eq!(e.index as usize, first + 1);
+                    assert_eq!((e.value, e.limit), (limbs.lengths[first], low));
+                    found = true;
+                    break;
+                }
+            }
+        }
+        assert!(found, "no pose crossed the margin");
+    }
+
+    #[test]
+    fn sequences_increase_and_continuity_uses_the_timestamps() {
+        let (params, limits) = (Params::paper(), ReferenceConfig::default());
+        let mut s = start();
+        let first = sample(5, 0.0);
+        s.accepted(&first, first.reference());
+        assert_eq!(
+            reason(check_reference(&sample(5, 0.001), &s, &params, &limits)),
+            (RejectionReason::Sequence, 0)
+        );
+        // 10 ms later, z may have moved up to 0.08 m/s · 10 ms + 0.1 mm.
+        let mut later = sample(6, 0.010);
+        later.position = first.position;
+        later.position[0] += 0.0008 + 0.0001 - 1e-9;
+        assert!(check_reference(&later, &s, &params, &limits).is_ok());
+        later.position[0] += 2e-9;
+        assert_eq!(
+            reason(check_reference(&later, &s, &params, &limits)),
+            (RejectionReason::Discontinuous, 0)
+        );
+        // A refusal in motion holds the position with zero velocity.
+        let moving = sample(7, 0.5);
+        s.accepted(&moving, moving.reference());
+        s.refused();
+        assert_eq!(s.reference, Reference::hold(moving.reference().position));
+    }
+}
