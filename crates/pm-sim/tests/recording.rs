@@ -233,6 +233,9 @@ fn read_with_python(
             counts(Topic::Loop, written.loop_stats.len()),
         ),
         topic_expectation(&written.tf, counts(Topic::Tf, written.tf.len())),
+        // The daemon's steering topics: registered, empty in a simulation.
+        topic_expectation::<pm_sim::recording::ReferenceRejectionSample>(&[], 0),
+        topic_expectation::<pm_sim::recording::ParameterSample>(&[], 0),
     ]
     .into_iter()
     .collect();
