@@ -457,6 +457,30 @@ impl BpPid {
         self.previous_output = 0.0;
     }
 
+    /// New learning rate η and amplification between two samples. The
+    /// incremental form (eq 36) is **bumpless** by construction: the output
+    /// `u(k)` is state, the next sample adds an increment made with the new
+    /// amplification, and η only scales the next training step. Weights,
+    /// histories and output are kept.
+    ///
+    /// # Errors
+    /// [`ControlError::InvalidConfig`] (`amplification`,
+    /// `learning_rate`) as [`Self::new`]; nothing changes then.
+    pub fn retune(
+        &mut self,
+        learning_rate: Real,
+        amplification: Amplification,
+    ) -> Result<(), ControlError> {
+        let config = BpPidConfig {
+            learning_rate,
+            amplification,
+            ..self.config
+        };
+        config.validate()?;
+        self.config = config;
+        Ok(())
+    }
+
     /// Replaces the current weights (e.g. a warm start from trained
     /// weights), clears the momentum memory and the stored gradient (the
     /// next step does not train), keeps the error and output history.

@@ -108,6 +108,8 @@ pub struct ForceLaw {
     config: ForceLawConfig,
     integral: Real,
     previous_desired: Option<Real>,
+    /// `e(k)` of the last sample (0 before any).
+    previous_error: Real,
 }
 
 impl ForceLaw {
@@ -136,6 +138,7 @@ impl ForceLaw {
             config,
             integral: 0.0,
             previous_desired: None,
+            previous_error: 0.0,
         })
     }
 
@@ -149,6 +152,46 @@ impl ForceLaw {
     pub fn reset(&mut self) {
         self.integral = 0.0;
         self.previous_desired = None;
+        self.previous_error = 0.0;
+    }
+
+    /// New `K_v`, `K_i` between two samples, **bumpless**, with the
+    /// desired force of the last sample changed by `desired_step` (a new
+    /// force distribution; 0 otherwise): the integral absorbs the
+    /// difference, `K_i' I' = K_i I + (K_v − K_v') e(k) − desired_step`, so
+    /// that the new law on the last sample gives the last output. Exact
+    /// while `K_i' > 0` and `|I'|` within `integral_limit`; with `K_i' = 0`
+    /// the integral keeps its value and the output steps by the
+    /// difference; a clamped `I'` leaves the excess as a step. From the next
+    /// sample on the new gains act: the output differs from that of a law
+    /// that always had them by a constant (while the integral is not
+    /// clamped).
+    ///
+    /// # Errors
+    /// [`ControlError::InvalidConfig`] as [`Self::new`]; the state is then
+    /// unchanged.
+    pub fn retune(&mut self, kv: Real, ki: Real, desired_step: Real) -> Result<(), ControlError> {
+        let config = ForceLawConfig {
+            kv,
+            ki,
+            ..self.config
+        };
+        Self::new(config)?;
+        if !desired_step.is_finite() {
+            return Err(ControlError::NonFiniteInput);
+        }
+        let old = self.config;
+        let e = self.previous_error;
+        if ki > 0.0 {
+            let limit = old.integral_limit;
+            let absorbed = (old.ki * self.integral + (old.kv - kv) * e - desired_step) / ki;
+            if !absorbed.is_finite() {
+                return Err(ControlError::NonFiniteResult);
+            }
+            self.integral = saturate(absorbed, -limit, limit);
+        }
+        self.config = config;
+        Ok(())
     }
 
     /// One sample: desired force `desired = τ_d(k)` and measured force
@@ -183,6 +226,7 @@ impl ForceLaw {
         }
         self.integral = integral;
         self.previous_desired = Some(desired);
+        self.previous_error = error;
         Ok(ForceLawOutput {
             error,
             p,

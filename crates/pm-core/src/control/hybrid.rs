@@ -56,6 +56,7 @@ use super::bp_network::{Amplification, BpPid, BpPidConfig, PAPER_AMPLIFICATION, 
 use super::force::{ForceLaw, ForceLawConfig};
 use super::gains::{DEFAULT_BANDWIDTH, JOINT_BANDWIDTH, joint_space_design, task_space_design};
 use super::pid::{Pid, PidConfig, PidGains};
+use super::tuning::{RetuneCause, RetuneError, Tuning, TuningGroup};
 use super::{ControlError, saturate};
 use crate::distribution::{ForceBounds, bounded, minimum_norm, null_space};
 use crate::dynamics::{
@@ -443,6 +444,8 @@ pub struct HybridController {
     force_law: ForceLaw,
     last_task: TaskVector,
     last_command: Option<JointVector>,
+    /// A validated configuration to switch to after the next step.
+    pending: Option<HybridConfig>,
 }
 
 fn all_finite(values: &[Real]) -> bool {
@@ -497,8 +500,106 @@ impl HybridController {
             force_law: ForceLaw::new(config.force_law)?,
             last_task: config.initial_pose,
             last_command: None,
+            pending: None,
             config,
         })
+    }
+
+    /// Validates `tuning` against the running controller with the
+    /// controller's own checks ([`Self::new`]'s), and, if all of it is
+    /// valid, switches to it **bumplessly** at the next step: that step's
+    /// command is the one the current parameters give, and the states are
+    /// then adjusted so that the new parameters give the same command for
+    /// that sample ([`super::tuning`]); from the step after on the new
+    /// parameters act. A second `retune` before that step replaces the
+    /// first. [`Self::reset`] drops a pending retune and keeps the
+    /// parameters in effect. No allocation.
+    ///
+    /// # Errors
+    /// [`RetuneError`] naming the first refused group; nothing changes.
+    pub fn retune(&mut self, tuning: &Tuning) -> Result<(), RetuneError> {
+        let refuse = |group, cause| Err(RetuneError { group, cause });
+        let invalid = |group| {
+            move |e| RetuneError {
+                group,
+                cause: RetuneCause::Invalid(e),
+            }
+        };
+        let mut next = self.pending.unwrap_or(self.config);
+        if let Some((kv, ki)) = tuning.force_law {
+            next.force_law.kv = kv;
+            next.force_law.ki = ki;
+            ForceLaw::new(next.force_law).map_err(invalid(TuningGroup::ForceLaw))?;
+        }
+        if let Some(gains) = tuning.pid_gains {
+            let PositionLaw::JointPid(pid) = &mut next.position else {
+                return refuse(TuningGroup::PidGains, RetuneCause::NotApplicable);
+            };
+            pid.gains = gains;
+            Pid::new(*pid).map_err(invalid(TuningGroup::PidGains))?;
+        }
+        if let Some((rate, amplification)) = tuning.network {
+            let PositionLaw::BpNetwork(networks) = &mut next.position else {
+                return refuse(TuningGroup::BpNetwork, RetuneCause::NotApplicable);
+            };
+            for (n, a) in networks.iter_mut().zip(amplification) {
+                n.learning_rate = rate;
+                n.amplification = a;
+                BpPid::new(*n).map_err(invalid(TuningGroup::BpNetwork))?;
+            }
+        }
+        if let Some(d) = tuning.desired_forces {
+            next.desired_forces = d;
+        }
+        if let Some(l) = tuning.force_limit {
+            next.force_limit = l;
+        }
+        if let Err(e) = Self::new(next) {
+            let group = match e {
+                ControlError::InvalidConfig {
+                    name: "desired_forces",
+                } => TuningGroup::Distribution,
+                _ => TuningGroup::ForceLimit,
+            };
+            return Err(invalid(group)(e));
+        }
+        self.pending = Some(next);
+        Ok(())
+    }
+
+    /// Switches to `next` after a step (see [`Self::retune`]); `j0`,
+    /// `task_force`, `minimum` and `desired4` are that step's.
+    fn apply_retune(
+        &mut self,
+        next: &HybridConfig,
+        j0: &InverseJacobian,
+        task_force: &TaskVector,
+        minimum: &JointVector,
+        desired4: Real,
+    ) -> Result<(), ControlError> {
+        match (&mut self.feedback, &next.position) {
+            (Feedback::Joint(pid), PositionLaw::JointPid(c)) => pid.retune(c.gains)?,
+            (Feedback::Networks(networks), PositionLaw::BpNetwork(c)) => {
+                for (n, c) in networks.iter_mut().zip(c) {
+                    n.retune(c.learning_rate, c.amplification)?;
+                }
+            }
+            // retune never changes the law's kind.
+            _ => return Err(ControlError::InvalidConfig { name: "position" }),
+        }
+        let mut distributor = next.desired_forces;
+        let new4 = distributor
+            .distribute(j0, task_force, minimum)
+            .map_or(minimum[3], |f| f[3]);
+        let step = if next.desired_forces == self.config.desired_forces {
+            0.0
+        } else {
+            new4 - desired4
+        };
+        self.force_law
+            .retune(next.force_law.kv, next.force_law.ki, step)?;
+        self.config = *next;
+        Ok(())
     }
 
     /// The validated configuration.
@@ -516,6 +617,7 @@ impl HybridController {
         self.force_law.reset();
         self.last_task = self.config.initial_pose;
         self.last_command = None;
+        self.pending = None;
     }
 
     /// One sample period (module docs): `measurement` taken at this sample,
@@ -687,6 +789,9 @@ impl HybridController {
         }
         self.last_task = x;
         self.last_command = Some(forces);
+        if let Some(next) = self.pending.take() {
+            self.apply_retune(&next, &j0, &position_force, &minimum, desired_forces[3])?;
+        }
         Ok(Command {
             forces,
             status: Status {

@@ -27,6 +27,7 @@ pub mod gains;
 pub mod hybrid;
 pub mod pid;
 pub mod rng;
+pub mod tuning;
 
 /// Failure of a controller building block.
 #[derive(Debug, Clone, Copy, PartialEq)]

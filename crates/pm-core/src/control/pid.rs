@@ -327,6 +327,43 @@ impl<const N: usize> Pid<N> {
         self.derivative = Derivative::new();
     }
 
+    /// New gains between two samples, **bumpless**: the new gains applied to
+    /// the last sample's error give the last sample's output. The last
+    /// derivative term is scaled by `K_d'/K_d` per channel (the term is
+    /// linear in `K_d`; a channel whose old `K_d` was 0 restarts its term at
+    /// 0), and the integral absorbs the rest:
+    /// `i' = i + (K_p − K_p') e(k) + (d(k) − d'(k))`. From the next sample on
+    /// the new gains act, so the output differs from that of a controller
+    /// that always had the new gains by a constant (while neither saturates
+    /// nor stops integrating): the retune's integral offset.
+    ///
+    /// # Errors
+    /// [`ControlError::InvalidConfig`] (`gains`) for a gain negative or not
+    /// finite; the state is then unchanged.
+    pub fn retune(&mut self, gains: PidGains<N>) -> Result<(), ControlError> {
+        if !gains.is_valid() {
+            return Err(ControlError::InvalidConfig { name: "gains" });
+        }
+        let old = self.config.gains;
+        let e = self.derivative.previous_error;
+        let term = SVector::from_fn(|c, _| {
+            if old.kd[c] > 0.0 {
+                self.derivative.term[c] * (gains.kd[c] / old.kd[c])
+            } else {
+                0.0
+            }
+        });
+        let integral =
+            self.integral + (old.kp - gains.kp).component_mul(&e) + (self.derivative.term - term);
+        if !all_finite(&[&integral, &term]) {
+            return Err(ControlError::NonFiniteResult);
+        }
+        self.integral = integral;
+        self.derivative.term = term;
+        self.config.gains = gains;
+        Ok(())
+    }
+
     /// One sample, derivative by backward difference (module docs).
     /// `reference`, `measurement`: `r(k)`, `y(k)` per channel; `ts`: sample
     /// time (s).
