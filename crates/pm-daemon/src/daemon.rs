@@ -46,14 +46,16 @@ use crate::clock::{monotonic_ns, wait_readable};
 use crate::config::{Config, ReferenceSource, SafeCommand};
 use crate::frames::{
     CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, DriveMode, ENABLE_ALL, FrameError,
-    ReferenceInput, Rejection, STATUS_BRAKED, STATUS_FAULT, WIRE_VERSION, check_age,
-    check_sequence,
+    ParameterUpdate, ReferenceInput, Rejection, STATUS_BRAKED, STATUS_FAULT, WIRE_VERSION,
+    check_age, check_sequence,
 };
 use crate::record::{CycleTiming, Record, RecordSender, SteeringEvents};
 use crate::services::{DaemonPorts, drain, send};
 use crate::state::{State, StateMachine, StopReason};
 use crate::stats::LoopStats;
-use crate::steering::{ReferenceInEffect, check_reference};
+use crate::steering::{
+    ReferenceInEffect, check_reference, parameter_tuning, parameters_in_effect, retune_rejection,
+};
 use core::sync::atomic::{AtomicBool, Ordering};
 use iceoryx2::prelude::FileDescriptorBased;
 use pm_core::control::hybrid::{Fault, HybridConfig, HybridController, Status};
@@ -164,6 +166,10 @@ pub struct Daemon<'a> {
     force_repeats: (u64, u64),
     /// `sequence` of the parameter update in effect (0: the configuration's).
     parameter_sequence: u64,
+    /// The cycle at whose start it took effect.
+    parameter_cycle: u64,
+    parameter_rejected: u64,
+    parameter_rejection: Rejection,
 }
 
 impl core::fmt::Debug for Daemon<'_> {
@@ -235,6 +241,9 @@ impl<'a> Daemon<'a> {
             allocations_at_start: 0,
             force_repeats: (0, 0),
             parameter_sequence: 0,
+            parameter_cycle: 0,
+            parameter_rejected: 0,
+            parameter_rejection: Rejection::default(),
         })
     }
 
@@ -383,6 +392,7 @@ impl<'a> Daemon<'a> {
             self.stats.skipped_frames += f.sequence - last - 1;
         }
         self.last_used_sequence = Some(f.sequence);
+        self.receive_parameters();
         self.cycle_rejected = arrival.rejected;
         self.last_feedback = Some(*f);
         self.last_arrival_ns = wake_ns;
@@ -462,6 +472,43 @@ impl<'a> Daemon<'a> {
                     self.status_now = true;
                 }
             }
+        }
+    }
+
+    /// Drains `pm/<prefix>/parameters` at the start of a cycle: each update
+    /// is checked ([`crate::steering::parameter_tuning`]) and handed to the
+    /// controller's [`HybridController::retune`], which applies it
+    /// bumplessly at this cycle's step.
+    fn receive_parameters(&mut self) {
+        loop {
+            let update: ParameterUpdate = match self.ports.parameters.receive() {
+                Ok(Some(sample)) => *sample,
+                Ok(None) => return,
+                Err(_) => {
+                    self.machine.stop(StopReason::Ipc);
+                    return;
+                }
+            };
+            let last = (self.parameter_sequence > 0).then_some(self.parameter_sequence);
+            let outcome = parameter_tuning(&update, last).and_then(|tuning| {
+                self.controller
+                    .retune(&tuning)
+                    .map_err(|e| retune_rejection(&update, &e))
+            });
+            match outcome {
+                Ok(()) => {
+                    self.parameter_sequence = update.sequence;
+                    // This cycle's number (finish_cycle counts it from 1).
+                    self.parameter_cycle = self.cycle + 1;
+                    self.events.parameters = Some((update.sequence, None));
+                }
+                Err(rejection) => {
+                    self.parameter_rejected += 1;
+                    self.parameter_rejection = rejection;
+                    self.events.parameters = Some((update.sequence, Some(rejection)));
+                }
+            }
+            self.status_now = true;
         }
     }
 
@@ -679,6 +726,10 @@ impl<'a> Daemon<'a> {
         let mut record = self.record(t, feedback, rejected, command, status, timing);
         record.reference = reference;
         record.steering = core::mem::take(&mut self.events);
+        if let Some((sequence, _)) = record.steering.parameters {
+            record.steering.in_effect =
+                Some(parameters_in_effect(self.controller.config(), sequence));
+        }
         let every = u64::from(self.config.recording.every);
         let always = !running || rejected.is_some() || record.steering.any();
         self.send_record(&record, always || self.cycle.is_multiple_of(every));
@@ -708,8 +759,8 @@ impl<'a> Daemon<'a> {
         let frame = CycleFrame {
             version: WIRE_VERSION,
             state: self.machine.state() as u32,
-            // The cycle number before finish_cycle's increment: the count of
-            // cycles before this one, as the status's `cycles` afterwards.
+            // Counted from 1 (this cycle included), as the status's `cycles`
+            // and the recording's `cycle`.
             sequence: self.cycle,
             timestamp_ns: sent_ns.unwrap_or_else(monotonic_ns),
             t,
@@ -784,6 +835,10 @@ impl<'a> Daemon<'a> {
             reference_accepted: self.reference_accepted,
             reference_rejected: self.reference_rejected,
             reference_rejection: self.reference_rejection,
+            parameter_sequence: self.parameter_sequence,
+            parameter_cycle: self.parameter_cycle,
+            parameter_rejected: self.parameter_rejected,
+            parameter_rejection: self.parameter_rejection,
             ..DaemonStatus::default()
         }
     }

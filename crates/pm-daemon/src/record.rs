@@ -21,7 +21,9 @@
 //! of log time (pm-sim's recorder), so a killed daemon leaves a file that
 //! reads up to its last complete chunk.
 
-use crate::frames::{DriveCommand, DriveFeedback, FrameError, Rejection, RejectionReason};
+use crate::frames::{
+    DriveCommand, DriveFeedback, FrameError, ParameterUpdate, Rejection, RejectionReason,
+};
 use crate::state::{State, StopReason};
 use pm_core::control::hybrid::Status;
 use pm_core::inverse_kinematics::inverse_kinematics;
@@ -30,8 +32,8 @@ use pm_core::trajectory::Reference;
 use pm_core::{JointVector, Real};
 use pm_sim::metrics::{Metrics, MetricsAccumulator};
 use pm_sim::recording::{
-    ControllerSample, FileSummary, ForceSample, FrameTransform, JointSample, LoopSample, Recorder,
-    RecordingError, ReferenceRejectionSample, TaskSample, Time,
+    ControllerSample, FileSummary, ForceSample, FrameTransform, JointSample, LoopSample,
+    ParameterSample, Recorder, RecordingError, ReferenceRejectionSample, TaskSample, Time,
 };
 use pm_sim::scenario::{Sample, Scenario};
 use std::collections::BTreeMap;
@@ -91,13 +93,18 @@ pub struct Record {
 pub struct SteeringEvents {
     /// The last reference sample refused this cycle.
     pub reference_rejection: Option<Rejection>,
+    /// The last parameter update handled this cycle: its sequence, and its
+    /// refusal if refused.
+    pub parameters: Option<(u64, Option<Rejection>)>,
+    /// With [`Self::parameters`]: every tunable value in effect after it.
+    pub in_effect: Option<ParameterUpdate>,
 }
 
 impl SteeringEvents {
     /// Whether anything happened.
     #[must_use]
     pub fn any(&self) -> bool {
-        self.reference_rejection.is_some()
+        self.reference_rejection.is_some() || self.parameters.is_some()
     }
 }
 
@@ -239,6 +246,20 @@ fn write_all(
                 e.limit
             );
         }
+        match record.steering.parameters {
+            Some((sequence, None)) => {
+                println!(
+                    "parameter update {sequence} applied at cycle {}",
+                    record.cycle
+                );
+            }
+            Some((sequence, Some(e))) => println!(
+                "refused parameter update {sequence}: {} (group {})",
+                reason_name(e.reason),
+                e.index
+            ),
+            None => {}
+        }
         completed |= record.reason == Some(StopReason::Completed);
         if record.state != State::Init && record.state != State::Ready {
             if let (Some(f), Some(s)) = (&record.feedback, &record.status) {
@@ -270,6 +291,60 @@ fn write_all(
         },
     };
     WriterResult { file, metrics }
+}
+
+/// The `/parameters` message of a handled update, `p` the values in effect.
+fn parameter_sample(
+    r: &Record,
+    sequence: u64,
+    refused: Option<Rejection>,
+    p: &ParameterUpdate,
+) -> ParameterSample {
+    let g = &p.pid_gains;
+    let a = &p.amplification;
+    ParameterSample {
+        t: r.t,
+        cycle: r.cycle,
+        sequence,
+        outcome: refused
+            .map_or("applied", |e| reason_name(e.reason))
+            .to_owned(),
+        groups: p.groups,
+        index: refused.map_or(0, |e| e.index),
+        force_kv: p.force_kv,
+        force_ki: p.force_ki,
+        pid_kp_1: g[0][0],
+        pid_ki_1: g[0][1],
+        pid_kd_1: g[0][2],
+        pid_kp_2: g[1][0],
+        pid_ki_2: g[1][1],
+        pid_kd_2: g[1][2],
+        pid_kp_3: g[2][0],
+        pid_ki_3: g[2][1],
+        pid_kd_3: g[2][2],
+        learning_rate: p.learning_rate,
+        amp_kp_z: a[0][0],
+        amp_ki_z: a[0][1],
+        amp_kd_z: a[0][2],
+        amp_kp_alpha: a[1][0],
+        amp_ki_alpha: a[1][1],
+        amp_kd_alpha: a[1][2],
+        amp_kp_beta: a[2][0],
+        amp_ki_beta: a[2][1],
+        amp_kd_beta: a[2][2],
+        force_min_1: p.force_min[0],
+        force_min_2: p.force_min[1],
+        force_min_3: p.force_min[2],
+        force_min_4: p.force_min[3],
+        force_max_1: p.force_max[0],
+        force_max_2: p.force_max[1],
+        force_max_3: p.force_max[2],
+        force_max_4: p.force_max[3],
+        force_limit_1: p.force_limit[0],
+        force_limit_2: p.force_limit[1],
+        force_limit_3: p.force_limit[2],
+        force_limit_4: p.force_limit[3],
+    }
 }
 
 /// The name of a [`crate::frames::RejectionReason`] wire value.
@@ -367,6 +442,9 @@ fn write(rec: &mut Recorder, r: &Record, scenario: &Scenario) -> Result<(), Reco
                 limit: e.limit,
             },
         )?;
+    }
+    if let (Some((sequence, refused)), Some(p)) = (r.steering.parameters, &r.steering.in_effect) {
+        rec.write(ns, &parameter_sample(r, sequence, refused, p))?;
     }
     if let Some(s) = &r.status
         && let Ok(p) = pose(&s.task)

@@ -26,7 +26,20 @@
 //!    `reference_position`) ([`RejectionReason::Discontinuous`]; value: the
 //!    step, limit: the allowed step).
 //!
-//! **After a refusal** the daemon holds the position of the reference in
+//! ## Parameter updates ([`parameter_tuning`])
+//! Version, defined group bits and an increasing sequence are checked
+//! here; the values by pm-core's own validation
+//! ([`pm_core::control::hybrid::HybridController::retune`]): a group out of
+//! range, or one that does not fit the running position law (PID gains for
+//! the BP-network controller, BP-network settings for the PID), refuses the
+//! whole update with [`RejectionReason::InvalidParameter`] and the group's
+//! `PARAM_*` bit as index. The daemon drains the service at the start of a
+//! cycle (a cycle boundary); an accepted update's command of that cycle is
+//! the old parameters' (and, on the absorbed state, the new ones'), and the
+//! new parameters act from the next cycle on ([`pm_core::control::tuning`]:
+//! bumpless).
+//!
+//! **After a refusal** of a reference sample the daemon holds the position of the reference in
 //! effect with zero velocity and acceleration ([`Reference::hold`]): a
 //! sample refused in motion must not leave a velocity feed-forward acting
 //! on a position that no longer moves. The position is continuous; the
@@ -34,10 +47,19 @@
 //! position and the last accepted sample's timestamp.
 
 use crate::config::ReferenceConfig;
-use crate::frames::{ReferenceInput, Rejection, RejectionReason, WIRE_VERSION};
+use crate::frames::{
+    PARAM_ALL, PARAM_BP_NETWORK, PARAM_DISTRIBUTION, PARAM_FORCE_LAW, PARAM_FORCE_LIMIT,
+    PARAM_PID_GAINS, ParameterUpdate, ReferenceInput, Rejection, RejectionReason, WIRE_VERSION,
+};
+use nalgebra::Vector3;
+use pm_core::control::bp_network::Amplification;
+use pm_core::control::hybrid::{DesiredForces, HybridConfig, PositionLaw};
+use pm_core::control::pid::PidGains;
+use pm_core::control::tuning::{RetuneError, Tuning, TuningGroup};
+use pm_core::distribution::ForceBounds;
 use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::trajectory::Reference;
-use pm_core::{Params, Real, TaskVector};
+use pm_core::{JointVector, Params, Real, TaskVector};
 
 /// A [`Rejection`] of the frame `sequence`.
 #[must_use]
@@ -178,6 +200,141 @@ pub fn check_reference(
         }
     }
     Ok(reference)
+}
+
+/// The [`ParameterUpdate`] group bit of a [`TuningGroup`].
+#[must_use]
+pub const fn group_bit(group: TuningGroup) -> u32 {
+    match group {
+        TuningGroup::ForceLaw => PARAM_FORCE_LAW,
+        TuningGroup::PidGains => PARAM_PID_GAINS,
+        TuningGroup::BpNetwork => PARAM_BP_NETWORK,
+        TuningGroup::Distribution => PARAM_DISTRIBUTION,
+        TuningGroup::ForceLimit => PARAM_FORCE_LIMIT,
+    }
+}
+
+/// The [`Tuning`] of a parameter update whose previous accepted sequence
+/// was `last`: version, sequence and group bits are checked here, the
+/// values by the controller ([`pm_core::control::hybrid::HybridController::retune`]).
+/// `force_min` and `force_max` all zero select the minimum-norm
+/// distribution, anything else the bounded one.
+///
+/// # Errors
+/// [`RejectionReason::Version`] (wrong version, or an undefined group bit:
+/// index = the bits), [`RejectionReason::Sequence`].
+pub fn parameter_tuning(update: &ParameterUpdate, last: Option<u64>) -> Result<Tuning, Rejection> {
+    let refuse = |reason, index, value: Real, limit: Real| {
+        rejection(update.sequence, reason, index, value, limit)
+    };
+    if update.version != WIRE_VERSION {
+        return Err(refuse(
+            RejectionReason::Version,
+            0,
+            Real::from(update.version),
+            Real::from(WIRE_VERSION),
+        ));
+    }
+    if update.groups & !PARAM_ALL != 0 {
+        return Err(refuse(
+            RejectionReason::Version,
+            update.groups & !PARAM_ALL,
+            Real::NAN,
+            Real::NAN,
+        ));
+    }
+    if let Some(last) = last
+        && update.sequence <= last
+    {
+        return Err(refuse(
+            RejectionReason::Sequence,
+            0,
+            update.sequence as Real,
+            last as Real,
+        ));
+    }
+    let has = |bit| update.groups & bit != 0;
+    let u = update;
+    Ok(Tuning {
+        force_law: has(PARAM_FORCE_LAW).then_some((u.force_kv, u.force_ki)),
+        pid_gains: has(PARAM_PID_GAINS).then(|| PidGains {
+            kp: Vector3::from_fn(|i, _| u.pid_gains[i][0]),
+            ki: Vector3::from_fn(|i, _| u.pid_gains[i][1]),
+            kd: Vector3::from_fn(|i, _| u.pid_gains[i][2]),
+        }),
+        network: has(PARAM_BP_NETWORK).then(|| {
+            (
+                u.learning_rate,
+                u.amplification
+                    .map(|[k_p, k_i, k_d]| Amplification::PerTerm { k_p, k_i, k_d }),
+            )
+        }),
+        desired_forces: has(PARAM_DISTRIBUTION).then(|| {
+            if u.force_min == [0.0; 4] && u.force_max == [0.0; 4] {
+                DesiredForces::MinimumNorm
+            } else {
+                DesiredForces::Bounded(ForceBounds {
+                    min: JointVector::from(u.force_min),
+                    max: JointVector::from(u.force_max),
+                })
+            }
+        }),
+        force_limit: has(PARAM_FORCE_LIMIT).then(|| JointVector::from(u.force_limit)),
+    })
+}
+
+/// The refusal of `update` by the controller.
+#[must_use]
+pub fn retune_rejection(update: &ParameterUpdate, e: &RetuneError) -> Rejection {
+    rejection(
+        update.sequence,
+        RejectionReason::InvalidParameter,
+        group_bit(e.group),
+        Real::NAN,
+        Real::NAN,
+    )
+}
+
+/// Every tunable value of `config` as a [`ParameterUpdate`] (`groups`:
+/// the groups that apply to its position law), for the recording.
+#[must_use]
+pub fn parameters_in_effect(config: &HybridConfig, sequence: u64) -> ParameterUpdate {
+    let nan3 = [[Real::NAN; 3]; 3];
+    let (law_bit, pid_gains, learning_rate, amplification) = match &config.position {
+        PositionLaw::JointPid(p) => (
+            PARAM_PID_GAINS,
+            core::array::from_fn(|i| [p.gains.kp[i], p.gains.ki[i], p.gains.kd[i]]),
+            Real::NAN,
+            nan3,
+        ),
+        PositionLaw::BpNetwork(n) => (
+            PARAM_BP_NETWORK,
+            nan3,
+            n[0].learning_rate,
+            n.map(|c| match c.amplification {
+                Amplification::PerTerm { k_p, k_i, k_d } => [k_p, k_i, k_d],
+                Amplification::Single(k) => [k; 3],
+            }),
+        ),
+    };
+    let (force_min, force_max) = match config.desired_forces {
+        DesiredForces::MinimumNorm => ([0.0; 4], [0.0; 4]),
+        DesiredForces::Bounded(b) => (b.min.into(), b.max.into()),
+    };
+    ParameterUpdate {
+        version: WIRE_VERSION,
+        groups: PARAM_ALL & !(PARAM_PID_GAINS | PARAM_BP_NETWORK) | law_bit,
+        sequence,
+        timestamp_ns: 0,
+        force_kv: config.force_law.kv,
+        force_ki: config.force_law.ki,
+        pid_gains,
+        learning_rate,
+        amplification,
+        force_min,
+        force_max,
+        force_limit: config.force_limit.into(),
+    }
 }
 
 #[cfg(test)]

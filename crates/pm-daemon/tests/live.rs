@@ -5,10 +5,18 @@
 
 mod common;
 
-use common::{WAIT, daemon, dir_with_config, unique};
+use common::{WAIT, daemon, dir_with_config, lift, unique};
 use core::time::Duration;
-use pm_daemon::frames::{CycleFrame, DaemonStatus, DriveCommand};
-use pm_daemon::services::{MonitorPorts, Sub, create_node};
+use pm_core::Params;
+use pm_core::control::bp_network::Amplification;
+use pm_core::control::hybrid::{HybridConfig, PositionLaw};
+use pm_daemon::clock::monotonic_ns;
+use pm_daemon::frames::{
+    CycleFrame, DaemonStatus, DriveCommand, PARAM_BP_NETWORK, PARAM_FORCE_LAW, PARAM_PID_GAINS,
+    ParameterUpdate, ReferenceInput, RejectionReason, WIRE_VERSION,
+};
+use pm_daemon::services::{MonitorPorts, SteeringPorts, Sub, create_node, send};
+use pm_sim::recording::Recording;
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -89,4 +97,219 @@ fn cycle_frames_number_every_cycle_and_match_the_commands() {
     );
     let last = statuses.last().expect("statuses");
     assert!(last.cycles >= frames.last().unwrap().sequence, "{last:?}");
+}
+
+/// A parameter update of `groups` with the frame's other values zero.
+fn update(sequence: u64, groups: u32) -> ParameterUpdate {
+    ParameterUpdate {
+        version: WIRE_VERSION,
+        groups,
+        sequence,
+        timestamp_ns: monotonic_ns(),
+        force_kv: 0.0,
+        force_ki: 0.0,
+        pid_gains: [[0.0; 3]; 3],
+        learning_rate: 0.0,
+        amplification: [[0.0; 3]; 3],
+        force_min: [0.0; 4],
+        force_max: [0.0; 4],
+        force_limit: [0.0; 4],
+    }
+}
+
+/// The steering services against a running daemon (BP-network PID,
+/// external reference, 200 Hz): a streamed smooth lift is followed; seven bad
+/// samples are each refused with their reason and index, seen in the
+/// status and in the recording; a PID gain change is applied at a cycle
+/// boundary: new amplification and force law (status, cycle frames and
+/// `/parameters` agree on the cycle)
+/// with the command continuous across it; two bad updates are refused.
+#[test]
+fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
+    let (dir, cfg) = dir_with_config(&format!("{BASE}[reference]\nsource = \"external\"\n"));
+    let names = unique("steer");
+    let (node, _) = create_node("test-steering", Some(&names.domain)).unwrap();
+    let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
+    let steering = SteeringPorts::open(&node, &names.prefix).unwrap();
+    let out = dir.path().join("run.mcap");
+    let mut daemon = daemon(&cfg, &names, &out, &["--duration", "2.5"]);
+    daemon.wait_line("state: running");
+    let PositionLaw::BpNetwork(networks) =
+        HybridConfig::proposed(Params::paper()).unwrap().position
+    else {
+        unreachable!()
+    };
+    let mut new_gains = [[0.0; 3]; 3];
+    for (row, n) in new_gains.iter_mut().zip(&networks) {
+        let Amplification::PerTerm { k_p, k_i, k_d } = n.amplification else {
+            unreachable!()
+        };
+        *row = [1.3 * k_p, 2.0 * k_i, 0.8 * k_d];
+    }
+    // (reason, index) expected for each bad sample, by its sequence.
+    let mut expected: BTreeMap<u64, (RejectionReason, Option<u32>)> = BTreeMap::new();
+    let (mut frames, mut statuses) = (Vec::new(), Vec::new());
+    let (mut sequence, mut last_good, mut bad_sent, mut updates_sent) = (0, 0, 0, 0);
+    let t0 = monotonic_ns();
+    let until = Instant::now() + WAIT;
+    while daemon.wait_exit_timeout(Duration::from_millis(5)).is_none() {
+        assert!(Instant::now() < until, "the run did not end");
+        drain_all(&monitor.cycle, &mut frames);
+        drain_all(&monitor.status, &mut statuses);
+        let now = monotonic_ns();
+        let t = (now - t0) as f64 * 1e-9;
+        sequence += 1;
+        let mut frame = ReferenceInput::new(sequence, now, &lift(0.005, 0.5, t));
+        let slot = ((t - 0.6) / 0.08).floor();
+        if (0.0..7.0).contains(&slot) && slot as usize == bad_sent {
+            bad_sent += 1;
+            let (reason, index) = match slot as usize {
+                0 => {
+                    frame.version = 9;
+                    (RejectionReason::Version, Some(0))
+                }
+                1 => {
+                    frame.velocity[2] = f64::NAN;
+                    (RejectionReason::NotFinite, Some(5))
+                }
+                2 => {
+                    frame.velocity[1] = 3.0;
+                    (RejectionReason::VelocityLimit, Some(1))
+                }
+                3 => {
+                    frame.acceleration[0] = 0.5;
+                    (RejectionReason::AccelerationLimit, Some(0))
+                }
+                4 => {
+                    frame.position[0] = 1.3;
+                    (RejectionReason::OutOfStroke, None)
+                }
+                5 => {
+                    frame.position[0] += 0.005;
+                    (RejectionReason::Discontinuous, Some(0))
+                }
+                _ => {
+                    frame.sequence = last_good;
+                    (RejectionReason::Sequence, Some(0))
+                }
+            };
+            expected.insert(frame.sequence, (reason, index));
+        } else {
+            last_good = sequence;
+        }
+        send(&steering.reference, frame).unwrap();
+        let at = [0.25, 1.5, 1.7];
+        if updates_sent < 3 && t >= at[updates_sent] {
+            updates_sent += 1;
+            let u = match updates_sent {
+                1 => ParameterUpdate {
+                    learning_rate: 0.005,
+                    amplification: new_gains,
+                    force_kv: 0.3,
+                    force_ki: 80.0,
+                    ..update(1, PARAM_BP_NETWORK | PARAM_FORCE_LAW)
+                },
+                // Joint-PID gains for the BP-network controller.
+                2 => ParameterUpdate {
+                    pid_gains: [[1.0; 3]; 3],
+                    ..update(2, PARAM_PID_GAINS)
+                },
+                _ => ParameterUpdate {
+                    force_kv: 0.5,
+                    force_ki: -1.0,
+                    ..update(3, PARAM_FORCE_LAW)
+                },
+            };
+            send(&steering.parameters, u).unwrap();
+        }
+    }
+    drain_all(&monitor.cycle, &mut frames);
+    drain_all(&monitor.status, &mut statuses);
+    assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
+    assert_eq!((bad_sent, updates_sent), (7, 3), "the run ended early");
+
+    // Every bad sample was refused with its reason and index.
+    let seen: BTreeMap<u64, (u32, u32)> = statuses
+        .iter()
+        .map(|s| {
+            let r = s.reference_rejection;
+            (r.sequence, (r.reason, r.index))
+        })
+        .collect();
+    for (seq, (reason, index)) in &expected {
+        let (r, i) = seen
+            .get(seq)
+            .unwrap_or_else(|| panic!("sample {seq} ({reason:?}) not refused: {seen:?}"));
+        assert_eq!(*r, *reason as u32, "sample {seq}");
+        if let Some(index) = index {
+            assert_eq!(i, index, "sample {seq}");
+        }
+    }
+    let last = statuses.last().unwrap();
+    assert_eq!(last.reference_rejected, 7, "{last:?}");
+    assert!(last.reference_accepted > 300, "{last:?}");
+
+    // The gain change: status, cycle frames and recording agree.
+    let applied = statuses
+        .iter()
+        .find(|s| s.parameter_sequence == 1)
+        .expect("update 1 applied");
+    let cycle = applied.parameter_cycle;
+    let at = frames
+        .iter()
+        .position(|f| f.sequence == cycle)
+        .expect("frame");
+    let around: Vec<(u64, u64)> = frames[at - 2..at + 3]
+        .iter()
+        .map(|f| (f.sequence, f.parameter_sequence))
+        .collect();
+    assert_eq!(frames[at - 1].parameter_sequence, 0, "{cycle}: {around:?}");
+    assert_eq!(frames[at].parameter_sequence, 1, "{cycle}: {around:?}");
+    let step = |j: usize| {
+        (0..4)
+            .map(|i| (frames[j].command_force[i] - frames[j - 1].command_force[i]).abs())
+            .fold(0.0, f64::max)
+    };
+    let usual = (at - 20..at).map(step).fold(0.0, f64::max);
+    let across = step(at).max(step(at + 1));
+    println!("|ΔΓ| across the switch {across:.4} N, the 20 cycles before at most {usual:.4} N");
+    assert!(across <= usual + 0.05, "{across} vs {usual}");
+    assert_eq!(last.parameter_sequence, 1);
+    assert_eq!(last.parameter_rejected, 2);
+    assert_eq!(last.parameter_rejection.sequence, 3);
+    assert_eq!(last.parameter_rejection.index, PARAM_FORCE_LAW);
+
+    let rec = Recording::read(&out).unwrap();
+    let p = &rec.parameters;
+    assert_eq!(p.len(), 3, "{p:?}");
+    assert_eq!(
+        (p[0].sequence, p[0].cycle, p[0].outcome.as_str()),
+        (1, cycle, "applied")
+    );
+    assert_eq!(
+        (p[0].amp_kp_alpha, p[0].force_kv, p[0].learning_rate),
+        (new_gains[1][0], 0.3, 0.005)
+    );
+    assert_eq!(
+        (p[1].outcome.as_str(), p[1].index),
+        ("invalid-parameter", PARAM_PID_GAINS)
+    );
+    assert_eq!(p[1].amp_kd_beta, new_gains[2][2], "values in effect");
+    assert_eq!(
+        (p[2].outcome.as_str(), p[2].index),
+        ("invalid-parameter", PARAM_FORCE_LAW)
+    );
+    let recorded: Vec<u64> = rec
+        .reference_rejections
+        .iter()
+        .map(|r| r.sequence)
+        .collect();
+    assert_eq!(recorded, expected.keys().copied().collect::<Vec<_>>());
+    // The platform followed the lift.
+    let end = rec.task.last().unwrap();
+    let target = pm_core::trajectory::paper_trajectory(0.0).position[0] + 0.005;
+    assert!(
+        (end.z_d - target).abs() < 1e-12 && (end.z - target).abs() < 5e-4,
+        "{end:?}"
+    );
 }
