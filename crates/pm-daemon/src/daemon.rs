@@ -43,10 +43,10 @@
 
 use crate::alloc_count::thread_allocations;
 use crate::clock::{monotonic_ns, wait_readable};
-use crate::config::{Config, ReferenceSource, SafeCommand};
+use crate::config::{Config, ReferenceSource, SafeCommand, Start};
 use crate::frames::{
     CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, DriveMode, ENABLE_ALL, FrameError,
-    ParameterUpdate, ReferenceInput, Rejection, STATUS_BRAKED, STATUS_FAULT, WIRE_VERSION,
+    ParameterUpdate, ReferenceInput, Rejection, Request, STATUS_BRAKED, STATUS_FAULT, WIRE_VERSION,
     check_age, check_sequence,
 };
 use crate::record::{CycleTiming, Record, RecordSender, SteeringEvents};
@@ -54,7 +54,8 @@ use crate::services::{DaemonPorts, drain, send};
 use crate::state::{State, StateMachine, StopReason};
 use crate::stats::LoopStats;
 use crate::steering::{
-    ReferenceInEffect, check_reference, parameter_tuning, parameters_in_effect, retune_rejection,
+    ReferenceInEffect, RequestAction, check_reference, decide_request, parameter_tuning,
+    parameters_in_effect, retune_rejection,
 };
 use core::sync::atomic::{AtomicBool, Ordering};
 use iceoryx2::prelude::FileDescriptorBased;
@@ -170,6 +171,13 @@ pub struct Daemon<'a> {
     parameter_cycle: u64,
     parameter_rejected: u64,
     parameter_rejection: Rejection,
+    /// The last accepted request's sequence.
+    request_last: Option<u64>,
+    /// The last handled request's sequence.
+    request_sequence: u64,
+    request_rejection: Rejection,
+    /// A `REQUEST_ENABLE` was accepted (`[remote] start = "on-request"`).
+    enable_requested: bool,
 }
 
 impl core::fmt::Debug for Daemon<'_> {
@@ -244,6 +252,10 @@ impl<'a> Daemon<'a> {
             parameter_cycle: 0,
             parameter_rejected: 0,
             parameter_rejection: Rejection::default(),
+            request_last: None,
+            request_sequence: 0,
+            request_rejection: Rejection::default(),
+            enable_requested: false,
         })
     }
 
@@ -258,10 +270,14 @@ impl<'a> Daemon<'a> {
         let status_every = u64::from((self.config.run.rate_hz / 10).max(1));
         loop {
             let state = self.machine.state();
-            if state.stopped() && self.stopped_cycles >= LINGER_CYCLES {
+            let signalled = self.stop.load(Ordering::Relaxed);
+            // With `allow_clear_fault` a stopped daemon waits for a clear
+            // (or a signal) instead of exiting.
+            let may_clear = self.config.remote.allow_clear_fault && !signalled;
+            if state.stopped() && self.stopped_cycles >= LINGER_CYCLES && !may_clear {
                 break;
             }
-            if !state.stopped() && self.stop.load(Ordering::Relaxed) {
+            if !state.stopped() && signalled {
                 if state == State::Running {
                     self.machine.stop(StopReason::Signal);
                 } else {
@@ -393,6 +409,7 @@ impl<'a> Daemon<'a> {
         }
         self.last_used_sequence = Some(f.sequence);
         self.receive_parameters();
+        self.receive_requests(f);
         self.cycle_rejected = arrival.rejected;
         self.last_feedback = Some(*f);
         self.last_arrival_ns = wake_ns;
@@ -414,9 +431,13 @@ impl<'a> Daemon<'a> {
         let echoed = self
             .first_ready_command
             .is_some_and(|first| f.command_sequence >= first);
-        if echoed && !f.any_status(STATUS_FAULT) {
+        if echoed && !f.any_status(STATUS_FAULT) && !self.waiting_for_enable() {
             self.machine.handshake_done();
-            self.allocations_at_start = thread_allocations();
+            // From the first Running cycle of the process on (a clear does
+            // not restart the count).
+            if self.allocations_at_start == 0 {
+                self.allocations_at_start = thread_allocations();
+            }
             self.start_sequence = f.sequence;
             self.on_running_frame(f, wake_ns);
             return;
@@ -510,6 +531,78 @@ impl<'a> Daemon<'a> {
             }
             self.status_now = true;
         }
+    }
+
+    /// Drains `pm/<prefix>/request` at the start of a cycle with feedback
+    /// `f` and acts on each accepted request
+    /// ([`crate::steering::decide_request`], the state machine's docs).
+    fn receive_requests(&mut self, f: &DriveFeedback) {
+        loop {
+            let request: Request = match self.ports.request.receive() {
+                Ok(Some(sample)) => *sample,
+                Ok(None) => return,
+                Err(_) => {
+                    self.machine.stop(StopReason::Ipc);
+                    return;
+                }
+            };
+            let state = self.machine.state();
+            let outcome = decide_request(
+                &request,
+                self.request_last,
+                &self.config.remote,
+                state,
+                self.waiting_for_enable(),
+                !f.any_status(STATUS_FAULT),
+            );
+            self.request_sequence = request.sequence;
+            match outcome {
+                Ok(action) => {
+                    self.request_last = Some(request.sequence);
+                    match action {
+                        RequestAction::Stop => {
+                            self.machine.stop(StopReason::Request);
+                        }
+                        RequestAction::Enable => self.enable_requested = true,
+                        RequestAction::ClearFault => self.clear(),
+                    }
+                    self.events.request = Some((request.sequence, request.kind, None));
+                }
+                Err(rejection) => {
+                    self.request_rejection = rejection;
+                    self.events.request = Some((request.sequence, request.kind, Some(rejection)));
+                }
+            }
+            self.status_now = true;
+        }
+    }
+
+    /// Whether the daemon waits in Init/Ready for a `REQUEST_ENABLE`.
+    fn waiting_for_enable(&self) -> bool {
+        self.config.remote.start == Start::OnRequest
+            && !self.enable_requested
+            && matches!(self.machine.state(), State::Init | State::Ready)
+    }
+
+    /// An accepted `REQUEST_CLEAR_FAULT`: back to Ready with the
+    /// controller reset; the hand-shake and the run start again (an
+    /// external reference holds the pose where the platform stopped).
+    fn clear(&mut self) {
+        self.machine.reset();
+        self.machine.drives_seen();
+        self.controller.reset();
+        self.fault = None;
+        self.first_ready_command = None;
+        self.released = false;
+        self.stopped_cycles = 0;
+        self.missed = 0;
+        self.consecutive_rejected = 0;
+        self.force_repeats = (0, 0);
+        self.enable_requested = false;
+        self.last_wake_ns = None;
+        let sequence = self.reference.sequence;
+        self.reference = ReferenceInEffect::hold(self.last_task);
+        self.reference.sequence = sequence;
     }
 
     fn vision(&self, sequence: u64) -> Option<pm_core::control::hybrid::VisionPose> {
@@ -839,7 +932,8 @@ impl<'a> Daemon<'a> {
             parameter_cycle: self.parameter_cycle,
             parameter_rejected: self.parameter_rejected,
             parameter_rejection: self.parameter_rejection,
-            ..DaemonStatus::default()
+            request_sequence: self.request_sequence,
+            request_rejection: self.request_rejection,
         }
     }
 

@@ -462,7 +462,10 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
     report(config, &outcome, &written);
     let interrupted = stop.load(Ordering::Relaxed);
     Ok(ExitCode::from(match (outcome.state, outcome.reason) {
-        (State::SafeStop, Some(StopReason::Completed | StopReason::Signal)) => 0,
+        (
+            State::SafeStop,
+            Some(StopReason::Completed | StopReason::Signal | StopReason::Request),
+        ) => 0,
         (State::SafeStop, _) => EXIT_SAFE_STOP,
         (State::Fault, _) => EXIT_FAULT,
         // Interrupted during the hand-shake: nothing ran, nothing failed.

@@ -98,13 +98,15 @@ pub struct SteeringEvents {
     pub parameters: Option<(u64, Option<Rejection>)>,
     /// With [`Self::parameters`]: every tunable value in effect after it.
     pub in_effect: Option<ParameterUpdate>,
+    /// The last request handled this cycle: sequence, kind, refusal.
+    pub request: Option<(u64, u32, Option<Rejection>)>,
 }
 
 impl SteeringEvents {
     /// Whether anything happened.
     #[must_use]
     pub fn any(&self) -> bool {
-        self.reference_rejection.is_some() || self.parameters.is_some()
+        self.reference_rejection.is_some() || self.parameters.is_some() || self.request.is_some()
     }
 }
 
@@ -257,6 +259,14 @@ fn write_all(
                 "refused parameter update {sequence}: {} (group {})",
                 reason_name(e.reason),
                 e.index
+            ),
+            None => {}
+        }
+        match record.steering.request {
+            Some((sequence, kind, None)) => println!("request {sequence} (kind {kind}) accepted"),
+            Some((sequence, kind, Some(e))) => println!(
+                "refused request {sequence} (kind {kind}): {}",
+                reason_name(e.reason)
             ),
             None => {}
         }

@@ -7,10 +7,30 @@
 //!     │ signal / hand-shake timeout │                              ├──▶ SafeStop  end of trajectory, signal,
 //!     └─────────────▶ (exit)  ◀─────┘                              │              feedback timeout, rejected
 //!                                                                  │              frames, drives stopped
-//!                                                                  └──▶ Fault     controller fault, drive
-//!                                                                                 fault, start-pose mismatch,
-//!                                                                                 IPC failure
+//!     ▲                                                            └──▶ Fault     controller fault, drive
+//!     │                                                                           fault, start-pose mismatch,
+//!     │                                                                           IPC failure
+//!     └──── REQUEST_CLEAR_FAULT (allow_clear_fault, fresh valid feedback) ◀── SafeStop / Fault
 //! ```
+//!
+//! ## Steering requests (`pm/<prefix>/request`, `[remote]`)
+//! * `REQUEST_STOP`: always allowed; Running (or Init, Ready) → SafeStop
+//!   (reason `request`).
+//! * `REQUEST_ENABLE`: with `[remote] start = "on-request"` the daemon
+//!   stays in Ready after the hand-shake, sending disabled commands, until
+//!   an accepted enable; refused with `not-allowed` unless
+//!   `allow_enable`, with `wrong-state` outside Init/Ready or with
+//!   `start = "auto"`.
+//! * `REQUEST_CLEAR_FAULT`: refused with `not-allowed` unless
+//!   `allow_clear_fault`, with `wrong-state` outside SafeStop/Fault or when
+//!   the cause is not gone (the cycle's feedback frame must be valid and
+//!   free of drive faults). Accepted: [`StateMachine::reset`] → Init →
+//!   Ready at once (the drives are there), the controller reset, the
+//!   hand-shake again, the trajectory from its start (an external
+//!   reference: holding the pose where the platform stopped). With
+//!   `allow_clear_fault` a stopped daemon does not exit after its linger
+//!   cycles: it keeps sending the safe command, waiting for a clear,
+//!   until SIGINT/SIGTERM.
 //!
 //! * **Init**: ports open, no feedback yet; disabled commands only.
 //! * **Ready**: valid feedback frames arrive; the daemon sends disabled
@@ -24,8 +44,9 @@
 //!   stroke, say) are not waited for.
 //! * **SafeStop** and **Fault**: the safe command with every drive's enable
 //!   cleared (the drives brake). Both latch: no event leaves them but
-//!   [`StateMachine::reset`] (a new run: here, a new process). A fault
-//!   overrides a safe stop; nothing overrides a fault.
+//!   [`StateMachine::reset`] (a new process, or an accepted
+//!   `REQUEST_CLEAR_FAULT`). A fault overrides a safe stop; nothing
+//!   overrides a fault.
 
 use core::fmt;
 
@@ -97,6 +118,8 @@ pub enum StopReason {
     /// bit for bit for `watchdog.stuck_force_periods` frames while the
     /// drives were released (SafeStop).
     StuckSensor = 10,
+    /// A steering client's `REQUEST_STOP` (SafeStop).
+    Request = 11,
 }
 
 impl StopReason {
@@ -114,6 +137,7 @@ impl StopReason {
             Self::DriveFault => "drive-fault",
             Self::Ipc => "ipc",
             Self::StuckSensor => "stuck-sensor",
+            Self::Request => "request",
         }
     }
 

@@ -39,6 +39,11 @@
 //! new parameters act from the next cycle on ([`pm_core::control::tuning`]:
 //! bumpless).
 //!
+//! ## Requests ([`decide_request`])
+//! Enable, clear and stop, as the state machine's docs describe
+//! ([`crate::state`], *Steering requests*), with `[remote]` deciding what a
+//! client may do.
+//!
 //! **After a refusal** of a reference sample the daemon holds the position of the reference in
 //! effect with zero velocity and acceleration ([`Reference::hold`]): a
 //! sample refused in motion must not leave a velocity feed-forward acting
@@ -46,11 +51,13 @@
 //! next accepted sample is checked for continuity against the held
 //! position and the last accepted sample's timestamp.
 
-use crate::config::ReferenceConfig;
+use crate::config::{ReferenceConfig, Remote};
 use crate::frames::{
     PARAM_ALL, PARAM_BP_NETWORK, PARAM_DISTRIBUTION, PARAM_FORCE_LAW, PARAM_FORCE_LIMIT,
-    PARAM_PID_GAINS, ParameterUpdate, ReferenceInput, Rejection, RejectionReason, WIRE_VERSION,
+    PARAM_PID_GAINS, ParameterUpdate, REQUEST_CLEAR_FAULT, REQUEST_ENABLE, REQUEST_STOP,
+    ReferenceInput, Rejection, RejectionReason, Request, WIRE_VERSION,
 };
+use crate::state::State;
 use nalgebra::Vector3;
 use pm_core::control::bp_network::Amplification;
 use pm_core::control::hybrid::{DesiredForces, HybridConfig, PositionLaw};
@@ -337,6 +344,87 @@ pub fn parameters_in_effect(config: &HybridConfig, sequence: u64) -> ParameterUp
     }
 }
 
+/// What an accepted request does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RequestAction {
+    /// Leave Ready for Running (`[remote] start = "on-request"`).
+    Enable,
+    /// Back from SafeStop/Fault to Ready.
+    ClearFault,
+    /// SafeStop.
+    Stop,
+}
+
+/// Decides a request (the state machine's docs, *Steering requests*):
+/// `last` is the last handled request's sequence, `waiting` whether the
+/// daemon waits for an enable, `cause_gone` whether this cycle's feedback
+/// frame is valid and free of drive faults.
+///
+/// # Errors
+/// [`RejectionReason::Version`] (also an undefined kind: index = the
+/// kind), [`RejectionReason::Sequence`], [`RejectionReason::NotAllowed`],
+/// [`RejectionReason::WrongState`] (index: the state's wire value).
+pub fn decide_request(
+    request: &Request,
+    last: Option<u64>,
+    remote: &Remote,
+    state: State,
+    waiting: bool,
+    cause_gone: bool,
+) -> Result<RequestAction, Rejection> {
+    let refuse = |reason, index, value: Real, limit: Real| {
+        Err(rejection(request.sequence, reason, index, value, limit))
+    };
+    if request.version != WIRE_VERSION {
+        return refuse(
+            RejectionReason::Version,
+            0,
+            Real::from(request.version),
+            Real::from(WIRE_VERSION),
+        );
+    }
+    let action = match request.kind {
+        REQUEST_ENABLE => RequestAction::Enable,
+        REQUEST_CLEAR_FAULT => RequestAction::ClearFault,
+        REQUEST_STOP => RequestAction::Stop,
+        kind => return refuse(RejectionReason::Version, kind, Real::NAN, Real::NAN),
+    };
+    if let Some(last) = last
+        && request.sequence <= last
+    {
+        return refuse(
+            RejectionReason::Sequence,
+            0,
+            request.sequence as Real,
+            last as Real,
+        );
+    }
+    let wrong_state = || {
+        refuse(
+            RejectionReason::WrongState,
+            state as u32,
+            Real::NAN,
+            Real::NAN,
+        )
+    };
+    let not_allowed = || {
+        refuse(
+            RejectionReason::NotAllowed,
+            request.kind,
+            Real::NAN,
+            Real::NAN,
+        )
+    };
+    match action {
+        RequestAction::Stop => Ok(action),
+        RequestAction::Enable if !remote.allow_enable => not_allowed(),
+        RequestAction::Enable if !waiting => wrong_state(),
+        RequestAction::ClearFault if !remote.allow_clear_fault => not_allowed(),
+        RequestAction::ClearFault if !(state.stopped() && cause_gone) => wrong_state(),
+        RequestAction::Enable | RequestAction::ClearFault => Ok(action),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -462,5 +550,108 @@ mod tests {
         s.accepted(&moving, moving.reference());
         s.refused();
         assert_eq!(s.reference, Reference::hold(moving.reference().position));
+    }
+
+    #[test]
+    fn requests_follow_the_remote_configuration() {
+        let request = |kind, sequence| Request {
+            version: WIRE_VERSION,
+            kind,
+            sequence,
+            timestamp_ns: 0,
+        };
+        let closed = Remote::default();
+        let open = Remote {
+            start: crate::config::Start::OnRequest,
+            allow_enable: true,
+            allow_clear_fault: true,
+        };
+        let reason = |r: Result<RequestAction, Rejection>| {
+            RejectionReason::from_wire(r.unwrap_err().reason).unwrap()
+        };
+        let stop = request(REQUEST_STOP, 1);
+        assert_eq!(
+            decide_request(&stop, None, &closed, State::Running, false, true),
+            Ok(RequestAction::Stop)
+        );
+        let enable = request(REQUEST_ENABLE, 2);
+        let clear = request(REQUEST_CLEAR_FAULT, 3);
+        assert_eq!(
+            reason(decide_request(
+                &enable,
+                None,
+                &closed,
+                State::Ready,
+                true,
+                true
+            )),
+            RejectionReason::NotAllowed
+        );
+        assert_eq!(
+            reason(decide_request(
+                &clear,
+                None,
+                &closed,
+                State::SafeStop,
+                false,
+                true
+            )),
+            RejectionReason::NotAllowed
+        );
+        assert_eq!(
+            decide_request(&enable, None, &open, State::Ready, true, true),
+            Ok(RequestAction::Enable)
+        );
+        assert_eq!(
+            reason(decide_request(
+                &enable,
+                None,
+                &open,
+                State::Running,
+                false,
+                true
+            )),
+            RejectionReason::WrongState
+        );
+        assert_eq!(
+            reason(decide_request(
+                &clear,
+                None,
+                &open,
+                State::Running,
+                false,
+                true
+            )),
+            RejectionReason::WrongState
+        );
+        assert_eq!(
+            reason(decide_request(
+                &clear,
+                None,
+                &open,
+                State::Fault,
+                false,
+                false
+            )),
+            RejectionReason::WrongState,
+            "the cause is not gone"
+        );
+        assert_eq!(
+            decide_request(&clear, None, &open, State::Fault, false, true),
+            Ok(RequestAction::ClearFault)
+        );
+        assert_eq!(
+            reason(decide_request(
+                &clear,
+                Some(3),
+                &open,
+                State::Fault,
+                false,
+                true
+            )),
+            RejectionReason::Sequence
+        );
+        let e = decide_request(&request(9, 4), None, &open, State::Fault, false, true).unwrap_err();
+        assert_eq!((e.reason, e.index), (RejectionReason::Version as u32, 9));
     }
 }

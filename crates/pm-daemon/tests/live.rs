@@ -13,9 +13,11 @@ use pm_core::control::hybrid::{HybridConfig, PositionLaw};
 use pm_daemon::clock::monotonic_ns;
 use pm_daemon::frames::{
     CycleFrame, DaemonStatus, DriveCommand, PARAM_BP_NETWORK, PARAM_FORCE_LAW, PARAM_PID_GAINS,
-    ParameterUpdate, ReferenceInput, RejectionReason, WIRE_VERSION,
+    ParameterUpdate, REQUEST_CLEAR_FAULT, REQUEST_ENABLE, REQUEST_STOP, ReferenceInput,
+    RejectionReason, Request, WIRE_VERSION,
 };
 use pm_daemon::services::{MonitorPorts, SteeringPorts, Sub, create_node, send};
+use pm_daemon::state::{State, StopReason};
 use pm_sim::recording::Recording;
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -312,4 +314,155 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
         (end.z_d - target).abs() < 1e-12 && (end.z - target).abs() < 5e-4,
         "{end:?}"
     );
+}
+
+/// Polls the status until `until` holds for one (bounded by [`WAIT`]).
+fn wait_status(
+    monitor: &MonitorPorts,
+    seen: &mut Vec<DaemonStatus>,
+    what: &str,
+    until: impl Fn(&DaemonStatus) -> bool,
+) -> DaemonStatus {
+    let deadline = Instant::now() + WAIT;
+    loop {
+        let from = seen.len();
+        drain_all(&monitor.status, seen);
+        if let Some(s) = seen[from..].iter().find(|s| until(s)) {
+            return *s;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no status with {what}: {:?}",
+            seen.last()
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn request(kind: u32, sequence: u64) -> Request {
+    Request {
+        version: WIRE_VERSION,
+        kind,
+        sequence,
+        timestamp_ns: monotonic_ns(),
+    }
+}
+
+/// `[remote]` closed (the default): enable and clear are refused with
+/// `not-allowed`; stop is always allowed and ends the run in SafeStop
+/// (reason `request`, exit code 0).
+#[test]
+fn requests_are_refused_unless_the_configuration_allows_them() {
+    let (dir, cfg) = dir_with_config(&format!("{BASE}[recording]\nenabled = false\n"));
+    let names = unique("closed");
+    let (node, _) = create_node("test-steering", Some(&names.domain)).unwrap();
+    let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
+    let steering = SteeringPorts::open(&node, &names.prefix).unwrap();
+    let out = dir.path().join("run.mcap");
+    let mut daemon = daemon(&cfg, &names, &out, &["--duration", "30"]);
+    daemon.wait_line("state: running");
+    let mut seen = Vec::new();
+    for (kind, sequence) in [(REQUEST_ENABLE, 1), (REQUEST_CLEAR_FAULT, 2)] {
+        send(&steering.request, request(kind, sequence)).unwrap();
+        let s = wait_status(&monitor, &mut seen, "the refusal", |s| {
+            s.request_sequence == sequence
+        });
+        let r = s.request_rejection;
+        assert_eq!(
+            (r.sequence, r.reason, r.index),
+            (sequence, RejectionReason::NotAllowed as u32, kind)
+        );
+        assert_eq!(s.state, State::Running as u32);
+    }
+    send(&steering.request, request(REQUEST_STOP, 3)).unwrap();
+    let s = wait_status(&monitor, &mut seen, "the stop", |s| s.request_sequence == 3);
+    assert_eq!(
+        (s.state, s.reason),
+        (State::SafeStop as u32, StopReason::Request as u32)
+    );
+    assert_eq!(s.request_rejection.sequence, 2, "the stop was not refused");
+    assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
+    assert!(
+        daemon.output().contains("reason: request"),
+        "{}",
+        daemon.output()
+    );
+}
+
+/// `[remote] start = "on-request"` with enable and clear allowed: the
+/// daemon waits in Ready (drives braked) until an enable, runs, stops on
+/// request, waits in SafeStop instead of exiting, refuses an enable there
+/// (`wrong-state`), clears back to Ready and runs again after a second
+/// enable; SIGTERM ends it.
+#[test]
+fn enable_on_request_and_clear_after_a_safe_stop() {
+    let (dir, cfg) = dir_with_config(&format!(
+        "{BASE}[reference]\nsource = \"external\"\n[recording]\nenabled = false\n\
+         [remote]\nstart = \"on-request\"\nallow_enable = true\nallow_clear_fault = true\n"
+    ));
+    let names = unique("open");
+    let (node, _) = create_node("test-steering", Some(&names.domain)).unwrap();
+    let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
+    let steering = SteeringPorts::open(&node, &names.prefix).unwrap();
+    let out = dir.path().join("run.mcap");
+    let mut daemon = daemon(&cfg, &names, &out, &["--duration", "60"]);
+    let mut seen = Vec::new();
+    let ready = wait_status(&monitor, &mut seen, "Ready for 0.5 s", |s| {
+        s.state == State::Ready as u32 && s.cycles >= 100
+    });
+    assert_eq!(ready.state, State::Ready as u32);
+    assert!(
+        !daemon.output().contains("state: running"),
+        "{}",
+        daemon.output()
+    );
+    let mut cycle = Vec::new();
+    drain_all(&monitor.cycle, &mut cycle);
+    assert!(!cycle.is_empty(), "cycle frames in Ready");
+    assert!(
+        cycle.iter().all(|f| f.state == State::Ready as u32),
+        "no Running cycle before the enable"
+    );
+    let steps: [(u32, u64, Option<RejectionReason>, State); 6] = [
+        (
+            REQUEST_CLEAR_FAULT,
+            1,
+            Some(RejectionReason::WrongState),
+            State::Ready,
+        ),
+        (REQUEST_ENABLE, 2, None, State::Running),
+        (REQUEST_STOP, 3, None, State::SafeStop),
+        (
+            REQUEST_ENABLE,
+            4,
+            Some(RejectionReason::WrongState),
+            State::SafeStop,
+        ),
+        (REQUEST_CLEAR_FAULT, 5, None, State::Ready),
+        (REQUEST_ENABLE, 6, None, State::Running),
+    ];
+    for (kind, sequence, refused, state) in steps {
+        // Let the state settle (the drives release or brake) first.
+        std::thread::sleep(Duration::from_millis(300));
+        send(&steering.request, request(kind, sequence)).unwrap();
+        let s = wait_status(&monitor, &mut seen, "the answer", |s| {
+            s.request_sequence == sequence && s.state == state as u32
+        });
+        match refused {
+            Some(reason) => assert_eq!(
+                (s.request_rejection.sequence, s.request_rejection.reason),
+                (sequence, reason as u32)
+            ),
+            None => assert_ne!(s.request_rejection.sequence, sequence),
+        }
+    }
+    // Running again, and still running after a while (the hand-shake and
+    // the start-pose check passed).
+    std::thread::sleep(Duration::from_millis(500));
+    let s = wait_status(&monitor, &mut seen, "running", |s| s.request_sequence == 6);
+    assert_eq!(s.state, State::Running as u32, "{s:?}");
+    let runs = daemon.output().matches("state: running").count();
+    assert_eq!(runs, 2, "{}", daemon.output());
+    assert!(daemon.term());
+    assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
 }
