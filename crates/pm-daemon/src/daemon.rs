@@ -46,8 +46,8 @@ use crate::clock::{monotonic_ns, wait_readable};
 use crate::config::{Config, ReferenceSource, SafeCommand, Start};
 use crate::frames::{
     CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, DriveMode, ENABLE_ALL, FrameError,
-    ParameterUpdate, ReferenceInput, Rejection, Request, STATUS_BRAKED, STATUS_FAULT, WIRE_VERSION,
-    check_age, check_sequence,
+    ParameterUpdate, ReferenceInput, Rejection, RejectionReason, Request, STATUS_BRAKED,
+    STATUS_FAULT, WIRE_VERSION, check_age, check_sequence,
 };
 use crate::record::{CycleTiming, Record, RecordSender, SteeringEvents};
 use crate::services::{DaemonPorts, drain, send};
@@ -55,7 +55,7 @@ use crate::state::{State, StateMachine, StopReason};
 use crate::stats::LoopStats;
 use crate::steering::{
     ReferenceInEffect, RequestAction, check_reference, decide_request, parameter_tuning,
-    parameters_in_effect, retune_rejection,
+    parameters_in_effect, rejection, retune_rejection,
 };
 use core::sync::atomic::{AtomicBool, Ordering};
 use iceoryx2::prelude::FileDescriptorBased;
@@ -499,7 +499,8 @@ impl<'a> Daemon<'a> {
     /// Drains `pm/<prefix>/parameters` at the start of a cycle: each update
     /// is checked ([`crate::steering::parameter_tuning`]) and handed to the
     /// controller's [`HybridController::retune`], which applies it
-    /// bumplessly at this cycle's step.
+    /// bumplessly at this cycle's step (in Init and Ready: at the run's
+    /// first step). Refused with `wrong-state` in SafeStop and Fault.
     fn receive_parameters(&mut self) {
         loop {
             let update: ParameterUpdate = match self.ports.parameters.receive() {
@@ -511,7 +512,19 @@ impl<'a> Daemon<'a> {
                 }
             };
             let last = (self.parameter_sequence > 0).then_some(self.parameter_sequence);
+            let state = self.machine.state();
             let outcome = parameter_tuning(&update, last).and_then(|tuning| {
+                // Stopped, the controller does not step, and a clear
+                // resets it: an update would not take effect when it says.
+                if state.stopped() {
+                    return Err(rejection(
+                        update.sequence,
+                        RejectionReason::WrongState,
+                        state as u32,
+                        Real::NAN,
+                        Real::NAN,
+                    ));
+                }
                 self.controller
                     .retune(&tuning)
                     .map_err(|e| retune_rejection(&update, &e))

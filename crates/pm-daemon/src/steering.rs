@@ -37,7 +37,10 @@
 //! cycle (a cycle boundary); an accepted update's command of that cycle is
 //! the old parameters' (and, on the absorbed state, the new ones'), and the
 //! new parameters act from the next cycle on ([`pm_core::control::tuning`]:
-//! bumpless).
+//! bumpless). In Init and Ready an update takes effect at the run's first
+//! step; in SafeStop and Fault it is refused ([`RejectionReason::WrongState`],
+//! index: the state), since the controller does not step and a clear
+//! resets it.
 //!
 //! ## Requests ([`decide_request`])
 //! Enable, clear and stop, as the state machine's docs describe

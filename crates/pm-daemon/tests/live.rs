@@ -392,8 +392,9 @@ fn requests_are_refused_unless_the_configuration_allows_them() {
 /// `[remote] start = "on-request"` with enable and clear allowed: the
 /// daemon waits in Ready (drives braked) until an enable, runs, stops on
 /// request, waits in SafeStop instead of exiting, refuses an enable there
-/// (`wrong-state`), clears back to Ready and runs again after a second
-/// enable; SIGTERM ends it.
+/// (`wrong-state`) and a parameter update (`wrong-state`), clears back to
+/// Ready and runs again after a second enable, where the update is
+/// accepted; SIGTERM ends it.
 #[test]
 fn enable_on_request_and_clear_after_a_safe_stop() {
     let (dir, cfg) = dir_with_config(&format!(
@@ -455,12 +456,40 @@ fn enable_on_request_and_clear_after_a_safe_stop() {
             ),
             None => assert_ne!(s.request_rejection.sequence, sequence),
         }
+        if state == State::SafeStop && refused.is_none() {
+            // Stopped, a parameter update is refused (it could not take
+            // effect when it says).
+            let u = ParameterUpdate {
+                force_kv: 0.3,
+                force_ki: 80.0,
+                ..update(1, PARAM_FORCE_LAW)
+            };
+            send(&steering.parameters, u).unwrap();
+            let s = wait_status(&monitor, &mut seen, "the parameter refusal", |s| {
+                s.parameter_rejection.sequence == 1
+            });
+            assert_eq!(
+                (s.parameter_rejection.reason, s.parameter_rejection.index),
+                (RejectionReason::WrongState as u32, State::SafeStop as u32)
+            );
+        }
     }
     // Running again, and still running after a while (the hand-shake and
     // the start-pose check passed).
     std::thread::sleep(Duration::from_millis(500));
     let s = wait_status(&monitor, &mut seen, "running", |s| s.request_sequence == 6);
     assert_eq!(s.state, State::Running as u32, "{s:?}");
+    // Running again, the same update is accepted (a refused sequence does
+    // not count as the last one).
+    let u = ParameterUpdate {
+        force_kv: 0.3,
+        force_ki: 80.0,
+        ..update(1, PARAM_FORCE_LAW)
+    };
+    send(&steering.parameters, u).unwrap();
+    wait_status(&monitor, &mut seen, "the update applied", |s| {
+        s.parameter_sequence == 1
+    });
     let runs = daemon.output().matches("state: running").count();
     assert_eq!(runs, 2, "{}", daemon.output());
     assert!(daemon.term());
