@@ -43,18 +43,24 @@
 
 use crate::alloc_count::thread_allocations;
 use crate::clock::{monotonic_ns, wait_readable};
-use crate::config::{Config, ReferenceSource, SafeCommand};
+use crate::config::{Config, ReferenceSource, SafeCommand, Start};
 use crate::frames::{
-    DaemonStatus, DriveCommand, DriveFeedback, DriveMode, ENABLE_ALL, FrameError, STATUS_BRAKED,
+    CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, DriveMode, ENABLE_ALL, FrameError,
+    ParameterUpdate, ReferenceInput, Rejection, RejectionReason, Request, STATUS_BRAKED,
     STATUS_FAULT, WIRE_VERSION, check_age, check_sequence,
 };
-use crate::record::{CycleTiming, Record, RecordSender};
+use crate::record::{CycleTiming, Record, RecordSender, SteeringEvents};
 use crate::services::{DaemonPorts, drain, send};
 use crate::state::{State, StateMachine, StopReason};
 use crate::stats::LoopStats;
+use crate::steering::{
+    ReferenceInEffect, RequestAction, check_reference, decide_request, parameter_tuning,
+    parameters_in_effect, rejection, retune_rejection,
+};
 use core::sync::atomic::{AtomicBool, Ordering};
 use iceoryx2::prelude::FileDescriptorBased;
 use pm_core::control::hybrid::{Fault, HybridConfig, HybridController, Status};
+use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::trajectory::{Reference, paper_trajectory};
 use pm_core::{JointVector, Params, Real, TaskVector};
 use pm_sim::scenario::static_forces;
@@ -146,13 +152,32 @@ pub struct Daemon<'a> {
     start_sequence: u64,
     released: bool,
     last_task: TaskVector,
-    external_reference: Option<Reference>,
-    reference_sequence: Option<u64>,
+    reference: ReferenceInEffect,
+    reference_accepted: u64,
+    reference_rejected: u64,
+    reference_rejection: Rejection,
+    /// Steering events of this cycle, for the record.
+    events: SteeringEvents,
+    /// Publish the status at the end of this cycle (a refusal happened).
+    status_now: bool,
     stopped_cycles: u64,
     last_t: Real,
     allocations_at_start: u64,
     /// Limb 4's last force (bits) and the sequence of its first frame.
     force_repeats: (u64, u64),
+    /// `sequence` of the parameter update in effect (0: the configuration's).
+    parameter_sequence: u64,
+    /// The cycle at whose start it took effect.
+    parameter_cycle: u64,
+    parameter_rejected: u64,
+    parameter_rejection: Rejection,
+    /// The last accepted request's sequence.
+    request_last: Option<u64>,
+    /// The last handled request's sequence.
+    request_sequence: u64,
+    request_rejection: Rejection,
+    /// A `REQUEST_ENABLE` was accepted (`[remote] start = "on-request"`).
+    enable_requested: bool,
 }
 
 impl core::fmt::Debug for Daemon<'_> {
@@ -213,12 +238,24 @@ impl<'a> Daemon<'a> {
             start_sequence: 0,
             released: false,
             last_task: start,
-            external_reference: None,
-            reference_sequence: None,
+            reference: ReferenceInEffect::hold(start),
+            reference_accepted: 0,
+            reference_rejected: 0,
+            reference_rejection: Rejection::default(),
+            events: SteeringEvents::default(),
+            status_now: false,
             stopped_cycles: 0,
             last_t: 0.0,
             allocations_at_start: 0,
             force_repeats: (0, 0),
+            parameter_sequence: 0,
+            parameter_cycle: 0,
+            parameter_rejected: 0,
+            parameter_rejection: Rejection::default(),
+            request_last: None,
+            request_sequence: 0,
+            request_rejection: Rejection::default(),
+            enable_requested: false,
         })
     }
 
@@ -233,10 +270,14 @@ impl<'a> Daemon<'a> {
         let status_every = u64::from((self.config.run.rate_hz / 10).max(1));
         loop {
             let state = self.machine.state();
-            if state.stopped() && self.stopped_cycles >= LINGER_CYCLES {
+            let signalled = self.stop.load(Ordering::Relaxed);
+            // With `allow_clear_fault` a stopped daemon waits for a clear
+            // (or a signal) instead of exiting.
+            let may_clear = self.config.remote.allow_clear_fault && !signalled;
+            if state.stopped() && self.stopped_cycles >= LINGER_CYCLES && !may_clear {
                 break;
             }
-            if !state.stopped() && self.stop.load(Ordering::Relaxed) {
+            if !state.stopped() && signalled {
                 if state == State::Running {
                     self.machine.stop(StopReason::Signal);
                 } else {
@@ -261,7 +302,8 @@ impl<'a> Daemon<'a> {
                 None if matches!(self.machine.state(), State::Init | State::Ready) => break,
                 None => self.on_missed(),
             }
-            if self.cycle.is_multiple_of(status_every) {
+            if self.cycle.is_multiple_of(status_every) || self.status_now {
+                self.status_now = false;
                 self.publish_status();
             }
         }
@@ -366,6 +408,8 @@ impl<'a> Daemon<'a> {
             self.stats.skipped_frames += f.sequence - last - 1;
         }
         self.last_used_sequence = Some(f.sequence);
+        self.receive_parameters();
+        self.receive_requests(f);
         self.cycle_rejected = arrival.rejected;
         self.last_feedback = Some(*f);
         self.last_arrival_ns = wake_ns;
@@ -387,9 +431,13 @@ impl<'a> Daemon<'a> {
         let echoed = self
             .first_ready_command
             .is_some_and(|first| f.command_sequence >= first);
-        if echoed && !f.any_status(STATUS_FAULT) {
+        if echoed && !f.any_status(STATUS_FAULT) && !self.waiting_for_enable() {
             self.machine.handshake_done();
-            self.allocations_at_start = thread_allocations();
+            // From the first Running cycle of the process on (a clear does
+            // not restart the count).
+            if self.allocations_at_start == 0 {
+                self.allocations_at_start = thread_allocations();
+            }
             self.start_sequence = f.sequence;
             self.on_running_frame(f, wake_ns);
             return;
@@ -407,17 +455,167 @@ impl<'a> Daemon<'a> {
         match self.config.reference.source {
             ReferenceSource::Paper => paper_trajectory(t),
             ReferenceSource::External => {
-                if let Ok((Some(r), _)) = drain(&self.ports.reference)
-                    && r.validate().is_ok()
-                    && check_sequence(self.reference_sequence, r.sequence).is_ok()
-                {
-                    self.reference_sequence = Some(r.sequence);
-                    self.external_reference = Some(r.reference());
-                }
-                self.external_reference
-                    .unwrap_or_else(|| Reference::hold(paper_trajectory(0.0).position))
+                self.receive_references();
+                self.reference.reference
             }
         }
+    }
+
+    /// Checks every buffered reference sample in order
+    /// ([`crate::steering::check_reference`]); a refusal is counted,
+    /// latched in the status (published at once) and recorded, and the
+    /// position in effect is held.
+    fn receive_references(&mut self) {
+        loop {
+            let input: ReferenceInput = match self.ports.reference.receive() {
+                Ok(Some(sample)) => *sample,
+                Ok(None) => return,
+                Err(_) => {
+                    self.machine.stop(StopReason::Ipc);
+                    return;
+                }
+            };
+            match check_reference(
+                &input,
+                &self.reference,
+                &self.params,
+                &self.config.reference,
+            ) {
+                Ok(r) => {
+                    self.reference.accepted(&input, r);
+                    self.reference_accepted += 1;
+                }
+                Err(rejection) => {
+                    self.reference.refused();
+                    self.reference_rejected += 1;
+                    self.reference_rejection = rejection;
+                    self.events.reference_rejection = Some(rejection);
+                    self.status_now = true;
+                }
+            }
+        }
+    }
+
+    /// Drains `pm/<prefix>/parameters` at the start of a cycle: each update
+    /// is checked ([`crate::steering::parameter_tuning`]) and handed to the
+    /// controller's [`HybridController::retune`], which applies it
+    /// bumplessly at this cycle's step (in Init and Ready: at the run's
+    /// first step). Refused with `wrong-state` in SafeStop and Fault.
+    fn receive_parameters(&mut self) {
+        loop {
+            let update: ParameterUpdate = match self.ports.parameters.receive() {
+                Ok(Some(sample)) => *sample,
+                Ok(None) => return,
+                Err(_) => {
+                    self.machine.stop(StopReason::Ipc);
+                    return;
+                }
+            };
+            let last = (self.parameter_sequence > 0).then_some(self.parameter_sequence);
+            let state = self.machine.state();
+            let outcome = parameter_tuning(&update, last).and_then(|tuning| {
+                // Stopped, the controller does not step, and a clear
+                // resets it: an update would not take effect when it says.
+                if state.stopped() {
+                    return Err(rejection(
+                        update.sequence,
+                        RejectionReason::WrongState,
+                        state as u32,
+                        Real::NAN,
+                        Real::NAN,
+                    ));
+                }
+                self.controller
+                    .retune(&tuning)
+                    .map_err(|e| retune_rejection(&update, &e))
+            });
+            match outcome {
+                Ok(()) => {
+                    self.parameter_sequence = update.sequence;
+                    // This cycle's number (finish_cycle counts it from 1).
+                    self.parameter_cycle = self.cycle + 1;
+                    self.events.parameters = Some((update.sequence, None));
+                }
+                Err(rejection) => {
+                    self.parameter_rejected += 1;
+                    self.parameter_rejection = rejection;
+                    self.events.parameters = Some((update.sequence, Some(rejection)));
+                }
+            }
+            self.status_now = true;
+        }
+    }
+
+    /// Drains `pm/<prefix>/request` at the start of a cycle with feedback
+    /// `f` and acts on each accepted request
+    /// ([`crate::steering::decide_request`], the state machine's docs).
+    fn receive_requests(&mut self, f: &DriveFeedback) {
+        loop {
+            let request: Request = match self.ports.request.receive() {
+                Ok(Some(sample)) => *sample,
+                Ok(None) => return,
+                Err(_) => {
+                    self.machine.stop(StopReason::Ipc);
+                    return;
+                }
+            };
+            let state = self.machine.state();
+            let outcome = decide_request(
+                &request,
+                self.request_last,
+                &self.config.remote,
+                state,
+                self.waiting_for_enable(),
+                !f.any_status(STATUS_FAULT),
+            );
+            self.request_sequence = request.sequence;
+            match outcome {
+                Ok(action) => {
+                    self.request_last = Some(request.sequence);
+                    match action {
+                        RequestAction::Stop => {
+                            self.machine.stop(StopReason::Request);
+                        }
+                        RequestAction::Enable => self.enable_requested = true,
+                        RequestAction::ClearFault => self.clear(),
+                    }
+                    self.events.request = Some((request.sequence, request.kind, None));
+                }
+                Err(rejection) => {
+                    self.request_rejection = rejection;
+                    self.events.request = Some((request.sequence, request.kind, Some(rejection)));
+                }
+            }
+            self.status_now = true;
+        }
+    }
+
+    /// Whether the daemon waits in Init/Ready for a `REQUEST_ENABLE`.
+    fn waiting_for_enable(&self) -> bool {
+        self.config.remote.start == Start::OnRequest
+            && !self.enable_requested
+            && matches!(self.machine.state(), State::Init | State::Ready)
+    }
+
+    /// An accepted `REQUEST_CLEAR_FAULT`: back to Ready with the
+    /// controller reset; the hand-shake and the run start again (an
+    /// external reference holds the pose where the platform stopped).
+    fn clear(&mut self) {
+        self.machine.reset();
+        self.machine.drives_seen();
+        self.controller.reset();
+        self.fault = None;
+        self.first_ready_command = None;
+        self.released = false;
+        self.stopped_cycles = 0;
+        self.missed = 0;
+        self.consecutive_rejected = 0;
+        self.force_repeats = (0, 0);
+        self.enable_requested = false;
+        self.last_wake_ns = None;
+        let sequence = self.reference.sequence;
+        self.reference = ReferenceInEffect::hold(self.last_task);
+        self.reference.sequence = sequence;
     }
 
     fn vision(&self, sequence: u64) -> Option<pm_core::control::hybrid::VisionPose> {
@@ -621,12 +819,74 @@ impl<'a> Daemon<'a> {
         }
         self.cycle += 1;
         let reference = reference.unwrap_or_else(|| Reference::hold(self.last_task));
+        self.publish_cycle(
+            t,
+            feedback,
+            command.as_ref(),
+            sent_ns,
+            status.as_ref(),
+            &reference,
+            &timing,
+        );
         let rejected = rejected.or(self.cycle_rejected);
         let mut record = self.record(t, feedback, rejected, command, status, timing);
         record.reference = reference;
+        record.steering = core::mem::take(&mut self.events);
+        if let Some((sequence, _)) = record.steering.parameters {
+            record.steering.in_effect =
+                Some(parameters_in_effect(self.controller.config(), sequence));
+        }
         let every = u64::from(self.config.recording.every);
-        let always = !running || rejected.is_some();
+        let always = !running || rejected.is_some() || record.steering.any();
         self.send_record(&record, always || self.cycle.is_multiple_of(every));
+    }
+
+    /// Publishes this cycle's [`CycleFrame`] for monitors, after the
+    /// command went out (outside the timed part). A frame that cannot be
+    /// sent is lost; the loop never waits for a reader (the service's
+    /// overflow drops a slow reader's oldest frame).
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "one cycle's facts, gathered in one place"
+    )]
+    fn publish_cycle(
+        &self,
+        t: Real,
+        feedback: Option<&DriveFeedback>,
+        command: Option<&DriveCommand>,
+        sent_ns: Option<u64>,
+        status: Option<&Status>,
+        reference: &Reference,
+        timing: &CycleTiming,
+    ) {
+        let nan = [Real::NAN; 4];
+        let reference_lengths =
+            inverse_kinematics(&self.params, &reference.position).map_or(nan, |l| l.lengths.into());
+        let frame = CycleFrame {
+            version: WIRE_VERSION,
+            state: self.machine.state() as u32,
+            // Counted from 1 (this cycle included), as the status's `cycles`
+            // and the recording's `cycle`.
+            sequence: self.cycle,
+            timestamp_ns: sent_ns.unwrap_or_else(monotonic_ns),
+            t,
+            feedback_sequence: feedback.map_or(0, |f| f.sequence),
+            command_sequence: command.map_or(0, |c| c.sequence),
+            parameter_sequence: self.parameter_sequence,
+            lengths: feedback.map_or(nan, |f| f.length),
+            rates: feedback.map_or(nan, |f| f.rate),
+            measured_force: feedback.map_or(nan, |f| f.force),
+            command_force: command.map_or(nan, |c| c.force),
+            reference_lengths,
+            reference_position: reference.position.into(),
+            reference_velocity: reference.velocity.into(),
+            reference_acceleration: reference.acceleration.into(),
+            task: status.map_or(self.last_task, |s| s.task).into(),
+            jitter_ns: timing.jitter_ns,
+            compute_ns: timing.compute_ns,
+            latency_ns: timing.latency_ns,
+        };
+        let _ = send(&self.ports.cycle, frame);
     }
 
     fn record(
@@ -650,6 +910,7 @@ impl<'a> Daemon<'a> {
             status,
             fault: self.fault,
             timing,
+            steering: SteeringEvents::default(),
         }
     }
 
@@ -677,7 +938,15 @@ impl<'a> Daemon<'a> {
             jitter_ns: self.stats.jitter.summary(),
             compute_ns: self.stats.compute.summary(),
             latency_ns: self.stats.latency.summary(),
-            ..DaemonStatus::default()
+            reference_accepted: self.reference_accepted,
+            reference_rejected: self.reference_rejected,
+            reference_rejection: self.reference_rejection,
+            parameter_sequence: self.parameter_sequence,
+            parameter_cycle: self.parameter_cycle,
+            parameter_rejected: self.parameter_rejected,
+            parameter_rejection: self.parameter_rejection,
+            request_sequence: self.request_sequence,
+            request_rejection: self.request_rejection,
         }
     }
 
