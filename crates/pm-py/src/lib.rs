@@ -31,6 +31,7 @@ mod errors;
 mod forward_kinematics;
 mod inverse_kinematics;
 mod jacobian;
+mod live;
 mod params;
 mod pose;
 mod simulation;
@@ -56,5 +57,6 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     simulation::register(m)?;
     control::register(m)?;
     sweep::register(m)?;
+    live::register(m)?;
     Ok(())
 }
