@@ -97,6 +97,7 @@ from pmech._native import (
     task_force,
     task_from_rotation_height,
 )
+from pmech import live
 from pmech.recording import Recording, read_mcap
 from pmech.sweeps import plot_sweep_map, sweep
 from pmech.sweeps import read_csv as sweep_read_csv
@@ -145,6 +146,7 @@ __all__ = [
     "inverse_kinematics",
     "joint_jacobian",
     "kinetic_energy",
+    "live",
     "mass_matrix",
     "minimum_norm",
     "null_space",

@@ -73,6 +73,12 @@ __all__ = [
     "Reference",
     "paper_trajectory",
     "__version__",
+    "Live",
+    "LiveFrames",
+    "LiveError",
+    "ReferenceRejected",
+    "ParameterRejected",
+    "RequestRejected",
 ]
 
 __version__: Final[str]
@@ -532,3 +538,100 @@ def sweep_expand(spec: str, format: Literal["toml", "json"] = "toml") -> list[st
 def sweep_columns() -> list[str]: ...
 def sweep_run(run: str) -> dict[str, Any]: ...
 def sweep_local(runs: list[str], threads: int | None = None) -> list[dict[str, Any]]: ...
+
+# ---------------------------------------------------------------- live (pm-daemon)
+
+class LiveError(PmechError):
+    """A live connection to pm-daemon failed (services, closed, timeout, steering busy)."""
+
+class ReferenceRejected(LiveError):
+    """The daemon (or the local finiteness check) refused a reference sample."""
+
+    reason: str
+    index: int
+    value: float
+    limit: float
+    sequence: int
+    t: float | None
+
+class ParameterRejected(LiveError):
+    """The daemon refused a parameter update."""
+
+    reason: str
+    index: int
+    value: float
+    limit: float
+    sequence: int
+    t: float | None
+
+class RequestRejected(LiveError):
+    """The daemon refused a request (enable, clear fault, stop)."""
+
+    reason: str
+    index: int
+    value: float
+    limit: float
+    sequence: int
+    t: float | None
+
+_Columns: TypeAlias = dict[str, NDArray[Any]]
+
+@final
+class LiveFrames:
+    """Iterator over batches of new cycle frames (Live.frames)."""
+
+    def __iter__(self) -> LiveFrames: ...
+    def __next__(self) -> _Columns: ...
+    @property
+    def skipped(self) -> int: ...
+
+@final
+class Live:
+    """A live connection to a running pm-daemon: watch every cycle, steer what is safe."""
+
+    def __new__(cls, prefix: str, *, domain: str | None = None, capacity: int = 10000) -> Live: ...
+    @property
+    def prefix(self) -> str: ...
+    @property
+    def domain(self) -> str | None: ...
+    @property
+    def capacity(self) -> int: ...
+    @property
+    def closed(self) -> bool: ...
+    @property
+    def reference_active(self) -> bool: ...
+    def latest(self, n: int | None = None, source: Literal["cycle", "feedback", "command"] = "cycle") -> _Columns: ...
+    def counts(self) -> dict[str, dict[str, int]]: ...
+    def status(self, timeout: float | None = 2.0) -> dict[str, Any]: ...
+    def next_status(self, after: int, timeout: float | None = 2.0) -> dict[str, Any]: ...
+    def frames(self, timeout: float = 1.0, *, from_start: bool = False) -> LiveFrames: ...
+    def send_reference(
+        self,
+        t: _F64,
+        position: _F64,
+        velocity: _F64 | None = None,
+        acceleration: _F64 | None = None,
+        *,
+        rate: float | None = None,
+    ) -> int: ...
+    def wait_reference(self, timeout: float | None = None) -> int: ...
+    def set_parameters(
+        self,
+        *,
+        force_kv: float | None = None,
+        force_ki: float | None = None,
+        pid_gains: _F64 | None = None,
+        learning_rate: float | None = None,
+        amplification: _F64 | None = None,
+        force_bounds: _F64 | None = None,
+        force_limit: _F64 | None = None,
+    ) -> int: ...
+    def wait_parameters(self, sequence: int, timeout: float | None = 5.0) -> int: ...
+    def enable(self, timeout: float | None = 5.0) -> None: ...
+    def clear_fault(self, timeout: float | None = 5.0) -> None: ...
+    def stop(self, timeout: float | None = 5.0) -> None: ...
+    @staticmethod
+    def state_name(code: int) -> str: ...
+    def close(self) -> None: ...
+    def __enter__(self) -> Live: ...
+    def __exit__(self, *_args: object) -> bool: ...
