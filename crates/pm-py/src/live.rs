@@ -795,6 +795,7 @@ impl PyLive {
         timeout: Option<Duration>,
         ready: impl FnMut(&Rings) -> Option<u64> + Send,
     ) -> PyResult<Option<u64>> {
+        self.check_open()?;
         let shared = Arc::clone(&self.shared);
         py.detach(move || shared.wait_for(timeout, ready))
             .map_err(LiveError::new_err)
@@ -1006,7 +1007,8 @@ impl PyLive {
         self.domain.as_deref()
     }
 
-    /// Frames each ring holds at most.
+    /// Frames each ring holds at most. (After ``close()``, ``latest`` still
+    /// returns what the rings held; the waiting calls raise LiveError.)
     #[getter]
     fn capacity(&self) -> usize {
         self.capacity
