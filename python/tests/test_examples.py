@@ -10,6 +10,10 @@ import pytest
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 NOTEBOOKS = sorted(EXAMPLES.glob("*.ipynb"))
+# What each notebook prints when it worked.
+EXPECTED_TEXT = {"live.ipynb": "rejected by the daemon: out-of-stroke"}
+# Notebooks that start pm-daemon.
+NEEDS_DAEMON = {"live.ipynb"}
 
 
 def test_there_are_notebooks() -> None:
@@ -17,7 +21,10 @@ def test_there_are_notebooks() -> None:
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
-def test_notebook_runs(path: Path, tmp_path: Path) -> None:
+def test_notebook_runs(path: Path, tmp_path: Path, request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> None:
+    if path.name in NEEDS_DAEMON:
+        # The kernel inherits the environment: pmech.live.find_daemon() takes this binary.
+        monkeypatch.setenv("PMECH_DAEMON", str(request.getfixturevalue("daemon_exe")))
     notebook = nbformat.read(path, as_version=4)
     # "python3" is ipykernel's native kernel: this interpreter (the venv
     # with pmech installed).
@@ -34,4 +41,4 @@ def test_notebook_runs(path: Path, tmp_path: Path) -> None:
     # The notebook computed and plotted something.
     assert any(o.output_type == "display_data" and "image/png" in o.get("data", {}) for o in outputs)
     text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
-    assert "largest difference from the Rust simulator" in text
+    assert EXPECTED_TEXT.get(path.name, "largest difference from the Rust simulator") in text

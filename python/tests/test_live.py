@@ -3,13 +3,13 @@ its iceoryx2 services, and this process (or a second Python process) connected t
 
 Each daemon gets a prefix and an iceoryx2 domain of its own (as crates/pm-daemon/tests/common
 does), so nothing is shared with another test or run; the domain's files are removed after.
-The daemon binary is ``$PMECH_DAEMON`` or cargo's build of ``-p pm-daemon`` (built here, cached).
+The daemon binary is conftest.py's ``daemon_exe``: ``$PMECH_DAEMON`` or cargo's debug build
+of ``-p pm-daemon`` (built by the fixture, cached).
 """
 
 from __future__ import annotations
 
 import itertools
-import json
 import os
 import re
 import signal
@@ -24,24 +24,7 @@ import pmech
 import pytest
 from pmech import live
 
-REPO = Path(__file__).resolve().parents[2]
 _COUNTER = itertools.count()
-
-
-@pytest.fixture(scope="session")
-def daemon_exe() -> Path:
-    if os.environ.get("PMECH_DAEMON"):
-        return live.find_daemon()
-    cargo = subprocess.run(["cargo", "--version"], capture_output=True)
-    if cargo.returncode != 0:
-        return live.find_daemon()
-    subprocess.run(["cargo", "build", "--quiet", "-p", "pm-daemon"], cwd=REPO, check=True)
-    meta = subprocess.run(
-        ["cargo", "metadata", "--format-version", "1", "--no-deps"], cwd=REPO, check=True, capture_output=True
-    )
-    path = Path(json.loads(meta.stdout)["target_directory"]) / "debug" / "pm-daemon"
-    assert path.is_file(), path
-    return path
 
 
 def _sweep(domain: str) -> None:
