@@ -1735,3 +1735,95 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("RequestRejected", py.get_type::<RequestRejected>())?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::VecDeque;
+
+    /// The ring against a plain bounded queue (the obvious second
+    /// formulation), through several wrap-arounds, with sequence gaps.
+    #[test]
+    fn ring_keeps_the_newest_and_counts_gaps() {
+        let capacity = 7;
+        let mut ring = Ring::new(capacity);
+        let mut model: VecDeque<u64> = VecDeque::new();
+        let mut sequence = 10_u64;
+        let mut gaps = 0;
+        for k in 0..40_u64 {
+            let step = if k % 9 == 4 { 3 } else { 1 };
+            gaps += step - 1;
+            sequence += step;
+            ring.push(sequence, sequence);
+            model.push_back(sequence);
+            if model.len() > capacity {
+                model.pop_front();
+            }
+            let held: Vec<u64> = model.iter().copied().collect();
+            assert_eq!(ring.last(None), held);
+            assert_eq!(ring.last(Some(3)), held[held.len().saturating_sub(3)..]);
+            assert_eq!(ring.newest(), held.last().copied());
+        }
+        assert_eq!(ring.lost, gaps);
+        assert_eq!(ring.written, 40);
+        // A reader at absolute index 30 gets frames 33.. and is told 3 were overwritten.
+        let (frames, skipped) = ring.since(30);
+        assert_eq!(skipped, 3);
+        assert_eq!(frames, ring.last(None));
+        let (frames, skipped) = ring.since(38);
+        assert_eq!((frames.len(), skipped), (2, 0));
+        // An older sequence (a restarted publisher) is no loss.
+        ring.push(1, 1);
+        assert_eq!(ring.lost, gaps);
+    }
+
+    fn line(t: Vec<f64>, period_ns: u64) -> Trajectory {
+        // X(t) = a + b t, Ẋ = b, Ẍ = 0: linear interpolation is exact.
+        let p = |t: f64| [0.7 + 0.01 * t, -0.2 * t, 0.05 + 0.3 * t];
+        Trajectory {
+            position: t.iter().map(|&s| p(s)).collect(),
+            velocity: t.iter().map(|_| [0.01, -0.2, 0.3]).collect(),
+            acceleration: t.iter().map(|_| [0.0; 3]).collect(),
+            t,
+            period_ns,
+        }
+    }
+
+    #[test]
+    fn trajectory_ticks_at_the_period_and_ends_on_the_last_sample() {
+        // 0.1 s at 1 ms: ticks at 0, 1, ..., 100 ms.
+        let tr = line(vec![0.0, 0.03, 0.1], 1_000_000);
+        assert_eq!(tr.ticks(), 101);
+        assert!((tr.time(100) - 0.1).abs() < 1e-15);
+        // 0.1005 s: the last sample gets a tick of its own.
+        let tr = line(vec![1.0, 1.1005], 1_000_000);
+        assert_eq!(tr.ticks(), 102);
+        assert_eq!(tr.time(101), 1.1005);
+        assert_eq!(line(vec![2.0], 1_000_000).ticks(), 1);
+        // Interpolated samples lie on the line (exact for a linear X(t)).
+        let tr = line(vec![0.0, 0.013, 0.02, 0.1], 2_000_000);
+        for k in 0..tr.ticks() {
+            let s = tr.time(k);
+            let (x, v, a) = tr.at(s);
+            let want = [0.7 + 0.01 * s, -0.2 * s, 0.05 + 0.3 * s];
+            for c in 0..3 {
+                assert!((x[c] - want[c]).abs() < 1e-14, "tick {k}");
+            }
+            assert_eq!((v, a), ([0.01, -0.2, 0.3], [0.0; 3]));
+        }
+    }
+
+    #[test]
+    fn finite_differences_of_a_quadratic() {
+        // x = t²: central differences are exact inside, one-sided at the ends.
+        let t: Vec<f64> = (0..6).map(|i| 0.1 * f64::from(i)).collect();
+        let x: Vec<[f64; 3]> = t.iter().map(|&s| [s * s, 0.0, 1.0]).collect();
+        let v = derivative(&t, &x);
+        for i in 1..5 {
+            assert!((v[i][0] - 2.0 * t[i]).abs() < 1e-12);
+        }
+        assert!((v[0][0] - 0.1).abs() < 1e-12 && (v[5][0] - 0.9).abs() < 1e-12);
+        assert_eq!(v[2][2], 0.0);
+        assert_eq!(derivative(&[0.0], &[[1.0; 3]]), vec![[0.0; 3]]);
+    }
+}
