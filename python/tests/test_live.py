@@ -161,6 +161,25 @@ def test_frames_have_increasing_sequences_and_match_the_feedback(start) -> None:
     assert d.wait_exit() == 0
 
 
+def test_a_small_ring_overwrites_without_losing_frames(start) -> None:
+    d = start("ring", "", "--rate", "500", "--duration", "3")
+    with d.connect(capacity=50) as conn:
+        wait_state(conn, "running")
+        it = conn.frames(timeout=2.0)
+        first = next(it)
+        time.sleep(0.5)  # a slow reader: 250 frames arrive, the ring keeps 50
+        counts = conn.counts()["cycle"]
+        held = conn.latest()
+        assert len(held["sequence"]) == 50
+        assert np.all(np.diff(held["sequence"].astype(np.int64)) == 1), "the ring holds the newest, in order"
+        assert counts["received"] >= 200 and counts["lost"] == 0, counts
+        batch = next(it)
+        # The iterator continues where it stopped and says how many were overwritten meanwhile.
+        assert it.skipped > 100
+        assert batch["sequence"][0] - first["sequence"][-1] - 1 == it.skipped
+        assert len(batch["sequence"]) <= 50
+
+
 def smooth_move(x0: np.ndarray, dx: np.ndarray, duration: float, rate: float) -> tuple[np.ndarray, ...]:
     """x0 + dx·s(τ), s = (1 − cos πτ)/2, τ = t/duration: analytic velocity and acceleration."""
     t = np.arange(0.0, duration + 0.5 / rate, 1.0 / rate)
@@ -261,6 +280,7 @@ def test_gain_change_takes_effect_at_one_cycle(start) -> None:
         # Bumpless: the command's step at the switch is no larger than its usual step.
         steps = np.abs(np.diff(frames["command_force"], axis=0)).max(axis=1)
         window = steps[max(0, k - 200) : k - 1]
+        print(f"\ngain switch at cycle {cycle}: |ΔΓ| {steps[k - 1]:.3f} N, usual p99 {np.percentile(window, 99):.3f} N")
         assert steps[k - 1] <= max(3 * np.percentile(window, 99), 1.0), (steps[k - 1], np.percentile(window, 99))
         # A value out of the controller's range: refused, with the group named.
         bad = conn.set_parameters(force_kv=0.4, force_ki=-1.0)
@@ -419,7 +439,11 @@ def test_plot_headless_draws_the_frames(start) -> None:
     y = err_ax.lines[0].get_ydata()
     assert 100 <= len(y) <= 260
     x = np.asarray(err_ax.lines[0].get_xdata())
-    t, index = np.unique(frames["t"], return_index=True)
+    # Rows of feedback frames (a watchdog wake-up, feedback_sequence 0, has no measurement) at
+    # times seen once.
+    t, index, count = np.unique(frames["t"], return_index=True, return_counts=True)
+    keep = (count == 1) & (frames["feedback_sequence"][index] != 0)
+    t, index = t[keep], index[keep]
     common = np.isin(x, t)
     assert common.sum() > 50
     rows = index[np.searchsorted(t, x[common])]

@@ -1030,7 +1030,8 @@ impl PyLive {
     /// ``measured_force``, ``command_force``, ``reference_lengths`` (n, 4),
     /// ``reference_position``, ``reference_velocity``,
     /// ``reference_acceleration``, ``task`` (n, 3), ``jitter_ns`` (signed),
-    /// ``compute_ns``, ``latency_ns``. ``"feedback"`` (DriveFeedback):
+    /// ``compute_ns``, ``latency_ns`` (a watchdog wake-up without feedback
+    /// has ``feedback_sequence`` 0 and NaN measurements). ``"feedback"`` (DriveFeedback):
     /// ``sequence``, ``timestamp_ns``, ``period_ns``, ``command_sequence``,
     /// ``commands_missed``, ``commands_rejected``, ``lengths``, ``rates``,
     /// ``force``, ``status`` (n, 4). ``"command"`` (DriveCommand):
@@ -1188,8 +1189,8 @@ impl PyLive {
     ///         increasing, a rate that is not positive.
     ///     ReferenceRejected: a sample is not finite (checked here, reason
     ///         'not-finite', nothing sent).
-    ///     LiveError: steering is held by another client, no feedback yet
-    ///         to take the period from.
+    ///     LiveError: steering is held by another client, no feedback
+    ///         within 2 s to take the period from.
     #[pyo3(signature = (t, position, velocity=None, acceleration=None, *, rate=None))]
     fn send_reference(
         &self,
@@ -1264,6 +1265,8 @@ impl PyLive {
         check("velocity", &velocity)?;
         let acceleration = acceleration.unwrap_or_else(|| derivative(&times, &velocity));
         check("acceleration", &acceleration)?;
+        // Steering first: a busy prefix is the error to report.
+        drop(self.steering(py)?);
         let period_ns = match rate {
             Some(r) if r.is_finite() && r > 0.0 && r <= 1e6 => (1e9 / r).round() as u64,
             Some(r) => {
@@ -1272,15 +1275,15 @@ impl PyLive {
                 )));
             }
             None => {
-                let period = self.shared.lock().feedback.newest().map(|f| f.period_ns);
-                match period {
-                    Some(p) if p > 0 => p,
-                    _ => {
-                        return Err(LiveError::new_err(
-                            "no feedback frame yet to take the drives' period from: pass rate=",
-                        ));
-                    }
-                }
+                // A fresh connection may not have its first feedback frame yet.
+                let period = self.wait(py, Some(Duration::from_secs(2)), |r| {
+                    r.feedback.newest().map(|f| f.period_ns).filter(|p| *p > 0)
+                })?;
+                period.ok_or_else(|| {
+                    LiveError::new_err(
+                        "no feedback frame within 2 s to take the drives' period from: pass rate=",
+                    )
+                })?
             }
         };
         let trajectory = Trajectory {
