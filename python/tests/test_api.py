@@ -13,7 +13,7 @@ import pmech
 import pmech._native as native
 
 CONSTANTS = {"LIMBS", "COS_ALPHA_MIN", "SIGMA_MIN_SINGULAR", "__version__"}
-PURE_PYTHON = {"Recording", "read_mcap", "plot_sweep_map", "sweep", "sweep_read_csv"}
+PURE_PYTHON = {"Recording", "read_mcap", "plot_sweep_map", "sweep", "sweep_read_csv", "live"}
 
 
 def test_stubtest(tmp_path: Path):
