@@ -26,6 +26,7 @@ binary for notebooks and tests.
 
 from __future__ import annotations
 
+import io
 import os
 import shutil
 import time
@@ -131,23 +132,32 @@ def plot(conn: Live, seconds: float = 5.0, hz: float = 4.0, window: float = 2.0)
         raise ValueError(f"hz must be positive, got {hz}")
     if not (seconds >= 0 and np.isfinite(seconds)):
         raise ValueError(f"seconds must be finite and >= 0, got {seconds}")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(9, 7), layout="constrained")
+    FigureCanvasAgg(fig)
     axes = fig.subplots(3, 1, sharex=True)
+    kernel = _in_kernel()
     handle = None
-    if _in_kernel():
-        from IPython.display import display
-
-        handle = display(fig, display_id=True)
     end = time.monotonic() + seconds
     while True:
         feedback = conn.latest(1, source="feedback")
         period_s = float(feedback["period_ns"][-1]) * 1e-9 if len(feedback["period_ns"]) else 1e-3
         frames = conn.latest(max(1, int(window / period_s)))
         _draw(axes, frames)
-        if handle is not None:
-            handle.update(fig)
+        if kernel:
+            # A PNG of its own (whatever the notebook's matplotlib backend), shown once and
+            # then replaced in place.
+            from IPython.display import Image, display
+
+            buf = io.BytesIO()
+            fig.savefig(buf, format="png", dpi=80)
+            image = Image(data=buf.getvalue(), format="png")
+            if handle is None:
+                handle = display(image, display_id=True)
+            else:
+                handle.update(image)
         if time.monotonic() >= end:
             return fig
         time.sleep(min(1.0 / hz, max(0.0, end - time.monotonic())))

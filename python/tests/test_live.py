@@ -252,7 +252,10 @@ def test_reference_followed_and_bad_ones_rejected(start) -> None:
         # Not finite: refused here, nothing sent (the daemon's count does not move).
         with pytest.raises(live.ReferenceRejected) as e:
             conn.send_reference(one, np.array([[np.nan, 0.0, 0.0]]))
-        assert e.value.reason == "not-finite"
+        assert (e.value.reason, e.value.index) == ("not-finite", 0)
+        with pytest.raises(live.ReferenceRejected) as e:
+            conn.send_reference(one, here[None, :], np.array([[0.0, 0.0, np.inf]]))
+        assert (e.value.reason, e.value.index) == ("not-finite", 5)  # the daemon's numbering: velocity β
         with pytest.raises(ValueError, match="shape"):
             conn.send_reference(one, here)
         # After the refusals the daemon still holds the last accepted reference.
@@ -264,7 +267,7 @@ def test_gain_change_takes_effect_at_one_cycle(start) -> None:
     d = start("gains", "", "--rate", "500", "--duration", "6")
     with d.connect() as conn:
         wait_state(conn, "running")
-        time.sleep(0.3)
+        time.sleep(1.0)
         seq = conn.set_parameters(force_kv=0.4, force_ki=40.0)
         cycle = conn.wait_parameters(seq, timeout=10)
         time.sleep(0.1)
@@ -279,9 +282,9 @@ def test_gain_change_takes_effect_at_one_cycle(start) -> None:
         assert np.all(frames["parameter_sequence"][k:] == seq)
         # Bumpless: the command's step at the switch is no larger than its usual step.
         steps = np.abs(np.diff(frames["command_force"], axis=0)).max(axis=1)
-        window = steps[max(0, k - 200) : k - 1]
-        print(f"\ngain switch at cycle {cycle}: |ΔΓ| {steps[k - 1]:.3f} N, usual p99 {np.percentile(window, 99):.3f} N")
-        assert steps[k - 1] <= max(3 * np.percentile(window, 99), 1.0), (steps[k - 1], np.percentile(window, 99))
+        window = steps[k - 21 : k - 1]  # the 20 cycle-to-cycle steps before the switch
+        print(f"\ngain switch at cycle {cycle}: |ΔΓ| {steps[k - 1]:.4f} N, the 20 steps before: max {window.max():.4f} N")
+        assert steps[k - 1] <= 2 * window.max() + 0.5, (steps[k - 1], window)
         # A value out of the controller's range: refused, with the group named.
         bad = conn.set_parameters(force_kv=0.4, force_ki=-1.0)
         with pytest.raises(live.ParameterRejected) as e:

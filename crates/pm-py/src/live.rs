@@ -1233,13 +1233,15 @@ impl PyLive {
             }
         }
         // Non-finite samples: refused here with the daemon's reason name.
-        let check = |name: &str, values: &[[f64; 3]]| -> PyResult<()> {
+        // Index as the daemon's: field·3 + coordinate (position 0–2,
+        // velocity 3–5, acceleration 6–8).
+        let check = |name: &str, field: usize, values: &[[f64; 3]]| -> PyResult<()> {
             for (i, row) in values.iter().enumerate() {
                 if let Some(c) = row.iter().position(|v| !v.is_finite()) {
                     let r = Rejection {
                         sequence: 0,
                         reason: RejectionReason::NotFinite as u32,
-                        index: u32::try_from(c).unwrap_or(0),
+                        index: u32::try_from(field * 3 + c).unwrap_or(0),
                         value: row[c],
                         limit: f64::NAN,
                     };
@@ -1260,11 +1262,11 @@ impl PyLive {
                 times[i]
             )));
         }
-        check("position", &position)?;
+        check("position", 0, &position)?;
         let velocity = velocity.unwrap_or_else(|| derivative(&times, &position));
-        check("velocity", &velocity)?;
+        check("velocity", 1, &velocity)?;
         let acceleration = acceleration.unwrap_or_else(|| derivative(&times, &velocity));
-        check("acceleration", &acceleration)?;
+        check("acceleration", 2, &acceleration)?;
         // Steering first: a busy prefix is the error to report.
         drop(self.steering(py)?);
         let period_ns = match rate {
