@@ -30,8 +30,20 @@
 //! zero-order hold, shifted by the computation delay) and filtered by the
 //! same filter. Rows `J_0ᵀ f = Y_1 β` are stacked and solved by QR, then
 //! re-solved with each task coordinate's rows weighted by the inverse of
-//! its residual RMS; the covariance of the estimate is
-//! `σ̂² (W_wᵀ W_w)⁻¹`.
+//! its residual RMS.
+//!
+//! ## Standard deviations
+//! The residuals are not white: the zero-phase filter, the differentiation
+//! and the model's small errors (hold, delay, integration) correlate them
+//! over many samples, so the textbook `σ̂² (W_wᵀ W_w)⁻¹` is too optimistic
+//! ([`crate::coverage`]: 13 % of the true values within its ±3σ over 50
+//! seeded 20 s runs on the realistic preset). The covariance is instead the batch-means
+//! sandwich (a HAC estimator, e.g. Flegal & Jones 2010 for the batch size)
+//! `(WᵀW)⁻¹ (Σ_b g_b g_bᵀ) (WᵀW)⁻¹ · B/(B − 1)`, `g_b = Σ_{rows k of
+//! block b} w_kᵀ e_k` over B blocks of consecutive samples, each
+//! [`BATCH_TIMES`] times the residuals' integrated autocorrelation time
+//! long (at least one sample, at most a [`MIN_BATCHES`]-th of the record),
+//! so that the blocks' sums are nearly independent.
 
 use crate::recording::Recording;
 use faer::Mat;
@@ -45,6 +57,12 @@ use pm_core::regressor::{
 use pm_core::{JointVector, LIMBS, Mat3, ParamValues, Params, Real, TaskVector, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+/// Length of a batch of the σ estimate in integrated autocorrelation
+/// times of the residuals (module docs).
+pub const BATCH_TIMES: Real = 10.0;
+/// Fewest batches of the σ estimate (module docs).
+pub const MIN_BATCHES: usize = 20;
 
 /// Relative threshold on `|R_jj|` (unit-norm columns) for the numerical rank.
 pub const RANK_TOLERANCE: Real = 1e-8;
@@ -490,8 +508,15 @@ impl BaseParameters {
 pub struct Estimate {
     /// The estimates β̂, in [`BaseParameters::independent`] order.
     pub values: Vec<Real>,
-    /// Their standard deviations.
+    /// Their standard deviations (batch-means sandwich, module docs).
     pub std_dev: Vec<Real>,
+    /// The textbook `σ̂² (WᵀW)⁻¹` ones, which assume white residuals (for
+    /// comparison: too small when the residuals are correlated).
+    pub std_dev_white: Vec<Real>,
+    /// Integrated autocorrelation time of the residuals (samples).
+    pub correlation_samples: Real,
+    /// Samples per batch of the σ estimate.
+    pub batch_samples: usize,
     /// Residual RMS per task coordinate (N, N·m, N·m) of the unweighted fit.
     pub residual_rms: [Real; 3],
     /// Stacked equations.
@@ -555,8 +580,42 @@ pub fn estimate(w1: &Mat<Real>, b: &Mat<Real>) -> Result<Estimate, Identificatio
             rinv[(i, c)] = acc / rr[(i, i)];
         }
     }
-    let std_dev = (0..r)
+    let std_dev_white = (0..r)
         .map(|i| (sigma2 * rinv.row(i).squared_norm_l2()).sqrt() / d[i])
+        .collect();
+    let samples = n / 3;
+    let residuals: Vec<Real> = res.col(0).iter().copied().collect();
+    let correlation_samples = integrated_autocorrelation(&residuals);
+    let batch_samples = ((BATCH_TIMES * correlation_samples).ceil() as usize)
+        .clamp(1, (samples / MIN_BATCHES).max(1));
+    // Per batch, u_b = (AᵀA)⁻¹ g_b in the scaled variables, A = QR.
+    let mut spread = vec![0.0; r];
+    let mut batches = 0usize;
+    let mut g = Mat::<Real>::zeros(r, 1);
+    for start in (0..samples).step_by(batch_samples) {
+        let end = (start + batch_samples).min(samples);
+        for v in g.col_mut(0).iter_mut() {
+            *v = 0.0;
+        }
+        for row in 3 * start..3 * end {
+            let e = res[(row, 0)];
+            for j in 0..r {
+                g[(j, 0)] += scaled[(row, j)] * e;
+            }
+        }
+        let u = &rinv * (rinv.transpose() * &g);
+        for j in 0..r {
+            spread[j] += u[(j, 0)] * u[(j, 0)];
+        }
+        batches += 1;
+    }
+    let correction = if batches > 1 {
+        batches as Real / (batches - 1) as Real
+    } else {
+        1.0
+    };
+    let std_dev = (0..r)
+        .map(|i| (spread[i] * correction).sqrt() / d[i])
         .collect();
     let singular = scaled.singular_values().unwrap_or_default();
     let condition = match (singular.first(), singular.last()) {
@@ -566,10 +625,46 @@ pub fn estimate(w1: &Mat<Real>, b: &Mat<Real>) -> Result<Estimate, Identificatio
     Ok(Estimate {
         values: x.col(0).iter().copied().collect(),
         std_dev,
+        std_dev_white,
+        correlation_samples,
+        batch_samples,
         residual_rms: rms,
         rows: n,
         condition,
     })
+}
+
+/// Integrated autocorrelation time (in samples) of residuals stacked three
+/// per sample (z, α, β rows): `1 + 2 Σ_l ρ(l)` with ρ the three
+/// coordinates' mean normalised autocorrelation at a lag of l samples,
+/// summed while it stays above 0.05 (and for at most a tenth of the
+/// samples).
+#[must_use]
+pub fn integrated_autocorrelation(residuals: &[Real]) -> Real {
+    let samples = residuals.len() / 3;
+    let energy: [Real; 3] = core::array::from_fn(|c| {
+        (0..samples)
+            .map(|k| residuals[3 * k + c] * residuals[3 * k + c])
+            .sum()
+    });
+    let mut tau = 1.0;
+    for lag in 1..(samples / 10).max(1) {
+        let rho = (0..3)
+            .filter(|&c| energy[c] > 0.0)
+            .map(|c| {
+                (0..samples - lag)
+                    .map(|k| residuals[3 * k + c] * residuals[3 * (k + lag) + c])
+                    .sum::<Real>()
+                    / energy[c]
+            })
+            .sum::<Real>()
+            / 3.0;
+        if rho < 0.05 {
+            break;
+        }
+        tau += 2.0 * rho;
+    }
+    tau
 }
 
 /// How a recording is turned into motion samples.
@@ -592,6 +687,13 @@ pub struct DataOptions {
     pub trim: Real,
     /// Keep every n-th sample.
     pub decimation: usize,
+    /// Parallel filtering: a zero-phase low-pass cutoff (Hz) applied to
+    /// the stacked equations, every regressor column and the task force
+    /// per task coordinate, before decimation, instead of to the forces.
+    /// Filtering the force alone is inconsistent with a regressor that is
+    /// nonlinear in the filtered motion (the Coulomb term's `tanh(ḋ/v_s)`
+    /// above all); filtering both sides of `J_0ᵀ f = Y π` is exact.
+    pub parallel_cutoff: Option<Real>,
 }
 
 impl Default for DataOptions {
@@ -603,6 +705,7 @@ impl Default for DataOptions {
             measured_rates: false,
             trim: 1.0,
             decimation: 5,
+            parallel_cutoff: None,
         }
     }
 }
@@ -745,7 +848,9 @@ pub fn samples_from_recording(
         for i in 0..LIMBS {
             lengths[i] = zero_phase_lowpass(&lengths[i], fc, 1.0 / h);
             rates[i] = zero_phase_lowpass(&rates[i], fc, 1.0 / h);
-            held[i] = zero_phase_lowpass(&held[i], fc, 1.0 / h);
+            if options.parallel_cutoff.is_none() {
+                held[i] = zero_phase_lowpass(&held[i], fc, 1.0 / h);
+            }
         }
     }
     let mut task = Vec::with_capacity(n);
@@ -840,20 +945,82 @@ pub fn identify(
     options: &DataOptions,
     smoothing_velocity: Real,
 ) -> Result<Identification, IdentificationError> {
-    let samples = samples_from_recording(recording, nominal, options)?;
     let map = structured_map();
     let base =
         BaseParameters::analyse(nominal, Some(&map), structured_names(), smoothing_velocity)?;
-    let (w, b) = stack(nominal, &samples, smoothing_velocity, Some(&map))?;
-    let estimate = estimate(&base.base_columns(&w), &b)?;
+    let (w1, b, samples) = match options.parallel_cutoff {
+        None => {
+            let samples = samples_from_recording(recording, nominal, options)?;
+            let (w, b) = stack(nominal, &samples, smoothing_velocity, Some(&map))?;
+            (base.base_columns(&w), b, samples.len())
+        }
+        Some(fc) => {
+            let every = DataOptions {
+                decimation: 1,
+                ..*options
+            };
+            let samples = samples_from_recording(recording, nominal, &every)?;
+            let (w, b) = stack(nominal, &samples, smoothing_velocity, Some(&map))?;
+            parallel_filter(&base.base_columns(&w), &b, &samples, fc, options.decimation)?
+        }
+    };
+    let estimate = estimate(&w1, &b)?;
     let theta_nominal = structured_parameters(nominal, &LimbFrictions::default());
     let theta = base.complete(&estimate.values, &theta_nominal);
     Ok(Identification {
         base,
         estimate,
         theta,
-        samples: samples.len(),
+        samples,
     })
+}
+
+/// [`DataOptions::parallel_cutoff`]: every column of `w` and `b` filtered
+/// per task coordinate ([`zero_phase_lowpass`] at `cutoff` Hz), one
+/// cutoff period dropped at each end (the filter's edges), then every
+/// `decimation`-th sample's rows; returns them and the sample count.
+fn parallel_filter(
+    w: &Mat<Real>,
+    b: &Mat<Real>,
+    samples: &[MotionSample],
+    cutoff: Real,
+    decimation: usize,
+) -> Result<(Mat<Real>, Mat<Real>, usize), IdentificationError> {
+    let m = samples.len();
+    let h = if m > 1 {
+        (samples[m - 1].t - samples[0].t) / (m - 1) as Real
+    } else {
+        0.0
+    };
+    if !(cutoff.is_finite() && cutoff > 0.0 && h > 0.0 && cutoff < 0.5 / h) {
+        return Err(IdentificationError::Option("parallel_cutoff"));
+    }
+    let rate = 1.0 / h;
+    let filtered = |column: &dyn Fn(usize) -> Real| -> [Vec<Real>; 3] {
+        core::array::from_fn(|c| {
+            let x: Vec<Real> = (0..m).map(|k| column(3 * k + c)).collect();
+            zero_phase_lowpass(&x, cutoff, rate)
+        })
+    };
+    let edge = (rate / cutoff).ceil() as usize;
+    let kept: Vec<usize> = (edge..m.saturating_sub(edge)).step_by(decimation).collect();
+    let mut wf = Mat::<Real>::zeros(3 * kept.len(), w.ncols());
+    let mut bf = Mat::<Real>::zeros(3 * kept.len(), 1);
+    for j in 0..w.ncols() {
+        let col = filtered(&|i| w[(i, j)]);
+        for (r, &k) in kept.iter().enumerate() {
+            for c in 0..3 {
+                wf[(3 * r + c, j)] = col[c][k];
+            }
+        }
+    }
+    let col = filtered(&|i| b[(i, 0)]);
+    for (r, &k) in kept.iter().enumerate() {
+        for c in 0..3 {
+            bf[(3 * r + c, 0)] = col[c][k];
+        }
+    }
+    Ok((wf, bf, kept.len()))
 }
 
 /// The standard π of a model as a `Vec` (for [`BaseParameters::base_values`]).
@@ -866,6 +1033,7 @@ pub fn standard_vec(pi: &ParamVector) -> Vec<Real> {
 mod tests {
     use super::*;
     use pm_core::regressor::{LimbFriction, standard_parameters};
+    use rand_distr::Distribution;
 
     fn friction() -> LimbFrictions {
         [LimbFriction {
@@ -942,6 +1110,51 @@ mod tests {
             let clean = (2.0 * core::f64::consts::PI * 0.5 * k as Real / rate).sin();
             assert!((yk - clean).abs() < 1e-6, "k = {k}: {}", yk - clean);
         }
+    }
+
+    /// The σ estimate against Monte Carlo on a regression with a known
+    /// answer: slowly varying regressors and AR(1) noise (φ = 0.9, white
+    /// σ too small by √((1 + φ)/(1 − φ)) ≈ 4.4): the batch-means σ covers
+    /// the truth within ±3σ about 99.7 % of the time, the white one does not.
+    #[test]
+    fn batch_means_sigma_covers_correlated_noise_and_the_white_one_does_not() {
+        let (samples, params, runs) = (3000, 4, 200);
+        let truth = [1.0, -2.0, 0.5, 3.0];
+        let w = Mat::<Real>::from_fn(3 * samples, params, |i, j| {
+            let t = (i / 3) as Real * 1e-3;
+            let c = (i % 3) as Real;
+            match j {
+                0 => 1.0 + 0.1 * c,
+                1 => libm::sin(2.0 * t + c),
+                2 => libm::cos(3.1 * t + 0.5 * c),
+                _ => libm::sin(0.7 * t) * (1.0 + c),
+            }
+        });
+        let clean = &w * Mat::<Real>::from_fn(params, 1, |i, _| truth[i]);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (mut inside, mut inside_white, mut tau) = (0, 0, 0.0);
+        for _ in 0..runs {
+            let mut state = [0.0; 3];
+            let b = Mat::<Real>::from_fn(3 * samples, 1, |i, _| {
+                let n: Real = rand_distr::StandardNormal.sample(&mut rng);
+                state[i % 3] = 0.9 * state[i % 3] + 0.01 * n;
+                clean[(i, 0)] + state[i % 3]
+            });
+            let e = estimate(&w, &b).expect("estimate");
+            tau += e.correlation_samples / runs as Real;
+            for (j, t) in truth.iter().enumerate() {
+                let err = (e.values[j] - t).abs();
+                inside += usize::from(err <= 3.0 * e.std_dev[j]);
+                inside_white += usize::from(err <= 3.0 * e.std_dev_white[j]);
+            }
+        }
+        let total = (runs * params) as Real;
+        let (cover, cover_white) = (inside as Real / total, inside_white as Real / total);
+        eprintln!("coverage {cover:.3}, white {cover_white:.3}, τ {tau:.1} samples");
+        // τ of AR(1): (1 + φ)/(1 − φ) = 19 samples.
+        assert!((tau - 19.0).abs() < 4.0, "τ = {tau}");
+        assert!(cover >= 0.97, "batch-means coverage {cover}");
+        assert!(cover_white < 0.8, "white coverage {cover_white}");
     }
 
     #[test]

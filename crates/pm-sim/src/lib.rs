@@ -28,6 +28,7 @@
 #![deny(missing_docs)]
 
 pub mod calibration;
+pub mod coverage;
 pub mod excitation;
 pub mod identification;
 pub mod integrators;

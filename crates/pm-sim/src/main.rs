@@ -60,6 +60,9 @@ enum Command {
     /// Identify the model's base parameters from a recording and write a
     /// params file (TOML) that `paper --params` loads.
     Identify(IdentifyArgs),
+    /// Coverage of identify's σ: seeded excitation runs on a preset, the
+    /// fraction per base parameter with |estimate − true| ≤ 3σ.
+    IdentifyCoverage(CoverageArgs),
     /// Every controller × mode × preset, plus a +20 % payload case: a
     /// markdown table of the metrics.
     Table {
@@ -410,6 +413,9 @@ struct IdentifyArgs {
     /// Keep every n-th sample.
     #[arg(long, default_value_t = 5)]
     decimation: usize,
+    /// Parallel filtering: low-pass the stacked regressor and task force at this cutoff (Hz).
+    #[arg(long)]
+    parallel_cutoff: Option<f64>,
     /// Coulomb smoothing velocity of the friction model (m/s).
     #[arg(long, default_value_t = 1e-3)]
     smoothing: f64,
@@ -430,6 +436,7 @@ fn identify(args: &IdentifyArgs) -> Result<(), String> {
         measured_rates: args.measured_rates,
         trim: args.trim,
         decimation: args.decimation,
+        parallel_cutoff: args.parallel_cutoff,
     };
     let started = std::time::Instant::now();
     let id = identify(&recording, &nominal, &options, args.smoothing).map_err(|e| e.to_string())?;
@@ -462,6 +469,72 @@ fn identify(args: &IdentifyArgs) -> Result<(), String> {
         .write(&args.out)
         .map_err(|e| e.to_string())?;
     println!("wrote {}", args.out.display());
+    Ok(())
+}
+
+#[derive(clap::Args)]
+struct CoverageArgs {
+    /// Number of seeded runs (seeds 1..).
+    #[arg(long, default_value_t = 50)]
+    seeds: u64,
+    /// Simulated time per run (s).
+    #[arg(long, default_value_t = 20.0)]
+    duration: f64,
+    /// Plant preset.
+    #[arg(long, value_enum, default_value_t = PresetArg::Realistic)]
+    preset: PresetArg,
+    /// Identify from the true recorded lengths and rates instead of the drive sensors'.
+    #[arg(long)]
+    true_joints: bool,
+    /// Zero-phase low-pass cutoff of the lengths (Hz).
+    #[arg(long, default_value_t = 100.0)]
+    cutoff: f64,
+    /// Keep every n-th sample.
+    #[arg(long, default_value_t = 1)]
+    decimation: usize,
+    /// Parallel filtering of the stacked equations (Hz); 0: off.
+    #[arg(long, default_value_t = 10.0)]
+    parallel_cutoff: f64,
+}
+
+fn identify_coverage(args: &CoverageArgs) -> Result<(), String> {
+    let mut options = pm_sim::coverage::CoverageOptions::realistic(args.seeds, args.duration);
+    options.sensors = !args.true_joints;
+    options.data.cutoff = Some(args.cutoff);
+    options.data.decimation = args.decimation;
+    options.data.parallel_cutoff = (args.parallel_cutoff > 0.0).then_some(args.parallel_cutoff);
+    if matches!(args.preset, PresetArg::Ideal) {
+        options.preset = Preset::Ideal;
+        options.data.delay = 0;
+        options.data.drive_time_constant = 0.0;
+    }
+    let c = pm_sim::coverage::coverage(&options).map_err(|e| e.to_string())?;
+    println!(
+        "| base parameter | within ±3σ | median abs(err)/σ | max abs(err)/σ | within ±3σ_white |"
+    );
+    println!("|---|---|---|---|---|");
+    for (j, name) in c.names.iter().enumerate() {
+        let mut z: Vec<f64> = c.runs.iter().map(|r| r.normalised_errors()[j]).collect();
+        z.sort_by(f64::total_cmp);
+        let white = c
+            .runs
+            .iter()
+            .filter(|r| (r.estimate[j] - r.truth[j]).abs() <= 3.0 * r.std_dev_white[j])
+            .count();
+        println!(
+            "| {name} | {:.0} % | {:.2} | {:.2} | {:.0} % |",
+            100.0 * c.per_parameter[j],
+            z[z.len() / 2],
+            z[z.len() - 1],
+            100.0 * white as f64 / c.runs.len() as f64
+        );
+    }
+    println!(
+        "overall: {:.1} % of {} runs × {} base parameters within ±3σ (bar 95 %)",
+        100.0 * c.overall,
+        c.runs.len(),
+        c.names.len()
+    );
     Ok(())
 }
 
@@ -626,6 +699,7 @@ fn main() -> ExitCode {
         Command::Sweep(args) => sweep(args),
         Command::Excite(args) => excite(args),
         Command::Identify(args) => identify(args),
+        Command::IdentifyCoverage(args) => identify_coverage(args),
         Command::Capability { out, points, limit } => capability(out, *points, *limit),
     };
     match outcome {

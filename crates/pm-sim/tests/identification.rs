@@ -108,3 +108,32 @@ fn identified_model_tracks_like_the_true_one_under_payload() {
     assert!(with_id <= 1.1 * with_true, "{with_id:e} vs {with_true:e}");
     assert!(with_id < with_nominal, "{with_id:e} vs {with_nominal:e}");
 }
+
+/// The coverage study at reduced size (10 seeds of 10 s; the full one is
+/// `pm-sim identify-coverage --seeds 50 --duration 60`): the batch-means σ
+/// covers the truth far more often than the white-residual σ, and at least
+/// as often as measured (the 95 % is not reached: the errors are a
+/// bias common to all seeds, README).
+#[test]
+fn coverage_study_at_reduced_size() {
+    use pm_sim::coverage::{CoverageOptions, coverage};
+    let c = coverage(&CoverageOptions::realistic(10, 10.0)).expect("study");
+    let white = c
+        .runs
+        .iter()
+        .flat_map(|r| {
+            (0..r.estimate.len())
+                .map(move |j| (r.estimate[j] - r.truth[j]).abs() <= 3.0 * r.std_dev_white[j])
+        })
+        .filter(|&x| x)
+        .count() as Real
+        / (c.runs.len() * c.names.len()) as Real;
+    eprintln!(
+        "coverage ±3σ over {} runs: {:.3} (white σ {white:.3})",
+        c.runs.len(),
+        c.overall
+    );
+    assert_eq!(c.runs.len(), 10);
+    assert!(c.overall >= 0.9, "coverage {}", c.overall);
+    assert!(c.overall > white + 0.2, "{} vs white {white}", c.overall);
+}

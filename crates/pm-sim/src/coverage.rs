@@ -1,0 +1,282 @@
+//! Coverage of identification's standard deviations (issue 10): over seeded
+//! excitation runs on a preset, the fraction of runs in which every true
+//! base parameter lies within `±k σ` of its estimate.
+//!
+//! Each run is the designed excitation ([`crate::excitation::design`]) on
+//! the preset with the seed's sensor noise, recorded to a real MCAP file,
+//! read back and identified ([`crate::identification::identify`]). pm-sim
+//! records the true lengths and rates; with [`CoverageOptions::sensors`]
+//! the `/joints` lengths and rates are replaced by what the preset's drive
+//! sensors deliver ([`apply_drive_sensors`]: the encoder's quantisation and
+//! the rate noise), as a recording of a real machine would hold them.
+
+use crate::excitation::{Excitation, design, excitation_scenario};
+use crate::identification::{
+    DataOptions, Identification, IdentificationError, LimbFrictions, identify,
+    structured_parameters,
+};
+use crate::plant::SensorConfig;
+use crate::record::RunRecorder;
+use crate::recording::Recording;
+use crate::scenario::{Preset, plant_preset, run_with_reference};
+use pm_core::regressor::LimbFriction;
+use pm_core::{Params, Real};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+
+/// What a coverage study runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoverageOptions {
+    /// Plant preset.
+    pub preset: Preset,
+    /// Plant platform mass and inertia as a multiple of the paper's.
+    pub payload: Real,
+    /// Seeds `first_seed..first_seed + seeds`.
+    pub first_seed: u64,
+    /// Number of runs.
+    pub seeds: u64,
+    /// Simulated time per run (s).
+    pub duration: Real,
+    /// Replace the recorded lengths and rates by the drive sensors'
+    /// ([`apply_drive_sensors`]).
+    pub sensors: bool,
+    /// How the recordings are turned into samples.
+    pub data: DataOptions,
+    /// Coulomb smoothing velocity of the friction model (m/s).
+    pub smoothing_velocity: Real,
+    /// Width of the interval in σ (3 for the issue's bar).
+    pub sigmas: Real,
+}
+
+impl CoverageOptions {
+    /// The issue's study: `seeds` runs of `duration` s on the realistic
+    /// preset with its drive sensors, the data options matched to it
+    /// (one-sample delay, 2 ms drive lag, lengths filtered at 100 Hz for
+    /// the differentiation, the equations at 10 Hz (parallel filtering),
+    /// every sample), ±3σ.
+    #[must_use]
+    pub fn realistic(seeds: u64, duration: Real) -> Self {
+        Self {
+            preset: Preset::Realistic,
+            payload: 1.0,
+            first_seed: 1,
+            seeds,
+            duration,
+            sensors: true,
+            data: DataOptions {
+                cutoff: Some(100.0),
+                delay: 1,
+                drive_time_constant: 2e-3,
+                decimation: 1,
+                parallel_cutoff: Some(10.0),
+                ..DataOptions::default()
+            },
+            smoothing_velocity: 1e-3,
+            sigmas: 3.0,
+        }
+    }
+}
+
+/// Why a coverage study failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CoverageError {
+    /// No feasible excitation, or the scenario could not be built or run.
+    #[error("run with seed {seed}: {what}")]
+    Run {
+        /// Seed of the run.
+        seed: u64,
+        /// What failed.
+        what: String,
+    },
+    /// Identification failed.
+    #[error("identification of seed {seed}: {source}")]
+    Identification {
+        /// Seed of the run.
+        seed: u64,
+        /// The error.
+        source: IdentificationError,
+    },
+    /// An option is out of range.
+    #[error("option `{0}` is out of range")]
+    Option(&'static str),
+}
+
+/// One run's estimate against the truth.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeedOutcome {
+    /// Seed.
+    pub seed: u64,
+    /// Estimated base parameters.
+    pub estimate: Vec<Real>,
+    /// Their reported standard deviations.
+    pub std_dev: Vec<Real>,
+    /// The white-residual ones ([`crate::identification::Estimate::std_dev_white`]).
+    pub std_dev_white: Vec<Real>,
+    /// The plant's true base parameters.
+    pub truth: Vec<Real>,
+}
+
+impl SeedOutcome {
+    /// `|est − true| / σ` per base parameter.
+    #[must_use]
+    pub fn normalised_errors(&self) -> Vec<Real> {
+        self.estimate
+            .iter()
+            .zip(&self.truth)
+            .zip(&self.std_dev)
+            .map(|((e, t), s)| (e - t).abs() / s.max(Real::MIN_POSITIVE))
+            .collect()
+    }
+}
+
+/// The result of a study.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Coverage {
+    /// Each base parameter as a combination
+    /// ([`crate::identification::BaseParameters::describe`]).
+    pub names: Vec<String>,
+    /// Per base parameter, the fraction of runs with `|est − true| ≤ kσ`.
+    pub per_parameter: Vec<Real>,
+    /// The fraction over all runs and base parameters.
+    pub overall: Real,
+    /// Every run.
+    pub runs: Vec<SeedOutcome>,
+}
+
+/// Replaces `recording`'s `/joints` lengths and rates by what `sensors`
+/// deliver: lengths quantised to the encoder resolution, rates with seeded
+/// Gaussian noise (the model of [`crate::plant::Plant::measure`]; the
+/// errors `e_i` are kept).
+pub fn apply_drive_sensors(recording: &mut Recording, sensors: &SensorConfig) {
+    let q = sensors.encoder_resolution;
+    let quantise = |d: Real| if q > 0.0 { (d / q).round() * q } else { d };
+    let mut rng = ChaCha8Rng::seed_from_u64(sensors.seed ^ 0x5e45_0125);
+    let mut noise = || {
+        let n: Real = StandardNormal.sample(&mut rng);
+        n * sensors.rate_noise
+    };
+    for j in &mut recording.joints {
+        (j.d1, j.d2, j.d3, j.d4) = (
+            quantise(j.d1),
+            quantise(j.d2),
+            quantise(j.d3),
+            quantise(j.d4),
+        );
+        j.v1 += noise();
+        j.v2 += noise();
+        j.v3 += noise();
+        j.v4 += noise();
+    }
+}
+
+/// One run of a study: record, read back, identify, and the truth.
+///
+/// # Errors
+/// [`CoverageError`] naming the seed.
+pub fn run_seed(
+    excitation: &Excitation,
+    options: &CoverageOptions,
+    seed: u64,
+) -> Result<(Identification, Vec<Real>), CoverageError> {
+    let fail = |what: String| CoverageError::Run { seed, what };
+    let plant =
+        crate::scenario::payload_params(options.payload).map_err(|e| fail(e.to_string()))?;
+    let scenario = excitation_scenario(options.preset, plant, seed, options.duration)
+        .map_err(|e| fail(e.to_string()))?;
+    let path = std::env::temp_dir().join(format!(
+        "pm-coverage-{}-{seed}-{}.mcap",
+        std::process::id(),
+        options.first_seed
+    ));
+    let mut recorder = RunRecorder::create(&path, &scenario).map_err(|e| fail(e.to_string()))?;
+    let result = run_with_reference(
+        &scenario,
+        |t| excitation.reference(t),
+        |s| recorder.record(s),
+    )
+    .map_err(|e| fail(e.to_string()))?;
+    let finished = recorder.finish(&result.metrics);
+    let read = finished.and_then(|_| Recording::read(&path));
+    // The file is scratch; a failure to remove it loses nothing.
+    let _ = std::fs::remove_file(&path);
+    let mut recording = read.map_err(|e| fail(e.to_string()))?;
+    if let Some(stop) = result.stopped {
+        return Err(fail(stop.to_string()));
+    }
+    let config = plant_preset(options.preset, plant, seed);
+    if options.sensors {
+        apply_drive_sensors(&mut recording, &config.sensors);
+    }
+    let id = identify(
+        &recording,
+        &Params::paper(),
+        &options.data,
+        options.smoothing_velocity,
+    )
+    .map_err(|source| CoverageError::Identification { seed, source })?;
+    let friction: LimbFrictions = [LimbFriction {
+        viscous: config.friction.viscous,
+        coulomb: config.friction.coulomb,
+        offset: 0.0,
+    }; pm_core::LIMBS];
+    let truth = id
+        .base
+        .base_values(&structured_parameters(&plant, &friction));
+    Ok((id, truth))
+}
+
+/// The study (module docs), runs in parallel.
+///
+/// # Errors
+/// [`CoverageError::Option`] for no seeds or a non-positive width;
+/// [`CoverageError::Run`] if no excitation is feasible or a run fails; the
+/// first failing run's error otherwise.
+pub fn coverage(options: &CoverageOptions) -> Result<Coverage, CoverageError> {
+    if options.seeds == 0 {
+        return Err(CoverageError::Option("seeds"));
+    }
+    if !(options.sigmas.is_finite() && options.sigmas > 0.0) {
+        return Err(CoverageError::Option("sigmas"));
+    }
+    let (excitation, _) = design(&Params::paper(), 1, 8).ok_or_else(|| CoverageError::Run {
+        seed: options.first_seed,
+        what: "no feasible excitation".into(),
+    })?;
+    let seeds: Vec<u64> = (options.first_seed..options.first_seed + options.seeds).collect();
+    let results: Vec<_> = seeds
+        .par_iter()
+        .map(|&seed| run_seed(&excitation, options, seed).map(|r| (seed, r)))
+        .collect::<Result<_, _>>()?;
+    let names = (0..results[0].1.0.base.rank)
+        .map(|j| results[0].1.0.base.describe(j))
+        .collect::<Vec<_>>();
+    let runs: Vec<SeedOutcome> = results
+        .into_iter()
+        .map(|(seed, (id, truth))| SeedOutcome {
+            seed,
+            estimate: id.estimate.values,
+            std_dev: id.estimate.std_dev,
+            std_dev_white: id.estimate.std_dev_white,
+            truth,
+        })
+        .collect();
+    let mut inside = vec![0usize; names.len()];
+    for r in &runs {
+        for (j, z) in r.normalised_errors().iter().enumerate() {
+            if *z <= options.sigmas {
+                inside[j] += 1;
+            }
+        }
+    }
+    let n = runs.len() as Real;
+    let per_parameter: Vec<Real> = inside.iter().map(|&c| c as Real / n).collect();
+    let overall = inside.iter().sum::<usize>() as Real / (n * names.len() as Real);
+    Ok(Coverage {
+        names,
+        per_parameter,
+        overall,
+        runs,
+    })
+}
