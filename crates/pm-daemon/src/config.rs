@@ -34,6 +34,7 @@
 //! mode = "wrench-consistent"  # or "paper-selection" (eq 39 literally)
 //! force_limit_n = 2000.0    # command saturation per limb (N)
 //! pose_source = "forward-kinematics"  # or "vision"
+//! # params = "params.toml"  # the controller's model: a params file (pm-sim identify), relative to the working directory; unset: the paper's
 //!
 //! [reference]
 //! source = "paper"          # "paper" (eq 44) or "external" (pm/<prefix>/reference)
@@ -85,6 +86,16 @@ pub enum ConfigError {
         path: PathBuf,
         /// The TOML parser's message, which names the key and line.
         message: String,
+    },
+    /// The file a key names is unusable (unreadable, malformed, or not a
+    /// valid model).
+    #[error("configuration key `{key}`: {source}")]
+    File {
+        /// The dotted key, e.g. `controller.params`.
+        key: &'static str,
+        /// Why the file is unusable (names its path and key).
+        #[source]
+        source: pm_sim::params_file::ParamsFileError,
     },
     /// A value is out of range.
     #[error("configuration key `{key}` = {value}: {why}")]
@@ -261,6 +272,10 @@ pub struct Controller {
     pub force_limit_n: Real,
     /// Where X comes from.
     pub pose_source: PoseSourceName,
+    /// The controller's model from this params file
+    /// ([`pm_sim::params_file`]); `None`: the paper's. The emulator's plant
+    /// keeps the true model.
+    pub params: Option<PathBuf>,
 }
 
 impl Default for Controller {
@@ -271,6 +286,7 @@ impl Default for Controller {
             mode: Mode::WrenchConsistent,
             force_limit_n: pm_core::control::hybrid::DEFAULT_FORCE_LIMIT,
             pose_source: PoseSourceName::ForwardKinematics,
+            params: None,
         }
     }
 }
@@ -486,6 +502,23 @@ impl Config {
         Self::from_toml(&text, path)
     }
 
+    /// The controller's model: `controller.params` read through
+    /// [`pm_sim::params_file::ParamsFile`], or the paper's.
+    ///
+    /// # Errors
+    /// [`ConfigError::File`] naming `controller.params`.
+    pub fn controller_params(&self) -> Result<pm_core::Params, ConfigError> {
+        match &self.controller.params {
+            None => Ok(pm_core::Params::paper()),
+            Some(p) => pm_sim::params_file::ParamsFile::read(p)
+                .map(|f| f.params)
+                .map_err(|source| ConfigError::File {
+                    key: "controller.params",
+                    source,
+                }),
+        }
+    }
+
     /// The drive cycle period (ns).
     #[must_use]
     pub fn period_ns(&self) -> u64 {
@@ -495,7 +528,8 @@ impl Config {
     /// Checks every value.
     ///
     /// # Errors
-    /// [`ConfigError::Invalid`] naming the first bad key.
+    /// [`ConfigError::Invalid`] naming the first bad key, or
+    /// [`ConfigError::File`] if `controller.params` is unusable.
     pub fn validate(&self) -> Result<(), ConfigError> {
         fn bad(key: &'static str, value: impl ToString, why: &'static str) -> ConfigError {
             ConfigError::Invalid {
@@ -624,6 +658,7 @@ impl Config {
         {
             return Err(bad("realtime.fifo_priority", p, "must be 1–99"));
         }
+        self.controller_params()?;
         Ok(())
     }
 }

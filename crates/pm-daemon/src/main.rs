@@ -415,6 +415,7 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
     )
     .map_err(|e| format!("controller: {e}"))?;
     scenario.duration = config.run.duration_s;
+    scenario.controller.params = config.controller_params().map_err(|e| e.to_string())?;
     scenario.controller.sample_time = 1.0 / f64::from(config.run.rate_hz);
     scenario.controller.force_limit = pm_core::JointVector::repeat(c.force_limit_n);
     scenario.controller.pose_source = match c.pose_source {

@@ -67,3 +67,83 @@ fn huge_timeouts_and_queues_are_rejected_by_name_not_a_panic() {
     let out = rejected("[recording]\nqueue_capacity = 1000000000000\n");
     assert!(out.contains("`recording.queue_capacity`"), "{out}");
 }
+
+/// `text` (a params file) with its first `mass` (the platform's) set to `value`.
+fn with_platform_mass(text: &str, value: &str) -> String {
+    let mut done = false;
+    text.lines()
+        .map(|l| {
+            if !done && l.starts_with("mass = ") {
+                done = true;
+                format!("mass = {value}")
+            } else {
+                l.to_owned()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// `controller.params`: a missing or malformed params file stops the daemon
+/// before any service with an error naming the key and the file's fault.
+#[test]
+fn unusable_params_file_is_named_by_its_key() {
+    let out = rejected("[controller]\nparams = \"no-such-params.toml\"\n");
+    assert!(
+        out.contains("`controller.params`") && out.contains("no-such-params.toml"),
+        "{out}"
+    );
+    // Malformed: a wrong type for a key of the params file, named.
+    let (dir, cfg) = dir_with_config("[controller]\nparams = \"bad.toml\"\n");
+    let text = pm_sim::params_file::ParamsFile::of(pm_core::Params::paper()).to_toml();
+    let text = with_platform_mass(&text, "\"heavy\"");
+    assert!(text.contains("\"heavy\""), "{text}");
+    std::fs::write(dir.path().join("bad.toml"), text).unwrap();
+    let mut p = Proc::spawn(&["--config", cfg.to_str().unwrap()], dir.path());
+    assert_eq!(p.exit_code(), 2, "{}", p.output());
+    let out = p.output();
+    assert!(
+        out.contains("`controller.params`") && out.contains("bad.toml") && out.contains("mass"),
+        "{out}"
+    );
+}
+
+/// A valid params file is the controller's model; without the key it is
+/// the paper's.
+#[test]
+fn params_file_sets_the_controllers_model() {
+    use pm_daemon::config::{Config, ConfigError};
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("payload.toml");
+    let heavy = pm_sim::scenario::payload_params(1.2).unwrap();
+    pm_sim::params_file::ParamsFile::of(heavy)
+        .write(&file)
+        .unwrap();
+    let text = format!("[controller]\nparams = {:?}\n", file.display().to_string());
+    let config = Config::from_toml(&text, std::path::Path::new("d.toml")).unwrap();
+    config.validate().unwrap();
+    let model = config.controller_params().unwrap();
+    assert_eq!(model, heavy);
+    assert_ne!(model, pm_core::Params::paper());
+    let default = Config::from_toml("", std::path::Path::new("d.toml")).unwrap();
+    assert_eq!(
+        default.controller_params().unwrap(),
+        pm_core::Params::paper()
+    );
+    // A model the params file rejects (negative mass) is a typed error.
+    std::fs::write(
+        &file,
+        with_platform_mass(
+            &pm_sim::params_file::ParamsFile::of(heavy).to_toml(),
+            "-1.0",
+        ),
+    )
+    .unwrap();
+    assert!(matches!(
+        config.validate(),
+        Err(ConfigError::File {
+            key: "controller.params",
+            ..
+        })
+    ));
+}
