@@ -97,6 +97,15 @@ from pmech._native import (
     task_force,
     task_from_rotation_height,
 )
+from pmech._native import (
+    BaseParameters,
+    Identification,
+    IdentificationError,
+    identify_arrays,
+    identify_mcap,
+    structured_parameters,
+)
+from pmech.identification import IdentificationResult, base_parameters, identify
 from pmech.recording import Recording, read_mcap
 from pmech.sweeps import plot_sweep_map, sweep
 from pmech.sweeps import read_csv as sweep_read_csv
@@ -164,4 +173,13 @@ __all__ = [
     "sweep_run",
     "task_force",
     "task_from_rotation_height",
+    "BaseParameters",
+    "Identification",
+    "IdentificationError",
+    "IdentificationResult",
+    "base_parameters",
+    "identify",
+    "identify_arrays",
+    "identify_mcap",
+    "structured_parameters",
 ]

@@ -6,6 +6,7 @@
 # scalars come back as Python floats/ints for one item and as (N,) arrays
 # for N items, hence the `float | NDArray` unions.
 
+import os
 from typing import Any, Final, Literal, TypeAlias, final
 
 import numpy as np
@@ -73,6 +74,13 @@ __all__ = [
     "Reference",
     "paper_trajectory",
     "__version__",
+    "BaseParameters",
+    "Identification",
+    "IdentificationError",
+    "base_parameters",
+    "identify_arrays",
+    "identify_mcap",
+    "structured_parameters",
 ]
 
 __version__: Final[str]
@@ -532,3 +540,88 @@ def sweep_expand(spec: str, format: Literal["toml", "json"] = "toml") -> list[st
 def sweep_columns() -> list[str]: ...
 def sweep_run(run: str) -> dict[str, Any]: ...
 def sweep_local(runs: list[str], threads: int | None = None) -> list[dict[str, Any]]: ...
+
+# ---------------------------------------------------------------- identification
+
+class IdentificationError(PmechError):
+    """Dynamic identification failed (pm_sim::identification::IdentificationError)."""
+
+@final
+class BaseParameters:
+    @property
+    def rank(self) -> int: ...
+    @property
+    def names(self) -> list[str]: ...
+    @property
+    def parameter_names(self) -> list[str]: ...
+    @property
+    def independent(self) -> list[int]: ...
+    @property
+    def dependent(self) -> list[int]: ...
+    @property
+    def combinations(self) -> _F64: ...
+    @property
+    def pivots(self) -> _F64: ...
+    def values(self, theta: _F64) -> _F64: ...
+    def regressor(self, x: _F64, xdot: _F64, xddot: _F64) -> _F64: ...
+
+@final
+class Identification:
+    @property
+    def names(self) -> list[str]: ...
+    @property
+    def estimate(self) -> _F64: ...
+    @property
+    def sigma(self) -> _F64: ...
+    @property
+    def sigma_white(self) -> _F64: ...
+    @property
+    def base(self) -> BaseParameters: ...
+    @property
+    def theta(self) -> _F64: ...
+    @property
+    def samples(self) -> int: ...
+    @property
+    def rows(self) -> int: ...
+    @property
+    def condition(self) -> float: ...
+    @property
+    def residual_rms(self) -> _F64: ...
+    @property
+    def correlation_samples(self) -> float: ...
+    def model(self) -> tuple[Params, _F64]: ...
+    def write_params(self, path: str | os.PathLike[str]) -> None: ...
+
+def base_parameters(
+    params: Params | None = None,
+    parameterisation: Literal["structured", "standard"] = "structured",
+    smoothing_velocity: float = 1e-3,
+) -> BaseParameters: ...
+def structured_parameters(params: Params, friction: _F64 | None = None) -> _F64: ...
+def identify_mcap(
+    path: str | os.PathLike[str],
+    nominal: Params | None = None,
+    cutoff: float | None = 20.0,
+    delay: int = 0,
+    drive_time_constant: float = 0.0,
+    measured_rates: bool = False,
+    trim: float = 1.0,
+    decimation: int = 5,
+    parallel_cutoff: float | None = None,
+    smoothing_velocity: float = 1e-3,
+) -> Identification: ...
+def identify_arrays(
+    t: _F64,
+    lengths: _F64,
+    forces: _F64,
+    rates: _F64 | None = None,
+    nominal: Params | None = None,
+    cutoff: float | None = 20.0,
+    delay: int = 0,
+    drive_time_constant: float = 0.0,
+    measured_rates: bool = False,
+    trim: float = 1.0,
+    decimation: int = 5,
+    parallel_cutoff: float | None = None,
+    smoothing_velocity: float = 1e-3,
+) -> Identification: ...

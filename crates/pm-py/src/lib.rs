@@ -29,6 +29,7 @@ mod distribution;
 mod dynamics;
 mod errors;
 mod forward_kinematics;
+mod identification;
 mod inverse_kinematics;
 mod jacobian;
 mod params;
@@ -56,5 +57,6 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     simulation::register(m)?;
     control::register(m)?;
     sweep::register(m)?;
+    identification::register(m)?;
     Ok(())
 }
