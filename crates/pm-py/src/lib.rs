@@ -29,6 +29,7 @@ mod distribution;
 mod dynamics;
 mod errors;
 mod forward_kinematics;
+mod identification;
 mod inverse_kinematics;
 mod jacobian;
 mod live;
@@ -58,5 +59,6 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     control::register(m)?;
     sweep::register(m)?;
     live::register(m)?;
+    identification::register(m)?;
     Ok(())
 }
