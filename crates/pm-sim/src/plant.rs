@@ -234,6 +234,17 @@ impl System<STATE> for Dynamics<'_> {
     }
 }
 
+/// What an encoder of resolution `resolution` (m; 0: exact) reads for the
+/// lengths `lengths`: each quantised to the nearest multiple.
+#[must_use]
+pub fn encoder_reading(lengths: &JointVector, resolution: Real) -> JointVector {
+    if resolution > 0.0 {
+        lengths.map(|d| (d / resolution).round() * resolution)
+    } else {
+        *lengths
+    }
+}
+
 /// The plant: configuration, state, time, the noise generator and the
 /// adaptive integrator's memory.
 #[derive(Debug, Clone)]
@@ -405,12 +416,7 @@ impl Plant {
         let (task, _, _) = split(&self.state);
         let (lengths, rates, tau) = self.joint_forces()?;
         let s = self.config.sensors;
-        let q = s.encoder_resolution;
-        let lengths = if q > 0.0 {
-            lengths.map(|d| (d / q).round() * q)
-        } else {
-            lengths
-        };
+        let lengths = encoder_reading(&lengths, s.encoder_resolution);
         let mut noisy_rates = rates;
         for r in noisy_rates.iter_mut() {
             *r += self.gaussian(s.rate_noise);
