@@ -322,6 +322,26 @@ pub struct Calibration {
     pub measurements: usize,
 }
 
+impl Calibration {
+    /// A markdown table: parameter, nominal, estimate, σ (m), identifiable.
+    #[must_use]
+    pub fn table(&self, nominal: &Geometry) -> String {
+        let mut out = String::from(
+            "| parameter | nominal (m) | estimate (m) | σ (m) | identifiable |\n|---|---|---|---|---|\n",
+        );
+        let rows = geometric_names()
+            .into_iter()
+            .zip(nominal.to_array())
+            .zip(self.geometry.to_array())
+            .zip(&self.std_dev);
+        for (((name, n), e), s) in rows {
+            let (sigma, yes) = s.map_or(("—".to_owned(), "no"), |s| (format!("{s:.2e}"), "yes"));
+            out += &format!("| {name} | {n:+.9} | {e:+.9} | {sigma} | {yes} |\n");
+        }
+        out
+    }
+}
+
 /// The stacked whitened Jacobian and residual, and the raw residual.
 struct Stacked {
     jacobian: Mat<Real>,
@@ -389,16 +409,22 @@ fn identifiability(j: &Mat<Real>) -> (Vec<Real>, usize, Vec<usize>) {
     (singular_values, rank, perm)
 }
 
-/// Calibrates the geometry from `data` with measurement noise `noise`,
-/// starting at `nominal` (module docs): identifiability by column-pivoted
-/// QR, then weighted Levenberg–Marquardt on the identifiable parameters
-/// (at most 50 iterations, step below 1e-14 m).
+/// Calibrates the geometry of a machine designed as `design` from `data`
+/// with measurement noise `noise`, starting at `start` (the design's
+/// [`Geometry::nominal`], or an earlier calibration; module docs):
+/// identifiability by column-pivoted QR at the design geometry, where the
+/// unidentifiable columns vanish exactly (an earlier estimate's millimetres
+/// would make them small but not zero, and column scaling would then pass
+/// them off as identifiable), then weighted Levenberg–Marquardt on the
+/// identifiable parameters from `start` (at most 50 iterations, step below
+/// 1e-14 m); the others keep their `start` values.
 ///
 /// # Errors
 /// [`CalibrationError`] for too few measurements, a non-finite value, bad
 /// noise levels or an invalid pose.
 pub fn calibrate(
-    nominal: &Geometry,
+    design: &Params,
+    start: &Geometry,
     data: &[PoseMeasurement],
     noise: &Noise,
 ) -> Result<Calibration, CalibrationError> {
@@ -420,29 +446,26 @@ pub fn calibrate(
         .iter()
         .enumerate()
         .map(|(k, m)| {
-            nominal
+            start
                 .lengths(&m.task)
                 .and_then(|l| noise.whitening(&l.wrt_task))
                 .ok_or(CalibrationError::Pose(k))
         })
         .collect::<Result<Vec<_>, _>>()?;
     let unit = vec![Matrix4::identity(); data.len()];
-    let Stacked {
-        jacobian: j_plain,
-        raw: raw0,
-        ..
-    } = stacked(nominal, data, &unit)?;
-    let (singular_values, rank, perm) = identifiability(&j_plain);
-    let n = j_plain.nrows();
+    let j_design = stacked(&Geometry::nominal(design), data, &unit)?.jacobian;
+    let (singular_values, rank, perm) = identifiability(&j_design);
+    let n = j_design.nrows();
     let free = perm[..rank].to_vec();
     let names = geometric_names();
     let unidentifiable = perm[rank..].iter().map(|&j| names[j].clone()).collect();
-    let mut theta = nominal.to_array();
+    let mut theta = start.to_array();
     let Stacked {
         whitened: mut r,
         mut raw,
         ..
-    } = stacked(nominal, data, &whiten)?;
+    } = stacked(start, data, &whiten)?;
+    let raw0 = raw.clone();
     let mut cost = sum_sq(&r);
     let mut lambda = 1e-3;
     let mut iterations = 0;
@@ -698,7 +721,8 @@ mod tests {
         // first order (asserted below).
         let truth = perturbed(&nominal, 1e-3, 11, &BLIND);
         let data = simulate(&truth, &calibration_poses(60, 12), Preset::Ideal, 0).expect("data");
-        let cal = calibrate(&nominal, &data, &Noise::of_preset(Preset::Ideal)).expect("calibrate");
+        let cal = calibrate(&params, &nominal, &data, &Noise::of_preset(Preset::Ideal))
+            .expect("calibrate");
         let mut found = cal.unidentifiable.clone();
         found.sort();
         let mut expected = BLIND.map(String::from).to_vec();
@@ -748,7 +772,7 @@ mod tests {
         let noise = Noise::of_preset(Preset::Realistic);
         let data =
             simulate(&truth, &calibration_poses(200, 22), Preset::Realistic, 100).expect("data");
-        let cal = calibrate(&nominal, &data, &noise).expect("calibrate");
+        let cal = calibrate(&params, &nominal, &data, &noise).expect("calibrate");
         assert_eq!(cal.rank, GEOMETRIC - 4);
         // The noise model fits: χ²/dof near 1.
         assert!(
@@ -818,12 +842,13 @@ mod tests {
 
     #[test]
     fn bad_input_is_a_typed_error() {
-        let nominal = Geometry::nominal(&Params::paper());
+        let params = Params::paper();
+        let nominal = Geometry::nominal(&params);
         let mut data =
             simulate(&nominal, &calibration_poses(10, 1), Preset::Ideal, 0).expect("data");
         let noise = Noise::of_preset(Preset::Realistic);
         assert_eq!(
-            calibrate(&nominal, &data[..6], &noise),
+            calibrate(&params, &nominal, &data[..6], &noise),
             Err(CalibrationError::TooFew(6))
         );
         let bad = Noise {
@@ -831,18 +856,18 @@ mod tests {
             ..noise
         };
         assert_eq!(
-            calibrate(&nominal, &data, &bad),
+            calibrate(&params, &nominal, &data, &bad),
             Err(CalibrationError::Noise)
         );
         data[3].lengths[2] = Real::NAN;
         assert_eq!(
-            calibrate(&nominal, &data, &noise),
+            calibrate(&params, &nominal, &data, &noise),
             Err(CalibrationError::NotFinite(3))
         );
         data[3].lengths[2] = 0.7;
         data[4].task[1] = 2.0; // |α| beyond the valid range of eq 1
         assert_eq!(
-            calibrate(&nominal, &data, &noise),
+            calibrate(&params, &nominal, &data, &noise),
             Err(CalibrationError::Pose(4))
         );
         assert_eq!(fk_errors(&nominal, &[]), Err(CalibrationError::TooFew(0)));

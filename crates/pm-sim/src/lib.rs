@@ -35,6 +35,7 @@ pub mod metrics;
 pub mod optimal;
 pub mod params_file;
 pub mod plant;
+pub mod pose_set;
 pub mod record;
 pub mod recording;
 pub mod scenario;

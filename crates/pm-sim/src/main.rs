@@ -6,6 +6,8 @@
 //! cargo run --release -p pm-sim -- sweep examples/sweep_map.toml --out results.csv
 //! cargo run --release -p pm-sim -- excite --out run.mcap
 //! cargo run --release -p pm-sim -- identify run.mcap --out params.toml
+//! cargo run --release -p pm-sim -- calib-poses --out poses.csv
+//! cargo run --release -p pm-sim -- calibrate poses.csv --out params.toml
 //! ```
 
 use clap::{Parser, Subcommand, ValueEnum};
@@ -60,6 +62,15 @@ enum Command {
     /// Identify the model's base parameters from a recording and write a
     /// params file (TOML) that `paper --params` loads.
     Identify(IdentifyArgs),
+    /// Kinematic calibration: the joint geometry from measured lengths and
+    /// external poses (a .csv set or a .mcap recording); prints the
+    /// parameter table and the held-out FK error before and after, and
+    /// writes the calibrated geometry into a params file.
+    Calibrate(CalibrateArgs),
+    /// A simulated calibration set: a machine with seeded geometric errors
+    /// measured at seeded poses by a preset's sensors, as CSV for
+    /// `calibrate`; prints the seeded errors.
+    CalibPoses(CalibPosesArgs),
     /// Every controller × mode × preset, plus a +20 % payload case: a
     /// markdown table of the metrics.
     Table {
@@ -465,6 +476,154 @@ fn identify(args: &IdentifyArgs) -> Result<(), String> {
     Ok(())
 }
 
+#[derive(clap::Args)]
+struct CalibrateArgs {
+    /// The measurements: a CSV set (`z,alpha,beta,d1,d2,d3,d4`) or a pm-sim / pm-daemon MCAP.
+    input: PathBuf,
+    /// The params file to write (the nominal one plus a `[calibration]` table).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Nominal model and geometry (its `[calibration]` if it has one); default: the paper's.
+    #[arg(long)]
+    nominal: Option<PathBuf>,
+    /// From a recording, keep every n-th pose.
+    #[arg(long, default_value_t = 50)]
+    every: usize,
+    /// Hold out every n-th measurement for the before/after FK check (0: none).
+    #[arg(long, default_value_t = 5)]
+    holdout: usize,
+    /// σ of a measured length (m); default: the realistic preset's encoder (1 µm/√12).
+    #[arg(long)]
+    sigma_length: Option<f64>,
+    /// σ of the measured height (m); default: the realistic preset's vision (2e-5).
+    #[arg(long)]
+    sigma_height: Option<f64>,
+    /// σ of a measured angle (rad); default: the realistic preset's vision (1e-4).
+    #[arg(long)]
+    sigma_angle: Option<f64>,
+}
+
+fn calibrate(args: &CalibrateArgs) -> Result<(), String> {
+    use pm_sim::calibration::{Noise, calibrate, fk_errors};
+    use pm_sim::params_file::CalibrationRecord;
+    let mut file = match &args.nominal {
+        Some(p) => ParamsFile::read(p).map_err(|e| e.to_string())?,
+        None => ParamsFile::of(Params::paper()),
+    };
+    let nominal = file.geometry();
+    let data = pm_sim::pose_set::read(&args.input, args.every).map_err(|e| e.to_string())?;
+    let held = |k: usize| args.holdout > 0 && k % args.holdout == args.holdout - 1;
+    let (fit, check): (Vec<_>, Vec<_>) = data.iter().enumerate().partition(|(k, _)| !held(*k));
+    let fit: Vec<_> = fit.into_iter().map(|(_, m)| *m).collect();
+    let check: Vec<_> = check.into_iter().map(|(_, m)| *m).collect();
+    let realistic = Noise::of_preset(Preset::Realistic);
+    let noise = Noise {
+        length: args.sigma_length.unwrap_or(realistic.length),
+        height: args.sigma_height.unwrap_or(realistic.height),
+        angle: args.sigma_angle.unwrap_or(realistic.angle),
+    };
+    let cal = calibrate(&file.params, &nominal, &fit, &noise).map_err(|e| e.to_string())?;
+    println!(
+        "{} measurements ({} held out), rank {} of {}, singular values {:.3e} .. {:.3e} (identifiable), χ²/dof {:.3}, residual RMS {:.3e} -> {:.3e} m, {} iterations",
+        fit.len(),
+        check.len(),
+        cal.rank,
+        cal.singular_values.len(),
+        cal.singular_values.first().copied().unwrap_or(0.0),
+        cal.singular_values
+            .get(cal.rank.saturating_sub(1))
+            .copied()
+            .unwrap_or(0.0),
+        cal.chi2_dof,
+        cal.residual_rms.0,
+        cal.residual_rms.1,
+        cal.iterations
+    );
+    print!("{}", cal.table(&nominal));
+    if !cal.unidentifiable.is_empty() {
+        println!(
+            "not identifiable (kept nominal): {}",
+            cal.unidentifiable.join(", ")
+        );
+    }
+    if !check.is_empty() {
+        let before = fk_errors(&nominal, &check).map_err(|e| e.to_string())?;
+        let after = fk_errors(&cal.geometry, &check).map_err(|e| e.to_string())?;
+        println!("held-out FK error against the measured pose (z m, α rad, β rad):");
+        println!("| model | RMS z | RMS α | RMS β | max z | max α | max β |");
+        println!("|---|---|---|---|---|---|---|");
+        for (name, e) in [("nominal", before), ("calibrated", after)] {
+            println!(
+                "| {name} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3e} |",
+                e.rms[0], e.rms[1], e.rms[2], e.max[0], e.max[1], e.max[2]
+            );
+        }
+    }
+    if let Some(out) = &args.out {
+        file.calibration = Some(CalibrationRecord::new(
+            &cal,
+            &nominal,
+            &args.input.display().to_string(),
+        ));
+        file.write(out).map_err(|e| e.to_string())?;
+        println!("wrote {}", out.display());
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+struct CalibPosesArgs {
+    /// The CSV set to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Measurements.
+    #[arg(long, default_value_t = 200)]
+    count: usize,
+    /// Seed of the poses, the errors and the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Seeded error: uniform in ±this on every geometric parameter (m).
+    #[arg(long, default_value_t = 1e-3)]
+    error: f64,
+    /// Sensors: `realistic` (1 µm encoder, vision 20 µm / 0.1 mrad) or `ideal` (exact).
+    #[arg(long, value_enum, default_value_t = PresetArg::Realistic)]
+    preset: PresetArg,
+}
+
+fn calib_poses(args: &CalibPosesArgs) -> Result<(), String> {
+    use pm_sim::calibration::{Geometry, calibration_poses, geometric_names, perturbed, simulate};
+    if !(args.error.is_finite() && args.error >= 0.0) {
+        return Err(format!(
+            "--error must be finite and ≥ 0, got {}",
+            args.error
+        ));
+    }
+    if args.count == 0 {
+        return Err("--count must be at least 1".into());
+    }
+    let nominal = Geometry::nominal(&Params::paper());
+    let truth = perturbed(&nominal, args.error, args.seed, &[]);
+    let poses = calibration_poses(args.count, args.seed.wrapping_add(1));
+    let preset = match args.preset {
+        PresetArg::Ideal => Preset::Ideal,
+        PresetArg::Realistic => Preset::Realistic,
+    };
+    let data =
+        simulate(&truth, &poses, preset, args.seed.wrapping_add(2)).map_err(|e| e.to_string())?;
+    pm_sim::pose_set::write(&args.out, &data).map_err(|e| e.to_string())?;
+    println!("| parameter | nominal (m) | true (m) |");
+    println!("|---|---|---|");
+    for ((name, n), t) in geometric_names()
+        .iter()
+        .zip(nominal.to_array())
+        .zip(truth.to_array())
+    {
+        println!("| {name} | {n:+.9} | {t:+.9} |");
+    }
+    println!("wrote {} ({} measurements)", args.out.display(), data.len());
+    Ok(())
+}
+
 fn table(gains: Gains, seed: u64) -> Result<(), String> {
     let gains = if gains == Gains::Paper {
         GainSet::Paper
@@ -626,6 +785,8 @@ fn main() -> ExitCode {
         Command::Sweep(args) => sweep(args),
         Command::Excite(args) => excite(args),
         Command::Identify(args) => identify(args),
+        Command::Calibrate(args) => calibrate(args),
+        Command::CalibPoses(args) => calib_poses(args),
         Command::Capability { out, points, limit } => capability(out, *points, *limit),
     };
     match outcome {

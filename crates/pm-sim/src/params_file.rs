@@ -33,7 +33,18 @@
 //! An optional `[identification]` table records where the values came from
 //! (rank, condition number, each base parameter with its σ); readers ignore
 //! it. Unknown keys are errors that name the key.
+//!
+//! An optional `[calibration]` table, written by `pm-sim calibrate`, holds
+//! the calibrated per-joint geometry (`crate::calibration`): one
+//! `[[calibration.parameter]]` entry per geometric parameter, in
+//! `geometric_names()` order (`b1.x` … `o4`), with its nominal value, the
+//! estimate, σ (absent for an unidentifiable one) and whether the data
+//! could identify it, plus the fit's figures. [`ParamsFile::geometry`]
+//! returns that geometry (the nominal one of `[geometry]` without the
+//! table); the controllers and the daemon use `[geometry]` (their `Params`
+//! has one radius per joint square).
 
+use crate::calibration::{self, Calibration, GEOMETRIC, geometric_names};
 use crate::identification::{Identification, LimbFrictions};
 use pm_core::regressor::LimbFriction;
 use pm_core::{LIMBS, Mat3, ParamValues, Params, Real, Vec3};
@@ -66,6 +77,15 @@ pub enum ParamsFileError {
         path: String,
         /// The validation error.
         source: pm_core::ParamsError,
+    },
+    /// The `[calibration]` table is not the 28 parameters in order, or a
+    /// value is not finite.
+    #[error("{path}: [calibration]: {message}")]
+    Calibration {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        message: String,
     },
     /// `friction` must have exactly four entries.
     #[error("{path}: `friction` has {count} entries, not 4")]
@@ -138,6 +158,85 @@ pub struct Provenance {
     pub base: Vec<BaseRecord>,
 }
 
+/// One calibrated geometric parameter, as recorded in the file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParameterRecord {
+    /// Its name (`b1.x`, `a3.z`, `o2`, …).
+    pub name: String,
+    /// The nominal value (m).
+    pub nominal: Real,
+    /// The estimate (m; the nominal value if not identifiable).
+    pub value: Real,
+    /// Its standard deviation (m); absent if not identifiable.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub std_dev: Option<Real>,
+    /// Whether the data identified it.
+    pub identifiable: bool,
+}
+
+/// The calibrated geometry and where it came from (`[calibration]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationRecord {
+    /// Where the measurements came from (file name or `simulated …`).
+    pub source: String,
+    /// Measurements used.
+    pub measurements: usize,
+    /// Rank of the identification Jacobian.
+    pub rank: usize,
+    /// `χ²/dof` of the weighted fit.
+    pub chi2_dof: Real,
+    /// RMS length residual before and after (m).
+    pub residual_rms: [Real; 2],
+    /// The parameters, in `geometric_names()` order.
+    pub parameter: Vec<ParameterRecord>,
+}
+
+impl CalibrationRecord {
+    /// The record of a calibration from `nominal` on `source`'s data.
+    #[must_use]
+    pub fn new(cal: &Calibration, nominal: &calibration::Geometry, source: &str) -> Self {
+        let value = cal.geometry.to_array();
+        let parameter = geometric_names()
+            .into_iter()
+            .zip(nominal.to_array())
+            .enumerate()
+            .map(|(j, (name, nominal))| ParameterRecord {
+                name,
+                nominal,
+                value: value[j],
+                std_dev: cal.std_dev[j],
+                identifiable: cal.std_dev[j].is_some(),
+            })
+            .collect();
+        Self {
+            source: source.into(),
+            measurements: cal.measurements,
+            rank: cal.rank,
+            chi2_dof: cal.chi2_dof,
+            residual_rms: [cal.residual_rms.0, cal.residual_rms.1],
+            parameter,
+        }
+    }
+
+    /// The calibrated geometry; `None` unless the parameters are the 28 of
+    /// `geometric_names()` in order with finite values.
+    #[must_use]
+    pub fn geometry(&self) -> Option<calibration::Geometry> {
+        let names = geometric_names();
+        let ok = self.parameter.len() == GEOMETRIC
+            && self
+                .parameter
+                .iter()
+                .zip(&names)
+                .all(|(p, n)| p.name == *n && p.value.is_finite());
+        let values: Vec<Real> = self.parameter.iter().map(|p| p.value).collect();
+        ok.then(|| calibration::Geometry::from_slice(&values))
+            .flatten()
+    }
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct FileRepr {
@@ -149,6 +248,8 @@ struct FileRepr {
     friction: Vec<Friction>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     identification: Option<Provenance>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    calibration: Option<CalibrationRecord>,
 }
 
 /// A validated params file.
@@ -160,6 +261,8 @@ pub struct ParamsFile {
     pub friction: LimbFrictions,
     /// Provenance of identified values.
     pub identification: Option<Provenance>,
+    /// The calibrated geometry, if calibrated.
+    pub calibration: Option<CalibrationRecord>,
 }
 
 fn rows(m: &Mat3) -> [[Real; 3]; 3] {
@@ -178,6 +281,7 @@ impl ParamsFile {
             params,
             friction: LimbFrictions::default(),
             identification: None,
+            calibration: None,
         }
     }
 
@@ -194,6 +298,7 @@ impl ParamsFile {
         Ok(Self {
             params,
             friction,
+            calibration: None,
             identification: Some(Provenance {
                 rank: id.base.rank,
                 condition: id.estimate.condition,
@@ -257,10 +362,22 @@ impl ParamsFile {
                 });
             }
         }
+        if let Some(c) = &repr.calibration
+            && c.geometry().is_none()
+        {
+            return Err(ParamsFileError::Calibration {
+                path: path.into(),
+                message: format!(
+                    "needs the {GEOMETRIC} parameters {} … o4 in order, with finite values",
+                    geometric_names()[0]
+                ),
+            });
+        }
         Ok(Self {
             params,
             friction,
             identification: repr.identification,
+            calibration: repr.calibration,
         })
     }
 
@@ -300,9 +417,20 @@ impl ParamsFile {
                 })
                 .collect(),
             identification: self.identification.clone(),
+            calibration: self.calibration.clone(),
         };
         // Serialising plain numbers, strings and arrays cannot fail.
         toml::to_string(&repr).unwrap_or_default()
+    }
+
+    /// The machine's per-joint geometry: the `[calibration]` table's, or
+    /// the nominal one of the model's radii without it.
+    #[must_use]
+    pub fn geometry(&self) -> calibration::Geometry {
+        self.calibration
+            .as_ref()
+            .and_then(CalibrationRecord::geometry)
+            .unwrap_or_else(|| calibration::Geometry::nominal(&self.params))
     }
 
     /// Reads and validates a file.
@@ -358,6 +486,29 @@ mod tests {
         assert!((a.platform_inertia - b.platform_inertia).amax() < 1e-15);
         assert_eq!(a.platform_mass, b.platform_mass);
         assert_eq!(parsed.friction[0].coulomb, 15.0);
+    }
+
+    #[test]
+    fn a_calibrated_file_round_trips_and_a_bad_table_is_named() {
+        use crate::calibration::{Noise, calibrate, calibration_poses, perturbed, simulate};
+        use crate::scenario::Preset;
+        let params = Params::paper();
+        let nominal = calibration::Geometry::nominal(&params);
+        let truth = perturbed(&nominal, 1e-3, 3, &["b1.x", "b3.x", "a2.y", "a4.y"]);
+        let data = simulate(&truth, &calibration_poses(40, 4), Preset::Ideal, 0).expect("set");
+        let cal =
+            calibrate(&params, &nominal, &data, &Noise::of_preset(Preset::Ideal)).expect("cal");
+        let mut file = ParamsFile::of(params);
+        assert_eq!(file.geometry(), nominal);
+        file.calibration = Some(CalibrationRecord::new(&cal, &nominal, "set.csv"));
+        let text = file.to_toml();
+        let back = ParamsFile::from_toml(&text, "x").expect("parse");
+        assert_eq!(back, file);
+        assert_eq!(back.geometry(), cal.geometry);
+        let renamed = text.replacen("name = \"b2.y\"", "name = \"b2.w\"", 1);
+        let e = ParamsFile::from_toml(&renamed, "f.toml").unwrap_err();
+        assert!(matches!(e, ParamsFileError::Calibration { .. }), "{e}");
+        assert!(e.to_string().contains("[calibration]"), "{e}");
     }
 
     #[test]
