@@ -40,6 +40,8 @@ True
 
 from pmech._native import (
     COS_ALPHA_MIN,
+    CalibrationError,
+    calibrate_geometry,
     LIMBS,
     SIGMA_MIN_SINGULAR,
     Command,
@@ -97,12 +99,17 @@ from pmech._native import (
     task_force,
     task_from_rotation_height,
 )
+from pmech.calibration import Calibration, calibrate
 from pmech.recording import Recording, read_mcap
 from pmech.sweeps import plot_sweep_map, sweep
 from pmech.sweeps import read_csv as sweep_read_csv
 
 __all__ = [
     "COS_ALPHA_MIN",
+    "Calibration",
+    "CalibrationError",
+    "calibrate",
+    "calibrate_geometry",
     "LIMBS",
     "SIGMA_MIN_SINGULAR",
     "Command",

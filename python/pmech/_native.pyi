@@ -72,6 +72,8 @@ __all__ = [
     "HybridController",
     "Reference",
     "paper_trajectory",
+    "CalibrationError",
+    "calibrate_geometry",
     "__version__",
 ]
 
@@ -532,3 +534,19 @@ def sweep_expand(spec: str, format: Literal["toml", "json"] = "toml") -> list[st
 def sweep_columns() -> list[str]: ...
 def sweep_run(run: str) -> dict[str, Any]: ...
 def sweep_local(runs: list[str], threads: int | None = None) -> list[dict[str, Any]]: ...
+
+# ---------------------------------------------------------------- calibration
+
+class CalibrationError(PmechError):
+    """A calibration set that cannot be used (pm_sim::calibration::CalibrationError)."""
+
+def calibrate_geometry(
+    lengths: _F64,
+    poses: _F64,
+    *,
+    params: Params | None = None,
+    start: list[float] | None = None,
+    sigma_length: float | None = None,
+    sigma_height: float | None = None,
+    sigma_angle: float | None = None,
+) -> dict[str, Any]: ...

@@ -14,6 +14,7 @@ import pmech._native as native
 
 CONSTANTS = {"LIMBS", "COS_ALPHA_MIN", "SIGMA_MIN_SINGULAR", "__version__"}
 PURE_PYTHON = {"Recording", "read_mcap", "plot_sweep_map", "sweep", "sweep_read_csv"}
+PURE_PYTHON |= {"Calibration", "calibrate"}
 
 
 def test_stubtest(tmp_path: Path):

@@ -10,7 +10,8 @@
 //!     ├── DistributionError pm_core::DistributionError: minimum-norm and bounded τ
 //!     ├── SimulationError   pm_sim::scenario::SimError: a run that cannot start
 //!     ├── ControlError      pm_core::control::ControlError: a controller configuration out of range
-//!     └── ControllerFault   pm_core::control::hybrid::Fault: a sample that produced no command
+//!     ├── ControllerFault   pm_core::control::hybrid::Fault: a sample that produced no command
+//!     └── CalibrationError  pm_sim::calibration::CalibrationError: a calibration set that cannot be used
 //! ```
 //!
 //! A later binding adds its own subclass here with one
@@ -94,6 +95,15 @@ pyo3::create_exception!(
      limbs 1-3. The controller's state is as it was before the sample."
 );
 
+pyo3::create_exception!(
+    pmech,
+    CalibrationError,
+    PmechError,
+    "A calibration set that cannot be used (pm_sim::calibration::CalibrationError): too\n\
+     few measurements, a value that is not finite, a negative noise level, a pose that is\n\
+     not valid (eq 1) or a degenerate limb; ``row`` names the measurement."
+);
+
 /// Adds the exception classes to the module and gives the base class its
 /// default `row = None`.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -108,6 +118,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SimulationError", py.get_type::<SimulationError>())?;
     m.add("ControlError", py.get_type::<ControlError>())?;
     m.add("ControllerFault", py.get_type::<ControllerFault>())?;
+    m.add("CalibrationError", py.get_type::<CalibrationError>())?;
     Ok(())
 }
 
@@ -150,6 +161,12 @@ impl CoreError for pm_sim::scenario::SimError {
 impl CoreError for pm_core::control::ControlError {
     fn exception(message: String) -> PyErr {
         ControlError::new_err(message)
+    }
+}
+
+impl CoreError for pm_sim::calibration::CalibrationError {
+    fn exception(message: String) -> PyErr {
+        CalibrationError::new_err(message)
     }
 }
 

@@ -24,6 +24,7 @@
 //!   (the exception's `row` attribute names it).
 
 mod array;
+mod calibration;
 mod control;
 mod distribution;
 mod dynamics;
@@ -56,5 +57,6 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     simulation::register(m)?;
     control::register(m)?;
     sweep::register(m)?;
+    calibration::register(m)?;
     Ok(())
 }
