@@ -48,7 +48,7 @@
 //! `σ_α = σ_β = σ_θ` ([`Noise`]). Linearised, the residual `d(X_k) − d_k`
 //! then has covariance `C_k = σ_d² I + J_0 diag(σ_z², σ_θ², σ_θ²) J_0ᵀ`
 //! (4×4: the pose error is shared by the four limbs); LM minimises
-//! `Σ_k r_kᵀ C_k⁻¹ r_k` (each `C_k` at the nominal geometry, whitened by its
+//! `Σ_k r_kᵀ C_k⁻¹ r_k` (each `C_k` at the estimate, by repeated passes; whitened by its
 //! Cholesky factor). The estimate's covariance is `(J̃ᵀ J̃)⁻¹` of the
 //! whitened Jacobian `J̃` on the identifiable columns; its diagonal gives
 //! each parameter's σ, and `χ²/dof` of the whitened residual checks the
@@ -409,6 +409,77 @@ fn identifiability(j: &Mat<Real>) -> (Vec<Real>, usize, Vec<usize>) {
     (singular_values, rank, perm)
 }
 
+/// Weighting passes of [`calibrate`] at most.
+const WEIGHT_PASSES: usize = 4;
+
+/// The whitening `L⁻¹` of every measurement at `geometry`.
+fn whitening(
+    geometry: &Geometry,
+    data: &[PoseMeasurement],
+    noise: &Noise,
+) -> Result<Vec<Matrix4<Real>>, CalibrationError> {
+    data.iter()
+        .enumerate()
+        .map(|(k, m)| {
+            geometry
+                .lengths(&m.task)
+                .and_then(|l| noise.whitening(&l.wrt_task))
+                .ok_or(CalibrationError::Pose(k))
+        })
+        .collect()
+}
+
+/// Levenberg–Marquardt (Marquardt scaling) on the parameters `free` of
+/// `theta` for fixed weights: at most 50 iterations, until a step is below
+/// 1e-14 m. Returns the iterations.
+fn levenberg_marquardt(
+    theta: &mut [Real; GEOMETRIC],
+    data: &[PoseMeasurement],
+    whiten: &[Matrix4<Real>],
+    free: &[usize],
+) -> Result<usize, CalibrationError> {
+    let rank = free.len();
+    let n = LIMBS * data.len();
+    let mut r = stacked(&Geometry::from_array(theta), data, whiten)?.whitened;
+    let mut cost = sum_sq(&r);
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    for _ in 0..50 {
+        iterations += 1;
+        let j = stacked(&Geometry::from_array(theta), data, whiten)?.jacobian;
+        let jf = Mat::<Real>::from_fn(n, rank, |i, c| j[(i, free[c])]);
+        let jtj = jf.transpose() * &jf;
+        let jtr = jf.transpose() * Mat::<Real>::from_fn(n, 1, |i, _| r[i]);
+        let damped = Mat::<Real>::from_fn(rank, rank, |a, b| {
+            jtj[(a, b)] + if a == b { lambda * jtj[(a, a)] } else { 0.0 }
+        });
+        let Ok(chol) = damped.llt(faer::Side::Lower) else {
+            lambda *= 10.0;
+            continue;
+        };
+        let step = chol.solve(&jtr);
+        let mut trial = *theta;
+        for (c, &p) in free.iter().enumerate() {
+            trial[p] -= step[(c, 0)];
+        }
+        let r_trial = stacked(&Geometry::from_array(&trial), data, whiten)?.whitened;
+        let c_trial = sum_sq(&r_trial);
+        let size = (0..rank).map(|c| step[(c, 0)].abs()).fold(0.0, Real::max);
+        if c_trial <= cost {
+            *theta = trial;
+            r = r_trial;
+            cost = c_trial;
+            lambda = (lambda / 10.0).max(1e-12);
+        } else {
+            lambda *= 10.0;
+        }
+        if size < 1e-14 {
+            break;
+        }
+    }
+    Ok(iterations)
+}
+
 /// Calibrates the geometry of a machine designed as `design` from `data`
 /// with measurement noise `noise`, starting at `start` (the design's
 /// [`Geometry::nominal`], or an earlier calibration; module docs):
@@ -417,7 +488,10 @@ fn identifiability(j: &Mat<Real>) -> (Vec<Real>, usize, Vec<usize>) {
 /// would make them small but not zero, and column scaling would then pass
 /// them off as identifiable), then weighted Levenberg–Marquardt on the
 /// identifiable parameters from `start` (at most 50 iterations, step below
-/// 1e-14 m); the others keep their `start` values.
+/// 1e-14 m); the others keep their `start` values. The weights `C_k` are
+/// those of the estimate: each pass recomputes them at the previous pass'
+/// result, until it moves less than 1e-12 m (at most 4 passes), so the
+/// result does not depend on `start`.
 ///
 /// # Errors
 /// [`CalibrationError`] for too few measurements, a non-finite value, bad
@@ -442,16 +516,6 @@ pub fn calibrate(
     if LIMBS * data.len() < GEOMETRIC {
         return Err(CalibrationError::TooFew(data.len()));
     }
-    let whiten = data
-        .iter()
-        .enumerate()
-        .map(|(k, m)| {
-            start
-                .lengths(&m.task)
-                .and_then(|l| noise.whitening(&l.wrt_task))
-                .ok_or(CalibrationError::Pose(k))
-        })
-        .collect::<Result<Vec<_>, _>>()?;
     let unit = vec![Matrix4::identity(); data.len()];
     let j_design = stacked(&Geometry::nominal(design), data, &unit)?.jacobian;
     let (singular_values, rank, perm) = identifiability(&j_design);
@@ -459,57 +523,31 @@ pub fn calibrate(
     let free = perm[..rank].to_vec();
     let names = geometric_names();
     let unidentifiable = perm[rank..].iter().map(|&j| names[j].clone()).collect();
+    let raw0 = stacked(start, data, &unit)?.raw;
     let mut theta = start.to_array();
-    let Stacked {
-        whitened: mut r,
-        mut raw,
-        ..
-    } = stacked(start, data, &whiten)?;
-    let raw0 = raw.clone();
-    let mut cost = sum_sq(&r);
-    let mut lambda = 1e-3;
     let mut iterations = 0;
-    let sub = |j: &Mat<Real>| Mat::<Real>::from_fn(n, rank, |i, c| j[(i, free[c])]);
-    for _ in 0..50 {
-        iterations += 1;
-        let j = stacked(&Geometry::from_array(&theta), data, &whiten)?.jacobian;
-        let jf = sub(&j);
-        let jtj = jf.transpose() * &jf;
-        let jtr = jf.transpose() * Mat::<Real>::from_fn(n, 1, |i, _| r[i]);
-        let damped = Mat::<Real>::from_fn(rank, rank, |a, b| {
-            jtj[(a, b)] + if a == b { lambda * jtj[(a, a)] } else { 0.0 }
-        });
-        let Ok(chol) = damped.llt(faer::Side::Lower) else {
-            lambda *= 10.0;
-            continue;
-        };
-        let step = chol.solve(&jtr);
-        let mut trial = theta;
-        for (c, &p) in free.iter().enumerate() {
-            trial[p] -= step[(c, 0)];
-        }
-        let Stacked {
-            whitened: r_trial,
-            raw: raw_trial,
-            ..
-        } = stacked(&Geometry::from_array(&trial), data, &whiten)?;
-        let c_trial = sum_sq(&r_trial);
-        let size = (0..rank).map(|c| step[(c, 0)].abs()).fold(0.0, Real::max);
-        if c_trial <= cost {
-            theta = trial;
-            r = r_trial;
-            raw = raw_trial;
-            cost = c_trial;
-            lambda = (lambda / 10.0).max(1e-12);
-        } else {
-            lambda *= 10.0;
-        }
-        if size < 1e-14 {
+    let mut whiten = Vec::new();
+    for _ in 0..WEIGHT_PASSES {
+        whiten = whitening(&Geometry::from_array(&theta), data, noise)?;
+        let before = theta;
+        iterations += levenberg_marquardt(&mut theta, data, &whiten, &free)?;
+        let moved = theta
+            .iter()
+            .zip(before)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, Real::max);
+        if moved < 1e-12 {
             break;
         }
     }
+    let sub = |j: &Mat<Real>| Mat::<Real>::from_fn(n, rank, |i, c| j[(i, free[c])]);
     let geometry = Geometry::from_array(&theta);
-    let j = stacked(&geometry, data, &whiten)?.jacobian;
+    let Stacked {
+        jacobian: j,
+        whitened: r,
+        raw,
+    } = stacked(&geometry, data, &whiten)?;
+    let cost = sum_sq(&r);
     let jf = sub(&j);
     let mut std_dev = vec![None; GEOMETRIC];
     if let Ok(chol) = (jf.transpose() * &jf).llt(faer::Side::Lower) {
@@ -794,6 +832,16 @@ mod tests {
             }
         }
         assert!(worst_z < 4.0, "worst |error|/σ {worst_z}");
+        // The weights are the estimate's: a fit started there stays there.
+        let again = calibrate(&params, &cal.geometry, &data, &noise).expect("again");
+        let moved = again
+            .geometry
+            .to_array()
+            .iter()
+            .zip(cal.geometry.to_array())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, Real::max);
+        assert!(moved < 1e-9, "restart moved {moved:e}");
         // Held-out poses: true poses, lengths read by the encoder.
         let held: Vec<_> = simulate(&truth, &calibration_poses(100, 23), Preset::Realistic, 500)
             .expect("held")
