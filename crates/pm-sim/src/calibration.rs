@@ -26,8 +26,10 @@
 //! measurement already gives the pose, so the constraint adds nothing to a
 //! length; its column in the identification Jacobian is identically zero.
 //! Seeing an axis error takes the parasitic motion it causes (`p_x ≠ 0`,
-//! `R12 ≠ 0`), which the task coordinates `X = [z, α, β]` of eq 1–2 discard:
-//! a full 6-D pose sensor and a constraint model (with this overconstrained
+//! `R12 ≠ 0`; a 0.5° tilt of limb 1's R axis about z puts the platform
+//! joint of eq-1 poses up to 4.5 mm off the limb's plane over the
+//! calibration poses, a test shows), which the task coordinates
+//! `X = [z, α, β]` of eq 1–2 discard: a full 6-D pose sensor and a constraint model (with this overconstrained
 //! mechanism's joint compliance, since with a tilted axis the rigid
 //! constraints no longer agree) would be needed. A misaligned sensor frame
 //! (a small rotation of the whole base or platform frame) is a rigid motion
@@ -723,6 +725,37 @@ mod tests {
                 assert!((fd - lt.wrt_task.column(c)).amax() < 1e-8, "∂d/∂X{c}");
             }
         }
+    }
+
+    /// The joint-axes argument of the module docs, in numbers: limb 1's
+    /// base R joint keeps it in the plane through `b_1` normal to its axis.
+    /// With the axis ∥ x every eq-1 pose satisfies that; tilted by 0.5°
+    /// about z, eq-1 poses leave the platform joint millimetres off the
+    /// plane: an axis error moves the reachable poses (what a 6-D pose
+    /// sensor would see), while the length stays `|p + R a_1 − b_1|`.
+    #[test]
+    fn a_tilted_joint_axis_changes_the_reachable_poses_not_the_length_model() {
+        let params = Params::paper();
+        let g = Geometry::nominal(&params);
+        let tilt = 0.5_f64.to_radians();
+        let axes = [Vec3::x(), Vec3::new(tilt.cos(), tilt.sin(), 0.0)];
+        let off_plane = axes.map(|n| {
+            calibration_poses(200, 6)
+                .iter()
+                .map(|x| {
+                    let p = pose(x).expect("pose");
+                    (p.position + p.rotation * g.platform[0] - g.base[0])
+                        .dot(&n)
+                        .abs()
+                })
+                .fold(0.0, Real::max)
+        });
+        assert!(off_plane[0] < 1e-15, "nominal axis: {:e}", off_plane[0]);
+        assert!(off_plane[1] > 5e-4, "tilted axis: {:e}", off_plane[1]);
+        eprintln!(
+            "0.5° tilt of limb 1's R axis: up to {:.2e} m off its plane",
+            off_plane[1]
+        );
     }
 
     #[test]

@@ -18,6 +18,9 @@
 //!   as an LP, with clarabel.
 //! * [`sweep`]: sweeps and Monte Carlo over the scenario (grid axes,
 //!   seeded draws), in parallel on rayon into a resumable CSV.
+//! * [`calibration`]: kinematic calibration of the joint geometry from
+//!   lengths and external poses (weighted LM, identifiability); [`pose_set`]:
+//!   its measurement sets (CSV, MCAP).
 //! * [`recording`]: the recorded message types and their JSON Schemas (one
 //!   definition each), an MCAP [`recording::Recorder`] and a reader
 //!   ([`recording::Recording`]).
