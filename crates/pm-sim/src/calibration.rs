@@ -628,13 +628,14 @@ pub fn calibration_poses(count: usize, seed: u64) -> Vec<TaskVector> {
 }
 
 /// `nominal` with a seeded error uniform in `±amplitude` (m) on every
-/// parameter except those named in `keep`.
+/// parameter except those named in `keep` (no error for an amplitude that
+/// is not finite and positive).
 #[must_use]
 pub fn perturbed(nominal: &Geometry, amplitude: Real, seed: u64, keep: &[&str]) -> Geometry {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut v = nominal.to_array();
     for (p, name) in v.iter_mut().zip(geometric_names()) {
-        let e = if amplitude > 0.0 {
+        let e = if amplitude > 0.0 && amplitude.is_finite() {
             rng.random_range(-amplitude..amplitude)
         } else {
             0.0
