@@ -42,6 +42,7 @@ from pmech import live
 from pmech._native import (
     BaseParameters,
     COS_ALPHA_MIN,
+    CalibrationError,
     Command,
     Conditioning,
     ControlError,
@@ -78,6 +79,7 @@ from pmech._native import (
     __version__,
     acceleration_bias,
     bounded,
+    calibrate_geometry,
     check_stroke,
     conditioning,
     coriolis_matrix,
@@ -112,6 +114,7 @@ from pmech._native import (
     task_force,
     task_from_rotation_height,
 )
+from pmech.calibration import Calibration, calibrate
 from pmech.identification import IdentificationResult, base_parameters, identify
 from pmech.recording import Recording, read_mcap
 from pmech.sweeps import plot_sweep_map, sweep
@@ -120,6 +123,8 @@ from pmech.sweeps import read_csv as sweep_read_csv
 __all__ = [
     "BaseParameters",
     "COS_ALPHA_MIN",
+    "Calibration",
+    "CalibrationError",
     "Command",
     "Conditioning",
     "ControlError",
@@ -159,6 +164,8 @@ __all__ = [
     "acceleration_bias",
     "base_parameters",
     "bounded",
+    "calibrate",
+    "calibrate_geometry",
     "check_stroke",
     "conditioning",
     "coriolis_matrix",

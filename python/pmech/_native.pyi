@@ -75,6 +75,8 @@ __all__ = [
     "HybridController",
     "Reference",
     "paper_trajectory",
+    "CalibrationError",
+    "calibrate_geometry",
     "__version__",
     "Live",
     "LiveFrames",
@@ -737,3 +739,19 @@ def identify_arrays(
     parallel_cutoff: float | None = None,
     smoothing_velocity: float = 1e-3,
 ) -> Identification: ...
+
+# ---------------------------------------------------------------- calibration
+
+class CalibrationError(PmechError):
+    """A calibration set that cannot be used (pm_sim::calibration::CalibrationError)."""
+
+def calibrate_geometry(
+    lengths: _F64,
+    poses: _F64,
+    *,
+    params: Params | None = None,
+    start: list[float] | None = None,
+    sigma_length: float | None = None,
+    sigma_height: float | None = None,
+    sigma_angle: float | None = None,
+) -> dict[str, Any]: ...

@@ -24,6 +24,7 @@
 //!   (the exception's `row` attribute names it).
 
 mod array;
+mod calibration;
 mod control;
 mod distribution;
 mod dynamics;
@@ -60,5 +61,6 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     sweep::register(m)?;
     live::register(m)?;
     identification::register(m)?;
+    calibration::register(m)?;
     Ok(())
 }
