@@ -495,3 +495,70 @@ fn enable_on_request_and_clear_after_a_safe_stop() {
     assert!(daemon.term());
     assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
 }
+
+/// A real Fault, then a clear: external drives (the emulator with a fault
+/// plan) jump limb 3's encoder by 2 mm for 3 frames 1 s after each
+/// release; the controller faults (inconsistent lengths); a clear (allowed) brings the
+/// daemon back to Ready and Running, holding the pose where it stopped;
+/// a stop and SIGTERM end it before the fault repeats.
+#[test]
+fn clear_after_a_fault() {
+    let (dir, cfg) = dir_with_config(&format!(
+        "{BASE}[drives]\nsource = \"external\"\n[reference]\nsource = \"external\"\n\
+         [recording]\nenabled = false\n[remote]\nallow_clear_fault = true\n"
+    ));
+    let plan = dir.path().join("plan.toml");
+    std::fs::write(
+        &plan,
+        "[[fault]]\nkind = \"jump-encoder\"\nlimb = 3\njump_m = 0.002\nstart = 200\ncount = 3\n",
+    )
+    .unwrap();
+    let names = unique("clear");
+    let (node, _) = create_node("test-steering", Some(&names.domain)).unwrap();
+    let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
+    let steering = SteeringPorts::open(&node, &names.prefix).unwrap();
+    let emulator = common::Proc::spawn(
+        &[
+            "emulator",
+            "--prefix",
+            &names.prefix,
+            "--domain",
+            &names.domain,
+            "--rate",
+            "200",
+            "--max-duration",
+            "120",
+            "--fault-plan",
+            plan.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    emulator.wait_line("emulator: ready");
+    let out = dir.path().join("run.mcap");
+    let mut daemon = daemon(&cfg, &names, &out, &["--duration", "60"]);
+    let mut seen = Vec::new();
+    let fault = wait_status(&monitor, &mut seen, "the fault", |s| {
+        s.state == State::Fault as u32
+    });
+    assert_eq!(fault.reason, StopReason::Controller as u32, "{fault:?}");
+    // Still there after its linger cycles: waiting for a clear.
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(daemon.wait_exit_timeout(Duration::ZERO).is_none());
+    send(&steering.request, request(REQUEST_CLEAR_FAULT, 1)).unwrap();
+    let s = wait_status(&monitor, &mut seen, "running again", |s| {
+        s.request_sequence == 1 && s.state == State::Running as u32
+    });
+    assert_ne!(s.request_rejection.sequence, 1, "{s:?}");
+    // The held pose is where the platform stopped: the start-pose check
+    // passed, and the run goes on.
+    std::thread::sleep(Duration::from_millis(300));
+    send(&steering.request, request(REQUEST_STOP, 2)).unwrap();
+    let s = wait_status(&monitor, &mut seen, "the stop", |s| s.request_sequence == 2);
+    assert_eq!(
+        (s.state, s.reason),
+        (State::SafeStop as u32, StopReason::Request as u32)
+    );
+    assert_eq!(daemon.output().matches("state: running").count(), 2);
+    assert!(daemon.term());
+    assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
+}
