@@ -280,11 +280,17 @@ def test_gain_change_takes_effect_at_one_cycle(start) -> None:
         assert frames["sequence"][k] == cycle
         assert np.all(frames["parameter_sequence"][:k] != seq)
         assert np.all(frames["parameter_sequence"][k:] == seq)
-        # Bumpless: the command's step at the switch is no larger than its usual step.
-        steps = np.abs(np.diff(frames["command_force"], axis=0)).max(axis=1)
-        window = steps[k - 21 : k - 1]  # the 20 cycle-to-cycle steps before the switch
-        print(f"\ngain switch at cycle {cycle}: |ΔΓ| {steps[k - 1]:.4f} N, the 20 steps before: max {window.max():.4f} N")
-        assert steps[k - 1] <= 2 * window.max() + 0.5, (steps[k - 1], window)
+        # Bumpless: the command's step at the switch is no larger than its usual step. A
+        # watchdog wake-up without feedback (a loaded machine) has no command (NaN): steps
+        # are taken between commanded cycles, per cycle.
+        cmd = frames["command_force"]
+        commanded = np.flatnonzero(np.isfinite(cmd).all(axis=1))
+        assert commanded.size and commanded[-1] >= k and k in commanded
+        before = commanded[commanded < k][-21:]  # the 21 commanded cycles before the switch
+        steps = np.abs(np.diff(cmd[before], axis=0)).max(axis=1) / np.diff(before)
+        switch_step = np.abs(cmd[k] - cmd[before[-1]]).max() / (k - before[-1])
+        print(f"\ngain switch at cycle {cycle}: |ΔΓ| {switch_step:.4f} N, the 20 steps before: max {steps.max():.4f} N")
+        assert switch_step <= 2 * steps.max() + 0.5, (switch_step, steps)
         # A value out of the controller's range: refused, with the group named.
         bad = conn.set_parameters(force_kv=0.4, force_ki=-1.0)
         with pytest.raises(live.ParameterRejected) as e:
