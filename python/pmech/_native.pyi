@@ -723,6 +723,7 @@ def identify_mcap(
     decimation: int = 5,
     parallel_cutoff: float | None = None,
     smoothing_velocity: float = 1e-3,
+    momentum: bool = False,
 ) -> Identification: ...
 def identify_arrays(
     t: _F64,
@@ -738,6 +739,7 @@ def identify_arrays(
     decimation: int = 5,
     parallel_cutoff: float | None = None,
     smoothing_velocity: float = 1e-3,
+    momentum: bool = False,
 ) -> Identification: ...
 
 # ---------------------------------------------------------------- calibration

@@ -9,7 +9,8 @@
 
 The options are those of ``pm-sim identify`` (``cutoff``, ``delay``,
 ``drive_time_constant``, ``measured_rates``, ``trim``, ``decimation``,
-``parallel_cutoff``, ``smoothing_velocity``); the estimate, its batch-means
+``parallel_cutoff``, ``smoothing_velocity``, ``momentum``: the momentum
+form over each hold period, exact under the zero-order hold); the estimate, its batch-means
 standard deviations and the base parameters are pm_sim::identification's.
 The table needs ``pandas`` (the ``sweep`` extra).
 """

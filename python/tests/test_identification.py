@@ -60,13 +60,15 @@ def test_base_parameters_structure(base):
 
 @pytest.fixture(scope="module")
 def excitation(tmp_path_factory) -> Path:
-    """A 20 s ideal excitation run with a +20 % payload, by ``pm-sim excite``."""
+    """A 20 s ideal excitation run with a +20 % payload, by ``pm-sim excite``
+    (the plant integrated by Dormand-Prince 5, 4 steps per period: a
+    reference recording for the 1e-6 bar)."""
     if shutil.which("cargo") is None or not (ROOT / "crates" / "pm-sim").is_dir():
         pytest.skip("needs cargo and the repository's crates/pm-sim")
     path = tmp_path_factory.mktemp("ident") / "excite.mcap"
     subprocess.run(
         ["cargo", "run", "--release", "--quiet", "-p", "pm-sim", "--", "excite", "--duration", "20",
-         "--payload", "1.2", "--out", str(path)],
+         "--payload", "1.2", "--integrator", "dp5", "--substeps", "4", "--out", str(path)],
         cwd=ROOT,
         check=True,
         capture_output=True,
@@ -101,6 +103,23 @@ def test_recorded_excitation_recovers_the_mass_sum(excitation, tmp_path):
     model, friction = res.model()
     assert abs(model.platform_mass + 4 * model.upper_mass - m) <= 1e-9 * m
     assert friction.shape == (4, 3)
+
+
+def test_momentum_form_recovers_every_base_parameter(excitation):
+    """Noise-free: the momentum form over the hold periods (momentum=True)
+    recovers every base parameter of the +20 % payload plant to 1e-6
+    relative (0.01 floor for the zero ones: no friction, no offsets); the
+    differentiated form on the same file is limited by the zero-order hold."""
+    p = pmech.Params.paper()
+    values = p.values()
+    values.update(platform_mass=1.2 * p.platform_mass, platform_inertia=1.2 * p.platform_inertia)
+    plant = pmech.Params(**values)
+    res = pmech.identify(excitation, cutoff=None, measured_rates=True, momentum=True)
+    truth = res.native.base.values(pmech.structured_parameters(plant))
+    rel = np.abs(res.estimate - truth) / np.maximum(np.abs(truth), 1e-2)
+    assert rel.max() <= 1e-6, dict(zip(res.names, rel))
+    diff = pmech.identify(excitation, cutoff=None, measured_rates=True)
+    assert (np.abs(diff.estimate - truth) / np.maximum(np.abs(truth), 1e-2)).max() > 10 * rel.max()
 
 
 def test_identify_errors(tmp_path):

@@ -9,8 +9,8 @@ use numpy::{IntoPyArray, PyArray1, PyArray2};
 use pm_core::regressor::{FRICTION_PARAMS, LimbFriction};
 use pm_core::{JointVector, LIMBS, Params};
 use pm_sim::identification::{
-    BaseParameters, DataOptions, Identification, LimbFrictions, MotionSample, identify, stack,
-    standard_names, structured_map, structured_names,
+    BaseParameters, DataOptions, Formulation, Identification, LimbFrictions, MotionSample,
+    identify, stack, standard_names, structured_map, structured_names,
 };
 use pm_sim::params_file::ParamsFile;
 use pm_sim::recording::{ForceSample, JointSample, Recording};
@@ -383,6 +383,7 @@ fn options(
     trim: f64,
     decimation: usize,
     parallel_cutoff: Option<f64>,
+    momentum: bool,
 ) -> DataOptions {
     DataOptions {
         cutoff,
@@ -392,6 +393,11 @@ fn options(
         trim,
         decimation,
         parallel_cutoff,
+        formulation: if momentum {
+            Formulation::Momentum
+        } else {
+            Formulation::Differentiated
+        },
     }
 }
 
@@ -428,6 +434,9 @@ fn run(
 ///     trim: seconds dropped at each end.
 ///     decimation: keep every n-th sample.
 ///     parallel_cutoff: low-pass of the stacked equations (Hz), None for none.
+///     momentum: stack the momentum form over each hold period (exact under
+///         the zero-order hold with exact rates) instead of the
+///         differentiated equations.
 ///     smoothing_velocity: the Coulomb law's ``v_s`` (m/s).
 ///
 /// Raises:
@@ -436,9 +445,10 @@ fn run(
 #[pyo3(signature = (
     path, nominal=None, cutoff=Some(20.0), delay=0, drive_time_constant=0.0,
     measured_rates=false, trim=1.0, decimation=5, parallel_cutoff=None,
-    smoothing_velocity=1e-3,
+    smoothing_velocity=1e-3, momentum=false,
 ), text_signature = "(path, nominal=None, cutoff=20.0, delay=0, drive_time_constant=0.0, \
-    measured_rates=False, trim=1.0, decimation=5, parallel_cutoff=None, smoothing_velocity=0.001)")]
+    measured_rates=False, trim=1.0, decimation=5, parallel_cutoff=None, smoothing_velocity=0.001, \
+    momentum=False)")]
 #[allow(clippy::too_many_arguments)]
 fn identify_mcap(
     py: Python<'_>,
@@ -452,6 +462,7 @@ fn identify_mcap(
     decimation: usize,
     parallel_cutoff: Option<f64>,
     smoothing_velocity: f64,
+    momentum: bool,
 ) -> PyResult<PyIdentification> {
     let recording = guarded(py, true, || Recording::read(&path))?
         .map_err(|e| id_err(&format!("{}: {e}", path.display())))?;
@@ -463,6 +474,7 @@ fn identify_mcap(
         trim,
         decimation,
         parallel_cutoff,
+        momentum,
     );
     run(py, &recording, nominal, &o, smoothing_velocity)
 }
@@ -479,10 +491,10 @@ fn identify_mcap(
 #[pyo3(signature = (
     t, lengths, forces, rates=None, nominal=None, cutoff=Some(20.0), delay=0,
     drive_time_constant=0.0, measured_rates=false, trim=1.0, decimation=5,
-    parallel_cutoff=None, smoothing_velocity=1e-3,
+    parallel_cutoff=None, smoothing_velocity=1e-3, momentum=false,
 ), text_signature = "(t, lengths, forces, rates=None, nominal=None, cutoff=20.0, delay=0, \
     drive_time_constant=0.0, measured_rates=False, trim=1.0, decimation=5, parallel_cutoff=None, \
-    smoothing_velocity=0.001)")]
+    smoothing_velocity=0.001, momentum=False)")]
 #[allow(clippy::too_many_arguments)]
 fn identify_arrays(
     py: Python<'_>,
@@ -499,6 +511,7 @@ fn identify_arrays(
     decimation: usize,
     parallel_cutoff: Option<f64>,
     smoothing_velocity: f64,
+    momentum: bool,
 ) -> PyResult<PyIdentification> {
     let d = read::<LIMBS, 1>("lengths", lengths)?;
     if !d.batched {
@@ -528,6 +541,7 @@ fn identify_arrays(
         trim,
         decimation,
         parallel_cutoff,
+        momentum,
     );
     run(py, &recording, nominal, &o, smoothing_velocity)
 }

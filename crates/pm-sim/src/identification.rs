@@ -49,7 +49,8 @@ use crate::recording::Recording;
 use faer::Mat;
 use faer::linalg::solvers::SolveLstsqCore;
 use pm_core::forward_kinematics::{FkOptions, forward_kinematics};
-use pm_core::inverse_kinematics::inverse_kinematics;
+use pm_core::inverse_kinematics::{LimbGeometry, inverse_kinematics};
+use pm_core::jacobian::inverse_jacobian;
 use pm_core::regressor::{
     BODY_NAMES, BODY_PARAM_NAMES, BODY_PARAMS, FRICTION_OFFSET, FRICTION_PARAM_NAMES,
     FRICTION_PARAMS, PARAMS, ParamVector, Regressor, regressor,
@@ -292,30 +293,8 @@ pub fn stack(
             smoothing_velocity,
         )
         .map_err(|e| fail(e.to_string()))?;
-        let j0 = pm_core::jacobian::inverse_jacobian(&limbs);
-        let f = j0.transpose() * s.forces;
-        for r in 0..3 {
-            b[(3 * k + r, 0)] = f[r];
-            match map {
-                None => {
-                    for c in 0..PARAMS {
-                        w[(3 * k + r, c)] = y[(r, c)];
-                    }
-                }
-                Some(m) => {
-                    for c in 0..cols {
-                        let mut acc = 0.0;
-                        for p in 0..PARAMS {
-                            let sp = m[(p, c)];
-                            if sp != 0.0 {
-                                acc += y[(r, p)] * sp;
-                            }
-                        }
-                        w[(3 * k + r, c)] = acc;
-                    }
-                }
-            }
-        }
+        let j0 = inverse_jacobian(&limbs);
+        put_rows(&mut w, &mut b, k, &y, &(j0.transpose() * s.forces), map);
     }
     Ok((w, b))
 }
@@ -694,6 +673,27 @@ pub struct DataOptions {
     /// nonlinear in the filtered motion (the Coulomb term's `tanh(ḋ/v_s)`
     /// above all); filtering both sides of `J_0ᵀ f = Y π` is exact.
     pub parallel_cutoff: Option<Real>,
+    /// Which equations are stacked ([`Formulation`]).
+    pub formulation: Formulation,
+}
+
+/// The equations stacked from a recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Formulation {
+    /// `Y(X, Ẋ, Ẍ) π = J_0ᵀ f` at every sample, `Ẍ` by central
+    /// differences and `f` averaged over the hold periods the differences
+    /// span ([`samples_from_recording`]). Under the zero-order hold the
+    /// acceleration jumps at every sample, which leaves an `O(h²)` error
+    /// no stencil removes.
+    #[default]
+    Differentiated,
+    /// The momentum form over each hold period ([`momentum_rows`]):
+    /// `[P π]_{t_k}^{t_{k+1}} + ∫ (Y(X, Ẋ, 0) − Ṁ Ẋ) π dt = ∫ J_0ᵀ f dt`,
+    /// `P π = M(X) Ẋ`. Needs no acceleration; inside a period the motion
+    /// is smooth (constant command), so a cubic Hermite interpolation of
+    /// `X`, `Ẋ` and Gauss quadrature are accurate to `O(h⁴)`. Exact up to
+    /// that with exact rates (`measured_rates` on a noise-free recording).
+    Momentum,
 }
 
 impl Default for DataOptions {
@@ -706,6 +706,7 @@ impl Default for DataOptions {
             trim: 1.0,
             decimation: 5,
             parallel_cutoff: None,
+            formulation: Formulation::Differentiated,
         }
     }
 }
@@ -754,17 +755,59 @@ pub fn zero_phase_lowpass(x: &[Real], cutoff: Real, rate: Real) -> Vec<Real> {
     y[pad..pad + n].to_vec()
 }
 
-/// Motion samples from a recording's `/joints` and `/forces` (module docs).
-///
-/// # Errors
-/// [`IdentificationError::Recording`] for missing or misaligned topics;
-/// [`IdentificationError::Sample`] where forward kinematics fails;
-/// [`IdentificationError::Option`] for a non-positive cutoff or decimation.
-pub fn samples_from_recording(
+/// A recording on its uniform grid, before the equations: poses from the
+/// (filtered) lengths, rates, and the force over every hold period.
+struct Measured {
+    /// Sample times (s).
+    t: Vec<Real>,
+    /// Sample period (s).
+    h: Real,
+    /// `X` per sample.
+    task: Vec<TaskVector>,
+    /// `Ẋ` per sample (measured, or Richardson differences of `X`).
+    rate: Vec<TaskVector>,
+    /// The command held over period `j = [t_j, t_{j+1}]` (`n + 1` entries:
+    /// the sample `j − delay`'s).
+    command: Vec<JointVector>,
+    /// The drive force at the start of period j (the first-order lag's
+    /// state; the command itself for ideal drives).
+    start: Vec<JointVector>,
+    /// `e^{−h/T}` of the drive lag (0 for ideal drives).
+    decay: Real,
+    /// First sample and one past the last of the equations (`trim`).
+    kept: core::ops::Range<usize>,
+}
+
+impl Measured {
+    /// The drive force `s` periods (0 ≤ s ≤ 1) into period `j`:
+    /// `u + (f_j − u) e^{−s h/T}`.
+    fn force(&self, j: usize, s: Real) -> JointVector {
+        let u = self.command[j];
+        if self.decay == 0.0 {
+            u
+        } else {
+            u + (self.start[j] - u) * libm::pow(self.decay, s)
+        }
+    }
+
+    /// Mean of [`Measured::force`] over period j.
+    fn period_mean(&self, j: usize) -> JointVector {
+        let u = self.command[j];
+        if self.decay == 0.0 {
+            u
+        } else {
+            // (1/h)∫₀ʰ e^{−τ/T} dτ = (T/h)(1 − e^{−h/T}), with T/h = −1/ln(decay).
+            u + (self.start[j] - u) * ((1.0 - self.decay) / -libm::log(self.decay))
+        }
+    }
+}
+
+/// [`Measured`] from a recording's `/joints` and `/forces`.
+fn measured(
     recording: &Recording,
     params: &Params,
     options: &DataOptions,
-) -> Result<Vec<MotionSample>, IdentificationError> {
+) -> Result<Measured, IdentificationError> {
     let joints = &recording.joints;
     let forces = &recording.forces;
     let n = joints.len().min(forces.len());
@@ -800,41 +843,25 @@ pub fn samples_from_recording(
     ];
     // The force over each hold period [t_j, t_{j+1}]: the command of sample
     // j − delay, held (zero-order hold), through the drive's first-order lag
-    // `T ḟ = u − f` integrated exactly: `f_{j+1} = e^{−h/T} f_j + (1 − e^{−h/T}) u_j`,
-    // mean over the period `u_j + (f_j − u_j) (T/h)(1 − e^{−h/T})`.
-    let command = |k: usize| {
-        let f = &forces[k.min(n - 1)];
-        JointVector::new(f.f1, f.f2, f.f3, f.f4)
-    };
+    // `T ḟ = u − f` integrated exactly: `f_{j+1} = e^{−h/T} f_j + (1 − e^{−h/T}) u_j`.
     let tau = options.drive_time_constant;
     if !(tau.is_finite() && tau >= 0.0) {
         return Err(IdentificationError::Option("drive_time_constant"));
     }
     let decay = if tau > 0.0 { libm::exp(-h / tau) } else { 0.0 };
-    let mean_weight = if tau > 0.0 {
-        tau / h * (1.0 - decay)
-    } else {
-        0.0
+    let recorded = |k: usize| {
+        let f = &forces[k.min(n - 1)];
+        JointVector::new(f.f1, f.f2, f.f3, f.f4)
     };
-    let mut actual = command(0);
-    let mut period_mean = Vec::with_capacity(n + 1);
-    for j in 0..=n {
-        let u = command(j.saturating_sub(options.delay));
-        period_mean.push(u + (actual - u) * mean_weight);
+    let command: Vec<JointVector> = (0..=n)
+        .map(|j| recorded(j.saturating_sub(options.delay)))
+        .collect();
+    let mut start = Vec::with_capacity(n + 1);
+    let mut actual = command[0];
+    for u in &command {
+        start.push(actual);
         actual = actual * decay + u * (1.0 - decay);
     }
-    // The rate difference over [t_{k−1}, t_{k+1}] averages periods k−1 and
-    // k, the one over [t_{k−2}, t_{k+2}] periods k−2..k+1; Richardson's
-    // (4 D_h − D_2h)/3 of both sides cancels the h² term of each.
-    let mut held: [Vec<Real>; LIMBS] = core::array::from_fn(|i| {
-        (0..n)
-            .map(|k| {
-                let at = |j: usize| period_mean[j.min(n)][i];
-                let (m2, m1) = (k.saturating_sub(2), k.saturating_sub(1));
-                (7.0 * (at(m1) + at(k)) - (at(m2) + at(k + 1))) / 12.0
-            })
-            .collect()
-    });
     let mut rates: [Vec<Real>; LIMBS] = [
         joints[..n].iter().map(|j| j.v1).collect(),
         joints[..n].iter().map(|j| j.v2).collect(),
@@ -848,13 +875,10 @@ pub fn samples_from_recording(
         for i in 0..LIMBS {
             lengths[i] = zero_phase_lowpass(&lengths[i], fc, 1.0 / h);
             rates[i] = zero_phase_lowpass(&rates[i], fc, 1.0 / h);
-            if options.parallel_cutoff.is_none() {
-                held[i] = zero_phase_lowpass(&held[i], fc, 1.0 / h);
-            }
         }
     }
     let mut task = Vec::with_capacity(n);
-    let mut task_rate = Vec::with_capacity(n);
+    let mut rate = Vec::with_capacity(n);
     let fk_options = FkOptions {
         residual_tolerance: 1e-3,
         ..FkOptions::default()
@@ -871,19 +895,20 @@ pub fn samples_from_recording(
         guess = fk.task();
         task.push(guess);
         let jf =
-            pm_core::jacobian::forward_jacobian(&pm_core::jacobian::inverse_jacobian(&fk.limbs))
-                .map_err(|e| IdentificationError::Sample {
+            pm_core::jacobian::forward_jacobian(&inverse_jacobian(&fk.limbs)).map_err(|e| {
+                IdentificationError::Sample {
                     t: joints[k].t,
                     what: e.to_string(),
-                })?;
-        task_rate.push(jf * JointVector::from_fn(|i, _| rates[i][k]));
+                }
+            })?;
+        rate.push(jf * JointVector::from_fn(|i, _| rates[i][k]));
     }
     if !options.measured_rates {
         // Richardson-extrapolated central differences of X, O(h⁴).
         for k in 2..n - 2 {
             let d1 = (task[k + 1] - task[k - 1]) / (2.0 * h);
             let d2 = (task[k + 2] - task[k - 2]) / (4.0 * h);
-            task_rate[k] = (d1 * 4.0 - d2) / 3.0;
+            rate[k] = (d1 * 4.0 - d2) / 3.0;
         }
     }
     let skip = ((options.trim / h).ceil() as usize).max(4 + options.delay);
@@ -893,20 +918,204 @@ pub fn samples_from_recording(
             options.trim
         )));
     }
-    Ok((skip..n - skip)
+    Ok(Measured {
+        t: joints[..n].iter().map(|j| j.t).collect(),
+        h,
+        task,
+        rate,
+        command,
+        start,
+        decay,
+        kept: skip..n - skip,
+    })
+}
+
+/// Motion samples from a recording's `/joints` and `/forces` (module docs;
+/// [`Formulation::Differentiated`]).
+///
+/// # Errors
+/// [`IdentificationError::Recording`] for missing or misaligned topics;
+/// [`IdentificationError::Sample`] where forward kinematics fails;
+/// [`IdentificationError::Option`] for a non-positive cutoff or decimation.
+pub fn samples_from_recording(
+    recording: &Recording,
+    params: &Params,
+    options: &DataOptions,
+) -> Result<Vec<MotionSample>, IdentificationError> {
+    let m = measured(recording, params, options)?;
+    let (n, h) = (m.t.len(), m.h);
+    // The rate difference over [t_{k−1}, t_{k+1}] averages periods k−1 and
+    // k, the one over [t_{k−2}, t_{k+2}] periods k−2..k+1; Richardson's
+    // (4 D_h − D_2h)/3 of both sides cancels the h² term of each.
+    let mut held: [Vec<Real>; LIMBS] = core::array::from_fn(|i| {
+        (0..n)
+            .map(|k| {
+                let at = |j: usize| m.period_mean(j.min(n))[i];
+                let (m2, m1) = (k.saturating_sub(2), k.saturating_sub(1));
+                (7.0 * (at(m1) + at(k)) - (at(m2) + at(k + 1))) / 12.0
+            })
+            .collect()
+    });
+    if let (Some(fc), None) = (options.cutoff, options.parallel_cutoff) {
+        for column in &mut held {
+            *column = zero_phase_lowpass(column, fc, 1.0 / h);
+        }
+    }
+    Ok(m.kept
+        .clone()
         .step_by(options.decimation)
         .map(|k| {
-            let d1 = (task_rate[k + 1] - task_rate[k - 1]) / (2.0 * h);
-            let d2 = (task_rate[k + 2] - task_rate[k - 2]) / (4.0 * h);
+            let d1 = (m.rate[k + 1] - m.rate[k - 1]) / (2.0 * h);
+            let d2 = (m.rate[k + 2] - m.rate[k - 2]) / (4.0 * h);
             MotionSample {
-                t: joints[k].t,
-                task: task[k],
-                rate: task_rate[k],
+                t: m.t[k],
+                task: m.task[k],
+                rate: m.rate[k],
                 acceleration: (d1 * 4.0 - d2) / 3.0,
                 forces: JointVector::from_fn(|i, _| held[i][k]),
             }
         })
         .collect())
+}
+
+/// The momentum regressor `P(X, Ẋ)`, `P π = M(X) Ẋ`: the regressor's
+/// inertial part with `Ẍ = Ẋ` at rest, without gravity and friction.
+fn momentum_regressor(limbs: &LimbGeometry, rate: &TaskVector) -> Regressor {
+    let zero = TaskVector::zeros();
+    // `regressor` only fails on non-finite input, checked by the caller.
+    let mut p =
+        regressor(limbs, &zero, rate, &Vec3::zeros(), 0.0).unwrap_or_else(|_| Regressor::zeros());
+    p.columns_mut(FRICTION_OFFSET, PARAMS - FRICTION_OFFSET)
+        .fill(0.0);
+    p
+}
+
+/// Stacked equations `W`, `b` and the time of each 3-row block.
+pub type StackedRows = (Mat<Real>, Mat<Real>, Vec<Real>);
+
+/// Gauss–Legendre points per sub-interval of a hold period.
+const GAUSS: [Real; 2] = [0.5 - 0.288_675_134_594_812_9, 0.5 + 0.288_675_134_594_812_9];
+/// Sub-intervals of a hold period in which a limb's rate passes through
+/// the Coulomb smoothing band (the `tanh` is steep there).
+const REVERSAL_SUBINTERVALS: usize = 16;
+
+/// The rows of [`Formulation::Momentum`] over the hold periods of a
+/// recording: for each period `[t_k, t_{k+1}]`, divided by `h`,
+/// `(P(X_{k+1}, Ẋ_{k+1}) − P(X_k, Ẋ_k)) π / h + mean(Y(X, Ẋ, 0) − Ṁ Ẋ) π
+/// = mean(J_0ᵀ f)`, the means by Gauss quadrature on a cubic Hermite
+/// interpolation of `X`, `Ẋ` inside the period (where the command is
+/// constant and the motion smooth) and the exact drive-lag force; `Ṁ Ẋ`
+/// is the derivative of `P(·, Ẋ)` along `Ẋ` (4-point stencil). Stacked
+/// like [`stack`] (`map`); returns the rows and the periods' start times.
+///
+/// # Errors
+/// Those of the recording's preprocessing; [`IdentificationError::Sample`]
+/// where a pose is unreachable or a rate not finite.
+pub fn momentum_rows(
+    recording: &Recording,
+    params: &Params,
+    options: &DataOptions,
+    smoothing_velocity: Real,
+    map: Option<&Mat<Real>>,
+) -> Result<StackedRows, IdentificationError> {
+    let m = measured(recording, params, options)?;
+    let h = m.h;
+    let gravity = params.values().gravity;
+    let periods: Vec<usize> = m.kept.clone().step_by(options.decimation).collect();
+    let cols = map.map_or(PARAMS, |s| s.ncols());
+    let mut w = Mat::<Real>::zeros(3 * periods.len(), cols);
+    let mut b = Mat::<Real>::zeros(3 * periods.len(), 1);
+    for (row, &k) in periods.iter().enumerate() {
+        let fail = |what: String| IdentificationError::Sample { t: m.t[k], what };
+        let limbs_at =
+            |x: &TaskVector| inverse_kinematics(params, x).map_err(|e| fail(e.to_string()));
+        let (x0, x1) = (m.task[k], m.task[k + 1]);
+        let (v0, v1) = (m.rate[k] * h, m.rate[k + 1] * h);
+        if !(v0.iter().chain(v1.iter()).all(|v| v.is_finite())) {
+            return Err(fail("rate not finite".into()));
+        }
+        let mut y = (momentum_regressor(&limbs_at(&x1)?, &m.rate[k + 1])
+            - momentum_regressor(&limbs_at(&x0)?, &m.rate[k]))
+            / h;
+        let mut f = TaskVector::zeros();
+        // Sub-divide where a limb's rate nears zero within the period.
+        let band = 20.0 * smoothing_velocity;
+        let d0 = inverse_jacobian(&limbs_at(&x0)?) * m.rate[k];
+        let d1 = inverse_jacobian(&limbs_at(&x1)?) * m.rate[k + 1];
+        let reversal =
+            (0..LIMBS).any(|i| d0[i] * d1[i] <= 0.0 || d0[i].abs().min(d1[i].abs()) < band);
+        let parts = if reversal { REVERSAL_SUBINTERVALS } else { 1 };
+        let weight = 1.0 / (GAUSS.len() * parts) as Real;
+        for part in 0..parts {
+            for g in GAUSS {
+                let s = (part as Real + g) / parts as Real;
+                let (s2, s3) = (s * s, s * s * s);
+                let x = x0 * (2.0 * s3 - 3.0 * s2 + 1.0)
+                    + v0 * (s3 - 2.0 * s2 + s)
+                    + x1 * (3.0 * s2 - 2.0 * s3)
+                    + v1 * (s3 - s2);
+                let v = (x0 * (6.0 * s2 - 6.0 * s)
+                    + v0 * (3.0 * s2 - 4.0 * s + 1.0)
+                    + x1 * (6.0 * s - 6.0 * s2)
+                    + v1 * (3.0 * s2 - 2.0 * s))
+                    / h;
+                let limbs = limbs_at(&x)?;
+                let mut row_y = regressor(
+                    &limbs,
+                    &v,
+                    &TaskVector::zeros(),
+                    &gravity,
+                    smoothing_velocity,
+                )
+                .map_err(|e| fail(e.to_string()))?;
+                // Ṁ Ẋ: d/dε P(X + ε Ẋ, Ẋ) at 0, ε a time step of h/2.
+                let e = 0.5 * h;
+                let p_at = |c: Real| -> Result<Regressor, IdentificationError> {
+                    Ok(momentum_regressor(&limbs_at(&(x + v * (c * e)))?, &v))
+                };
+                let mdot =
+                    ((p_at(1.0)? - p_at(-1.0)?) * 8.0 - (p_at(2.0)? - p_at(-2.0)?)) / (12.0 * e);
+                row_y -= mdot;
+                y += row_y * weight;
+                f += inverse_jacobian(&limbs).transpose() * m.force(k, s) * weight;
+            }
+        }
+        put_rows(&mut w, &mut b, row, &y, &f, map);
+    }
+    Ok((w, b, periods.iter().map(|&k| m.t[k]).collect()))
+}
+
+/// Writes one sample's 3 equations `y (S)`, `f` into rows `3 row..3 row + 3`.
+fn put_rows(
+    w: &mut Mat<Real>,
+    b: &mut Mat<Real>,
+    row: usize,
+    y: &Regressor,
+    f: &TaskVector,
+    map: Option<&Mat<Real>>,
+) {
+    for r in 0..3 {
+        b[(3 * row + r, 0)] = f[r];
+        match map {
+            None => {
+                for c in 0..PARAMS {
+                    w[(3 * row + r, c)] = y[(r, c)];
+                }
+            }
+            Some(m) => {
+                for c in 0..m.ncols() {
+                    let mut acc = 0.0;
+                    for p in 0..PARAMS {
+                        let sp = m[(p, c)];
+                        if sp != 0.0 {
+                            acc += y[(r, p)] * sp;
+                        }
+                    }
+                    w[(3 * row + r, c)] = acc;
+                }
+            }
+        }
+    }
 }
 
 /// Everything [`identify`] returns.
@@ -948,21 +1157,27 @@ pub fn identify(
     let map = structured_map();
     let base =
         BaseParameters::analyse(nominal, Some(&map), structured_names(), smoothing_velocity)?;
-    let (w1, b, samples) = match options.parallel_cutoff {
-        None => {
-            let samples = samples_from_recording(recording, nominal, options)?;
-            let (w, b) = stack(nominal, &samples, smoothing_velocity, Some(&map))?;
-            (base.base_columns(&w), b, samples.len())
-        }
-        Some(fc) => {
-            let every = DataOptions {
-                decimation: 1,
-                ..*options
-            };
+    let every = DataOptions {
+        decimation: if options.parallel_cutoff.is_some() {
+            1
+        } else {
+            options.decimation
+        },
+        ..*options
+    };
+    let (w, b, times) = match options.formulation {
+        Formulation::Differentiated => {
             let samples = samples_from_recording(recording, nominal, &every)?;
             let (w, b) = stack(nominal, &samples, smoothing_velocity, Some(&map))?;
-            parallel_filter(&base.base_columns(&w), &b, &samples, fc, options.decimation)?
+            (w, b, samples.iter().map(|s| s.t).collect::<Vec<_>>())
         }
+        Formulation::Momentum => {
+            momentum_rows(recording, nominal, &every, smoothing_velocity, Some(&map))?
+        }
+    };
+    let (w1, b, samples) = match options.parallel_cutoff {
+        None => (base.base_columns(&w), b, times.len()),
+        Some(fc) => parallel_filter(&base.base_columns(&w), &b, &times, fc, options.decimation)?,
     };
     let estimate = estimate(&w1, &b)?;
     let theta_nominal = structured_parameters(nominal, &LimbFrictions::default());
@@ -982,13 +1197,13 @@ pub fn identify(
 fn parallel_filter(
     w: &Mat<Real>,
     b: &Mat<Real>,
-    samples: &[MotionSample],
+    times: &[Real],
     cutoff: Real,
     decimation: usize,
 ) -> Result<(Mat<Real>, Mat<Real>, usize), IdentificationError> {
-    let m = samples.len();
+    let m = times.len();
     let h = if m > 1 {
-        (samples[m - 1].t - samples[0].t) / (m - 1) as Real
+        (times[m - 1] - times[0]) / (m - 1) as Real
     } else {
         0.0
     };
@@ -1177,7 +1392,7 @@ mod tests {
             )
             .expect("y");
             let f = y * pi;
-            let j0 = pm_core::jacobian::inverse_jacobian(&limbs);
+            let j0 = inverse_jacobian(&limbs);
             s.forces = pm_core::distribution::minimum_norm(&j0, &f).expect("forces");
         }
         let (w, b) = stack(&params, &samples, 1e-3, Some(&map)).expect("stack");

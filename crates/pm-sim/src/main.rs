@@ -156,6 +156,16 @@ enum PresetArg {
     Realistic,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum Method {
+    /// Bogacki–Shampine 3 (the paper's ode3).
+    Bs3,
+    /// Classic Runge–Kutta 4.
+    Rk4,
+    /// Dormand–Prince 5 (fixed step).
+    Dp5,
+}
+
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
 enum Distribution {
     /// (J_0ᵀ)⁺ u_p, the paper's choice.
@@ -347,6 +357,14 @@ struct ExciteArgs {
     /// Random candidates the excitation is chosen from.
     #[arg(long, default_value_t = 8)]
     candidates: u64,
+    /// The plant's fixed-step method instead of the preset's (e.g. `dp5`
+    /// for a reference recording whose local integration error is below
+    /// identification's 1e-6).
+    #[arg(long, value_enum)]
+    integrator: Option<Method>,
+    /// Integration steps per 1 ms period (with `--integrator`).
+    #[arg(long, default_value_t = 1)]
+    substeps: usize,
     /// The MCAP file to write.
     #[arg(long)]
     out: PathBuf,
@@ -359,13 +377,25 @@ fn excite(args: &ExciteArgs) -> Result<(), String> {
     };
     let (excitation, condition) = pm_sim::excitation::design(&Params::paper(), 1, args.candidates)
         .ok_or("no feasible excitation candidate")?;
-    let scenario = pm_sim::excitation::excitation_scenario(
+    let mut scenario = pm_sim::excitation::excitation_scenario(
         preset,
         plant_params(args.payload)?,
         args.seed,
         args.duration,
     )
     .map_err(|e| e.to_string())?;
+    if let Some(method) = args.integrator {
+        use pm_sim::integrators::FixedStep;
+        scenario.plant.integration = pm_sim::plant::Integration::Fixed {
+            method: match method {
+                Method::Bs3 => FixedStep::BogackiShampine3,
+                Method::Rk4 => FixedStep::Rk4,
+                Method::Dp5 => FixedStep::DormandPrince5,
+            },
+            substeps: core::num::NonZeroUsize::new(args.substeps)
+                .ok_or("--substeps must be ≥ 1")?,
+        };
+    }
     let mut recorder = RunRecorder::create(&args.out, &scenario)
         .map_err(|e| format!("{}: {e}", args.out.display()))?;
     let result = pm_sim::scenario::run_with_reference(
@@ -418,6 +448,11 @@ struct IdentifyArgs {
     /// Take Ẋ from the recorded rates instead of differentiating the lengths.
     #[arg(long)]
     measured_rates: bool,
+    /// Stack the momentum form over each hold period instead of the
+    /// differentiated equations (exact under the zero-order hold; with
+    /// `--measured-rates` on a noise-free recording).
+    #[arg(long)]
+    momentum: bool,
     /// Seconds dropped at each end.
     #[arg(long, default_value_t = 1.0)]
     trim: f64,
@@ -433,7 +468,7 @@ struct IdentifyArgs {
 }
 
 fn identify(args: &IdentifyArgs) -> Result<(), String> {
-    use pm_sim::identification::{DataOptions, identify};
+    use pm_sim::identification::{DataOptions, Formulation, identify};
     let nominal = match &args.nominal {
         Some(p) => ParamsFile::read(p).map_err(|e| e.to_string())?.params,
         None => Params::paper(),
@@ -448,6 +483,11 @@ fn identify(args: &IdentifyArgs) -> Result<(), String> {
         trim: args.trim,
         decimation: args.decimation,
         parallel_cutoff: args.parallel_cutoff,
+        formulation: if args.momentum {
+            Formulation::Momentum
+        } else {
+            Formulation::Differentiated
+        },
     };
     let started = std::time::Instant::now();
     let id = identify(&recording, &nominal, &options, args.smoothing).map_err(|e| e.to_string())?;
@@ -506,6 +546,9 @@ struct CoverageArgs {
     /// Parallel filtering of the stacked equations (Hz); 0: off.
     #[arg(long, default_value_t = 10.0)]
     parallel_cutoff: f64,
+    /// Stack the momentum form over each hold period.
+    #[arg(long)]
+    momentum: bool,
 }
 
 fn identify_coverage(args: &CoverageArgs) -> Result<(), String> {
@@ -514,6 +557,9 @@ fn identify_coverage(args: &CoverageArgs) -> Result<(), String> {
     options.data.cutoff = Some(args.cutoff);
     options.data.decimation = args.decimation;
     options.data.parallel_cutoff = (args.parallel_cutoff > 0.0).then_some(args.parallel_cutoff);
+    if args.momentum {
+        options.data.formulation = pm_sim::identification::Formulation::Momentum;
+    }
     if matches!(args.preset, PresetArg::Ideal) {
         options.preset = Preset::Ideal;
         options.data.delay = 0;

@@ -2,7 +2,11 @@
 
 use pm_core::{Params, Real};
 use pm_sim::excitation::{design, excitation_scenario};
-use pm_sim::identification::{DataOptions, LimbFrictions, identify, structured_parameters};
+use pm_sim::identification::{
+    DataOptions, Formulation, Identification, LimbFrictions, identify, structured_parameters,
+};
+use pm_sim::integrators::FixedStep;
+use pm_sim::plant::Integration;
 use pm_sim::record::RunRecorder;
 use pm_sim::recording::Recording;
 use pm_sim::scenario::{Preset, run_with_reference};
@@ -10,8 +14,22 @@ use pm_sim::scenario::{Preset, run_with_reference};
 /// Runs the designed excitation on `preset` with plant parameters `plant`,
 /// records it to an MCAP file and reads it back.
 fn recorded_run(preset: Preset, plant: Params, seed: u64, duration: Real) -> Recording {
+    recorded_run_with(preset, plant, seed, duration, None)
+}
+
+/// [`recorded_run`], the plant integrated by `integration` if given.
+fn recorded_run_with(
+    preset: Preset,
+    plant: Params,
+    seed: u64,
+    duration: Real,
+    integration: Option<Integration>,
+) -> Recording {
     let (excitation, _) = design(&Params::paper(), 1, 8).expect("excitation");
-    let scenario = excitation_scenario(preset, plant, seed, duration).expect("scenario");
+    let mut scenario = excitation_scenario(preset, plant, seed, duration).expect("scenario");
+    if let Some(i) = integration {
+        scenario.plant.integration = i;
+    }
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("excite.mcap");
     let mut recorder = RunRecorder::create(&path, &scenario).expect("recorder");
@@ -26,43 +44,66 @@ fn recorded_run(preset: Preset, plant: Params, seed: u64, duration: Real) -> Rec
     Recording::read(&path).expect("read back")
 }
 
+/// Worst relative error of the base parameters against the truth, over
+/// all and over the mass combination `platform.m + 4 upper.m`; against
+/// 0.01 (kg, kg·m, kg·m², N·s/m, N) for those that are zero on this plant
+/// (no friction, no offsets).
+fn relative_errors(id: &Identification, truth_params: &Params) -> (Real, Real) {
+    let truth = id.base.base_values(&structured_parameters(
+        truth_params,
+        &LimbFrictions::default(),
+    ));
+    let mut worst: Real = 0.0;
+    let mut worst_mass: Real = 0.0;
+    for (j, (e, t)) in id.estimate.values.iter().zip(&truth).enumerate() {
+        let rel = (e - t).abs() / t.abs().max(1e-2);
+        if id.base.describe(j).starts_with("platform.m ") {
+            worst_mass = worst_mass.max(rel);
+        }
+        worst = worst.max(rel);
+    }
+    (worst, worst_mass)
+}
+
+/// Issue 10's noise-free bar: every base parameter to 1e-6 relative from
+/// a recorded excitation run, with the momentum form (no acceleration, so
+/// the zero-order hold's jumps of `Ẍ` at every sample do not enter); the
+/// differentiated form on the same recording, for comparison, is limited
+/// by those jumps (`O(h²)`). The plant is integrated by Dormand–Prince 5
+/// with 4 steps per period: with the preset's Bogacki–Shampine 3 at one
+/// step, its local error alone leaves 2.4e-5 (measured).
 #[test]
 fn noise_free_excitation_recovers_the_base_parameters() {
     let truth_params = Params::paper();
-    let recording = recorded_run(Preset::Ideal, truth_params, 1, 20.0);
-    // No noise: unfiltered, and the recorded rates (exact here) rather than
-    // differentiated lengths, whose O(h⁴) error would dominate.
+    let fine = Integration::Fixed {
+        method: FixedStep::DormandPrince5,
+        substeps: core::num::NonZeroUsize::new(4).expect("4"),
+    };
+    let recording = recorded_run_with(Preset::Ideal, truth_params, 1, 20.0, Some(fine));
+    // No noise: unfiltered, the recorded (exact) rates.
     let options = DataOptions {
         cutoff: None,
         measured_rates: true,
         ..DataOptions::default()
     };
-    let id = identify(&recording, &truth_params, &options, 1e-3).expect("identify");
-    let truth = id.base.base_values(&structured_parameters(
-        &truth_params,
-        &LimbFrictions::default(),
-    ));
-    // Relative errors, against 0.01 (kg, kg·m, kg·m², N·s/m, N) for the
-    // parameters that are zero on this plant (no friction, no offsets).
-    let mut worst: Real = 0.0;
-    let mut worst_mass: Real = 0.0;
-    for (j, (e, t)) in id.estimate.values.iter().zip(&truth).enumerate() {
-        let rel = (e - t).abs() / t.abs().max(1e-2);
-        let name = id.base.describe(j);
-        if name.starts_with("platform.m ") {
-            worst_mass = worst_mass.max(rel);
-        }
-        worst = worst.max(rel);
-    }
+    let momentum = DataOptions {
+        formulation: Formulation::Momentum,
+        ..options
+    };
+    let id = identify(&recording, &truth_params, &momentum, 1e-3).expect("identify");
+    let (worst, worst_mass) = relative_errors(&id, &truth_params);
+    let differentiated = identify(&recording, &truth_params, &options, 1e-3).expect("identify");
+    let (worst_d, worst_mass_d) = relative_errors(&differentiated, &truth_params);
     eprintln!(
-        "noise-free: worst relative error {worst:.2e}, masses {worst_mass:.2e}, cond {:.0}",
+        "noise-free, momentum form: worst relative error {worst:.2e}, masses {worst_mass:.2e}, cond {:.0}; \
+         differentiated: worst {worst_d:.2e}, masses {worst_mass_d:.2e}",
         id.estimate.condition
     );
-    // Measured: masses 9e-8, worst 8.5e-4 (the spin-inertia difference and
-    // the zero friction/offset entries); the floor is the zero-order hold's
-    // O(h²) sawtooth at 1 kHz, which no stencil removes (README).
+    assert!(worst <= 1e-6, "worst relative error {worst:e}");
     assert!(worst_mass <= 1e-6, "mass combination {worst_mass:e}");
-    assert!(worst <= 2e-3, "worst relative error {worst:e}");
+    // The differentiated form's floor (measured 8.5e-4): what the momentum
+    // form removes.
+    assert!(worst_d > 10.0 * worst, "{worst_d:e} vs {worst:e}");
 }
 
 /// Issue 10's closed-loop bar on the ideal plant with a +20 % payload: the
