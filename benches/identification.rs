@@ -1,5 +1,6 @@
 //! Identification timing (issue 10): `identify` on a 60 s, 1 kHz recorded
-//! excitation run (every sample, and the default decimation 5), and the
+//! excitation run (every sample, the default decimation 5, and the
+//! momentum form over every period), and the
 //! faer least-squares solve (Householder QR) of the stacked base regressor
 //! alone. The stacked matrix and right-hand side are written to
 //! `$CARGO_TARGET_DIR/identification_lstsq.{bin,json}` (row-major f64, then
@@ -12,8 +13,8 @@ use faer::linalg::solvers::SolveLstsqCore;
 use pm_core::Params;
 use pm_sim::excitation::{design, excitation_scenario};
 use pm_sim::identification::{
-    BaseParameters, DataOptions, estimate, identify, samples_from_recording, stack, structured_map,
-    structured_names,
+    BaseParameters, DataOptions, Formulation, estimate, identify, samples_from_recording, stack,
+    structured_map, structured_names,
 };
 use pm_sim::record::RunRecorder;
 use pm_sim::recording::Recording;
@@ -81,6 +82,15 @@ fn identification(c: &mut Criterion) {
             b.iter(|| identify(black_box(&rec), &params, &options, 1e-3).expect("identify"))
         });
     }
+    let momentum = DataOptions {
+        decimation: 1,
+        measured_rates: true,
+        formulation: Formulation::Momentum,
+        ..DataOptions::default()
+    };
+    g.bench_function("identify_60s_1kHz_momentum", |b| {
+        b.iter(|| identify(black_box(&rec), &params, &momentum, 1e-3).expect("identify"))
+    });
     let options = DataOptions {
         decimation: 1,
         ..DataOptions::default()

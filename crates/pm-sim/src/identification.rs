@@ -1018,71 +1018,112 @@ pub fn momentum_rows(
     smoothing_velocity: Real,
     map: Option<&Mat<Real>>,
 ) -> Result<StackedRows, IdentificationError> {
+    use rayon::prelude::*;
     let m = measured(recording, params, options)?;
-    let h = m.h;
-    let gravity = params.values().gravity;
     let periods: Vec<usize> = m.kept.clone().step_by(options.decimation).collect();
+    let equations = periods
+        .par_iter()
+        .map(|&k| period_equation(&m, k, params, smoothing_velocity))
+        .collect::<Result<Vec<_>, _>>()?;
     let cols = map.map_or(PARAMS, |s| s.ncols());
     let mut w = Mat::<Real>::zeros(3 * periods.len(), cols);
     let mut b = Mat::<Real>::zeros(3 * periods.len(), 1);
-    for (row, &k) in periods.iter().enumerate() {
-        let fail = |what: String| IdentificationError::Sample { t: m.t[k], what };
-        let limbs_at =
-            |x: &TaskVector| inverse_kinematics(params, x).map_err(|e| fail(e.to_string()));
-        let (x0, x1) = (m.task[k], m.task[k + 1]);
-        let (v0, v1) = (m.rate[k] * h, m.rate[k + 1] * h);
-        if !(v0.iter().chain(v1.iter()).all(|v| v.is_finite())) {
-            return Err(fail("rate not finite".into()));
-        }
-        let mut y = (momentum_regressor(&limbs_at(&x1)?, &m.rate[k + 1])
-            - momentum_regressor(&limbs_at(&x0)?, &m.rate[k]))
+    for (row, (y, f)) in equations.iter().enumerate() {
+        put_rows(&mut w, &mut b, row, y, f, map);
+    }
+    Ok((w, b, periods.iter().map(|&k| m.t[k]).collect()))
+}
+
+/// One period's equation of [`momentum_rows`]: the regressor row block
+/// and the mean task force over `[t_k, t_{k+1}]`.
+fn period_equation(
+    m: &Measured,
+    k: usize,
+    params: &Params,
+    smoothing_velocity: Real,
+) -> Result<(Regressor, TaskVector), IdentificationError> {
+    let h = m.h;
+    let gravity = params.values().gravity;
+    let fail = |what: String| IdentificationError::Sample { t: m.t[k], what };
+    let limbs_at = |x: &TaskVector| inverse_kinematics(params, x).map_err(|e| fail(e.to_string()));
+    let (x0, x1) = (m.task[k], m.task[k + 1]);
+    let (v0, v1) = (m.rate[k] * h, m.rate[k + 1] * h);
+    if !(v0.iter().chain(v1.iter()).all(|v| v.is_finite())) {
+        return Err(fail("rate not finite".into()));
+    }
+    let (limbs0, limbs1) = (limbs_at(&x0)?, limbs_at(&x1)?);
+    let mut y =
+        (momentum_regressor(&limbs1, &m.rate[k + 1]) - momentum_regressor(&limbs0, &m.rate[k])) / h;
+    let mut f = TaskVector::zeros();
+    // Hermite interpolation of X and Ẋ at s ∈ [0, 1] of the period.
+    let hermite = |s: Real| {
+        let (s2, s3) = (s * s, s * s * s);
+        let x = x0 * (2.0 * s3 - 3.0 * s2 + 1.0)
+            + v0 * (s3 - 2.0 * s2 + s)
+            + x1 * (3.0 * s2 - 2.0 * s3)
+            + v1 * (s3 - s2);
+        let v = (x0 * (6.0 * s2 - 6.0 * s)
+            + v0 * (3.0 * s2 - 4.0 * s + 1.0)
+            + x1 * (6.0 * s - 6.0 * s2)
+            + v1 * (3.0 * s2 - 2.0 * s))
             / h;
-        let mut f = TaskVector::zeros();
-        // Sub-divide where a limb's rate nears zero within the period.
-        let band = 20.0 * smoothing_velocity;
-        let d0 = inverse_jacobian(&limbs_at(&x0)?) * m.rate[k];
-        let d1 = inverse_jacobian(&limbs_at(&x1)?) * m.rate[k + 1];
-        let reversal =
-            (0..LIMBS).any(|i| d0[i] * d1[i] <= 0.0 || d0[i].abs().min(d1[i].abs()) < band);
-        let parts = if reversal { REVERSAL_SUBINTERVALS } else { 1 };
+        (x, v)
+    };
+    // Ṁ Ẋ: d/dε P(X + ε Ẋ, Ẋ) at 0 by the 4-point stencil, ε = h/2.
+    let e = 0.5 * h;
+    for g in GAUSS {
+        let (x, v) = hermite(g);
+        let limbs = limbs_at(&x)?;
+        let mut row_y = regressor(
+            &limbs,
+            &v,
+            &TaskVector::zeros(),
+            &gravity,
+            smoothing_velocity,
+        )
+        .map_err(|e| fail(e.to_string()))?;
+        let p_at = |c: Real| -> Result<Regressor, IdentificationError> {
+            Ok(momentum_regressor(&limbs_at(&(x + v * (c * e)))?, &v))
+        };
+        let mdot = ((p_at(1.0)? - p_at(-1.0)?) * 8.0 - (p_at(2.0)? - p_at(-2.0)?)) / (12.0 * e);
+        row_y -= mdot;
+        y += row_y * 0.5;
+        f += inverse_jacobian(&limbs).transpose() * m.force(k, g) * 0.5;
+    }
+    // Where a limb's rate passes through the Coulomb band the friction
+    // columns (J_0ᵀ [ḋ, tanh(ḋ/v_s), 1], steep in ḋ) are integrated again on
+    // sub-intervals, J_0 linear between the ends of the period.
+    let (j0, j1) = (inverse_jacobian(&limbs0), inverse_jacobian(&limbs1));
+    let (d0, d1) = (j0 * m.rate[k], j1 * m.rate[k + 1]);
+    let band = 20.0 * smoothing_velocity;
+    if (0..LIMBS).any(|i| d0[i] * d1[i] <= 0.0 || d0[i].abs().min(d1[i].abs()) < band) {
+        y.columns_mut(FRICTION_OFFSET, PARAMS - FRICTION_OFFSET)
+            .fill(0.0);
+        let parts = REVERSAL_SUBINTERVALS;
         let weight = 1.0 / (GAUSS.len() * parts) as Real;
         for part in 0..parts {
             for g in GAUSS {
                 let s = (part as Real + g) / parts as Real;
-                let (s2, s3) = (s * s, s * s * s);
-                let x = x0 * (2.0 * s3 - 3.0 * s2 + 1.0)
-                    + v0 * (s3 - 2.0 * s2 + s)
-                    + x1 * (3.0 * s2 - 2.0 * s3)
-                    + v1 * (s3 - s2);
-                let v = (x0 * (6.0 * s2 - 6.0 * s)
-                    + v0 * (3.0 * s2 - 4.0 * s + 1.0)
-                    + x1 * (6.0 * s - 6.0 * s2)
-                    + v1 * (3.0 * s2 - 2.0 * s))
-                    / h;
-                let limbs = limbs_at(&x)?;
-                let mut row_y = regressor(
-                    &limbs,
-                    &v,
-                    &TaskVector::zeros(),
-                    &gravity,
-                    smoothing_velocity,
-                )
-                .map_err(|e| fail(e.to_string()))?;
-                // Ṁ Ẋ: d/dε P(X + ε Ẋ, Ẋ) at 0, ε a time step of h/2.
-                let e = 0.5 * h;
-                let p_at = |c: Real| -> Result<Regressor, IdentificationError> {
-                    Ok(momentum_regressor(&limbs_at(&(x + v * (c * e)))?, &v))
-                };
-                let mdot =
-                    ((p_at(1.0)? - p_at(-1.0)?) * 8.0 - (p_at(2.0)? - p_at(-2.0)?)) / (12.0 * e);
-                row_y -= mdot;
-                y += row_y * weight;
-                f += inverse_jacobian(&limbs).transpose() * m.force(k, s) * weight;
+                let (_, v) = hermite(s);
+                let j = j0 * (1.0 - s) + j1 * s;
+                let rates = j * v;
+                for i in 0..LIMBS {
+                    let c = FRICTION_OFFSET + i * FRICTION_PARAMS;
+                    let shape = [
+                        rates[i],
+                        pm_core::regressor::coulomb_shape(rates[i], smoothing_velocity),
+                        1.0,
+                    ];
+                    for r in 0..3 {
+                        for (n, sh) in shape.iter().enumerate() {
+                            y[(r, c + n)] += j[(i, r)] * sh * weight;
+                        }
+                    }
+                }
             }
         }
-        put_rows(&mut w, &mut b, row, &y, &f, map);
     }
-    Ok((w, b, periods.iter().map(|&k| m.t[k]).collect()))
+    Ok((y, f))
 }
 
 /// Writes one sample's 3 equations `y (S)`, `f` into rows `3 row..3 row + 3`.
