@@ -724,6 +724,7 @@ def identify_mcap(
     parallel_cutoff: float | None = None,
     smoothing_velocity: float = 1e-3,
     momentum: bool = False,
+    min_rate: float | None = None,
 ) -> Identification: ...
 def identify_arrays(
     t: _F64,
@@ -740,6 +741,7 @@ def identify_arrays(
     parallel_cutoff: float | None = None,
     smoothing_velocity: float = 1e-3,
     momentum: bool = False,
+    min_rate: float | None = None,
 ) -> Identification: ...
 
 # ---------------------------------------------------------------- calibration

@@ -10,7 +10,8 @@
 The options are those of ``pm-sim identify`` (``cutoff``, ``delay``,
 ``drive_time_constant``, ``measured_rates``, ``trim``, ``decimation``,
 ``parallel_cutoff``, ``smoothing_velocity``, ``momentum``: the momentum
-form over each hold period, exact under the zero-order hold); the estimate, its batch-means
+form over each hold period, exact under the zero-order hold; ``min_rate``:
+the equations near a limb slower than this left out); the estimate, its batch-means
 standard deviations and the base parameters are pm_sim::identification's.
 The table needs ``pandas`` (the ``sweep`` extra).
 """

@@ -384,6 +384,7 @@ fn options(
     decimation: usize,
     parallel_cutoff: Option<f64>,
     momentum: bool,
+    min_rate: Option<f64>,
 ) -> DataOptions {
     DataOptions {
         cutoff,
@@ -398,6 +399,7 @@ fn options(
         } else {
             Formulation::Differentiated
         },
+        min_rate,
     }
 }
 
@@ -437,6 +439,8 @@ fn run(
 ///     momentum: stack the momentum form over each hold period (exact under
 ///         the zero-order hold with exact rates) instead of the
 ///         differentiated equations.
+///     min_rate: leave out the equations near a sample where a limb moves
+///         slower than this (m/s), None for none (differentiated form).
 ///     smoothing_velocity: the Coulomb law's ``v_s`` (m/s).
 ///
 /// Raises:
@@ -445,10 +449,10 @@ fn run(
 #[pyo3(signature = (
     path, nominal=None, cutoff=Some(20.0), delay=0, drive_time_constant=0.0,
     measured_rates=false, trim=1.0, decimation=5, parallel_cutoff=None,
-    smoothing_velocity=1e-3, momentum=false,
+    smoothing_velocity=1e-3, momentum=false, min_rate=None,
 ), text_signature = "(path, nominal=None, cutoff=20.0, delay=0, drive_time_constant=0.0, \
     measured_rates=False, trim=1.0, decimation=5, parallel_cutoff=None, smoothing_velocity=0.001, \
-    momentum=False)")]
+    momentum=False, min_rate=None)")]
 #[allow(clippy::too_many_arguments)]
 fn identify_mcap(
     py: Python<'_>,
@@ -463,6 +467,7 @@ fn identify_mcap(
     parallel_cutoff: Option<f64>,
     smoothing_velocity: f64,
     momentum: bool,
+    min_rate: Option<f64>,
 ) -> PyResult<PyIdentification> {
     let recording = guarded(py, true, || Recording::read(&path))?
         .map_err(|e| id_err(&format!("{}: {e}", path.display())))?;
@@ -475,6 +480,7 @@ fn identify_mcap(
         decimation,
         parallel_cutoff,
         momentum,
+        min_rate,
     );
     run(py, &recording, nominal, &o, smoothing_velocity)
 }
@@ -491,10 +497,10 @@ fn identify_mcap(
 #[pyo3(signature = (
     t, lengths, forces, rates=None, nominal=None, cutoff=Some(20.0), delay=0,
     drive_time_constant=0.0, measured_rates=false, trim=1.0, decimation=5,
-    parallel_cutoff=None, smoothing_velocity=1e-3, momentum=false,
+    parallel_cutoff=None, smoothing_velocity=1e-3, momentum=false, min_rate=None,
 ), text_signature = "(t, lengths, forces, rates=None, nominal=None, cutoff=20.0, delay=0, \
     drive_time_constant=0.0, measured_rates=False, trim=1.0, decimation=5, parallel_cutoff=None, \
-    smoothing_velocity=0.001, momentum=False)")]
+    smoothing_velocity=0.001, momentum=False, min_rate=None)")]
 #[allow(clippy::too_many_arguments)]
 fn identify_arrays(
     py: Python<'_>,
@@ -512,6 +518,7 @@ fn identify_arrays(
     parallel_cutoff: Option<f64>,
     smoothing_velocity: f64,
     momentum: bool,
+    min_rate: Option<f64>,
 ) -> PyResult<PyIdentification> {
     let d = read::<LIMBS, 1>("lengths", lengths)?;
     if !d.batched {
@@ -542,6 +549,7 @@ fn identify_arrays(
         decimation,
         parallel_cutoff,
         momentum,
+        min_rate,
     );
     run(py, &recording, nominal, &o, smoothing_velocity)
 }

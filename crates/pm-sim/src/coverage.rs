@@ -55,7 +55,9 @@ impl CoverageOptions {
     /// preset with its drive sensors, the data options matched to it
     /// (one-sample delay, 2 ms drive lag, lengths filtered at 100 Hz for
     /// the differentiation, the equations at 10 Hz (parallel filtering),
-    /// every sample), ±3σ.
+    /// every sample, the equations within one filter length of a limb
+    /// slower than 10 mm/s left out (the Coulomb term's errors in
+    /// variables)), ±3σ.
     #[must_use]
     pub fn realistic(seeds: u64, duration: Real) -> Self {
         Self {
@@ -71,6 +73,7 @@ impl CoverageOptions {
                 drive_time_constant: 2e-3,
                 decimation: 1,
                 parallel_cutoff: Some(10.0),
+                min_rate: Some(0.01),
                 ..DataOptions::default()
             },
             smoothing_velocity: 1e-3,

@@ -675,6 +675,13 @@ pub struct DataOptions {
     pub parallel_cutoff: Option<Real>,
     /// Which equations are stacked ([`Formulation`]).
     pub formulation: Formulation,
+    /// Leave out the equations near samples at which a limb moves slower
+    /// than this (m/s): near a reversal the Coulomb term `tanh(ḋ/v_s)` of
+    /// a noisy rate is biased (errors in variables). With parallel
+    /// filtering, every filtered row within one filter length
+    /// (`1/parallel_cutoff`) of such a sample is left out.
+    /// Differentiated form only.
+    pub min_rate: Option<Real>,
 }
 
 /// The equations stacked from a recording.
@@ -707,6 +714,7 @@ impl Default for DataOptions {
             decimation: 5,
             parallel_cutoff: None,
             formulation: Formulation::Differentiated,
+            min_rate: None,
         }
     }
 }
@@ -1206,19 +1214,37 @@ pub fn identify(
         },
         ..*options
     };
-    let (w, b, times) = match options.formulation {
+    let (w, b, times, slow) = match options.formulation {
         Formulation::Differentiated => {
             let samples = samples_from_recording(recording, nominal, &every)?;
             let (w, b) = stack(nominal, &samples, smoothing_velocity, Some(&map))?;
-            (w, b, samples.iter().map(|s| s.t).collect::<Vec<_>>())
+            let slow = match options.min_rate {
+                Some(band) => slow_samples(nominal, &samples, band)?,
+                None => vec![false; samples.len()],
+            };
+            (w, b, samples.iter().map(|s| s.t).collect::<Vec<_>>(), slow)
         }
         Formulation::Momentum => {
-            momentum_rows(recording, nominal, &every, smoothing_velocity, Some(&map))?
+            let (w, b, times) =
+                momentum_rows(recording, nominal, &every, smoothing_velocity, Some(&map))?;
+            let n = times.len();
+            (w, b, times, vec![false; n])
         }
     };
     let (w1, b, samples) = match options.parallel_cutoff {
-        None => (base.base_columns(&w), b, times.len()),
-        Some(fc) => parallel_filter(&base.base_columns(&w), &b, &times, fc, options.decimation)?,
+        None => {
+            let keep: Vec<usize> = (0..times.len()).filter(|&k| !slow[k]).collect();
+            let (w, b) = select_rows(&base.base_columns(&w), &b, &keep);
+            (w, b, keep.len())
+        }
+        Some(fc) => parallel_filter(
+            &base.base_columns(&w),
+            &b,
+            &times,
+            &slow,
+            fc,
+            options.decimation,
+        )?,
     };
     let estimate = estimate(&w1, &b)?;
     let theta_nominal = structured_parameters(nominal, &LimbFrictions::default());
@@ -1239,6 +1265,7 @@ fn parallel_filter(
     w: &Mat<Real>,
     b: &Mat<Real>,
     times: &[Real],
+    slow: &[bool],
     cutoff: Real,
     decimation: usize,
 ) -> Result<(Mat<Real>, Mat<Real>, usize), IdentificationError> {
@@ -1259,7 +1286,26 @@ fn parallel_filter(
         })
     };
     let edge = (rate / cutoff).ceil() as usize;
-    let kept: Vec<usize> = (edge..m.saturating_sub(edge)).step_by(decimation).collect();
+    // Rows within one filter length of a slow sample are left out.
+    let mut last_slow: Option<usize> = None;
+    let mut near_slow = vec![false; m];
+    for k in 0..m {
+        if slow[k] {
+            last_slow = Some(k);
+        }
+        near_slow[k] = last_slow.is_some_and(|j| k - j <= edge);
+    }
+    let mut next_slow: Option<usize> = None;
+    for k in (0..m).rev() {
+        if slow[k] {
+            next_slow = Some(k);
+        }
+        near_slow[k] |= next_slow.is_some_and(|j| j - k <= edge);
+    }
+    let kept: Vec<usize> = (edge..m.saturating_sub(edge))
+        .step_by(decimation)
+        .filter(|&k| !near_slow[k])
+        .collect();
     let mut wf = Mat::<Real>::zeros(3 * kept.len(), w.ncols());
     let mut bf = Mat::<Real>::zeros(3 * kept.len(), 1);
     for j in 0..w.ncols() {
@@ -1277,6 +1323,39 @@ fn parallel_filter(
         }
     }
     Ok((wf, bf, kept.len()))
+}
+
+/// Samples at which a limb moves slower than `band` (m/s).
+fn slow_samples(
+    params: &Params,
+    samples: &[MotionSample],
+    band: Real,
+) -> Result<Vec<bool>, IdentificationError> {
+    if !(band.is_finite() && band >= 0.0) {
+        return Err(IdentificationError::Option("min_rate"));
+    }
+    samples
+        .iter()
+        .map(|s| {
+            let limbs =
+                inverse_kinematics(params, &s.task).map_err(|e| IdentificationError::Sample {
+                    t: s.t,
+                    what: e.to_string(),
+                })?;
+            Ok((inverse_jacobian(&limbs) * s.rate)
+                .iter()
+                .any(|d| d.abs() < band))
+        })
+        .collect()
+}
+
+/// The 3-row blocks `keep` of `w` and `b`.
+fn select_rows(w: &Mat<Real>, b: &Mat<Real>, keep: &[usize]) -> (Mat<Real>, Mat<Real>) {
+    let wf = Mat::<Real>::from_fn(3 * keep.len(), w.ncols(), |i, j| {
+        w[(3 * keep[i / 3] + i % 3, j)]
+    });
+    let bf = Mat::<Real>::from_fn(3 * keep.len(), 1, |i, _| b[(3 * keep[i / 3] + i % 3, 0)]);
+    (wf, bf)
 }
 
 /// The standard π of a model as a `Vec` (for [`BaseParameters::base_values`]).

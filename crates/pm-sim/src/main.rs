@@ -453,6 +453,11 @@ struct IdentifyArgs {
     /// `--measured-rates` on a noise-free recording).
     #[arg(long)]
     momentum: bool,
+    /// Leave out the equations near a sample where a limb moves slower
+    /// than this (m/s; differentiated form): the Coulomb term of a noisy
+    /// rate is biased near a reversal.
+    #[arg(long)]
+    min_rate: Option<f64>,
     /// Seconds dropped at each end.
     #[arg(long, default_value_t = 1.0)]
     trim: f64,
@@ -488,6 +493,7 @@ fn identify(args: &IdentifyArgs) -> Result<(), String> {
         } else {
             Formulation::Differentiated
         },
+        min_rate: args.min_rate,
     };
     let started = std::time::Instant::now();
     let id = identify(&recording, &nominal, &options, args.smoothing).map_err(|e| e.to_string())?;
@@ -549,6 +555,9 @@ struct CoverageArgs {
     /// Stack the momentum form over each hold period.
     #[arg(long)]
     momentum: bool,
+    /// Leave out the equations near a limb slower than this (m/s); 0: none.
+    #[arg(long, default_value_t = 0.01)]
+    min_rate: f64,
 }
 
 fn identify_coverage(args: &CoverageArgs) -> Result<(), String> {
@@ -560,6 +569,7 @@ fn identify_coverage(args: &CoverageArgs) -> Result<(), String> {
     if args.momentum {
         options.data.formulation = pm_sim::identification::Formulation::Momentum;
     }
+    options.data.min_rate = (args.min_rate > 0.0).then_some(args.min_rate);
     if matches!(args.preset, PresetArg::Ideal) {
         options.preset = Preset::Ideal;
         options.data.delay = 0;

@@ -151,14 +151,17 @@ fn identified_model_tracks_like_the_true_one_under_payload() {
 }
 
 /// The coverage study at reduced size (10 seeds of 10 s; the full one is
-/// `pm-sim identify-coverage --seeds 50 --duration 60`): the batch-means σ
-/// covers the truth far more often than the white-residual σ, and at least
-/// as often as measured (the 95 % is not reached: the errors are a
-/// bias common to all seeds, README).
+/// `pm-sim identify-coverage --seeds 50 --duration 20`, 98.0 % measured):
+/// the 95 % of the true base parameters within ±3σ; the batch-means
+/// σ covers the truth far more often than the white-residual σ; and
+/// leaving out the equations near slow limbs is what reaches it (without,
+/// the Coulomb term of the noisy rates near reversals biases the friction
+/// of limb 4 in every seed).
 #[test]
 fn coverage_study_at_reduced_size() {
     use pm_sim::coverage::{CoverageOptions, coverage};
-    let c = coverage(&CoverageOptions::realistic(10, 10.0)).expect("study");
+    let options = CoverageOptions::realistic(10, 10.0);
+    let c = coverage(&options).expect("study");
     let white = c
         .runs
         .iter()
@@ -169,12 +172,22 @@ fn coverage_study_at_reduced_size() {
         .filter(|&x| x)
         .count() as Real
         / (c.runs.len() * c.names.len()) as Real;
+    let mut all_rows = options;
+    all_rows.data.min_rate = None;
+    let without = coverage(&all_rows).expect("study");
     eprintln!(
-        "coverage ±3σ over {} runs: {:.3} (white σ {white:.3})",
+        "coverage ±3σ over {} runs: {:.3} (white σ {white:.3}; every row {:.3})",
         c.runs.len(),
-        c.overall
+        c.overall,
+        without.overall
     );
     assert_eq!(c.runs.len(), 10);
-    assert!(c.overall >= 0.9, "coverage {}", c.overall);
+    assert!(c.overall >= 0.95, "coverage {}", c.overall);
     assert!(c.overall > white + 0.2, "{} vs white {white}", c.overall);
+    assert!(
+        c.overall > without.overall,
+        "{} vs {}",
+        c.overall,
+        without.overall
+    );
 }
