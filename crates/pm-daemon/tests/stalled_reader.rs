@@ -128,9 +128,14 @@ fn a_stalled_or_slow_reader_leaves_the_loop_statistics_unchanged() {
         );
     }
     // The stalled subscriber kept the newest CYCLE_BUFFER frames, in order,
-    // from well into the run: it overflowed, the loop went on.
+    // from well into the run: it overflowed, the loop went on. (The loop
+    // runs on while it drains them: a frame or two more may arrive.)
     let stalled = &runs[1].1;
-    assert_eq!(stalled.received.len(), CYCLE_BUFFER);
+    assert!(
+        (CYCLE_BUFFER..=CYCLE_BUFFER + 4).contains(&stalled.received.len()),
+        "{}",
+        stalled.received.len()
+    );
     for w in stalled.received.windows(2) {
         assert_eq!(w[1].sequence, w[0].sequence + 1);
     }
