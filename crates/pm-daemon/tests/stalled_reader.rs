@@ -119,7 +119,10 @@ fn a_stalled_or_slow_reader_leaves_the_loop_statistics_unchanged() {
         assert_eq!(f.meta["loop_allocations"], "0", "{name}");
     }
     let baseline = number(&runs[0].1, "overruns").max(number(&runs[3].1, "overruns"));
-    let slack = 25 + baseline / 2;
+    // A reader that held the loop up would cost an overrun for every cycle
+    // of its stall (the stalled one: ~3000); bursts of this shared VM cost
+    // a few dozen in any run, with a reader or without (43 seen once).
+    let slack = 100 + 2 * baseline;
     for (name, f) in &runs[1..3] {
         let overruns = number(f, "overruns");
         assert!(
