@@ -233,8 +233,10 @@ fn delayed_frames_within_the_age_limit_are_used_and_counted_as_overruns() {
         .filter(|l| l.jitter_ns.unsigned_abs() < period_ns / 2)
         .collect();
     assert!(steady.len() >= 5, "{late:?}");
+    // Delayed by 2 periods, less the emulator's own tick jitter (0.66 ms
+    // seen): more than 1.5 periods, where an on-time frame has less than 1.
     for l in &steady {
-        assert!(l.latency_ns >= 2 * period_ns - period_ns / 10, "{l:?}");
+        assert!(l.latency_ns >= 2 * period_ns - period_ns / 2, "{l:?}");
     }
     assert!(r.count("overruns") >= 9, "{:?}", r.meta);
 }
