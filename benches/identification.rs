@@ -11,14 +11,13 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use faer::Mat;
 use faer::linalg::solvers::SolveLstsqCore;
 use pm_core::Params;
-use pm_sim::excitation::{design, excitation_scenario};
+use pm_sim::excitation::{design, excitation_scenario, record_excitation};
 use pm_sim::identification::{
     BaseParameters, DataOptions, Formulation, estimate, identify, samples_from_recording, stack,
     structured_map, structured_names,
 };
-use pm_sim::record::RunRecorder;
 use pm_sim::recording::Recording;
-use pm_sim::scenario::{Preset, run_with_reference};
+use pm_sim::scenario::Preset;
 use std::hint::black_box;
 use std::path::PathBuf;
 
@@ -34,16 +33,7 @@ fn recording() -> Recording {
     let (excitation, _) = design(&Params::paper(), 1, 8).expect("excitation");
     let scenario = excitation_scenario(Preset::Ideal, Params::paper(), 1, 60.0).expect("scenario");
     let path = std::env::temp_dir().join(format!("pm-bench-ident-{}.mcap", std::process::id()));
-    let mut recorder = RunRecorder::create(&path, &scenario).expect("recorder");
-    let result = run_with_reference(
-        &scenario,
-        |t| excitation.reference(t),
-        |s| {
-            recorder.record(s);
-        },
-    )
-    .expect("run");
-    recorder.finish(&result.metrics).expect("finish");
+    record_excitation(&excitation, &scenario, &path).expect("run");
     let r = Recording::read(&path).expect("read");
     let _ = std::fs::remove_file(&path);
     r

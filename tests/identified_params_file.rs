@@ -12,14 +12,13 @@
 use pm_core::dynamics::{Model, Wrench, body_jacobians, task_force};
 use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::{Params, TaskVector};
-use pm_sim::excitation::{design, excitation_scenario};
+use pm_sim::excitation::{design, excitation_scenario, record_excitation};
 use pm_sim::identification::{DataOptions, Formulation, identify};
 use pm_sim::integrators::FixedStep;
 use pm_sim::params_file::ParamsFile;
 use pm_sim::plant::Integration;
-use pm_sim::record::RunRecorder;
 use pm_sim::recording::Recording;
-use pm_sim::scenario::{Preset, payload_params, run_with_reference};
+use pm_sim::scenario::{Preset, payload_params};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -34,14 +33,8 @@ fn identified_params_file_reproduces_the_true_dynamics() {
         method: FixedStep::DormandPrince5,
         substeps: core::num::NonZeroUsize::new(4).expect("4"),
     };
-    let mut recorder = RunRecorder::create(&mcap, &scenario).expect("recorder");
-    let result = run_with_reference(
-        &scenario,
-        |t| excitation.reference(t),
-        |s| recorder.record(s),
-    )
-    .expect("run");
-    recorder.finish(&result.metrics).expect("finish");
+    let (result, _) = record_excitation(&excitation, &scenario, &mcap).expect("run");
+    assert!(result.stopped.is_none(), "{:?}", result.stopped);
     let recording = Recording::read(&mcap).expect("read back");
     let options = DataOptions {
         cutoff: None,

@@ -10,15 +10,14 @@
 //! sensors deliver ([`apply_drive_sensors`]: the encoder's quantisation and
 //! the rate noise), as a recording of a real machine would hold them.
 
-use crate::excitation::{Excitation, design, excitation_scenario};
+use crate::excitation::{Excitation, design, excitation_scenario, record_excitation};
 use crate::identification::{
     DataOptions, Identification, IdentificationError, LimbFrictions, identify,
     structured_parameters,
 };
 use crate::plant::SensorConfig;
-use crate::record::RunRecorder;
 use crate::recording::Recording;
-use crate::scenario::{Preset, plant_preset, run_with_reference};
+use crate::scenario::{Preset, plant_preset};
 use pm_core::regressor::LimbFriction;
 use pm_core::{Params, Real};
 use rand::SeedableRng;
@@ -193,18 +192,15 @@ pub fn run_seed(
         std::process::id(),
         options.first_seed
     ));
-    let mut recorder = RunRecorder::create(&path, &scenario).map_err(|e| fail(e.to_string()))?;
-    let result = run_with_reference(
-        &scenario,
-        |t| excitation.reference(t),
-        |s| recorder.record(s),
-    )
-    .map_err(|e| fail(e.to_string()))?;
-    let finished = recorder.finish(&result.metrics);
-    let read = finished.and_then(|_| Recording::read(&path));
+    let run = record_excitation(excitation, &scenario, &path);
+    let read = run.map_err(|e| e.to_string()).and_then(|(result, _)| {
+        Recording::read(&path)
+            .map(|r| (result, r))
+            .map_err(|e| e.to_string())
+    });
     // The file is scratch; a failure to remove it loses nothing.
     let _ = std::fs::remove_file(&path);
-    let mut recording = read.map_err(|e| fail(e.to_string()))?;
+    let (result, mut recording) = read.map_err(fail)?;
     if let Some(stop) = result.stopped {
         return Err(fail(stop.to_string()));
     }

@@ -9,7 +9,12 @@
 use crate::identification::{
     BaseParameters, MotionSample, stack, structured_map, structured_names,
 };
-use crate::scenario::{ControllerKind, GainSet, Preset, Scenario, SimError, paper_scenario};
+use crate::record::RunRecorder;
+use crate::recording::{FileSummary, RecordingError};
+use crate::scenario::{
+    ControllerKind, GainSet, Preset, RunResult, Scenario, SimError, paper_scenario,
+    run_with_reference,
+};
 use pm_core::control::hybrid::HybridMode;
 use pm_core::distribution::minimum_norm;
 use pm_core::dynamics::{Model, Wrench, body_jacobians, task_force};
@@ -171,6 +176,39 @@ pub fn excitation_scenario(
     )?;
     s.duration = duration;
     Ok(s)
+}
+
+/// Why [`record_excitation`] failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ExcitationRunError {
+    /// The MCAP file could not be written.
+    #[error("recording: {0}")]
+    Recording(#[from] RecordingError),
+    /// The simulation could not run.
+    #[error("{0}")]
+    Run(#[from] SimError),
+}
+
+/// Runs `excitation` on `scenario` (an [`excitation_scenario`]), recorded
+/// to the MCAP file `path`: the run's result (with its stop, if any) and
+/// the file's summary. The one way pm-sim's `excite`, the coverage study,
+/// the tests and the bench make an identification recording.
+///
+/// # Errors
+/// [`ExcitationRunError`] if the file cannot be written or the run cannot start.
+pub fn record_excitation(
+    excitation: &Excitation,
+    scenario: &Scenario,
+    path: &std::path::Path,
+) -> Result<(RunResult, FileSummary), ExcitationRunError> {
+    let mut recorder = RunRecorder::create(path, scenario)?;
+    let result = run_with_reference(
+        scenario,
+        |t| excitation.reference(t),
+        |s| recorder.record(s),
+    )?;
+    let summary = recorder.finish(&result.metrics)?;
+    Ok((result, summary))
 }
 
 #[cfg(test)]

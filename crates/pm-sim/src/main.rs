@@ -396,17 +396,9 @@ fn excite(args: &ExciteArgs) -> Result<(), String> {
                 .ok_or("--substeps must be ≥ 1")?,
         };
     }
-    let mut recorder = RunRecorder::create(&args.out, &scenario)
-        .map_err(|e| format!("{}: {e}", args.out.display()))?;
-    let result = pm_sim::scenario::run_with_reference(
-        &scenario,
-        |t| excitation.reference(t),
-        |s| recorder.record(s),
-    )
-    .map_err(|e| e.to_string())?;
-    let summary = recorder
-        .finish(&result.metrics)
-        .map_err(|e| e.to_string())?;
+    let (result, summary) =
+        pm_sim::excitation::record_excitation(&excitation, &scenario, &args.out)
+            .map_err(|e| format!("{}: {e}", args.out.display()))?;
     println!(
         "excitation: period {} s, {} harmonics, cond(base regressor) = {condition:.1}",
         excitation.period,

@@ -1,15 +1,14 @@
 //! Identification from real pm-sim MCAP recordings of an excitation run.
 
 use pm_core::{Params, Real};
-use pm_sim::excitation::{design, excitation_scenario};
+use pm_sim::excitation::{design, excitation_scenario, record_excitation};
 use pm_sim::identification::{
     DataOptions, Formulation, Identification, LimbFrictions, identify, structured_parameters,
 };
 use pm_sim::integrators::FixedStep;
 use pm_sim::plant::Integration;
-use pm_sim::record::RunRecorder;
 use pm_sim::recording::Recording;
-use pm_sim::scenario::{Preset, run_with_reference};
+use pm_sim::scenario::Preset;
 
 /// Runs the designed excitation on `preset` with plant parameters `plant`,
 /// records it to an MCAP file and reads it back.
@@ -32,15 +31,8 @@ fn recorded_run_with(
     }
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("excite.mcap");
-    let mut recorder = RunRecorder::create(&path, &scenario).expect("recorder");
-    let result = run_with_reference(
-        &scenario,
-        |t| excitation.reference(t),
-        |s| recorder.record(s),
-    )
-    .expect("run");
+    let (result, _) = record_excitation(&excitation, &scenario, &path).expect("run");
     assert!(result.stopped.is_none(), "{:?}", result.stopped);
-    recorder.finish(&result.metrics).expect("finish");
     Recording::read(&path).expect("read back")
 }
 
