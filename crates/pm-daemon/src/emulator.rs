@@ -318,7 +318,7 @@ impl Drives {
         if let Ok(p) = Plant::new(self.config, &self.plant.task(), &self.plant.drive_forces()) {
             self.plant = p;
         }
-        println!(
+        pm_sim::say!(
             "emulator: event=brake reason={why} seq={sequence} last_command_reply_to={} \
              silent_periods={}",
             self.command.map_or(-1, |c| i128::from(c.reply_to)),
@@ -330,7 +330,7 @@ impl Drives {
         self.braked = false;
         self.released_at = sequence;
         self.pending = self.plant.drive_forces();
-        println!("emulator: event=release seq={sequence}");
+        pm_sim::say!("emulator: event=release seq={sequence}");
     }
 
     /// Whether the newest command was computed from frame `sequence − 1`.
@@ -512,7 +512,7 @@ impl Faults {
                 continue;
             }
             if n == spec.start {
-                println!(
+                pm_sim::say!(
                     "emulator: event=fault kind={} seq={} frames={}",
                     spec.kind.name(),
                     f.sequence,
@@ -628,7 +628,7 @@ pub fn run_emulator(
     let ts = 1.0 / Real::from(config.rate_hz.max(1));
     let timeout = u64::from(config.command_timeout_periods);
     let end = monotonic_ns().saturating_add((config.max_duration_s * 1e9) as u64);
-    println!(
+    pm_sim::say!(
         "emulator: ready prefix={} rate_hz={} preset={} pid={}",
         config.prefix,
         config.rate_hz,
@@ -643,11 +643,11 @@ pub fn run_emulator(
             .parent_pid
             .is_some_and(|p| std::os::unix::process::parent_id() != p)
         {
-            println!("emulator: parent process gone, exiting");
+            pm_sim::say!("emulator: parent process gone, exiting");
             break;
         }
         if monotonic_ns() > end {
-            println!("emulator: max duration reached, exiting");
+            pm_sim::say!("emulator: max duration reached, exiting");
             break;
         }
         sleep_until(next);
@@ -678,9 +678,13 @@ pub fn run_emulator(
         }
     }
     let s = drives.summary;
-    println!(
+    pm_sim::say!(
         "emulator: exit frames={} commands_missed={} commands_rejected={} overruns={} brakes={}",
-        s.frames, s.commands_missed, s.commands_rejected, s.overruns, s.brakes
+        s.frames,
+        s.commands_missed,
+        s.commands_rejected,
+        s.overruns,
+        s.brakes
     );
     Ok(s)
 }

@@ -32,6 +32,7 @@ use pm_daemon::services::{DaemonPorts, create_node};
 use pm_daemon::state::{State, StopReason};
 use pm_sim::metrics::Metrics;
 use pm_sim::scenario::paper_scenario;
+use pm_sim::{say, say_err};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -176,14 +177,14 @@ fn install_signal_handler() -> Arc<AtomicBool> {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
     if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)) {
-        eprintln!("warning: cannot install the SIGINT/SIGTERM handler: {e}");
+        say_err!("warning: cannot install the SIGINT/SIGTERM handler: {e}");
     }
     stop
 }
 
 fn emulator(args: &EmulatorArgs) -> ExitCode {
     if !pm_daemon::config::valid_prefix(&args.prefix) {
-        eprintln!(
+        say_err!(
             "pm-daemon emulator: --prefix {:?} is not a valid prefix",
             args.prefix
         );
@@ -192,11 +193,11 @@ fn emulator(args: &EmulatorArgs) -> ExitCode {
     if let Some(d) = &args.domain
         && !(pm_daemon::config::valid_prefix(d) && d.len() <= 32)
     {
-        eprintln!("pm-daemon emulator: --domain {d:?} is not a valid domain");
+        say_err!("pm-daemon emulator: --domain {d:?} is not a valid domain");
         return ExitCode::from(EXIT_CONFIG);
     }
     if !(1..=pm_daemon::config::MAX_RATE_HZ).contains(&args.rate) {
-        eprintln!(
+        say_err!(
             "pm-daemon emulator: --rate {} must be 1–20000 Hz",
             args.rate
         );
@@ -205,7 +206,7 @@ fn emulator(args: &EmulatorArgs) -> ExitCode {
     let faults = match fault_plan(args) {
         Ok(p) => p,
         Err(e) => {
-            eprintln!("pm-daemon emulator: {e}");
+            say_err!("pm-daemon emulator: {e}");
             return ExitCode::from(EXIT_CONFIG);
         }
     };
@@ -215,7 +216,7 @@ fn emulator(args: &EmulatorArgs) -> ExitCode {
         cpu: None,
         fifo_priority: args.fifo_priority,
     }) {
-        eprintln!("emulator warning: {warning}");
+        say_err!("emulator warning: {warning}");
     }
     let config = EmulatorConfig {
         prefix: args.prefix.clone(),
@@ -232,7 +233,7 @@ fn emulator(args: &EmulatorArgs) -> ExitCode {
     match run_emulator(&config, &stop) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("pm-daemon emulator: {e}");
+            say_err!("pm-daemon emulator: {e}");
             ExitCode::from(EXIT_STARTUP)
         }
     }
@@ -375,14 +376,14 @@ fn daemon(args: &RunArgs) -> ExitCode {
     let config = match load_config(args) {
         Ok(c) => c,
         Err(e) => {
-            eprintln!("pm-daemon: {e}");
+            say_err!("pm-daemon: {e}");
             return ExitCode::from(EXIT_CONFIG);
         }
     };
     match run_daemon(&config) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("pm-daemon: {e}");
+            say_err!("pm-daemon: {e}");
             ExitCode::from(EXIT_STARTUP)
         }
     }
@@ -394,15 +395,17 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
     let (node, cleanup) =
         create_node("pm-daemon", config.services.domain.as_deref()).map_err(|e| e.to_string())?;
     if cleanup.dead_nodes > 0 {
-        println!(
+        say!(
             "removed the stale resources of {} dead iceoryx2 node(s) ({} failed)",
-            cleanup.removed, cleanup.failed
+            cleanup.removed,
+            cleanup.failed
         );
     }
     let ports = DaemonPorts::open(&node, prefix).map_err(|e| e.to_string())?;
-    println!(
+    say!(
         "pm-daemon: services pm/{prefix}/{{command,feedback,pose,reference,status}}, rate {} Hz, duration {} s",
-        config.run.rate_hz, config.run.duration_s
+        config.run.rate_hz,
+        config.run.duration_s
     );
     let c = &config.controller;
     let mut scenario = paper_scenario(
@@ -435,7 +438,7 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
             let exe = std::env::current_exe().map_err(|e| format!("own executable: {e}"))?;
             let child = ChildProcess::spawn(&exe, &emulator_args(config))
                 .map_err(|e| format!("cannot start the drive emulator: {e}"))?;
-            println!("pm-daemon: drive emulator started, pid {}", child.pid());
+            say!("pm-daemon: drive emulator started, pid {}", child.pid());
             Some(child)
         }
     };
@@ -448,7 +451,7 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
         cpu: rt.cpu,
         fifo_priority: rt.fifo_priority,
     }) {
-        eprintln!("warning: {warning}");
+        say_err!("warning: {warning}");
     }
     let daemon = Daemon::new(config, scenario.controller, ports, Some(records), &stop)
         .map_err(|e| format!("controller: {e}"))?;
@@ -476,7 +479,7 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
 }
 
 fn report(config: &Config, o: &Outcome, written: &pm_daemon::record::WriterResult) {
-    println!(
+    say!(
         "pm-daemon: final state {} ({}) after {} cycles, {} controller steps",
         o.state,
         o.reason
@@ -484,37 +487,39 @@ fn report(config: &Config, o: &Outcome, written: &pm_daemon::record::WriterResul
         o.cycles,
         o.steps
     );
-    print!("{}", o.stats.report());
+    pm_sim::console::text(&o.stats.report());
     let rejected: Vec<String> = REJECTION_NAMES
         .iter()
         .zip(o.rejected)
         .map(|(n, c)| format!("{n} {c}"))
         .collect();
-    println!("rejected feedback frames: {}", rejected.join(", "));
-    println!(
+    say!("rejected feedback frames: {}", rejected.join(", "));
+    say!(
         "dropped records: {} | allocations in the loop thread: {}",
-        o.dropped_records, o.loop_allocations
+        o.dropped_records,
+        o.loop_allocations
     );
     if let Some(f) = &o.last_feedback {
-        println!(
+        say!(
             "drives: commands missed {}, commands rejected {}",
-            f.commands_missed, f.commands_rejected
+            f.commands_missed,
+            f.commands_rejected
         );
     }
     print_tracking(&written.metrics);
     match &written.file {
-        Ok(s) => println!(
+        Ok(s) => say!(
             "recording: {} ({} messages)",
             config.recording.path.display(),
             s.messages
         ),
-        Err(e) if config.recording.enabled => eprintln!("recording failed: {e}"),
+        Err(e) if config.recording.enabled => say_err!("recording failed: {e}"),
         Err(_) => {}
     }
 }
 
 fn print_tracking(m: &Metrics) {
-    print!("tracking: {m}");
+    pm_sim::console::text(&format!("tracking: {m}"));
 }
 
 fn main() -> ExitCode {

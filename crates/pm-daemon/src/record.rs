@@ -229,17 +229,17 @@ fn write_all(
             }
         };
         if record.state != previous_state {
-            println!("{}", describe(&record));
+            pm_sim::say!("{}", describe(&record));
             previous_state = record.state;
         }
         if let Some((sequence, e)) = record.rejected
             && rejected_printed < 20
         {
-            println!("rejected feedback frame {sequence}: {e}");
+            pm_sim::say!("rejected feedback frame {sequence}: {e}");
             rejected_printed += 1;
         }
         if let Some(e) = &record.steering.reference_rejection {
-            println!(
+            pm_sim::say!(
                 "refused reference sample {}: {} (index {}, value {}, limit {})",
                 e.sequence,
                 reason_name(e.reason),
@@ -250,12 +250,12 @@ fn write_all(
         }
         match record.steering.parameters {
             Some((sequence, None)) => {
-                println!(
+                pm_sim::say!(
                     "parameter update {sequence} applied at cycle {}",
                     record.cycle
                 );
             }
-            Some((sequence, Some(e))) => println!(
+            Some((sequence, Some(e))) => pm_sim::say!(
                 "refused parameter update {sequence}: {} (group {})",
                 reason_name(e.reason),
                 e.index
@@ -263,8 +263,10 @@ fn write_all(
             None => {}
         }
         match record.steering.request {
-            Some((sequence, kind, None)) => println!("request {sequence} (kind {kind}) accepted"),
-            Some((sequence, kind, Some(e))) => println!(
+            Some((sequence, kind, None)) => {
+                pm_sim::say!("request {sequence} (kind {kind}) accepted")
+            }
+            Some((sequence, kind, Some(e))) => pm_sim::say!(
                 "refused request {sequence} (kind {kind}): {}",
                 reason_name(e.reason)
             ),

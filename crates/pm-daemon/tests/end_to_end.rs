@@ -23,12 +23,13 @@
 
 mod common;
 
-use common::{daemon, daemon_metadata, dir_with_config, unique};
+use common::{daemon, daemon_args, daemon_metadata, dir_with_config, exe, unique};
 use pm_core::Params;
 use pm_core::control::hybrid::HybridMode;
 use pm_sim::metrics::Metrics;
 use pm_sim::recording::Recording;
 use pm_sim::scenario::{ControllerKind, GainSet, Preset, paper_scenario, run};
+use std::process::{Command, Stdio};
 
 const DURATION: f64 = 2.0;
 /// The defaults, but SCHED_FIFO where allowed (so that other load cannot
@@ -171,4 +172,41 @@ fn real_time_run_across_processes_tracks_like_the_simulator() {
         println!("{missed} commands missed: the machine stalled the run; RMS not compared");
     }
     assert_recorded_metrics(&run.recording, &rms);
+}
+
+/// With its stdout and stderr closed (`pm-daemon | head` after `head` quit, a
+/// dead `tee`), the daemon and its emulator child, which inherits them, run
+/// to the end: exit 0, and a whole recording that equals the simulator. (With
+/// `println!` the first line panicked the daemon, exit 101, no recording.)
+#[test]
+fn a_closed_console_loses_nothing() {
+    let (dir, config) = dir_with_config(&format!("{CONFIG}lockstep = true\n"));
+    let names = unique("e2e-closed");
+    let out = dir.path().join("run.mcap");
+    let duration = DURATION.to_string();
+    let mut child = Command::new(exe())
+        .args(daemon_args(
+            &config,
+            &names,
+            &out,
+            &["--duration", &duration],
+        ))
+        .current_dir(dir.path())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The read ends closed: every write to the console fails with EPIPE.
+    drop(child.stdout.take());
+    drop(child.stderr.take());
+    assert_eq!(child.wait().unwrap().code(), Some(0));
+    let recording = Recording::read(&out).expect("a finished recording");
+    let meta = daemon_metadata(&recording);
+    assert_eq!(
+        (meta["reason"].as_str(), meta["dropped_records"].as_str()),
+        ("completed", "0")
+    );
+    let (running, _) = joint_errors(&recording);
+    assert_equal_samples(&running, &simulator());
 }

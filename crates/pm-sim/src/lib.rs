@@ -31,6 +31,7 @@
 #![deny(missing_docs)]
 
 pub mod calibration;
+pub mod console;
 pub mod coverage;
 pub mod excitation;
 pub mod identification;

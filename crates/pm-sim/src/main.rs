@@ -20,6 +20,7 @@ use pm_sim::record::{RunRecorder, write_figure_csv};
 use pm_sim::scenario::{
     ControllerKind, GainSet, Preset, RunResult, Scenario, paper_scenario, payload_params, run,
 };
+use pm_sim::{say, say_err};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -117,7 +118,7 @@ fn sweep(args: &SweepArgs) -> Result<(), String> {
     let started = std::time::Instant::now();
     let s = pm_sim::sweep::run_to_csv(&spec, &args.out, &options).map_err(|e| e.to_string())?;
     let wall = started.elapsed().as_secs_f64();
-    println!(
+    say!(
         "{}: {} runs in the spec, {} already done, {} run now in {wall:.1} s ({:.1} runs/s): {} ok, {} unstable, {} error; {} missing",
         args.out.display(),
         s.total,
@@ -320,7 +321,7 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
     if let Some(r) = recorder {
         let summary = r.finish(&result.metrics).map_err(|e| e.to_string())?;
         if let Some(p) = &args.out {
-            println!("wrote {} ({} messages)", p.display(), summary.messages);
+            say!("wrote {} ({} messages)", p.display(), summary.messages);
         }
     }
     if let Some(p) = &args.metrics_json {
@@ -333,9 +334,9 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
         );
         write_figure_csv(&mut f, &result.samples).map_err(|e| format!("{}: {e}", p.display()))?;
     }
-    print!("{}", result.metrics);
+    pm_sim::console::text(&result.metrics.to_string());
     if let Some(why) = describe_stop(&result) {
-        println!("{why}");
+        say!("{why}");
     }
     Ok(())
 }
@@ -399,18 +400,18 @@ fn excite(args: &ExciteArgs) -> Result<(), String> {
     let (result, summary) =
         pm_sim::excitation::record_excitation(&excitation, &scenario, &args.out)
             .map_err(|e| format!("{}: {e}", args.out.display()))?;
-    println!(
+    say!(
         "excitation: period {} s, {} harmonics, cond(base regressor) = {condition:.1}",
         excitation.period,
         pm_sim::excitation::HARMONICS
     );
-    println!(
+    say!(
         "wrote {} ({} messages)",
         args.out.display(),
         summary.messages
     );
     if let Some(why) = describe_stop(&result) {
-        println!("{why}");
+        say!("{why}");
     }
     Ok(())
 }
@@ -490,7 +491,7 @@ fn identify(args: &IdentifyArgs) -> Result<(), String> {
     let started = std::time::Instant::now();
     let id = identify(&recording, &nominal, &options, args.smoothing).map_err(|e| e.to_string())?;
     let elapsed = started.elapsed();
-    println!(
+    say!(
         "{} samples, {} equations, rank {} of {} structured parameters, cond {:.1}, {:.0} ms",
         id.samples,
         id.estimate.rows,
@@ -499,10 +500,10 @@ fn identify(args: &IdentifyArgs) -> Result<(), String> {
         id.estimate.condition,
         elapsed.as_secs_f64() * 1e3
     );
-    println!("| base parameter | estimate | σ |");
-    println!("|---|---|---|");
+    say!("| base parameter | estimate | σ |");
+    say!("|---|---|---|");
     for j in 0..id.base.rank {
-        println!(
+        say!(
             "| {} | {:.6e} | {:.2e} |",
             id.base.describe(j),
             id.estimate.values[j],
@@ -511,13 +512,13 @@ fn identify(args: &IdentifyArgs) -> Result<(), String> {
     }
     let none = id.base.unidentifiable();
     if !none.is_empty() {
-        println!("not identifiable: {}", none.join(", "));
+        say!("not identifiable: {}", none.join(", "));
     }
     ParamsFile::identified(&id, &nominal)
         .map_err(|e| e.to_string())?
         .write(&args.out)
         .map_err(|e| e.to_string())?;
-    println!("wrote {}", args.out.display());
+    say!("wrote {}", args.out.display());
     Ok(())
 }
 
@@ -568,10 +569,8 @@ fn identify_coverage(args: &CoverageArgs) -> Result<(), String> {
         options.data.drive_time_constant = 0.0;
     }
     let c = pm_sim::coverage::coverage(&options).map_err(|e| e.to_string())?;
-    println!(
-        "| base parameter | within ±3σ | median abs(err)/σ | max abs(err)/σ | within ±3σ_white |"
-    );
-    println!("|---|---|---|---|---|");
+    say!("| base parameter | within ±3σ | median abs(err)/σ | max abs(err)/σ | within ±3σ_white |");
+    say!("|---|---|---|---|---|");
     for (j, name) in c.names.iter().enumerate() {
         let mut z: Vec<f64> = c.runs.iter().map(|r| r.normalised_errors()[j]).collect();
         z.sort_by(f64::total_cmp);
@@ -580,7 +579,7 @@ fn identify_coverage(args: &CoverageArgs) -> Result<(), String> {
             .iter()
             .filter(|r| (r.estimate[j] - r.truth[j]).abs() <= 3.0 * r.std_dev_white[j])
             .count();
-        println!(
+        say!(
             "| {name} | {:.0} % | {:.2} | {:.2} | {:.0} % |",
             100.0 * c.per_parameter[j],
             z[z.len() / 2],
@@ -588,7 +587,7 @@ fn identify_coverage(args: &CoverageArgs) -> Result<(), String> {
             100.0 * white as f64 / c.runs.len() as f64
         );
     }
-    println!(
+    say!(
         "overall: {:.1} % of {} runs × {} base parameters within ±3σ (bar 95 %)",
         100.0 * c.overall,
         c.runs.len(),
@@ -644,7 +643,7 @@ fn calibrate(args: &CalibrateArgs) -> Result<(), String> {
         angle: args.sigma_angle.unwrap_or(realistic.angle),
     };
     let cal = calibrate(&file.params, &nominal, &fit, &noise).map_err(|e| e.to_string())?;
-    println!(
+    say!(
         "{} measurements ({} held out), rank {} of {}, singular values {:.3e} .. {:.3e} (identifiable), χ²/dof {:.3}, residual RMS {:.3e} -> {:.3e} m, {} iterations",
         fit.len(),
         check.len(),
@@ -660,9 +659,9 @@ fn calibrate(args: &CalibrateArgs) -> Result<(), String> {
         cal.residual_rms.1,
         cal.iterations
     );
-    print!("{}", cal.table(&nominal));
+    pm_sim::console::text(&cal.table(&nominal).to_string());
     if !cal.unidentifiable.is_empty() {
-        println!(
+        say!(
             "not identifiable (kept nominal): {}",
             cal.unidentifiable.join(", ")
         );
@@ -670,13 +669,18 @@ fn calibrate(args: &CalibrateArgs) -> Result<(), String> {
     if !check.is_empty() {
         let before = fk_errors(&nominal, &check).map_err(|e| e.to_string())?;
         let after = fk_errors(&cal.geometry, &check).map_err(|e| e.to_string())?;
-        println!("held-out FK error against the measured pose (z m, α rad, β rad):");
-        println!("| model | RMS z | RMS α | RMS β | max z | max α | max β |");
-        println!("|---|---|---|---|---|---|---|");
+        say!("held-out FK error against the measured pose (z m, α rad, β rad):");
+        say!("| model | RMS z | RMS α | RMS β | max z | max α | max β |");
+        say!("|---|---|---|---|---|---|---|");
         for (name, e) in [("nominal", before), ("calibrated", after)] {
-            println!(
+            say!(
                 "| {name} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3e} |",
-                e.rms[0], e.rms[1], e.rms[2], e.max[0], e.max[1], e.max[2]
+                e.rms[0],
+                e.rms[1],
+                e.rms[2],
+                e.max[0],
+                e.max[1],
+                e.max[2]
             );
         }
     }
@@ -687,7 +691,7 @@ fn calibrate(args: &CalibrateArgs) -> Result<(), String> {
             &args.input.display().to_string(),
         ));
         file.write(out).map_err(|e| e.to_string())?;
-        println!("wrote {}", out.display());
+        say!("wrote {}", out.display());
     }
     Ok(())
 }
@@ -732,16 +736,16 @@ fn calib_poses(args: &CalibPosesArgs) -> Result<(), String> {
     let data =
         simulate(&truth, &poses, preset, args.seed.wrapping_add(2)).map_err(|e| e.to_string())?;
     pm_sim::pose_set::write(&args.out, &data).map_err(|e| e.to_string())?;
-    println!("| parameter | nominal (m) | true (m) |");
-    println!("|---|---|---|");
+    say!("| parameter | nominal (m) | true (m) |");
+    say!("|---|---|---|");
     for ((name, n), t) in geometric_names()
         .iter()
         .zip(nominal.to_array())
         .zip(truth.to_array())
     {
-        println!("| {name} | {n:+.9} | {t:+.9} |");
+        say!("| {name} | {n:+.9} | {t:+.9} |");
     }
-    println!("wrote {} ({} measurements)", args.out.display(), data.len());
+    say!("wrote {} ({} measurements)", args.out.display(), data.len());
     Ok(())
 }
 
@@ -751,10 +755,10 @@ fn table(gains: Gains, seed: u64) -> Result<(), String> {
     } else {
         GainSet::Default
     };
-    println!(
+    say!(
         "| controller | mode | preset | payload | worst joint RMS [1,5] (m) | worst joint max [1,5] (m) | worst force err RMS 1-3 (N) | peak abs(Γ) (N) | saturated | stable |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    say!("|---|---|---|---|---|---|---|---|---|---|");
     let mut cases = Vec::new();
     for preset in [Preset::Ideal, Preset::Realistic] {
         for kind in [ControllerKind::BpNetwork, ControllerKind::Pid] {
@@ -795,7 +799,7 @@ fn table(gains: Gains, seed: u64) -> Result<(), String> {
         let result = run(&scenario, |_| {}).map_err(|e| e.to_string())?;
         let m = &result.metrics;
         let worst = |v: &[f64]| v.iter().fold(0.0_f64, |a, b| a.max(*b));
-        println!(
+        say!(
             "| {}{} | {} | {} | {:+.0} % | {:.3e} | {:.3e} | {:.3e} | {:.1} | {} | {} |",
             m.controller,
             if frozen { " (η = 0)" } else { "" },
@@ -894,7 +898,7 @@ fn capability(out: &PathBuf, points: usize, limit: f64) -> Result<(), String> {
         }
     }
     w.flush().map_err(io)?;
-    println!("wrote {} ({rows} poses)", out.display());
+    say!("wrote {} ({rows} poses)", out.display());
     Ok(())
 }
 
@@ -914,7 +918,7 @@ fn main() -> ExitCode {
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            say_err!("error: {e}");
             ExitCode::FAILURE
         }
     }

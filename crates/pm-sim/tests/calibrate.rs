@@ -10,7 +10,7 @@ use pm_sim::calibration::{
 use pm_sim::params_file::ParamsFile;
 use pm_sim::scenario::Preset;
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
 
 fn pm_sim(args: &[&str], dir: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_pm-sim"))
@@ -97,6 +97,30 @@ fn simulated_set_calibrates_into_a_params_file_that_predicts_held_out_poses() {
     );
     assert!(again.status.success(), "{}", text(&again.stderr));
     assert!(text(&again.stdout).contains("rank 24 of 28"));
+}
+
+/// `pm-sim calibrate … | head -1`: the reader leaves after the first line,
+/// the command goes on and writes the same params file as with its stdout
+/// read. (`println!` panicked at the next line, before the file was written.)
+#[test]
+fn a_closed_stdout_does_not_stop_a_command() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let made = pm_sim(&["calib-poses", "--out", "set.csv"], dir.path());
+    assert!(made.status.success(), "{}", text(&made.stderr));
+    let read = pm_sim(&["calibrate", "set.csv", "--out", "read.toml"], dir.path());
+    assert!(read.status.success(), "{}", text(&read.stderr));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pm-sim"))
+        .args(["calibrate", "set.csv", "--out", "closed.toml"])
+        .current_dir(dir.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("pm-sim runs");
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("pm-sim ends");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let file = |name: &str| std::fs::read_to_string(dir.path().join(name)).expect(name);
+    assert_eq!(file("closed.toml"), file("read.toml"));
 }
 
 #[test]

@@ -272,8 +272,14 @@ pub fn daemon_metadata(
         .clone()
 }
 
-pub fn daemon(config: &Path, names: &Names, out: &Path, extra: &[&str]) -> Proc {
-    let dir = config.parent().unwrap();
+/// The arguments that run the daemon with `config` on `names`, recording to
+/// `out`, then `extra`.
+pub fn daemon_args<'a>(
+    config: &'a Path,
+    names: &'a Names,
+    out: &'a Path,
+    extra: &[&'a str],
+) -> Vec<&'a str> {
     let mut args = vec![
         "--config",
         config.to_str().unwrap(),
@@ -285,7 +291,14 @@ pub fn daemon(config: &Path, names: &Names, out: &Path, extra: &[&str]) -> Proc 
         out.to_str().unwrap(),
     ];
     args.extend_from_slice(extra);
-    Proc::spawn(&args, dir)
+    args
+}
+
+pub fn daemon(config: &Path, names: &Names, out: &Path, extra: &[&str]) -> Proc {
+    Proc::spawn(
+        &daemon_args(config, names, out, extra),
+        config.parent().unwrap(),
+    )
 }
 
 /// A smooth lift of the start pose's z by `lift` (m) over `duration` (s),
