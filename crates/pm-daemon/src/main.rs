@@ -352,6 +352,9 @@ fn metadata(c: &Config, o: &Outcome) -> BTreeMap<String, String> {
     put("skipped_frames", o.stats.skipped_frames.to_string());
     put("dropped_records", o.dropped_records.to_string());
     put("loop_allocations", o.loop_allocations.to_string());
+    let st = &o.status;
+    put("reference_accepted", st.reference_accepted.to_string());
+    put("reference_rejected", st.reference_rejected.to_string());
     for (name, count) in REJECTION_NAMES.iter().zip(o.rejected) {
         put(&format!("rejected_{name}"), count.to_string());
     }
@@ -504,6 +507,12 @@ fn report(config: &Config, o: &Outcome, written: &pm_daemon::record::WriterResul
             "drives: commands missed {}, commands rejected {}",
             f.commands_missed,
             f.commands_rejected
+        );
+    }
+    if written.console_dropped > 0 {
+        say!(
+            "console lines left out (stdout did not keep up): {}",
+            written.console_dropped
         );
     }
     print_tracking(&written.metrics);

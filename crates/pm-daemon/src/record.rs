@@ -16,8 +16,14 @@
 //! At the end, metadata records `metrics` (pm-sim's [`Metrics`] JSON, as
 //! the simulator writes it) and `daemon` (the run's loop statistics).
 //!
-//! The thread also prints every state transition, so the loop never does
-//! I/O itself. The MCAP file is written in chunks at least once per second
+//! The thread also prints every state transition and every refusal, so the
+//! loop never does I/O itself; it prints through a [`Console`] (a thread and
+//! a queue of [`CONSOLE_LINES`] lines of its own), so a stdout that nobody
+//! reads holds up neither this thread nor, through the record queue, the
+//! loop: lines that do not fit are left out and counted
+//! (`console_lines_dropped` in the `daemon` metadata).
+//!
+//! The MCAP file is written in chunks at least once per second
 //! of log time (pm-sim's recorder), so a killed daemon leaves a file that
 //! reads up to its last complete chunk.
 
@@ -30,6 +36,7 @@ use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::pose::pose;
 use pm_core::trajectory::Reference;
 use pm_core::{JointVector, Real};
+use pm_sim::console::Console;
 use pm_sim::metrics::{Metrics, MetricsAccumulator};
 use pm_sim::recording::{
     ControllerSample, FileSummary, ForceSample, FrameTransform, JointSample, LoopSample,
@@ -40,6 +47,9 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
+
+/// Console lines queued for a slow console before more are left out.
+pub const CONSOLE_LINES: usize = 1024;
 
 /// The loop's timing of one cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -159,6 +169,8 @@ pub struct WriterResult {
     pub file: Result<FileSummary, RecordingError>,
     /// Tracking metrics of the Running cycles (pm-sim's definition).
     pub metrics: Metrics,
+    /// Console lines left out because the console did not keep up.
+    pub console_dropped: u64,
 }
 
 /// Where and what to record.
@@ -182,14 +194,16 @@ pub fn spawn(
     config: WriterConfig,
 ) -> Result<(RecordSender, JoinHandle<WriterResult>), RecordingError> {
     let recorder = config.path.as_ref().map(Recorder::create).transpose()?;
+    let thread_error = |what: &str| {
+        let path = PathBuf::from(format!("<{what} thread>"));
+        move |source| RecordingError::Io { path, source }
+    };
+    let console = Console::spawn(CONSOLE_LINES).map_err(thread_error("console"))?;
     let (sender, receiver) = sync_channel::<Message>(config.capacity);
     let handle = std::thread::Builder::new()
         .name("pm-recorder".into())
-        .spawn(move || write_all(&config, recorder, &receiver))
-        .map_err(|source| RecordingError::Io {
-            path: PathBuf::from("<recording thread>"),
-            source,
-        })?;
+        .spawn(move || write_all(&config, recorder, &receiver, console))
+        .map_err(thread_error("recording"))?;
     Ok((RecordSender { sender, dropped: 0 }, handle))
 }
 
@@ -212,6 +226,7 @@ fn write_all(
     config: &WriterConfig,
     mut recorder: Option<Recorder>,
     receiver: &Receiver<Message>,
+    mut console: Console,
 ) -> WriterResult {
     let mut previous_state = State::Init;
     let mut error: Option<RecordingError> = None;
@@ -229,47 +244,47 @@ fn write_all(
             }
         };
         if record.state != previous_state {
-            pm_sim::say!("{}", describe(&record));
+            console.line(format_args!("{}", describe(&record)));
             previous_state = record.state;
         }
         if let Some((sequence, e)) = record.rejected
             && rejected_printed < 20
         {
-            pm_sim::say!("rejected feedback frame {sequence}: {e}");
+            console.line(format_args!("rejected feedback frame {sequence}: {e}"));
             rejected_printed += 1;
         }
         if let Some(e) = &record.steering.reference_rejection {
-            pm_sim::say!(
+            console.line(format_args!(
                 "refused reference sample {}: {} (index {}, value {}, limit {})",
                 e.sequence,
                 reason_name(e.reason),
                 e.index,
                 e.value,
                 e.limit
-            );
+            ));
         }
         match record.steering.parameters {
             Some((sequence, None)) => {
-                pm_sim::say!(
+                console.line(format_args!(
                     "parameter update {sequence} applied at cycle {}",
                     record.cycle
-                );
+                ));
             }
-            Some((sequence, Some(e))) => pm_sim::say!(
+            Some((sequence, Some(e))) => console.line(format_args!(
                 "refused parameter update {sequence}: {} (group {})",
                 reason_name(e.reason),
                 e.index
-            ),
+            )),
             None => {}
         }
         match record.steering.request {
             Some((sequence, kind, None)) => {
-                pm_sim::say!("request {sequence} (kind {kind}) accepted")
+                console.line(format_args!("request {sequence} (kind {kind}) accepted"))
             }
-            Some((sequence, kind, Some(e))) => pm_sim::say!(
+            Some((sequence, kind, Some(e))) => console.line(format_args!(
                 "refused request {sequence} (kind {kind}): {}",
                 reason_name(e.reason)
-            ),
+            )),
             None => {}
         }
         completed |= record.reason == Some(StopReason::Completed);
@@ -286,6 +301,11 @@ fn write_all(
         }
     }
     let metrics = metrics.finish(completed);
+    let console_dropped = console.dropped();
+    metadata.insert(
+        "console_lines_dropped".to_owned(),
+        console_dropped.to_string(),
+    );
     let file = match recorder {
         None => Err(RecordingError::Io {
             path: PathBuf::from("<recording disabled>"),
@@ -302,7 +322,13 @@ fn write_all(
             }
         },
     };
-    WriterResult { file, metrics }
+    // The file is complete; now wait for the console's last lines.
+    drop(console);
+    WriterResult {
+        file,
+        metrics,
+        console_dropped,
+    }
 }
 
 /// The `/parameters` message of a handled update, `p` the values in effect.
