@@ -464,7 +464,10 @@ impl<'a> Daemon<'a> {
     /// Checks every buffered reference sample in order
     /// ([`crate::steering::check_reference`]); a refusal is counted,
     /// latched in the status (published at once) and recorded, and the
-    /// position in effect is held.
+    /// position in effect is held. A cycle that refuses more than one
+    /// sample (a client streaming faster than the loop) latches and records
+    /// the last of them; the counts (`reference_rejected` in the status and
+    /// the `daemon` metadata) have them all.
     fn receive_references(&mut self) {
         loop {
             let input: ReferenceInput = match self.ports.reference.receive() {
