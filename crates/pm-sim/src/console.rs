@@ -31,7 +31,7 @@ pub fn text(s: &str) {
     let _ = std::io::stdout().lock().write_all(s.as_bytes());
 }
 
-/// `eprintln!` that cannot panic: [`error_line`] with `format!` arguments.
+/// `eprintln!` that cannot panic: [`error_line()`] with `format!` arguments.
 #[macro_export]
 macro_rules! say_err {
     ($($arg:tt)*) => {
@@ -39,7 +39,7 @@ macro_rules! say_err {
     };
 }
 
-/// `println!` that cannot panic: [`line`] with `format!` arguments.
+/// `println!` that cannot panic: [`line()`] with `format!` arguments.
 #[macro_export]
 macro_rules! say {
     ($($arg:tt)*) => {
