@@ -31,7 +31,9 @@
 //! the daemon died or hangs), or when the plant fails. Braked, the limbs are
 //! locked: the plant is frozen at rest where it was, the feedback reports
 //! [`STATUS_BRAKED`] and zero rates. Each brake and release is printed as a
-//! line `emulator: event=… seq=…` on stdout.
+//! line `emulator: event=… seq=…` on stdout, through a
+//! [`Console`] thread so that a stdout nobody reads never holds up the
+//! drives' clock.
 //!
 //! ## Fault injection (tests)
 //! A [`FaultPlan`] (TOML) drops, delays, duplicates, reorders or corrupts
@@ -45,11 +47,13 @@ use crate::frames::{
     DriveCommand, DriveFeedback, PoseFeedback, STATUS_BRAKED, STATUS_ENABLED, STATUS_FAULT,
     STATUS_LIMITED, WIRE_VERSION, check_sequence,
 };
+use crate::record::CONSOLE_LINES;
 use crate::services::{DrivePorts, create_node, send};
 use core::sync::atomic::{AtomicBool, Ordering};
 use pm_core::control::hybrid::Measurement;
 use pm_core::trajectory::paper_trajectory;
 use pm_core::{JointVector, Params, Real, TaskVector};
+use pm_sim::console::Console;
 use pm_sim::plant::{Plant, PlantConfig};
 use pm_sim::scenario::static_forces;
 use pm_sim::scenario::{Preset, plant_preset};
@@ -292,6 +296,9 @@ pub enum EmulatorError {
     /// The start pose has no static forces.
     #[error("the start pose cannot be held")]
     StartPose,
+    /// The console thread could not be started.
+    #[error("console thread: {0}")]
+    Console(std::io::Error),
 }
 
 struct Drives {
@@ -306,6 +313,9 @@ struct Drives {
     silent: u64,
     summary: EmulatorSummary,
     released_at: u64,
+    /// The console, on a thread of its own: a stdout nobody reads must not
+    /// hold up the drives' clock.
+    console: Console,
 }
 
 impl Drives {
@@ -318,7 +328,8 @@ impl Drives {
         if let Ok(p) = Plant::new(self.config, &self.plant.task(), &self.plant.drive_forces()) {
             self.plant = p;
         }
-        pm_sim::say!(
+        pm_sim::say_to!(
+            self.console,
             "emulator: event=brake reason={why} seq={sequence} last_command_reply_to={} \
              silent_periods={}",
             self.command.map_or(-1, |c| i128::from(c.reply_to)),
@@ -330,7 +341,7 @@ impl Drives {
         self.braked = false;
         self.released_at = sequence;
         self.pending = self.plant.drive_forces();
-        pm_sim::say!("emulator: event=release seq={sequence}");
+        pm_sim::say_to!(self.console, "emulator: event=release seq={sequence}");
     }
 
     /// Whether the newest command was computed from frame `sequence − 1`.
@@ -501,7 +512,13 @@ impl Faults {
 
     /// Applies the plan to the frame `f` of tick `sequence`; returns its
     /// delivery. Frames are counted from the release (`released_at`).
-    fn apply(&mut self, f: &mut DriveFeedback, braked: bool, released_at: u64) -> Delivery {
+    fn apply(
+        &mut self,
+        f: &mut DriveFeedback,
+        braked: bool,
+        released_at: u64,
+        console: &mut Console,
+    ) -> Delivery {
         let mut delivery = Delivery::Publish;
         if braked || f.sequence <= released_at {
             return delivery;
@@ -512,7 +529,8 @@ impl Faults {
                 continue;
             }
             if n == spec.start {
-                pm_sim::say!(
+                pm_sim::say_to!(
+                    console,
                     "emulator: event=fault kind={} seq={} frames={}",
                     spec.kind.name(),
                     f.sequence,
@@ -623,12 +641,14 @@ pub fn run_emulator(
         silent: 0,
         summary: EmulatorSummary::default(),
         released_at: 0,
+        console: Console::spawn(CONSOLE_LINES).map_err(EmulatorError::Console)?,
     };
     let period_ns = crate::clock::NANOS_PER_SEC / u64::from(config.rate_hz.max(1));
     let ts = 1.0 / Real::from(config.rate_hz.max(1));
     let timeout = u64::from(config.command_timeout_periods);
     let end = monotonic_ns().saturating_add((config.max_duration_s * 1e9) as u64);
-    pm_sim::say!(
+    pm_sim::say_to!(
+        drives.console,
         "emulator: ready prefix={} rate_hz={} preset={} pid={}",
         config.prefix,
         config.rate_hz,
@@ -643,11 +663,11 @@ pub fn run_emulator(
             .parent_pid
             .is_some_and(|p| std::os::unix::process::parent_id() != p)
         {
-            pm_sim::say!("emulator: parent process gone, exiting");
+            pm_sim::say_to!(drives.console, "emulator: parent process gone, exiting");
             break;
         }
         if monotonic_ns() > end {
-            pm_sim::say!("emulator: max duration reached, exiting");
+            pm_sim::say_to!(drives.console, "emulator: max duration reached, exiting");
             break;
         }
         sleep_until(next);
@@ -664,7 +684,12 @@ pub fn run_emulator(
         }
         drives.tick(fresh, sequence, timeout, ts);
         let (mut feedback, pose) = drives.frame(sequence, period_ns);
-        let delivery = faults.apply(&mut feedback, drives.braked, drives.released_at);
+        let delivery = faults.apply(
+            &mut feedback,
+            drives.braked,
+            drives.released_at,
+            &mut drives.console,
+        );
         if faults.deliver(&ports, sequence, (feedback, pose), delivery) > 0 {
             let _ = ports.feedback_notifier.notify();
         }
@@ -678,7 +703,8 @@ pub fn run_emulator(
         }
     }
     let s = drives.summary;
-    pm_sim::say!(
+    pm_sim::say_to!(
+        drives.console,
         "emulator: exit frames={} commands_missed={} commands_rejected={} overruns={} brakes={}",
         s.frames,
         s.commands_missed,

@@ -244,47 +244,51 @@ fn write_all(
             }
         };
         if record.state != previous_state {
-            console.line(format_args!("{}", describe(&record)));
+            pm_sim::say_to!(console, "{}", describe(&record));
             previous_state = record.state;
         }
         if let Some((sequence, e)) = record.rejected
             && rejected_printed < 20
         {
-            console.line(format_args!("rejected feedback frame {sequence}: {e}"));
+            pm_sim::say_to!(console, "rejected feedback frame {sequence}: {e}");
             rejected_printed += 1;
         }
         if let Some(e) = &record.steering.reference_rejection {
-            console.line(format_args!(
+            pm_sim::say_to!(
+                console,
                 "refused reference sample {}: {} (index {}, value {}, limit {})",
                 e.sequence,
                 reason_name(e.reason),
                 e.index,
                 e.value,
                 e.limit
-            ));
+            );
         }
         match record.steering.parameters {
             Some((sequence, None)) => {
-                console.line(format_args!(
+                pm_sim::say_to!(
+                    console,
                     "parameter update {sequence} applied at cycle {}",
                     record.cycle
-                ));
+                );
             }
-            Some((sequence, Some(e))) => console.line(format_args!(
+            Some((sequence, Some(e))) => pm_sim::say_to!(
+                console,
                 "refused parameter update {sequence}: {} (group {})",
                 reason_name(e.reason),
                 e.index
-            )),
+            ),
             None => {}
         }
         match record.steering.request {
             Some((sequence, kind, None)) => {
-                console.line(format_args!("request {sequence} (kind {kind}) accepted"))
+                pm_sim::say_to!(console, "request {sequence} (kind {kind}) accepted")
             }
-            Some((sequence, kind, Some(e))) => console.line(format_args!(
+            Some((sequence, kind, Some(e))) => pm_sim::say_to!(
+                console,
                 "refused request {sequence} (kind {kind}): {}",
                 reason_name(e.reason)
-            )),
+            ),
             None => {}
         }
         completed |= record.reason == Some(StopReason::Completed);

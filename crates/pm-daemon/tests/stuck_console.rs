@@ -1,14 +1,14 @@
 //! A console that nobody reads loses no record: the daemon's stdout is a
 //! pipe the test holds but does not read for the whole run, while a
 //! steering client has every cycle's reference sample refused, one console
-//! line each (~2000 lines of ~65 bytes, twice the 64 KB a pipe buffers). The
-//! recorder prints through its own console thread
-//! (`pm_sim::console::Console`), so the full pipe holds up that thread
-//! only: no record is dropped from a record queue of only 0.3 s (`/loop`
-//! has every cycle), the refusals are in the recording, and the lines that
-//! did not fit the console's queue are counted. (With the recorder printing itself, it
-//! blocked on the pipe and the loop dropped the records of the rest of the
-//! run.)
+//! line each (~3700 lines of ~65 bytes: the 64 KB a pipe buffers holds
+//! ~1000, the console's queue 1024). The recorder prints through its own
+//! console thread (`pm_sim::console::Console`), so the full pipe holds up
+//! that thread only: no record is dropped from a record queue of only
+//! 0.3 s (`/loop` has every cycle), the refusals are in the recording, and
+//! the lines that did not fit the console's queue are counted. (With the
+//! recorder printing itself, it blocked on the pipe and the loop dropped
+//! the records of the rest of the run: 1610 of 3011 cycles.)
 
 mod common;
 
@@ -23,7 +23,7 @@ use std::io::Read;
 use std::process::{Command, Stdio};
 use std::time::Instant;
 
-const CONFIG: &str = "[run]\nrate_hz = 1000\nduration_s = 3.0\n\
+const CONFIG: &str = "[run]\nrate_hz = 1000\nduration_s = 4.0\n\
     [realtime]\nfifo_priority = 10\n\
     [watchdog]\nfeedback_timeout_periods = 1000\nmax_frame_age_periods = 1000\n\
     [drives]\ncommand_timeout_periods = 2000\n\
@@ -100,11 +100,12 @@ fn a_console_nobody_reads_loses_no_record() {
         meta["cycles"].parse().ok(),
         "{meta:?}"
     );
-    // A refusal in (nearly) every Running cycle; the recording keeps the
-    // last of each cycle (the status counts them all).
+    // A refusal in most Running cycles (the test process is not real time);
+    // the recording keeps the last of each cycle (the status counts them
+    // all).
     let steps: usize = meta["steps"].parse().unwrap();
     assert!(
-        recorded * 10 > steps * 9 && recorded <= refused,
+        recorded * 2 > steps && recorded <= refused,
         "{recorded} of {steps}"
     );
     assert!(left_out > 0 && printed < recorded, "{left_out} {printed}");

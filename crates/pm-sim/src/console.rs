@@ -112,6 +112,14 @@ impl Drop for Console {
     }
 }
 
+/// [`Console::line`] with `format!` arguments: `say_to!(console, "…", …)`.
+#[macro_export]
+macro_rules! say_to {
+    ($console:expr, $($arg:tt)*) => {
+        $console.line(format_args!($($arg)*))
+    };
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
