@@ -49,7 +49,7 @@ use crate::frames::{
     ParameterUpdate, ReferenceInput, Rejection, RejectionReason, Request, STATUS_BRAKED,
     STATUS_FAULT, WIRE_VERSION, check_age, check_sequence,
 };
-use crate::record::{CycleTiming, Record, RecordSender, SteeringEvents};
+use crate::record::{CycleTiming, Record, RecordSender, SteeringEvent};
 use crate::services::{DaemonPorts, drain, send};
 use crate::state::{State, StateMachine, StopReason};
 use crate::stats::LoopStats;
@@ -156,8 +156,8 @@ pub struct Daemon<'a> {
     reference_accepted: u64,
     reference_rejected: u64,
     reference_rejection: Rejection,
-    /// Steering events of this cycle, for the record.
-    events: SteeringEvents,
+    /// Whether this cycle queued a steering event.
+    cycle_events: bool,
     /// Publish the status at the end of this cycle (a refusal happened).
     status_now: bool,
     stopped_cycles: u64,
@@ -242,7 +242,7 @@ impl<'a> Daemon<'a> {
             reference_accepted: 0,
             reference_rejected: 0,
             reference_rejection: Rejection::default(),
-            events: SteeringEvents::default(),
+            cycle_events: false,
             status_now: false,
             stopped_cycles: 0,
             last_t: 0.0,
@@ -465,9 +465,8 @@ impl<'a> Daemon<'a> {
     /// ([`crate::steering::check_reference`]); a refusal is counted,
     /// latched in the status (published at once) and recorded, and the
     /// position in effect is held. A cycle that refuses more than one
-    /// sample (a client streaming faster than the loop) latches and records
-    /// the last of them; the counts (`reference_rejected` in the status and
-    /// the `daemon` metadata) have them all.
+    /// sample (a client streaming faster than the loop) records each of
+    /// them; the status latches the last and counts them all.
     fn receive_references(&mut self) {
         loop {
             let input: ReferenceInput = match self.ports.reference.receive() {
@@ -492,7 +491,7 @@ impl<'a> Daemon<'a> {
                     self.reference.refused();
                     self.reference_rejected += 1;
                     self.reference_rejection = rejection;
-                    self.events.reference_rejection = Some(rejection);
+                    self.steering_event(SteeringEvent::ReferenceRefused(rejection));
                     self.status_now = true;
                 }
             }
@@ -537,14 +536,17 @@ impl<'a> Daemon<'a> {
                     self.parameter_sequence = update.sequence;
                     // This cycle's number (finish_cycle counts it from 1).
                     self.parameter_cycle = self.cycle + 1;
-                    self.events.parameters = Some((update.sequence, None));
                 }
                 Err(rejection) => {
                     self.parameter_rejected += 1;
                     self.parameter_rejection = rejection;
-                    self.events.parameters = Some((update.sequence, Some(rejection)));
                 }
             }
+            self.steering_event(SteeringEvent::Parameters {
+                sequence: update.sequence,
+                refused: outcome.err(),
+                in_effect: parameters_in_effect(self.controller.next_config(), update.sequence),
+            });
             self.status_now = true;
         }
     }
@@ -582,13 +584,14 @@ impl<'a> Daemon<'a> {
                         RequestAction::Enable => self.enable_requested = true,
                         RequestAction::ClearFault => self.clear(),
                     }
-                    self.events.request = Some((request.sequence, request.kind, None));
                 }
-                Err(rejection) => {
-                    self.request_rejection = rejection;
-                    self.events.request = Some((request.sequence, request.kind, Some(rejection)));
-                }
+                Err(rejection) => self.request_rejection = rejection,
             }
+            self.steering_event(SteeringEvent::Request {
+                sequence: request.sequence,
+                kind: request.kind,
+                refused: outcome.err(),
+            });
             self.status_now = true;
         }
     }
@@ -834,13 +837,9 @@ impl<'a> Daemon<'a> {
         let rejected = rejected.or(self.cycle_rejected);
         let mut record = self.record(t, feedback, rejected, command, status, timing);
         record.reference = reference;
-        record.steering = core::mem::take(&mut self.events);
-        if let Some((sequence, _)) = record.steering.parameters {
-            record.steering.in_effect =
-                Some(parameters_in_effect(self.controller.config(), sequence));
-        }
         let every = u64::from(self.config.recording.every);
-        let always = !running || rejected.is_some() || record.steering.any();
+        let events = core::mem::take(&mut self.cycle_events);
+        let always = !running || rejected.is_some() || events;
         self.send_record(&record, always || self.cycle.is_multiple_of(every));
     }
 
@@ -913,7 +912,16 @@ impl<'a> Daemon<'a> {
             status,
             fault: self.fault,
             timing,
-            steering: SteeringEvents::default(),
+        }
+    }
+
+    /// Queues a steering event for the recording thread; this cycle's
+    /// record is then sent whatever the decimation, so that the event has
+    /// its cycle and time.
+    fn steering_event(&mut self, event: SteeringEvent) {
+        self.cycle_events = true;
+        if let Some(r) = self.records.as_mut() {
+            r.try_send_event(event);
         }
     }
 

@@ -384,6 +384,28 @@ pub struct ParameterUpdate {
     pub force_limit: [f64; 4],
 }
 
+impl ParameterUpdate {
+    /// An update of `groups` (none: 0) with every value zero, for the
+    /// sender to fill in the groups' values.
+    #[must_use]
+    pub fn new(sequence: u64, timestamp_ns: u64, groups: u32) -> Self {
+        Self {
+            version: WIRE_VERSION,
+            groups,
+            sequence,
+            timestamp_ns,
+            force_kv: 0.0,
+            force_ki: 0.0,
+            pid_gains: [[0.0; 3]; 3],
+            learning_rate: 0.0,
+            amplification: [[0.0; 3]; 3],
+            force_min: [0.0; 4],
+            force_max: [0.0; 4],
+            force_limit: [0.0; 4],
+        }
+    }
+}
+
 /// [`Request::kind`]: enable the drives (leave Ready for Running) when the
 /// daemon waits for it (`[remote] start = "on-request"`).
 pub const REQUEST_ENABLE: u32 = 1;

@@ -93,31 +93,39 @@ pub struct Record {
     pub fault: Option<pm_core::control::hybrid::Fault>,
     /// Timing.
     pub timing: CycleTiming,
-    /// What steering clients caused this cycle.
-    pub steering: SteeringEvents,
 }
 
-/// What steering clients caused in one cycle (issue 13), recorded on
-/// `/steering` and printed by the recording thread.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct SteeringEvents {
-    /// The last reference sample refused this cycle.
-    pub reference_rejection: Option<Rejection>,
-    /// The last parameter update handled this cycle: its sequence, and its
-    /// refusal if refused.
-    pub parameters: Option<(u64, Option<Rejection>)>,
-    /// With [`Self::parameters`]: every tunable value in effect after it.
-    pub in_effect: Option<ParameterUpdate>,
-    /// The last request handled this cycle: sequence, kind, refusal.
-    pub request: Option<(u64, u32, Option<Rejection>)>,
-}
-
-impl SteeringEvents {
-    /// Whether anything happened.
-    #[must_use]
-    pub fn any(&self) -> bool {
-        self.reference_rejection.is_some() || self.parameters.is_some() || self.request.is_some()
-    }
+/// One thing a steering client caused (issue 13). The loop queues each as
+/// it happens ([`RecordSender::try_send_event`]), however many a cycle
+/// has; the writer prints it and records it (`/reference_rejections`,
+/// `/parameters`) with the cycle and time of the cycle's record, which
+/// follows it in the queue.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "an event travels by value: boxing it would allocate in the loop"
+)]
+pub enum SteeringEvent {
+    /// A reference sample refused.
+    ReferenceRefused(Rejection),
+    /// A parameter update applied (`refused: None`) or refused.
+    Parameters {
+        /// The update's sequence.
+        sequence: u64,
+        /// Why it was refused.
+        refused: Option<Rejection>,
+        /// Every tunable value in effect after it.
+        in_effect: ParameterUpdate,
+    },
+    /// A request accepted (`refused: None`) or refused.
+    Request {
+        /// The request's sequence.
+        sequence: u64,
+        /// [`crate::frames::Request::kind`].
+        kind: u32,
+        /// Why it was refused.
+        refused: Option<Rejection>,
+    },
 }
 
 /// What the loop sends.
@@ -129,6 +137,8 @@ impl SteeringEvents {
 pub enum Message {
     /// A cycle.
     Cycle(Record),
+    /// A steering event of the cycle whose record comes next.
+    Steering(SteeringEvent),
     /// The end: run-level metadata, then finish the file.
     Finish(BTreeMap<String, String>),
 }
@@ -149,7 +159,16 @@ impl RecordSender {
         }
     }
 
-    /// Records dropped so far.
+    /// Queues a steering event without blocking (counted as dropped if it
+    /// does not fit); the loop then sends this cycle's record whatever
+    /// the recording's decimation.
+    pub fn try_send_event(&mut self, event: SteeringEvent) {
+        if self.sender.try_send(Message::Steering(event)).is_err() {
+            self.dropped += 1;
+        }
+    }
+
+    /// Records and steering events dropped so far.
     #[must_use]
     pub fn dropped(&self) -> u64 {
         self.dropped
@@ -235,9 +254,15 @@ fn write_all(
     let mut completed = false;
     let mut rejected_printed = 0;
     let mut metadata = BTreeMap::new();
+    let mut pending: Vec<SteeringEvent> = Vec::new();
+    let mut last: Option<Record> = None;
     for message in receiver {
         let record = match message {
             Message::Cycle(r) => r,
+            Message::Steering(e) => {
+                pending.push(e);
+                continue;
+            }
             Message::Finish(m) => {
                 metadata = m;
                 break;
@@ -253,43 +278,14 @@ fn write_all(
             pm_sim::say_to!(console, "rejected feedback frame {sequence}: {e}");
             rejected_printed += 1;
         }
-        if let Some(e) = &record.steering.reference_rejection {
-            pm_sim::say_to!(
-                console,
-                "refused reference sample {}: {} (index {}, value {}, limit {})",
-                e.sequence,
-                reason_name(e.reason),
-                e.index,
-                e.value,
-                e.limit
-            );
-        }
-        match record.steering.parameters {
-            Some((sequence, None)) => {
-                pm_sim::say_to!(
-                    console,
-                    "parameter update {sequence} applied at cycle {}",
-                    record.cycle
-                );
+        for e in pending.drain(..) {
+            print_event(&mut console, &record, &e);
+            if let Some(r) = recorder.as_mut()
+                && error.is_none()
+                && let Err(e) = write_event(r, &record, &e)
+            {
+                error = Some(e);
             }
-            Some((sequence, Some(e))) => pm_sim::say_to!(
-                console,
-                "refused parameter update {sequence}: {} (group {})",
-                reason_name(e.reason),
-                e.index
-            ),
-            None => {}
-        }
-        match record.steering.request {
-            Some((sequence, kind, None)) => {
-                pm_sim::say_to!(console, "request {sequence} (kind {kind}) accepted")
-            }
-            Some((sequence, kind, Some(e))) => pm_sim::say_to!(
-                console,
-                "refused request {sequence} (kind {kind}): {}",
-                reason_name(e.reason)
-            ),
-            None => {}
         }
         completed |= record.reason == Some(StopReason::Completed);
         if record.state != State::Init && record.state != State::Ready {
@@ -299,6 +295,20 @@ fn write_all(
             if let Some(r) = recorder.as_mut()
                 && error.is_none()
                 && let Err(e) = write(r, &record, &config.scenario)
+            {
+                error = Some(e);
+            }
+        }
+        last = Some(record);
+    }
+    // Events after the last record (the loop ended in between): with the
+    // last record's cycle and time.
+    if let Some(record) = &last {
+        for e in pending.drain(..) {
+            print_event(&mut console, record, &e);
+            if let Some(r) = recorder.as_mut()
+                && error.is_none()
+                && let Err(e) = write_event(r, record, &e)
             {
                 error = Some(e);
             }
@@ -332,6 +342,80 @@ fn write_all(
         file,
         metrics,
         console_dropped,
+    }
+}
+
+/// Prints one steering event of the cycle of `r`.
+fn print_event(console: &mut Console, r: &Record, e: &SteeringEvent) {
+    match *e {
+        SteeringEvent::ReferenceRefused(e) => pm_sim::say_to!(
+            console,
+            "refused reference sample {}: {} (index {}, value {}, limit {})",
+            e.sequence,
+            reason_name(e.reason),
+            e.index,
+            e.value,
+            e.limit
+        ),
+        SteeringEvent::Parameters {
+            sequence,
+            refused: None,
+            ..
+        } => pm_sim::say_to!(
+            console,
+            "parameter update {sequence} applied at cycle {}",
+            r.cycle
+        ),
+        SteeringEvent::Parameters {
+            sequence,
+            refused: Some(e),
+            ..
+        } => pm_sim::say_to!(
+            console,
+            "refused parameter update {sequence}: {} (group {})",
+            reason_name(e.reason),
+            e.index
+        ),
+        SteeringEvent::Request {
+            sequence,
+            kind,
+            refused: None,
+        } => pm_sim::say_to!(console, "request {sequence} (kind {kind}) accepted"),
+        SteeringEvent::Request {
+            sequence,
+            kind,
+            refused: Some(e),
+        } => pm_sim::say_to!(
+            console,
+            "refused request {sequence} (kind {kind}): {}",
+            reason_name(e.reason)
+        ),
+    }
+}
+
+/// Records one steering event with the cycle and time of `r` (a request
+/// is printed only).
+fn write_event(rec: &mut Recorder, r: &Record, e: &SteeringEvent) -> Result<(), RecordingError> {
+    let ns = Time::from_secs_f64(r.t).as_nanos();
+    match e {
+        SteeringEvent::ReferenceRefused(e) => rec.write(
+            ns,
+            &ReferenceRejectionSample {
+                t: r.t,
+                cycle: r.cycle,
+                sequence: e.sequence,
+                reason: reason_name(e.reason).to_owned(),
+                index: e.index,
+                value: e.value,
+                limit: e.limit,
+            },
+        ),
+        SteeringEvent::Parameters {
+            sequence,
+            refused,
+            in_effect,
+        } => rec.write(ns, &parameter_sample(r, *sequence, *refused, in_effect)),
+        SteeringEvent::Request { .. } => Ok(()),
     }
 }
 
@@ -471,23 +555,6 @@ fn write(rec: &mut Recorder, r: &Record, scenario: &Scenario) -> Result<(), Reco
             overruns: t.overruns,
         },
     )?;
-    if let Some(e) = &r.steering.reference_rejection {
-        rec.write(
-            ns,
-            &ReferenceRejectionSample {
-                t: r.t,
-                cycle: r.cycle,
-                sequence: e.sequence,
-                reason: reason_name(e.reason).to_owned(),
-                index: e.index,
-                value: e.value,
-                limit: e.limit,
-            },
-        )?;
-    }
-    if let (Some((sequence, refused)), Some(p)) = (r.steering.parameters, &r.steering.in_effect) {
-        rec.write(ns, &parameter_sample(r, sequence, refused, p))?;
-    }
     if let Some(s) = &r.status
         && let Ok(p) = pose(&s.task)
     {

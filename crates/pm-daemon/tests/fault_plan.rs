@@ -22,10 +22,9 @@
 
 mod common;
 
-use common::{Names, Proc, daemon, daemon_metadata, dir_with_config, unique};
+use common::{Proc, daemon, daemon_metadata, dir_with_config, emulator, unique};
 use pm_sim::recording::Recording;
 use std::collections::BTreeMap;
-use std::path::Path;
 
 const RATE: u32 = 200;
 const TS: f64 = 1.0 / RATE as f64;
@@ -40,30 +39,6 @@ struct Run {
     out: String,
     /// Trajectory time of the fault's first frame (s).
     t_fault: f64,
-}
-
-fn emulator(names: &Names, dir: &Path, plan: &Path) -> Proc {
-    let rate = RATE.to_string();
-    let p = Proc::spawn(
-        &[
-            "emulator",
-            "--prefix",
-            &names.prefix,
-            "--domain",
-            &names.domain,
-            "--rate",
-            &rate,
-            "--max-duration",
-            "120",
-            "--fifo-priority",
-            FIFO,
-            "--fault-plan",
-            plan.to_str().unwrap(),
-        ],
-        dir,
-    );
-    p.wait_line("emulator: ready");
-    p
 }
 
 /// The `seq=` number of a line.
@@ -84,7 +59,13 @@ fn run(name: &str, fault: &str, watchdog: &str) -> Run {
     std::fs::write(&plan, format!("[[fault]]\nstart = {START}\n{fault}\n")).unwrap();
     let names = unique(name);
     let out = dir.path().join("run.mcap");
-    let emu = emulator(&names, dir.path(), &plan);
+    let emu = emulator(
+        &names,
+        dir.path(),
+        RATE,
+        FIFO,
+        &["--fault-plan", plan.to_str().unwrap()],
+    );
     let mut d = daemon(&cfg, &names, &out, &[]);
     let code = d.exit_code();
     let output = d.output();

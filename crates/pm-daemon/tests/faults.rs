@@ -12,14 +12,14 @@
 mod common;
 
 use common::{
-    Names, Proc, WAIT, daemon, daemon_metadata, dir_with_config, kill9_pid, unique, wait_gone,
+    WAIT, daemon, daemon_metadata, dir_with_config, emulator, kill9_pid, unique, wait_gone,
 };
 use core::time::Duration;
 use pm_daemon::frames::{STATUS_BRAKED, WIRE_VERSION};
 use pm_daemon::services::{MonitorPorts, create_node};
 use pm_daemon::state::State;
 use pm_sim::recording::Recording;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 const RATE: u32 = 200;
@@ -28,27 +28,6 @@ const TS: f64 = 1.0 / RATE as f64;
 /// on the machine cannot starve them (refused without privileges: then a
 /// warning, and the tests rely on their loose limits).
 const FIFO: &str = "10";
-
-fn emulator(names: &Names, dir: &Path, extra: &[&str]) -> Proc {
-    let rate = RATE.to_string();
-    let mut args = vec![
-        "emulator",
-        "--prefix",
-        &names.prefix,
-        "--domain",
-        &names.domain,
-        "--rate",
-        &rate,
-        "--max-duration",
-        "120",
-        "--fifo-priority",
-        FIFO,
-    ];
-    args.extend_from_slice(extra);
-    let p = Proc::spawn(&args, dir);
-    p.wait_line("emulator: ready");
-    p
-}
 
 /// A 30 s run at [`RATE`] with drives from `source`, plus `extra` TOML.
 fn config(source: &str, extra: &str) -> (tempfile::TempDir, PathBuf) {
@@ -66,7 +45,7 @@ fn killed_emulator_brings_the_daemon_to_safe_stop_within_3_periods() {
     );
     let names = unique("kill-emu");
     let out = dir.path().join("run.mcap");
-    let mut emu = emulator(&names, dir.path(), &[]);
+    let mut emu = emulator(&names, dir.path(), RATE, FIFO, &[]);
     let mut d = daemon(&cfg, &names, &out, &[]);
     d.wait_line("state: running");
     emu.kill9();
@@ -106,7 +85,13 @@ fn killed_daemon_makes_the_emulator_brake_within_its_timeout() {
     let out = dir.path().join("run.mcap");
     // A short timeout: held, the last force moves the platform, and it must
     // stay in stroke for the restart below.
-    let mut emu = emulator(&names, dir.path(), &["--command-timeout-periods", "4"]);
+    let mut emu = emulator(
+        &names,
+        dir.path(),
+        RATE,
+        FIFO,
+        &["--command-timeout-periods", "4"],
+    );
     let mut d = daemon(&cfg, &names, &out, &[]);
     d.wait_line("state: running");
     emu.wait_line("event=release");
@@ -174,6 +159,8 @@ fn injected(
     let _emu = emulator(
         &names,
         dir.path(),
+        RATE,
+        FIFO,
         &[
             "--inject",
             kind,

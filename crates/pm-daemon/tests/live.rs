@@ -103,20 +103,7 @@ fn cycle_frames_number_every_cycle_and_match_the_commands() {
 
 /// A parameter update of `groups` with the frame's other values zero.
 fn update(sequence: u64, groups: u32) -> ParameterUpdate {
-    ParameterUpdate {
-        version: WIRE_VERSION,
-        groups,
-        sequence,
-        timestamp_ns: monotonic_ns(),
-        force_kv: 0.0,
-        force_ki: 0.0,
-        pid_gains: [[0.0; 3]; 3],
-        learning_rate: 0.0,
-        amplification: [[0.0; 3]; 3],
-        force_min: [0.0; 4],
-        force_max: [0.0; 4],
-        force_limit: [0.0; 4],
-    }
+    ParameterUpdate::new(sequence, monotonic_ns(), groups)
 }
 
 /// The steering services against a running daemon (BP-network PID,
@@ -524,23 +511,13 @@ fn clear_after_a_fault() {
     let (node, _) = create_node("test-steering", Some(&names.domain)).unwrap();
     let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
     let steering = SteeringPorts::open(&node, &names.prefix).unwrap();
-    let emulator = common::Proc::spawn(
-        &[
-            "emulator",
-            "--prefix",
-            &names.prefix,
-            "--domain",
-            &names.domain,
-            "--rate",
-            "200",
-            "--max-duration",
-            "120",
-            "--fault-plan",
-            plan.to_str().unwrap(),
-        ],
+    let _emulator = common::emulator(
+        &names,
         dir.path(),
+        200,
+        "10",
+        &["--fault-plan", plan.to_str().unwrap()],
     );
-    emulator.wait_line("emulator: ready");
     let out = dir.path().join("run.mcap");
     let mut daemon = daemon(&cfg, &names, &out, &["--duration", "60"]);
     let mut seen = Vec::new();

@@ -5,7 +5,7 @@
 //! ~1000, the console's queue 1024). The recorder prints through its own
 //! console thread (`pm_sim::console::Console`), so the full pipe holds up
 //! that thread only: no record is dropped from a record queue of only
-//! 0.3 s (`/loop` has every cycle), the refusals are in the recording, and
+//! 0.3 s (`/loop` has every cycle), every refusal is in the recording, and
 //! the lines that did not fit the console's queue are counted. (With the
 //! recorder printing itself, it blocked on the pipe and the loop dropped
 //! the records of the rest of the run: 1610 of 3011 cycles.)
@@ -100,14 +100,9 @@ fn a_console_nobody_reads_loses_no_record() {
         meta["cycles"].parse().ok(),
         "{meta:?}"
     );
-    // A refusal in most Running cycles (the test process is not real time);
-    // the recording keeps the last of each cycle (the status counts them
-    // all).
-    let steps: usize = meta["steps"].parse().unwrap();
-    assert!(
-        recorded * 2 > steps && recorded <= refused,
-        "{recorded} of {steps}"
-    );
+    // Every refusal is recorded, however many a cycle had (the test process
+    // is not real time: some cycles have none, some several).
+    assert_eq!(recorded, refused);
     assert!(left_out > 0 && printed < recorded, "{left_out} {printed}");
     assert!(
         text.contains(&format!(

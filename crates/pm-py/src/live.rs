@@ -1434,20 +1434,7 @@ impl PyLive {
         force_bounds: Option<&Bound<'_, PyAny>>,
         force_limit: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<u64> {
-        let mut update = ParameterUpdate {
-            version: WIRE_VERSION,
-            groups: 0,
-            sequence: 0,
-            timestamp_ns: 0,
-            force_kv: 0.0,
-            force_ki: 0.0,
-            pid_gains: [[0.0; 3]; 3],
-            learning_rate: 0.0,
-            amplification: [[0.0; 3]; 3],
-            force_min: [0.0; 4],
-            force_max: [0.0; 4],
-            force_limit: [0.0; 4],
-        };
+        let mut update = ParameterUpdate::new(0, 0, 0);
         match (force_kv, force_ki) {
             (Some(kv), Some(ki)) => {
                 update.force_kv = finite("force_kv", kv)?;

@@ -608,6 +608,13 @@ impl HybridController {
         &self.config
     }
 
+    /// The configuration the next step runs with: a pending
+    /// [`Self::retune`]'s, else [`Self::config`].
+    #[must_use]
+    pub fn next_config(&self) -> &HybridConfig {
+        self.pending.as_ref().unwrap_or(&self.config)
+    }
+
     /// Back to the state right after [`Self::new`], bit for bit.
     pub fn reset(&mut self) {
         match &mut self.feedback {

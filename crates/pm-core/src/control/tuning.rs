@@ -293,6 +293,10 @@ mod tests {
                 let r = paper_trajectory(k as Real * TS);
                 if k == K {
                     a.retune(&tuning).unwrap();
+                    // Pending until the step: the next step's configuration
+                    // is the new one, the one in effect still the old.
+                    assert_eq!(a.config(), b.config());
+                    assert_ne!(a.next_config(), b.config());
                 }
                 let (ga, gb) = (a.step(&m, &r).unwrap(), b.step(&m, &r).unwrap());
                 if k <= K {
@@ -303,6 +307,8 @@ mod tests {
                 }
             }
             assert!(after > 1e-3, "the new parameters act: {after}");
+            assert_eq!(a.next_config(), a.config());
+            assert_ne!(a.config(), b.config());
         }
     }
 

@@ -272,6 +272,29 @@ pub fn daemon_metadata(
         .clone()
 }
 
+/// A standalone drive emulator on `names` at `rate` Hz (SCHED_FIFO
+/// `fifo`, up to 120 s), plus `extra` arguments, once it is ready.
+pub fn emulator(names: &Names, dir: &Path, rate: u32, fifo: &str, extra: &[&str]) -> Proc {
+    let rate = rate.to_string();
+    let mut args = vec![
+        "emulator",
+        "--prefix",
+        &names.prefix,
+        "--domain",
+        &names.domain,
+        "--rate",
+        &rate,
+        "--max-duration",
+        "120",
+        "--fifo-priority",
+        fifo,
+    ];
+    args.extend_from_slice(extra);
+    let p = Proc::spawn(&args, dir);
+    p.wait_line("emulator: ready");
+    p
+}
+
 /// The arguments that run the daemon with `config` on `names`, recording to
 /// `out`, then `extra`.
 pub fn daemon_args<'a>(
