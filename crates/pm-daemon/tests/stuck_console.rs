@@ -80,6 +80,8 @@ fn a_console_nobody_reads_loses_no_record() {
     let meta = daemon_metadata(&rec);
     assert_eq!(meta["reason"], "completed", "{meta:?}");
     assert_eq!(meta["dropped_records"], "0", "{meta:?}");
+    // Thousands of steering events queued by the loop, none allocated.
+    assert_eq!(meta["loop_allocations"], "0", "{meta:?}");
     let refused = meta["reference_rejected"].parse::<usize>().unwrap();
     let left_out = meta["console_lines_dropped"].parse::<usize>().unwrap();
     let printed = text.matches("refused reference sample").count();
