@@ -22,6 +22,17 @@
 //! (16 frames, overflow drops the oldest): a control loop wants the freshest
 //! frame, never a queue of old ones.
 //!
+//! **Connecting costs the loop allocations, once.** A port that connects to
+//! (or leaves) a running daemon makes iceoryx2 set up (or tear down) the
+//! connection inside the daemon's next `send`/`receive` on that service,
+//! and that allocates in the loop thread: measured at 1 kHz, a monitor
+//! ([`MonitorPorts`]) connecting mid-run and leaving cost 78 allocations,
+//! a monitor plus a steering client ([`SteeringPorts`]) 231; with every
+//! port connected before the loop runs, 0 (the soak, `stuck_console.rs`,
+//! `stalled_reader.rs`). Nothing allocates between such events, so a lab
+//! that wants a strictly allocation-free run connects its monitors and
+//! clients first.
+//!
 //! Nodes are created with iceoryx2's signal handling off (the daemon and the
 //! emulator install their own SIGINT/SIGTERM handling). Resources of nodes
 //! whose process died (a `kill -9`) are removed when a node is created

@@ -23,13 +23,12 @@
 
 mod common;
 
-use common::{daemon, daemon_args, daemon_metadata, dir_with_config, exe, unique};
+use common::{daemon, daemon_metadata, daemon_with_pipes, dir_with_config, unique};
 use pm_core::Params;
 use pm_core::control::hybrid::HybridMode;
 use pm_sim::metrics::Metrics;
 use pm_sim::recording::Recording;
 use pm_sim::scenario::{ControllerKind, GainSet, Preset, paper_scenario, run};
-use std::process::{Command, Stdio};
 
 const DURATION: f64 = 2.0;
 /// The defaults, but SCHED_FIFO where allowed (so that other load cannot
@@ -184,19 +183,7 @@ fn a_closed_console_loses_nothing() {
     let names = unique("e2e-closed");
     let out = dir.path().join("run.mcap");
     let duration = DURATION.to_string();
-    let mut child = Command::new(exe())
-        .args(daemon_args(
-            &config,
-            &names,
-            &out,
-            &["--duration", &duration],
-        ))
-        .current_dir(dir.path())
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = daemon_with_pipes(&config, &names, &out, &["--duration", &duration]);
     // The read ends closed: every write to the console fails with EPIPE.
     drop(child.stdout.take());
     drop(child.stderr.take());

@@ -12,7 +12,7 @@
 
 mod common;
 
-use common::{WAIT, daemon_args, daemon_metadata, dir_with_config, exe, lift, unique};
+use common::{WAIT, daemon_metadata, daemon_with_pipes, dir_with_config, lift, unique};
 use core::time::Duration;
 use pm_daemon::clock::monotonic_ns;
 use pm_daemon::frames::{DaemonStatus, ReferenceInput};
@@ -20,7 +20,6 @@ use pm_daemon::services::{MonitorPorts, SteeringPorts, create_node, send};
 use pm_daemon::state::State;
 use pm_sim::recording::Recording;
 use std::io::Read;
-use std::process::{Command, Stdio};
 use std::time::Instant;
 
 const CONFIG: &str = "[run]\nrate_hz = 1000\nduration_s = 4.0\n\
@@ -35,18 +34,14 @@ fn a_console_nobody_reads_loses_no_record() {
     let (dir, cfg) = dir_with_config(CONFIG);
     let names = unique("console");
     let out = dir.path().join("run.mcap");
-    let mut child = Command::new(exe())
-        .args(daemon_args(&cfg, &names, &out, &[]))
-        .current_dir(dir.path())
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut stdout = child.stdout.take().unwrap();
+    // The ports first: a port that connects to a running loop costs it
+    // iceoryx2's connection set-up (allocations, once per connection).
     let (node, _) = create_node("test-console", Some(&names.domain)).unwrap();
     let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
     let steering = SteeringPorts::open(&node, &names.prefix).unwrap();
+    let mut child = daemon_with_pipes(&cfg, &names, &out, &[]);
+    let mut stdout = child.stdout.take().unwrap();
+    drop(child.stderr.take());
     let until = Instant::now() + WAIT;
     let mut last: Option<DaemonStatus> = None;
     let mut sequence = 0;

@@ -317,6 +317,20 @@ pub fn daemon_args<'a>(
     args
 }
 
+/// The daemon as [`daemon`] starts it, but with its stdout and stderr
+/// pipes left to the test (not collected): for tests of what a console
+/// that is closed or never read does to it.
+pub fn daemon_with_pipes(config: &Path, names: &Names, out: &Path, extra: &[&str]) -> Child {
+    Command::new(exe())
+        .args(daemon_args(config, names, out, extra))
+        .current_dir(config.parent().unwrap())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn pm-daemon")
+}
+
 pub fn daemon(config: &Path, names: &Names, out: &Path, extra: &[&str]) -> Proc {
     Proc::spawn(
         &daemon_args(config, names, out, extra),
