@@ -199,7 +199,7 @@ def test_reference_followed_and_bad_ones_rejected(start) -> None:
         t, pos, vel, acc = smooth_move(x0, dx, 1.5, 500.0)
         first = conn.send_reference(t, pos, vel, acc)
         sent = conn.wait_reference(timeout=20)
-        assert sent == len(t)
+        assert sent + conn.reference_skipped == len(t) and sent >= len(t) // 2
         time.sleep(0.6)
         last = conn.latest(200)
         # The daemon took the reference (its X_d is the final sample) and the platform followed.
@@ -237,7 +237,8 @@ def test_reference_followed_and_bad_ones_rejected(start) -> None:
         e = refused(here, acceleration=np.array([0.0, 50.0, 0.0]))
         assert (e.reason, e.index, e.value) == ("acceleration-limit", 1, 50.0)
         # A 5 mm jump between two samples 2 ms apart, velocity and acceleration given as zero
-        # (within their limits): refused as discontinuous, at the jump; the stream stops there.
+        # (within their limits): refused as discontinuous, at the jump (the first refusal of the
+        # stream, however many samples after it the daemon refused before the stream stopped).
         ts = np.arange(20) * 0.002
         jump = np.tile(here, (20, 1))
         jump[10:, 0] += 0.005
@@ -245,10 +246,12 @@ def test_reference_followed_and_bad_ones_rejected(start) -> None:
         with pytest.raises(live.ReferenceRejected) as caught:
             conn.send_reference(ts, jump, zeros, zeros, rate=500.0)
             conn.wait_reference(timeout=10)
-        e = caught.value
-        assert e.reason == "discontinuous" and e.index == 0 and e.value > e.limit, e
-        assert e.t == pytest.approx(ts[10])
-        assert conn.status()["reference_rejected"] == before + 4
+        jumped = caught.value
+        assert jumped.reason == "discontinuous" and jumped.index == 0 and jumped.value > jumped.limit
+        if conn.reference_skipped == 0:
+            assert jumped.t == pytest.approx(ts[10])
+        else:  # a starved stream skipped samples: the first sent after the jump was refused
+            assert ts[10] - 1e-9 <= jumped.t <= ts[-1] + 1e-9, (jumped, conn.reference_skipped)
         # Not finite: refused here, nothing sent (the daemon's count does not move).
         with pytest.raises(live.ReferenceRejected) as e:
             conn.send_reference(one, np.array([[np.nan, 0.0, 0.0]]))
@@ -260,7 +263,15 @@ def test_reference_followed_and_bad_ones_rejected(start) -> None:
             conn.send_reference(one, here)
         # After the refusals the daemon still holds the last accepted reference.
         np.testing.assert_allclose(conn.latest(1)["reference_position"][-1], pos[-1], atol=1e-12)
-        assert conn.next_status(conn.status()["sequence"])["reference_rejected"] == before + 4
+        # The stream stopped when the client saw the refusal; on a loaded machine it may have
+        # sent a few more samples by then, each refused too (discontinuous against the held
+        # position) and counted: between 1 and the 10 samples from the jump on. (A status
+        # after the current one: the daemon has seen all of them.)
+        st = conn.next_status(conn.status()["sequence"])
+        k = st["reference_rejected"] - before - 3
+        assert 1 <= k <= 10, st
+        # (Sequences follow the ticks, skipped ones included.)
+        assert jumped.sequence <= st["reference_rejection"]["sequence"] < jumped.sequence + 10, st
 
 
 def test_gain_change_takes_effect_at_one_cycle(start) -> None:
@@ -453,7 +464,10 @@ def test_plot_headless_draws_the_frames(start) -> None:
     t, index, count = np.unique(frames["t"], return_index=True, return_counts=True)
     keep = (count == 1) & (frames["feedback_sequence"][index] != 0)
     t, index = t[keep], index[keep]
-    common = np.isin(x, t)
+    # Compared at times seen once in the plot too: at the plot's window edge a wake-up row can
+    # share its time with a frame whose partner the later window no longer holds.
+    x_once, x_count = np.unique(x, return_counts=True)
+    common = np.isin(x, t) & np.isin(x, x_once[x_count == 1])
     assert common.sum() > 50
     rows = index[np.searchsorted(t, x[common])]
     expected = (frames["reference_lengths"][rows, 0] - frames["lengths"][rows, 0]) * 1e6

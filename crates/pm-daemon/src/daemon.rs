@@ -451,6 +451,18 @@ impl<'a> Daemon<'a> {
         sequence.saturating_sub(self.start_sequence) as Real * self.ts
     }
 
+    /// The reference a cycle without a control step (hand-shake, watchdog
+    /// wake-up, stopped without feedback) reports and records: the
+    /// external reference in effect (nothing is received in such a
+    /// cycle), or with the paper trajectory, which has no time outside a
+    /// step, the last pose held.
+    fn reference_without_step(&self) -> Reference {
+        match self.config.reference.source {
+            ReferenceSource::Paper => Reference::hold(self.last_task),
+            ReferenceSource::External => self.reference.reference,
+        }
+    }
+
     fn reference_at(&mut self, t: Real) -> Reference {
         match self.config.reference.source {
             ReferenceSource::Paper => paper_trajectory(t),
@@ -466,8 +478,13 @@ impl<'a> Daemon<'a> {
     /// latched in the status (published at once) and recorded, and the
     /// position in effect is held. A cycle that refuses more than one
     /// sample (a client streaming faster than the loop) records each of
-    /// them; the status latches the last and counts them all.
+    /// them and counts them all; the status latches the cycle's first, the
+    /// cause: after a refusal the position in effect is held, so what
+    /// follows in the same cycle is mostly its consequence (discontinuous
+    /// against the held position). A client thus finds the first refusal
+    /// of its stream in the statuses it receives.
     fn receive_references(&mut self) {
+        let mut refused = false;
         loop {
             let input: ReferenceInput = match self.ports.reference.receive() {
                 Ok(Some(sample)) => *sample,
@@ -490,7 +507,10 @@ impl<'a> Daemon<'a> {
                 Err(rejection) => {
                     self.reference.refused();
                     self.reference_rejected += 1;
-                    self.reference_rejection = rejection;
+                    if !refused {
+                        self.reference_rejection = rejection;
+                        refused = true;
+                    }
                     self.steering_event(SteeringEvent::ReferenceRefused(rejection));
                     self.status_now = true;
                 }
@@ -824,7 +844,7 @@ impl<'a> Daemon<'a> {
             self.stopped_cycles += 1;
         }
         self.cycle += 1;
-        let reference = reference.unwrap_or_else(|| Reference::hold(self.last_task));
+        let reference = reference.unwrap_or_else(|| self.reference_without_step());
         self.publish_cycle(
             t,
             feedback,

@@ -163,7 +163,11 @@ pub struct ReferenceInput {
     pub reserved: u32,
     /// Frame number, +1 per sample.
     pub sequence: u64,
-    /// When the sample was made (`CLOCK_MONOTONIC`, ns).
+    /// The time the sample is for (`CLOCK_MONOTONIC`, ns): the daemon's
+    /// continuity check allows `max_velocity · Δt` between two samples'
+    /// timestamps, so a planner stamps its trajectory's time (its
+    /// deadline), not the moment a late send happened to go out, or a
+    /// stalled client would widen the allowed step.
     pub timestamp_ns: u64,
     /// `X_d = [z, α, β]` (m, rad, rad).
     pub position: [f64; 3],
@@ -313,7 +317,8 @@ impl RejectionReason {
 /// The latest refusal of one kind of client input, latched in
 /// [`DaemonStatus`] until the next one (so that a monitor polling the
 /// status at its 10 Hz sees every rejection's latest instance, and the
-/// count tells it how many it missed).
+/// count tells it how many it missed). Of the reference samples a cycle
+/// refuses it is the first (the cause; the rest are recorded).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("pm::Rejection::v1")]
@@ -467,7 +472,9 @@ pub struct CycleFrame {
     pub command_force: [f64; 4],
     /// Reference lengths `d_d,i` (m): the inverse kinematics of `X_d`.
     pub reference_lengths: [f64; 4],
-    /// `X_d` (m, rad, rad).
+    /// `X_d` (m, rad, rad). In a cycle without a control step (a watchdog
+    /// wake-up, the hand-shake): the external reference in effect, or with
+    /// the paper trajectory the last pose, held.
     pub reference_position: [f64; 3],
     /// `Ẋ_d`.
     pub reference_velocity: [f64; 3],

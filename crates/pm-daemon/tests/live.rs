@@ -115,11 +115,28 @@ fn update(sequence: u64, groups: u32) -> ParameterUpdate {
 /// with the command continuous across it; two bad updates are refused.
 #[test]
 fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
-    let (dir, cfg) = dir_with_config(&format!("{BASE}[reference]\nsource = \"external\"\n"));
+    let (dir, cfg) = dir_with_config(&format!(
+        "{BASE}[drives]\nsource = \"external\"\n[reference]\nsource = \"external\"\n"
+    ));
+    // The drives drop 5 feedback frames 1.5 s after the release: cycles without a
+    // control step (watchdog wake-ups) in the middle of the lift.
+    let plan = dir.path().join("plan.toml");
+    std::fs::write(
+        &plan,
+        "[[fault]]\nkind = \"drop\"\nstart = 300\ncount = 5\n",
+    )
+    .unwrap();
     let names = unique("steer");
     let (node, _) = create_node("test-steering", Some(&names.domain)).unwrap();
     let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
     let steering = SteeringPorts::open(&node, &names.prefix).unwrap();
+    let _emulator = common::emulator(
+        &names,
+        dir.path(),
+        200,
+        "10",
+        &["--fault-plan", plan.to_str().unwrap()],
+    );
     let out = dir.path().join("run.mcap");
     let mut daemon = daemon(&cfg, &names, &out, &["--duration", "2.5"]);
     daemon.wait_line("state: running");
@@ -137,6 +154,9 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
     }
     // (reason, index) expected for each bad sample, by its sequence.
     let mut expected: BTreeMap<u64, (RejectionReason, Option<u32>)> = BTreeMap::new();
+    // Refused in the same cycle as the sample before them: counted and recorded; the
+    // status latches that cycle's first refusal (the cause).
+    let mut follow_ups: Vec<u64> = Vec::new();
     let (mut frames, mut statuses) = (Vec::new(), Vec::new());
     let (mut sequence, mut last_good, mut bad_sent, mut updates_sent) = (0, 0, 0, 0);
     let t0 = monotonic_ns();
@@ -150,7 +170,8 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
         sequence += 1;
         let mut frame = ReferenceInput::new(sequence, now, &lift(0.005, 0.5, t));
         let slot = ((t - 0.6) / 0.08).floor();
-        if (0.0..7.0).contains(&slot) && slot as usize == bad_sent {
+        let mut burst = None;
+        if (0.0..8.0).contains(&slot) && slot as usize == bad_sent {
             bad_sent += 1;
             let (reason, index) = match slot as usize {
                 0 => {
@@ -177,9 +198,19 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
                     frame.position[0] += 0.005;
                     (RejectionReason::Discontinuous, Some(0))
                 }
-                _ => {
+                6 => {
                     frame.sequence = last_good;
                     (RejectionReason::Sequence, Some(0))
+                }
+                _ => {
+                    // A burst: a jump, and at once a sample of the wrong version.
+                    frame.position[0] += 0.005;
+                    sequence += 1;
+                    let mut next = ReferenceInput::new(sequence, now, &lift(0.005, 0.5, t));
+                    next.version = 9;
+                    follow_ups.push(sequence);
+                    burst = Some(next);
+                    (RejectionReason::Discontinuous, Some(0))
                 }
             };
             expected.insert(frame.sequence, (reason, index));
@@ -187,6 +218,9 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
             last_good = sequence;
         }
         send(&steering.reference, frame).unwrap();
+        if let Some(next) = burst {
+            send(&steering.reference, next).unwrap();
+        }
         let at = [0.25, 1.5, 1.7];
         if updates_sent < 3 && t >= at[updates_sent] {
             updates_sent += 1;
@@ -215,7 +249,25 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
     drain_all(&monitor.cycle, &mut frames);
     drain_all(&monitor.status, &mut statuses);
     assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
-    assert_eq!((bad_sent, updates_sent), (7, 3), "the run ended early");
+    assert_eq!((bad_sent, updates_sent), (8, 3), "the run ended early");
+
+    // A cycle without a control step reports the reference in effect, not the pose.
+    let wake_ups: Vec<usize> = (1..frames.len())
+        .filter(|&k| frames[k].feedback_sequence == 0 && frames[k].state == State::Running as u32)
+        .collect();
+    assert!(!wake_ups.is_empty(), "no watchdog wake-up in the run");
+    for &k in &wake_ups {
+        let (frame, before) = (&frames[k], &frames[k - 1]);
+        assert_eq!(
+            frame.sequence,
+            before.sequence + 1,
+            "frames lost around {k}"
+        );
+        assert_eq!(
+            frame.reference_position, before.reference_position,
+            "{frame:?}"
+        );
+    }
 
     // Every bad sample was refused with its reason and index.
     let seen: BTreeMap<u64, (u32, u32)> = statuses
@@ -235,7 +287,7 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
         }
     }
     let last = statuses.last().unwrap();
-    assert_eq!(last.reference_rejected, 7, "{last:?}");
+    assert_eq!(last.reference_rejected, 9, "{last:?}");
     assert!(last.reference_accepted > 300, "{last:?}");
 
     // The gain change: status, cycle frames and recording agree.
@@ -300,7 +352,9 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
         .iter()
         .map(|r| r.sequence)
         .collect();
-    assert_eq!(recorded, expected.keys().copied().collect::<Vec<_>>());
+    let mut refused: Vec<u64> = expected.keys().chain(&follow_ups).copied().collect();
+    refused.sort_unstable();
+    assert_eq!(recorded, refused);
     // The platform followed the lift.
     let end = rec.task.last().unwrap();
     let target = pm_core::trajectory::paper_trajectory(0.0).position[0] + 0.005;

@@ -140,12 +140,17 @@ impl<T: Copy> Ring<T> {
     /// to the newest, oldest first, and how many before them were already
     /// overwritten.
     fn since(&self, from: u64) -> (Vec<T>, u64) {
-        let first = self.first();
-        let start = from.max(first);
-        let frames = (start..self.written)
-            .map(|k| self.buf[usize::try_from(k % self.capacity as u64).unwrap_or(0)])
-            .collect();
-        (frames, start - from.min(start))
+        let start = from.max(self.first());
+        (
+            self.held_since(from).copied().collect(),
+            start - from.min(start),
+        )
+    }
+
+    /// The frames held from absolute index `from` on, oldest first.
+    fn held_since(&self, from: u64) -> impl Iterator<Item = &T> {
+        (from.max(self.first())..self.written)
+            .map(|k| &self.buf[usize::try_from(k % self.capacity as u64).unwrap_or(0)])
     }
 
     /// The newest `n` frames (all held if `None`), oldest first.
@@ -370,6 +375,9 @@ struct StreamState {
     last_sequence: u64,
     /// Frames sent.
     sent: u64,
+    /// Samples skipped because the stream woke more than a period after
+    /// their time.
+    skipped: u64,
     /// When the last frame was sent (ns).
     end_ns: u64,
     t0: f64,
@@ -377,6 +385,8 @@ struct StreamState {
     t_last: f64,
     /// The daemon's rejection of one of this stream's frames.
     rejection: Option<Rejection>,
+    /// Statuses received before the stream started (absolute ring index).
+    status_from: u64,
     /// A send that failed.
     error: Option<String>,
 }
@@ -391,6 +401,19 @@ impl StreamState {
         r.reason != 0
             && self.first_sequence != 0
             && (self.first_sequence..=self.last_sequence).contains(&r.sequence)
+    }
+
+    /// The first refusal of this stream in the statuses received since it
+    /// started. The daemon latches the first refusal of a cycle and
+    /// publishes the status at once, so the stream's first refusal is in
+    /// one of them even when later samples were refused before the client
+    /// looked (the newest status may hold a later one).
+    fn first_refusal(&self, status: &Ring<DaemonStatus>) -> Option<Rejection> {
+        status
+            .held_since(self.status_from)
+            .map(|st| st.reference_rejection)
+            .filter(|r| self.owns(r))
+            .min_by_key(|r| r.sequence)
     }
 }
 
@@ -459,6 +482,7 @@ fn steer(
             Some(Job::Reference(trajectory, reply)) => {
                 let ticks = trajectory.ticks();
                 let first = reference_sequence + 1;
+                let status_from = shared.lock().status.written;
                 {
                     let mut s = lock_stream(stream_state);
                     *s = StreamState {
@@ -468,6 +492,7 @@ fn steer(
                         t0: trajectory.t[0],
                         period_s: trajectory.period_ns as f64 * 1e-9,
                         t_last: trajectory.t[trajectory.t.len() - 1],
+                        status_from,
                         ..StreamState::default()
                     };
                 }
@@ -479,16 +504,28 @@ fn steer(
         let Some((trajectory, tick, ticks, start_ns)) = stream.as_mut() else {
             continue;
         };
-        sleep_until(*start_ns + *tick * trajectory.period_ns);
+        let period = trajectory.period_ns;
+        sleep_until(*start_ns + *tick * period);
+        // Woken more than a period late (a stalled client): skip to the
+        // newest sample due (never past the last). A burst of stale samples
+        // would only overflow the daemon's 16-frame buffer, which takes the
+        // newest anyway; the sequence skips with the ticks, so that a
+        // sequence still names its sample's time.
+        let late = monotonic_ns().saturating_sub(*start_ns + *tick * period);
+        if late > period && *tick + 1 < *ticks {
+            let skip = (late / period).min(*ticks - 1 - *tick);
+            *tick += skip;
+            reference_sequence += skip;
+            lock_stream(stream_state).skipped += skip;
+        }
+        let deadline = *start_ns + *tick * period;
         // Stop at the daemon's first refusal of this stream: after it the
         // daemon holds its last accepted sample, and what follows would
         // only be refused as discontinuous.
-        let refused = shared
-            .lock()
-            .status
-            .newest()
-            .map(|st| st.reference_rejection)
-            .filter(|r| lock_stream(stream_state).owns(r));
+        let refused = {
+            let rings = shared.lock();
+            lock_stream(stream_state).first_refusal(&rings.status)
+        };
         let mut s = lock_stream(stream_state);
         if let Some(r) = refused {
             s.rejection = Some(r);
@@ -503,7 +540,9 @@ fn steer(
             version: WIRE_VERSION,
             reserved: 0,
             sequence: reference_sequence,
-            timestamp_ns: now,
+            // The sample's time, not the send's: a stalled stream catching up
+            // must not widen the daemon's continuity allowance.
+            timestamp_ns: deadline,
             position,
             velocity,
             acceleration,
@@ -799,6 +838,19 @@ impl PyLive {
         let shared = Arc::clone(&self.shared);
         py.detach(move || shared.wait_for(timeout, ready))
             .map_err(LiveError::new_err)
+    }
+
+    /// `f` of the current (or last) reference stream's state (of a
+    /// default one before any stream).
+    fn stream_state<R>(&self, f: impl FnOnce(&StreamState) -> R) -> R {
+        let guard = self
+            .steering
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        match guard.as_ref() {
+            Some(s) => f(&lock_stream(&s.stream)),
+            None => f(&StreamState::default()),
+        }
     }
 
     /// The steering thread, started on first use.
@@ -1375,13 +1427,14 @@ impl PyLive {
                 ));
             }
         }
-        let status = self.shared.lock().status.newest();
+        let rings = self.shared.lock();
         let s = lock_stream(&stream);
-        let refusal = rejected_early.or_else(|| {
-            status
-                .map(|st| st.reference_rejection)
-                .filter(|r| s.owns(r))
-        });
+        let refusal = s
+            .first_refusal(&rings.status)
+            .into_iter()
+            .chain(rejected_early)
+            .min_by_key(|r| r.sequence);
+        drop(rings);
         if let Some(r) = refusal {
             return Err(rejected(
                 py,
@@ -1397,13 +1450,17 @@ impl PyLive {
     /// Whether a reference stream is being sent.
     #[getter]
     fn reference_active(&self) -> bool {
-        let guard = self
-            .steering
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
-        guard
-            .as_ref()
-            .is_some_and(|s| lock_stream(&s.stream).active)
+        self.stream_state(|s| s.active)
+    }
+
+    /// Samples of the current (or last) reference stream that were not
+    /// sent because the streaming thread woke more than a period after
+    /// their time (a stalled client, a starved machine): it sends the
+    /// sample due now instead of a burst of stale ones. Samples sent plus
+    /// skipped is the stream's length until it finished or was refused.
+    #[getter]
+    fn reference_skipped(&self) -> u64 {
+        self.stream_state(|s| s.skipped)
     }
 
     /// Sends one parameter update (pm-daemon's ParameterUpdate) with the
