@@ -241,6 +241,26 @@ fn describe(r: &Record) -> String {
     s
 }
 
+/// Prints and records the steering events queued since the last record,
+/// with `record`'s cycle and time; the first write error is kept.
+fn flush_events(
+    pending: &mut Vec<SteeringEvent>,
+    record: &Record,
+    console: &mut Console,
+    recorder: &mut Option<Recorder>,
+    error: &mut Option<RecordingError>,
+) {
+    for e in pending.drain(..) {
+        print_event(console, record, &e);
+        if let Some(r) = recorder.as_mut()
+            && error.is_none()
+            && let Err(e) = write_event(r, record, &e)
+        {
+            *error = Some(e);
+        }
+    }
+}
+
 fn write_all(
     config: &WriterConfig,
     mut recorder: Option<Recorder>,
@@ -278,15 +298,13 @@ fn write_all(
             pm_sim::say_to!(console, "rejected feedback frame {sequence}: {e}");
             rejected_printed += 1;
         }
-        for e in pending.drain(..) {
-            print_event(&mut console, &record, &e);
-            if let Some(r) = recorder.as_mut()
-                && error.is_none()
-                && let Err(e) = write_event(r, &record, &e)
-            {
-                error = Some(e);
-            }
-        }
+        flush_events(
+            &mut pending,
+            &record,
+            &mut console,
+            &mut recorder,
+            &mut error,
+        );
         completed |= record.reason == Some(StopReason::Completed);
         if record.state != State::Init && record.state != State::Ready {
             if let (Some(f), Some(s)) = (&record.feedback, &record.status) {
@@ -304,15 +322,13 @@ fn write_all(
     // Events after the last record (the loop ended in between): with the
     // last record's cycle and time.
     if let Some(record) = &last {
-        for e in pending.drain(..) {
-            print_event(&mut console, record, &e);
-            if let Some(r) = recorder.as_mut()
-                && error.is_none()
-                && let Err(e) = write_event(r, record, &e)
-            {
-                error = Some(e);
-            }
-        }
+        flush_events(
+            &mut pending,
+            record,
+            &mut console,
+            &mut recorder,
+            &mut error,
+        );
     }
     let metrics = metrics.finish(completed);
     let console_dropped = console.dropped();
