@@ -22,7 +22,7 @@
 
 mod common;
 
-use common::{Proc, daemon, daemon_metadata, dir_with_config, emulator, unique};
+use common::{Proc, daemon, daemon_metadata, dir_with_config, emulator_with_faults, unique};
 use pm_sim::recording::Recording;
 use std::collections::BTreeMap;
 
@@ -55,16 +55,14 @@ fn run(name: &str, fault: &str, watchdog: &str) -> Run {
          [drives]\nsource = \"external\"\n\
          [watchdog]\nstuck_force_periods = 20\n{watchdog}\n"
     ));
-    let plan = dir.path().join("plan.toml");
-    std::fs::write(&plan, format!("[[fault]]\nstart = {START}\n{fault}\n")).unwrap();
     let names = unique(name);
     let out = dir.path().join("run.mcap");
-    let emu = emulator(
+    let emu = emulator_with_faults(
         &names,
         dir.path(),
         RATE,
         FIFO,
-        &["--fault-plan", plan.to_str().unwrap()],
+        &format!("[[fault]]\nstart = {START}\n{fault}\n"),
     );
     let mut d = daemon(&cfg, &names, &out, &[]);
     let code = d.exit_code();

@@ -118,24 +118,18 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
     let (dir, cfg) = dir_with_config(&format!(
         "{BASE}[drives]\nsource = \"external\"\n[reference]\nsource = \"external\"\n"
     ));
-    // The drives drop 5 feedback frames 1.5 s after the release: cycles without a
-    // control step (watchdog wake-ups) in the middle of the lift.
-    let plan = dir.path().join("plan.toml");
-    std::fs::write(
-        &plan,
-        "[[fault]]\nkind = \"drop\"\nstart = 300\ncount = 5\n",
-    )
-    .unwrap();
     let names = unique("steer");
     let (node, _) = create_node("test-steering", Some(&names.domain)).unwrap();
     let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
     let steering = SteeringPorts::open(&node, &names.prefix).unwrap();
-    let _emulator = common::emulator(
+    // The drives drop 5 feedback frames 1.5 s after the release: cycles without a
+    // control step (watchdog wake-ups) in the middle of the lift.
+    let _emulator = common::emulator_with_faults(
         &names,
         dir.path(),
         200,
         "10",
-        &["--fault-plan", plan.to_str().unwrap()],
+        "[[fault]]\nkind = \"drop\"\nstart = 300\ncount = 5\n",
     );
     let out = dir.path().join("run.mcap");
     let mut daemon = daemon(&cfg, &names, &out, &["--duration", "2.5"]);
@@ -555,22 +549,16 @@ fn clear_after_a_fault() {
         "{BASE}[drives]\nsource = \"external\"\n[reference]\nsource = \"external\"\n\
          [recording]\nenabled = false\n[remote]\nallow_clear_fault = true\n"
     ));
-    let plan = dir.path().join("plan.toml");
-    std::fs::write(
-        &plan,
-        "[[fault]]\nkind = \"jump-encoder\"\nlimb = 3\njump_m = 0.002\nstart = 200\ncount = 3\n",
-    )
-    .unwrap();
     let names = unique("clear");
     let (node, _) = create_node("test-steering", Some(&names.domain)).unwrap();
     let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
     let steering = SteeringPorts::open(&node, &names.prefix).unwrap();
-    let _emulator = common::emulator(
+    let _emulator = common::emulator_with_faults(
         &names,
         dir.path(),
         200,
         "10",
-        &["--fault-plan", plan.to_str().unwrap()],
+        "[[fault]]\nkind = \"jump-encoder\"\nlimb = 3\njump_m = 0.002\nstart = 200\ncount = 3\n",
     );
     let out = dir.path().join("run.mcap");
     let mut daemon = daemon(&cfg, &names, &out, &["--duration", "60"]);

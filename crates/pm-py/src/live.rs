@@ -1429,11 +1429,9 @@ impl PyLive {
         }
         let rings = self.shared.lock();
         let s = lock_stream(&stream);
-        let refusal = s
-            .first_refusal(&rings.status)
-            .into_iter()
-            .chain(rejected_early)
-            .min_by_key(|r| r.sequence);
+        // The streaming thread's is already the first: statuses come in
+        // the order the daemon refused the samples.
+        let refusal = rejected_early.or_else(|| s.first_refusal(&rings.status));
         drop(rings);
         if let Some(r) = refusal {
             return Err(rejected(

@@ -295,6 +295,20 @@ pub fn emulator(names: &Names, dir: &Path, rate: u32, fifo: &str, extra: &[&str]
     p
 }
 
+/// [`emulator`] with the fault plan `plan` (TOML), written to
+/// `dir/plan.toml`.
+pub fn emulator_with_faults(names: &Names, dir: &Path, rate: u32, fifo: &str, plan: &str) -> Proc {
+    let path = dir.join("plan.toml");
+    std::fs::write(&path, plan).unwrap();
+    emulator(
+        names,
+        dir,
+        rate,
+        fifo,
+        &["--fault-plan", path.to_str().unwrap()],
+    )
+}
+
 /// The arguments that run the daemon with `config` on `names`, recording to
 /// `out`, then `extra`.
 pub fn daemon_args<'a>(
