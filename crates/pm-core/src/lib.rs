@@ -41,6 +41,7 @@ pub mod distribution;
 pub mod dynamics;
 pub mod error;
 pub mod forward_kinematics;
+pub mod friction;
 pub mod inverse_kinematics;
 pub mod jacobian;
 pub mod params;

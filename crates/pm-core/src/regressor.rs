@@ -18,7 +18,9 @@
 //! Then per limb three friction and offset parameters ([`FRICTION_PARAMS`]),
 //! `[c_v, F_c, f_0]`: the drive force needed on top of the mechanism's is
 //! `c_v ḋ + F_c φ(ḋ) + f_0`, `φ(v) = tanh(v / v_s)` (the plant's smoothed
-//! Coulomb law; `v_s = 0` gives `sign v`), `f_0` a constant force offset.
+//! Coulomb law; `v_s = 0` gives `sign v`), `f_0` a constant force offset:
+//! the law of [`crate::friction`], the one the plant and the controller's
+//! compensation use.
 //!
 //! ## How it is computed
 //! Each body's Newton–Euler wrench about its reference point O, in its frame
@@ -33,6 +35,8 @@
 
 use crate::dynamics::{BODIES, is_spr, limb_frame};
 use crate::error::DynamicsError;
+use crate::friction::LimbFriction;
+use crate::friction::coulomb_shape;
 use crate::inverse_kinematics::LimbGeometry;
 use crate::jacobian::{inverse_jacobian, platform_jacobian, platform_jacobian_rate};
 use crate::{JointVector, LIMBS, Mat3, Params, Real, TaskVector, Vec3};
@@ -62,17 +66,6 @@ pub const BODY_NAMES: [&str; BODIES] = [
 ];
 /// Names of the three friction parameters of one limb, in π order.
 pub const FRICTION_PARAM_NAMES: [&str; FRICTION_PARAMS] = ["viscous", "coulomb", "offset"];
-
-/// Friction and force offset of one limb (module docs).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct LimbFriction {
-    /// Viscous coefficient `c_v` (N·s/m).
-    pub viscous: Real,
-    /// Coulomb force `F_c` (N).
-    pub coulomb: Real,
-    /// Constant force offset `f_0` (N).
-    pub offset: Real,
-}
 
 /// Motion of one body's reference point and frame.
 #[derive(Debug, Clone, Copy)]
@@ -173,20 +166,6 @@ fn wrench_regressor(acc: &Vec3, w: &Vec3, wd: &Vec3) -> SMatrix<Real, 6, BODY_PA
     out.fixed_view_mut::<3, 6>(3, 4)
         .copy_from(&(inertia_map(wd) + wx * inertia_map(w)));
     out
-}
-
-/// Coulomb shape `φ(v)`: `tanh(v / v_s)`, or `sign v` (0 at 0) for `v_s = 0`.
-#[must_use]
-pub fn coulomb_shape(v: Real, smoothing_velocity: Real) -> Real {
-    if smoothing_velocity > 0.0 {
-        libm::tanh(v / smoothing_velocity)
-    } else if v > 0.0 {
-        1.0
-    } else if v < 0.0 {
-        -1.0
-    } else {
-        0.0
-    }
 }
 
 /// The regressor `Y(X, Ẋ, Ẍ)` at the pose of `limbs` (module docs): for

@@ -6,7 +6,8 @@
 
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2};
-use pm_core::regressor::{FRICTION_PARAMS, LimbFriction};
+use pm_core::friction::LimbFriction;
+use pm_core::regressor::FRICTION_PARAMS;
 use pm_core::{JointVector, LIMBS, Params};
 use pm_sim::identification::{
     BaseParameters, DataOptions, Formulation, Identification, LimbFrictions, MotionSample,

@@ -18,7 +18,7 @@ use crate::identification::{
 use crate::plant::SensorConfig;
 use crate::recording::Recording;
 use crate::scenario::{Preset, plant_preset};
-use pm_core::regressor::LimbFriction;
+use pm_core::friction::LimbFriction;
 use pm_core::{Params, Real};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

@@ -166,7 +166,7 @@ pub fn structured_map() -> Mat<Real> {
 }
 
 /// Friction and offset of the four limbs, as in θ.
-pub type LimbFrictions = [pm_core::regressor::LimbFriction; LIMBS];
+pub type LimbFrictions = [pm_core::friction::LimbFriction; LIMBS];
 
 /// θ of a model and its limb friction: the structured counterpart of
 /// [`pm_core::regressor::standard_parameters`], `π = S θ`.
@@ -1119,7 +1119,7 @@ fn period_equation(
                     let c = FRICTION_OFFSET + i * FRICTION_PARAMS;
                     let shape = [
                         rates[i],
-                        pm_core::regressor::coulomb_shape(rates[i], smoothing_velocity),
+                        pm_core::friction::coulomb_shape(rates[i], smoothing_velocity),
                         1.0,
                     ];
                     for r in 0..3 {
@@ -1367,7 +1367,8 @@ pub fn standard_vec(pi: &ParamVector) -> Vec<Real> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use pm_core::regressor::{LimbFriction, standard_parameters};
+    use pm_core::friction::LimbFriction;
+    use pm_core::regressor::standard_parameters;
     use rand_distr::Distribution;
 
     fn friction() -> LimbFrictions {

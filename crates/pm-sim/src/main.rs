@@ -14,11 +14,13 @@ use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use pm_core::Params;
 use pm_core::control::hybrid::{HybridMode, PoseSource, PositionLaw};
+use pm_core::control::observer::ObserverConfig;
 use pm_sim::params_file::ParamsFile;
 use pm_sim::plant::CuttingLoad;
 use pm_sim::record::{RunRecorder, write_figure_csv};
 use pm_sim::scenario::{
-    ControllerKind, GainSet, Preset, RunResult, Scenario, paper_scenario, payload_params, run,
+    Compensations, ControllerKind, GainSet, Preset, RunResult, Scenario, configure_compensation,
+    paper_scenario, payload_params, run,
 };
 use pm_sim::{say, say_err};
 use std::path::PathBuf;
@@ -225,15 +227,35 @@ struct PaperArgs {
     /// Write the run to this MCAP file (Foxglove-ready).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// The controller's model from this params file (e.g. written by `identify`).
+    /// The controller's model from this params file (e.g. written by
+    /// `identify`), and its `[[friction]]` table for the friction feed-forward.
     #[arg(long)]
     params: Option<PathBuf>,
+    /// The controller's compensations of the machine: `all`, `none`, or a
+    /// list of friction, lag, delay, observer (default: all on the
+    /// realistic preset, none on the ideal one; never with --gains paper).
+    #[arg(long, value_parser = parse_compensations)]
+    compensate: Option<Compensations>,
+    /// Disturbance observer bandwidth (rad/s).
+    #[arg(long)]
+    observer_bandwidth: Option<f64>,
+    /// Closed-loop bandwidth ω of the default gain design (rad/s).
+    #[arg(long)]
+    bandwidth: Option<f64>,
+    /// The plant's viscous and Coulomb friction as a multiple of the
+    /// preset's (1.3: 30 % above what the controller's params file says).
+    #[arg(long, default_value_t = 1.0)]
+    friction_scale: f64,
     /// Write the metrics as JSON to this file.
     #[arg(long)]
     metrics_json: Option<PathBuf>,
     /// Write the data of the paper's Figs 6-17 as CSV to this file.
     #[arg(long)]
     csv: Option<PathBuf>,
+}
+
+fn parse_compensations(text: &str) -> Result<Compensations, String> {
+    Compensations::parse(text)
 }
 
 fn plant_params(payload: f64) -> Result<Params, String> {
@@ -282,9 +304,43 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
     if args.vision {
         scenario.controller.pose_source = PoseSource::Vision;
     }
-    if let Some(p) = &args.params {
-        scenario.controller.params = ParamsFile::read(p).map_err(|e| e.to_string())?.params;
+    let file = match &args.params {
+        Some(p) => Some(ParamsFile::read(p).map_err(|e| e.to_string())?),
+        None => None,
+    };
+    if let Some(f) = &file {
+        scenario.controller.params = f.params;
     }
+    if let Some(w) = args.bandwidth {
+        if gains == GainSet::Paper {
+            return Err("--bandwidth: a knob of the default gain design".into());
+        }
+        scenario.controller = scenario
+            .controller
+            .with_bandwidth(w)
+            .map_err(|e| format!("--bandwidth {w}: {e}"))?;
+    }
+    if let Some(w) = args.observer_bandwidth {
+        scenario.controller.observer = Some(ObserverConfig::new(w));
+    }
+    if gains == GainSet::Default {
+        scenario.controller = configure_compensation(
+            scenario.controller,
+            preset.drive_model(),
+            file.as_ref().and_then(ParamsFile::known_friction),
+            args.compensate
+                .unwrap_or(Compensations::default_for(preset)),
+        );
+    } else if args.compensate.is_some_and(|c| c != Compensations::NONE) {
+        return Err("--compensate: the paper's gains run without compensation".into());
+    }
+    if !(args.friction_scale.is_finite() && args.friction_scale >= 0.0) {
+        return Err(format!(
+            "--friction-scale {}: not a finite factor ≥ 0",
+            args.friction_scale
+        ));
+    }
+    scenario.plant.friction = scenario.plant.friction.scaled(args.friction_scale);
     if args.distribution == Distribution::Qp {
         let mut bounds = pm_core::distribution::ForceBounds::symmetric(2000.0);
         if let Some(floor) = args.floor {

@@ -46,7 +46,7 @@
 
 use crate::calibration::{self, Calibration, GEOMETRIC, geometric_names};
 use crate::identification::{Identification, LimbFrictions};
-use pm_core::regressor::LimbFriction;
+use pm_core::friction::LimbFriction;
 use pm_core::{LIMBS, Mat3, ParamValues, Params, Real, Vec3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -274,6 +274,13 @@ fn matrix(r: &[[Real; 3]; 3]) -> Mat3 {
 }
 
 impl ParamsFile {
+    /// The friction table for a controller's friction feed-forward, `None`
+    /// if the file has none (every value zero).
+    #[must_use]
+    pub fn known_friction(&self) -> Option<&LimbFrictions> {
+        (self.friction != LimbFrictions::default()).then_some(&self.friction)
+    }
+
     /// A file of `params` with no friction.
     #[must_use]
     pub fn of(params: Params) -> Self {

@@ -11,7 +11,9 @@
 //!   lag `T_a ḟ_a = sat(u) − f_a` (`T_a = 0`: `f_a = sat(u)` at once).
 //! * **Friction** in the screw and joints, opposing the limb rate:
 //!   `f_fr = c_v ḋ + F_c tanh(ḋ / v_s)` (viscous plus Coulomb, smoothed over
-//!   `v_s` so the right-hand side stays smooth for the integrators).
+//!   `v_s` so the right-hand side stays smooth for the integrators): the law
+//!   of [`pm_core::friction`], which the identification and the
+//!   controller's compensation use too.
 //! * The force that reaches the mechanism along `s_i` is `τ_i = f_a − f_fr`;
 //!   that is what limb 4's load cell measures.
 //!
@@ -31,6 +33,7 @@ use core::num::NonZeroUsize;
 use nalgebra::SVector;
 use pm_core::control::hybrid::{Measurement, VisionPose};
 use pm_core::dynamics::{Model, Wrench, body_jacobians, forward_dynamics};
+use pm_core::friction::LimbFriction;
 use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::jacobian::inverse_jacobian;
 use pm_core::pose::pose;
@@ -53,7 +56,8 @@ pub struct DriveConfig {
     pub force_limit: Real,
 }
 
-/// Friction per limb.
+/// Friction per limb (the same on every limb), by the law of
+/// [`pm_core::friction`] without an offset.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrictionConfig {
     /// Viscous coefficient `c_v` (N·s/m).
@@ -62,6 +66,29 @@ pub struct FrictionConfig {
     pub coulomb: Real,
     /// Smoothing velocity `v_s` of the Coulomb term (m/s, > 0).
     pub smoothing_velocity: Real,
+}
+
+impl FrictionConfig {
+    /// One limb's friction as the shared law's parameters (`f_0 = 0`).
+    #[must_use]
+    pub fn limb(&self) -> LimbFriction {
+        LimbFriction {
+            viscous: self.viscous,
+            coulomb: self.coulomb,
+            offset: 0.0,
+        }
+    }
+
+    /// Viscous and Coulomb friction scaled by `factor` (e.g. 1.3: a plant
+    /// whose friction is 30 % above the controller's model).
+    #[must_use]
+    pub fn scaled(self, factor: Real) -> Self {
+        Self {
+            viscous: self.viscous * factor,
+            coulomb: self.coulomb * factor,
+            ..self
+        }
+    }
 }
 
 /// Sensor models.
@@ -189,10 +216,8 @@ impl Dynamics<'_> {
     /// Force transmitted to the mechanism per limb, `τ = f_a − f_fr(ḋ)`.
     fn transmitted(&self, f_a: &JointVector, rates: &JointVector) -> JointVector {
         let fr = &self.config.friction;
-        JointVector::from_fn(|i, _| {
-            let v = rates[i];
-            f_a[i] - (fr.viscous * v + fr.coulomb * libm::tanh(v / fr.smoothing_velocity))
-        })
+        let law = fr.limb();
+        JointVector::from_fn(|i, _| f_a[i] - law.force(rates[i], fr.smoothing_velocity))
     }
 }
 

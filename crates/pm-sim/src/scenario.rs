@@ -19,19 +19,35 @@
 //!   one-sample computation delay; integration by Bogacki–Shampine 3 with
 //!   four substeps (the drive lag makes the right-hand side stiffer).
 //!
+//! ## The controller on each preset
+//! On **ideal** the controller is the paper's (no compensation: its drives
+//! are ideal and it knows no friction). On **realistic** the default
+//! controller is configured for the machine ([`Compensations::ALL`]): it
+//! knows the drives as a datasheet gives them ([`Preset::drive_model`]:
+//! the 2 ms force loop and the one-sample delay), leads its feed-forward
+//! through them, predicts one delay ahead and runs the disturbance
+//! observer; its friction feed-forward uses the friction of its own params
+//! file ([`configure_compensation`]; none without one). `--compensate none`
+//! (CLI) or [`Compensations::NONE`] gives the paper's controller there too;
+//! the paper's gain set ([`GainSet::Paper`]) never compensates.
+//!
 //! ## Delay and hold
 //! The command computed from the measurement at `t_k` is held over
 //! `[t_k, t_k + T_s)` (zero-order hold), or with the computation delay over
 //! `[t_{k+1}, t_{k+2})`; before the first command the drives hold the
 //! static forces of the initial pose.
 
+use crate::identification::LimbFrictions;
 use crate::integrators::FixedStep;
 use crate::metrics::{Metrics, compute_metrics};
 use crate::plant::{
     DriveConfig, FrictionConfig, Integration, Plant, PlantConfig, PlantError, SensorConfig,
 };
 use core::num::NonZeroUsize;
+use pm_core::control::drive::DriveModel;
+use pm_core::control::friction::FrictionCompensation;
 use pm_core::control::hybrid::{Fault, HybridConfig, HybridController, HybridMode};
+use pm_core::control::observer::{DEFAULT_OBSERVER_BANDWIDTH, ObserverConfig};
 use pm_core::distribution::minimum_norm;
 use pm_core::dynamics::{Model, Wrench, body_jacobians, generalized_gravity};
 use pm_core::inverse_kinematics::inverse_kinematics;
@@ -47,6 +63,9 @@ pub enum Preset {
     Realistic,
 }
 
+/// The realistic preset's drive force-loop time constant `T_a` (s).
+pub const REALISTIC_DRIVE_LAG: Real = 2e-3;
+
 impl Preset {
     /// `"ideal"` or `"realistic"`.
     #[must_use]
@@ -55,6 +74,152 @@ impl Preset {
             Self::Ideal => "ideal",
             Self::Realistic => "realistic",
         }
+    }
+
+    /// Whether the preset has the one-sample computation delay.
+    #[must_use]
+    pub const fn delay(self) -> bool {
+        matches!(self, Self::Realistic)
+    }
+
+    /// The drives as a controller configured for this preset knows them
+    /// (its datasheet: force-loop lag and computation delay).
+    #[must_use]
+    pub const fn drive_model(self) -> DriveModel {
+        match self {
+            Self::Ideal => DriveModel::IDEAL,
+            Self::Realistic => DriveModel {
+                time_constant: REALISTIC_DRIVE_LAG,
+                delay: 1,
+            },
+        }
+    }
+}
+
+/// Which of the controller's compensations of the machine are on
+/// (pm-core `control::{friction, drive, observer}`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[expect(
+    clippy::struct_excessive_bools,
+    reason = "four independent switches, named as the CLI names them"
+)]
+pub struct Compensations {
+    /// Friction feed-forward from the controller's own friction table.
+    pub friction: bool,
+    /// The drive-lag lead on the feed-forward.
+    pub lag: bool,
+    /// The prediction one computation delay ahead.
+    pub delay: bool,
+    /// The disturbance observer.
+    pub observer: bool,
+}
+
+impl Compensations {
+    /// Every compensation.
+    pub const ALL: Self = Self {
+        friction: true,
+        lag: true,
+        delay: true,
+        observer: true,
+    };
+    /// None: the paper's controller.
+    pub const NONE: Self = Self {
+        friction: false,
+        lag: false,
+        delay: false,
+        observer: false,
+    };
+    /// The names, in the order of [`Self::parse`]'s list.
+    pub const NAMES: [&'static str; 4] = ["friction", "lag", "delay", "observer"];
+
+    /// The preset's default (module docs): all on realistic, none on ideal.
+    #[must_use]
+    pub const fn default_for(preset: Preset) -> Self {
+        match preset {
+            Preset::Ideal => Self::NONE,
+            Preset::Realistic => Self::ALL,
+        }
+    }
+
+    fn flags(self) -> [bool; 4] {
+        [self.friction, self.lag, self.delay, self.observer]
+    }
+
+    /// Parses `all`, `none`, or a comma-separated list of [`Self::NAMES`]
+    /// (`friction,observer`), each at most once.
+    ///
+    /// # Errors
+    /// A message naming the unknown or repeated entry.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        match text.trim() {
+            "all" => return Ok(Self::ALL),
+            "none" => return Ok(Self::NONE),
+            _ => {}
+        }
+        let mut flags = [false; 4];
+        for part in text.split(',').map(str::trim) {
+            let i = Self::NAMES.iter().position(|n| *n == part).ok_or_else(|| {
+                format!(
+                    "unknown compensation `{part}` (all, none, or a list of {})",
+                    Self::NAMES.join(", ")
+                )
+            })?;
+            if flags[i] {
+                return Err(format!("compensation `{part}` named twice"));
+            }
+            flags[i] = true;
+        }
+        let [friction, lag, delay, observer] = flags;
+        Ok(Self {
+            friction,
+            lag,
+            delay,
+            observer,
+        })
+    }
+
+    /// `all`, `none`, or the list [`Self::parse`] reads back.
+    #[must_use]
+    pub fn name(self) -> String {
+        match self.flags() {
+            [true, true, true, true] => "all".into(),
+            [false, false, false, false] => "none".into(),
+            flags => Self::NAMES
+                .iter()
+                .zip(flags)
+                .filter(|(_, on)| *on)
+                .map(|(n, _)| *n)
+                .collect::<Vec<_>>()
+                .join(","),
+        }
+    }
+}
+
+/// `config` with exactly the compensations `set` for drives `drive` and the
+/// controller's own friction table `friction` (a params file's; `None`: the
+/// controller knows no friction, so no friction feed-forward whatever
+/// `set` says). Every compensation field is set, so applying it again
+/// replaces the earlier choice; an observer already configured keeps its
+/// bandwidth.
+#[must_use]
+pub fn configure_compensation(
+    config: HybridConfig,
+    drive: DriveModel,
+    friction: Option<&LimbFrictions>,
+    set: Compensations,
+) -> HybridConfig {
+    let observer = config
+        .observer
+        .unwrap_or(ObserverConfig::new(DEFAULT_OBSERVER_BANDWIDTH));
+    HybridConfig {
+        friction: friction
+            .filter(|_| set.friction)
+            .map(|f| FrictionCompensation::new(*f)),
+        drive,
+        lag_compensation: set.lag,
+        delay_compensation: set.delay,
+        observer: set.observer.then_some(observer),
+        ..config
     }
 }
 
@@ -160,7 +325,7 @@ pub fn plant_preset(preset: Preset, params: Params, seed: u64) -> PlantConfig {
         Preset::Realistic => PlantConfig {
             params,
             drive: DriveConfig {
-                time_constant: 2e-3,
+                time_constant: REALISTIC_DRIVE_LAG,
                 force_limit: 2000.0,
             },
             friction: FrictionConfig {
@@ -201,7 +366,7 @@ pub fn paper_scenario(
     seed: u64,
 ) -> Result<Scenario, SimError> {
     let params = Params::paper();
-    let base = match (kind, gains) {
+    let mut base = match (kind, gains) {
         (ControllerKind::BpNetwork, GainSet::Default) => {
             HybridConfig::proposed(params).map_err(SimError::Config)?
         }
@@ -211,11 +376,19 @@ pub fn paper_scenario(
         (ControllerKind::BpNetwork, GainSet::Paper) => HybridConfig::paper_proposed(params),
         (ControllerKind::Pid, GainSet::Paper) => HybridConfig::paper_conventional(params),
     };
+    if gains == GainSet::Default {
+        base = configure_compensation(
+            base,
+            preset.drive_model(),
+            None,
+            Compensations::default_for(preset),
+        );
+    }
     Ok(Scenario {
         duration: 5.0,
         controller: HybridConfig { mode, ..base },
         plant: plant_preset(preset, plant_params, seed),
-        delay: preset == Preset::Realistic,
+        delay: preset.delay(),
         initial: None,
         qp: None,
         labels: Labels {

@@ -58,14 +58,16 @@
 //! runs whose id is in the file already.
 
 use crate::metrics::{Metrics, compute_metrics};
+use crate::params_file::ParamsFile;
 use crate::scenario::{
-    ControllerKind, GainSet, Preset, Scenario, SimError, Stop, paper_scenario, payload_params, run,
+    Compensations, ControllerKind, GainSet, Preset, Scenario, SimError, Stop,
+    configure_compensation, paper_scenario, payload_params, run,
 };
 use core::panic::AssertUnwindSafe;
-use pm_core::control::gains::{joint_space_design, task_space_design};
-use pm_core::control::hybrid::{HybridMode, PositionLaw};
-use pm_core::control::{ControlError, bp_network::Amplification};
-use pm_core::{Params, Real};
+use pm_core::Real;
+use pm_core::control::ControlError;
+use pm_core::control::hybrid::HybridMode;
+use pm_core::control::observer::ObserverConfig;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -153,7 +155,7 @@ pub struct RunParams {
     /// Plant platform mass and inertia over the controller's (payload error).
     pub payload: Real,
     /// Closed-loop bandwidth ω of the default gain design (rad/s; the
-    /// design's defaults are 40 task-space, 30 joint-space).
+    /// design's defaults are 80 task-space, 30 joint-space).
     pub bandwidth: Option<Real>,
     /// Force-law gain `K_v` of limb 4 (eq 37).
     pub kv: Option<Real>,
@@ -165,6 +167,18 @@ pub struct RunParams {
     pub viscous: Option<Real>,
     /// Coulomb friction per limb (N).
     pub coulomb: Option<Real>,
+    /// The plant's viscous and Coulomb friction as a multiple of the
+    /// preset's (or of `viscous`, `coulomb`).
+    pub friction_scale: Option<Real>,
+    /// The controller's compensations (`all`, `none`, or a list of
+    /// friction, lag, delay, observer; `scenario::Compensations::parse`);
+    /// default: the preset's.
+    pub compensate: Option<String>,
+    /// Disturbance observer bandwidth (rad/s).
+    pub observer_bandwidth: Option<Real>,
+    /// The controller's params file (model and `[[friction]]` table), as
+    /// `pm-sim paper --params`.
+    pub params: Option<String>,
 }
 
 impl Default for RunParams {
@@ -186,6 +200,10 @@ impl Default for RunParams {
             drive_lag: None,
             viscous: None,
             coulomb: None,
+            friction_scale: None,
+            compensate: None,
+            observer_bandwidth: None,
+            params: None,
         }
     }
 }
@@ -205,6 +223,13 @@ pub enum BuildError {
     /// `bandwidth` applies to the default gain design only.
     #[error("bandwidth is a knob of the default gain design, not of gains = \"paper\"")]
     BandwidthWithPaperGains,
+    /// `compensate` does not parse, or asks for compensation with the
+    /// paper's gains.
+    #[error("compensate: {0}")]
+    Compensate(String),
+    /// `params` cannot be read.
+    #[error("params: {0}")]
+    Params(String),
 }
 
 impl RunParams {
@@ -235,11 +260,40 @@ impl RunParams {
         let mut s = paper_scenario(kind, mode, preset, gains, plant, self.seed)?;
         s.duration = self.duration;
         s.controller.sample_time = self.sample_time;
+        let file = match &self.params {
+            Some(p) => Some(ParamsFile::read(p).map_err(|e| BuildError::Params(e.to_string()))?),
+            None => None,
+        };
+        if let Some(f) = &file {
+            s.controller.params = f.params;
+        }
         if let Some(omega) = self.bandwidth {
             if gains == GainSet::Paper {
                 return Err(BuildError::BandwidthWithPaperGains);
             }
-            set_bandwidth(&mut s, omega).map_err(BuildError::Design)?;
+            s.controller = s
+                .controller
+                .with_bandwidth(omega)
+                .map_err(BuildError::Design)?;
+        }
+        if let Some(w) = self.observer_bandwidth {
+            s.controller.observer = Some(ObserverConfig::new(w));
+        }
+        let set = match &self.compensate {
+            Some(text) => Compensations::parse(text).map_err(BuildError::Compensate)?,
+            None => Compensations::default_for(preset),
+        };
+        if gains == GainSet::Default {
+            s.controller = configure_compensation(
+                s.controller,
+                preset.drive_model(),
+                file.as_ref().and_then(ParamsFile::known_friction),
+                set,
+            );
+        } else if set != Compensations::NONE && self.compensate.is_some() {
+            return Err(BuildError::Compensate(
+                "the paper's gains run without compensation".into(),
+            ));
         }
         if let Some(kv) = self.kv {
             s.controller.force_law.kv = kv;
@@ -256,32 +310,11 @@ impl RunParams {
         if let Some(c) = self.coulomb {
             s.plant.friction.coulomb = c;
         }
+        if let Some(f) = self.friction_scale {
+            s.plant.friction = s.plant.friction.scaled(f);
+        }
         Ok(s)
     }
-}
-
-/// Re-designs the default gains of `s` at bandwidth `omega`: the joint PID
-/// gets [`joint_space_design`] at `omega` (as `HybridConfig::conventional`
-/// at its default); the BP networks' amplification, which
-/// `HybridConfig::proposed` makes proportional to [`task_space_design`] at
-/// the default, is scaled by the ratio of the two designs term by term.
-fn set_bandwidth(s: &mut Scenario, omega: Real) -> Result<(), ControlError> {
-    let params: &Params = &s.controller.params;
-    match &mut s.controller.position {
-        PositionLaw::JointPid(pid) => pid.gains = joint_space_design(params, omega)?,
-        PositionLaw::BpNetwork(networks) => {
-            let new = task_space_design(params, omega)?;
-            let old = task_space_design(params, pm_core::control::gains::DEFAULT_BANDWIDTH)?;
-            for ((n, g), g0) in networks.iter_mut().zip(new).zip(old) {
-                if let Amplification::PerTerm { k_p, k_i, k_d } = &mut n.amplification {
-                    *k_p *= g.kp / g0.kp;
-                    *k_i *= g.ki / g0.ki;
-                    *k_d *= g.kd / g0.kd;
-                }
-            }
-        }
-    }
-    Ok(())
 }
 
 /// A random axis: how draw `i` picks its value.

@@ -32,7 +32,7 @@ use crate::{Mat3, Params, Real, TaskVector};
 use nalgebra::Vector3;
 
 /// Default closed-loop bandwidth ω of the task-space design (rad/s).
-pub const DEFAULT_BANDWIDTH: Real = 40.0;
+pub const DEFAULT_BANDWIDTH: Real = 80.0;
 
 /// Default bandwidth of the joint-space design (rad/s). Lower than the
 /// task-space one because the per-limb design ignores the coupling of limbs

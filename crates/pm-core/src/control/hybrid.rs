@@ -7,7 +7,7 @@
 //!    rotation and height, eq 2, [`PoseSource::Vision`]); `Ẋ = J_f ḋ`
 //!    (eq 7).
 //! 2. **Position law** (eq 33) in task space:
-//!    `u_p = M(X) Ẍ_d + C(X, Ẋ) Ẋ_d + N(X) + u_fb`, with the controller's own
+//!    `u_p = M(X) Ẍ_d + C(X, Ẋ) Ẋ_d + N(X) + u_fb + d̂`, with the controller's own
 //!    model ([`HybridConfig::model`], the paper's by default) and its own
 //!    parameter copy ([`HybridConfig::params`]). The feedback `u_fb` is
 //!    * [`PositionLaw::BpNetwork`]: three BP-network PIDs (eq 36), one per
@@ -16,6 +16,11 @@
 //!      length errors `d_d − d` of limbs 1–3 (`d_d` from the inverse
 //!      kinematics of `X_d`, the error rate from `J_0(X_d) Ẋ_d − ḋ`),
 //!      entering as the task wrench `J_123ᵀ u_joint` those limbs exert.
+//!
+//!    With [`HybridConfig::delay_compensation`] the feedback sees the error
+//!    predicted one drive delay ahead, `e + h ė` ([`super::drive`]); with
+//!    [`HybridConfig::observer`], `d̂` is the disturbance observer's estimate
+//!    of what the model misses ([`super::observer`]; else 0).
 //! 3. **Desired forces** `τ_d` from `u_p` by the force distribution
 //!    ([`DesiredForces`]): minimum norm (the paper's) or bounded. If the
 //!    bounds cannot be met, the minimum-norm forces are used and
@@ -31,12 +36,20 @@
 //!      `(u_f − τ_d4)` times limb 4's column.
 //!    * `WrenchConsistent` (default): limb 4 takes `u_f` and limbs 1–3 solve
 //!      `J_123ᵀ Γ_123 = u_p − j_4 u_f`, so `J_0ᵀ Γ = u_p` exactly.
-//! 6. **Limits.** An optional slew-rate limit, then saturation to
+//! 6. **Drive-side feed-forward** (0 unless configured): the limbs'
+//!    friction `f̂_fr` from the controller's own friction parameters
+//!    ([`HybridConfig::friction`], [`super::friction`]), and the lead
+//!    through the drives' lag and delay on the feed-forward,
+//!    `(T_a + h) τ̇_m + T_a ḟ_fr` ([`HybridConfig::lag_compensation`],
+//!    [`super::drive`]), are added to `Γ` per limb: the position and force
+//!    laws command the forces that reach the mechanism, the drives must also
+//!    overcome friction and their own lag.
+//! 7. **Limits.** An optional slew-rate limit, then saturation to
 //!    `±force_limit` per limb.
 //!
 //! Anti-windup: the BP-PID's incremental output is clamped to its
 //! configured range; the joint PID integrates conditionally; the force
-//! law's integral is clamped.
+//! law's integral is clamped; the observer's estimate is clamped.
 //!
 //! ## Failure
 //! Any non-finite input, a measured length out of stroke, forward
@@ -53,8 +66,13 @@
 //! after construction, so two runs from a reset are bit-identical.
 
 use super::bp_network::{Amplification, BpPid, BpPidConfig, PAPER_AMPLIFICATION, WeightInit};
+use super::drive::DriveModel;
 use super::force::{ForceLaw, ForceLawConfig};
+use super::friction::{FrictionCompensation, friction_feed_forward};
 use super::gains::{DEFAULT_BANDWIDTH, JOINT_BANDWIDTH, joint_space_design, task_space_design};
+use super::observer::{
+    DEFAULT_OBSERVER_BANDWIDTH, DisturbanceObserver, ObserverConfig, ObserverInputs,
+};
 use super::pid::{Pid, PidConfig, PidGains};
 use super::tuning::{RetuneCause, RetuneError, Tuning, TuningGroup};
 use super::{ControlError, saturate};
@@ -64,8 +82,9 @@ use crate::dynamics::{
 };
 use crate::error::{DistributionError, KinematicsError};
 use crate::forward_kinematics::{FkOptions, forward_kinematics};
+use crate::friction::LimbFriction;
 use crate::inverse_kinematics::{check_stroke, inverse_kinematics};
-use crate::jacobian::{InverseJacobian, forward_jacobian, inverse_jacobian};
+use crate::jacobian::{InverseJacobian, acceleration_bias, forward_jacobian, inverse_jacobian};
 use crate::pose::task_from_rotation_height;
 use crate::trajectory::Reference;
 use crate::{JointVector, Mat3, Params, Real, TaskVector};
@@ -201,6 +220,19 @@ pub struct HybridConfig {
     pub vision_tolerance: Real,
     /// Warm start of the first forward kinematics after `new`/`reset`.
     pub initial_pose: TaskVector,
+    /// Friction feed-forward from the controller's own friction parameters
+    /// ([`super::friction`]); `None` (the paper's controller) by default.
+    pub friction: Option<FrictionCompensation>,
+    /// The controller's model of its drives' lag and delay
+    /// ([`super::drive`]); [`DriveModel::IDEAL`] by default.
+    pub drive: DriveModel,
+    /// Lead `T_a d/dt` on the feed-forward through the drives' lag
+    /// ([`super::drive`]); off by default.
+    pub lag_compensation: bool,
+    /// Prediction one drive delay ahead ([`super::drive`]); off by default.
+    pub delay_compensation: bool,
+    /// Disturbance observer ([`super::observer`]); `None` by default.
+    pub observer: Option<ObserverConfig>,
 }
 
 /// Learning rate η of the proposed controller's networks. The textbook's
@@ -239,6 +271,59 @@ impl HybridConfig {
             fk: FkOptions::default(),
             vision_tolerance: 1e-3,
             initial_pose: TaskVector::from(super::gains::DESIGN_POSE),
+            friction: None,
+            drive: DriveModel::IDEAL,
+            lag_compensation: false,
+            delay_compensation: false,
+            observer: None,
+        }
+    }
+
+    /// This configuration with its default gains re-designed at bandwidth
+    /// `omega` (rad/s): the joint PID gets [`joint_space_design`] at `omega`
+    /// (as [`Self::conventional`] at [`JOINT_BANDWIDTH`]); the BP networks'
+    /// amplification, which [`Self::proposed`] makes proportional to
+    /// [`task_space_design`] at [`DEFAULT_BANDWIDTH`], is scaled by the
+    /// ratio of the two designs term by term (a literal amplification, as
+    /// the paper's, is left alone).
+    ///
+    /// # Errors
+    /// [`ControlError::InvalidConfig`] for a non-positive bandwidth
+    /// (`bandwidth`) or parameters whose design pose is degenerate
+    /// (`params`).
+    pub fn with_bandwidth(mut self, omega: Real) -> Result<Self, ControlError> {
+        match &mut self.position {
+            PositionLaw::JointPid(pid) => pid.gains = joint_space_design(&self.params, omega)?,
+            PositionLaw::BpNetwork(networks) => {
+                let new = task_space_design(&self.params, omega)?;
+                let old = task_space_design(&self.params, DEFAULT_BANDWIDTH)?;
+                for ((n, g), g0) in networks.iter_mut().zip(new).zip(old) {
+                    if let Amplification::PerTerm { k_p, k_i, k_d } = &mut n.amplification {
+                        *k_p *= g.kp / g0.kp;
+                        *k_i *= g.ki / g0.ki;
+                        *k_d *= g.kd / g0.kd;
+                    }
+                }
+            }
+        }
+        Ok(self)
+    }
+
+    /// This configuration for a machine whose drives are `drive` and whose
+    /// limbs' friction the controller knows as `friction` (a params file's
+    /// `[[friction]]`, identified or nominal; `None`: no friction
+    /// feed-forward), with every compensation on: friction feed-forward on
+    /// the desired rates, the drive-lag lead, the delay prediction, and the
+    /// disturbance observer at [`DEFAULT_OBSERVER_BANDWIDTH`].
+    #[must_use]
+    pub fn compensated(self, drive: DriveModel, friction: Option<[LimbFriction; 4]>) -> Self {
+        Self {
+            friction: friction.map(FrictionCompensation::new),
+            drive,
+            lag_compensation: true,
+            delay_compensation: true,
+            observer: Some(ObserverConfig::new(DEFAULT_OBSERVER_BANDWIDTH)),
+            ..self
         }
     }
 
@@ -415,6 +500,14 @@ pub struct Status {
     pub saturated: [bool; 4],
     /// The slew-rate limit changed the command.
     pub slew_limited: bool,
+    /// Friction feed-forward `f̂_fr` per limb (N; 0 when off).
+    pub friction_feed_forward: JointVector,
+    /// Lead through the drives' lag and delay, `(T_a + h) τ̇_m + T_a ḟ_fr`
+    /// (N; 0 when off).
+    pub drive_lead: JointVector,
+    /// The disturbance observer's estimate `d̂` added to `u_p` (task
+    /// force; 0 when off).
+    pub disturbance: TaskVector,
 }
 
 /// Actuator forces for the four drives, with the sample's status.
@@ -442,8 +535,12 @@ pub struct HybridController {
     config: HybridConfig,
     feedback: Feedback,
     force_law: ForceLaw,
+    observer: Option<DisturbanceObserver>,
     last_task: TaskVector,
     last_command: Option<JointVector>,
+    /// The previous sample's minimum-norm model feed-forward `τ_m`, for the
+    /// lead.
+    last_model_forces: Option<JointVector>,
     /// A validated configuration to switch to after the next step.
     pending: Option<HybridConfig>,
 }
@@ -489,6 +586,14 @@ impl HybridController {
         {
             return invalid("desired_forces");
         }
+        if let Some(f) = &config.friction {
+            f.validate()?;
+        }
+        config.drive.validate()?;
+        let observer = match config.observer {
+            Some(o) => Some(DisturbanceObserver::new(o, config.drive)?),
+            None => None,
+        };
         let feedback = match config.position {
             PositionLaw::BpNetwork(c) => {
                 Feedback::Networks([BpPid::new(c[0])?, BpPid::new(c[1])?, BpPid::new(c[2])?])
@@ -498,8 +603,10 @@ impl HybridController {
         Ok(Self {
             feedback,
             force_law: ForceLaw::new(config.force_law)?,
+            observer,
             last_task: config.initial_pose,
             last_command: None,
+            last_model_forces: None,
             pending: None,
             config,
         })
@@ -553,6 +660,12 @@ impl HybridController {
         }
         if let Some(l) = tuning.force_limit {
             next.force_limit = l;
+        }
+        if let Some(f) = tuning.friction {
+            if let Some(f) = &f {
+                f.validate().map_err(invalid(TuningGroup::Friction))?;
+            }
+            next.friction = f;
         }
         if let Err(e) = Self::new(next) {
             let group = match e {
@@ -622,8 +735,12 @@ impl HybridController {
             Feedback::Joint(p) => p.reset(),
         }
         self.force_law.reset();
+        if let Some(o) = &mut self.observer {
+            o.reset();
+        }
         self.last_task = self.config.initial_pose;
         self.last_command = None;
+        self.last_model_forces = None;
         self.pending = None;
     }
 
@@ -698,13 +815,27 @@ impl HybridController {
         let jf = forward_jacobian(&j0).map_err(Fault::Measurement)?;
         let xdot = jf * m.rates;
 
-        // 2a. Feed-forward (eq 33).
-        let feed_forward = if c.feed_forward {
-            mass_matrix(&bj) * r.acceleration
-                + coriolis_product(&bj, &xdot, &r.velocity)
-                + generalized_gravity(&bj, &Wrench::zero())
+        // Delay compensation's horizon h and the feed-forward's lead time.
+        let horizon = if c.delay_compensation {
+            c.drive.delay_time(ts)
         } else {
-            TaskVector::zeros()
+            0.0
+        };
+        let lag = if c.lag_compensation {
+            c.drive.time_constant
+        } else {
+            0.0
+        };
+        let lead_time = horizon + lag;
+
+        // 2a. Feed-forward (eq 33).
+        let model = (c.feed_forward || self.observer.is_some())
+            .then(|| (mass_matrix(&bj), generalized_gravity(&bj, &Wrench::zero())));
+        let feed_forward = match (&model, c.feed_forward) {
+            (Some((mass, gravity)), true) => {
+                mass * r.acceleration + coriolis_product(&bj, &xdot, &r.velocity) + gravity
+            }
+            _ => TaskVector::zeros(),
         };
         // Limbs 1–3's part of J_0ᵀ (3×3) and limb 4's column.
         let j123t: Mat3 = j0.fixed_rows::<3>(0).transpose();
@@ -717,9 +848,21 @@ impl HybridController {
         // joint PID also tracks its lengths. Checked before any state changes.
         let desired = inverse_kinematics(&c.params, &r.position).map_err(Fault::Reference)?;
         check_stroke(&c.params, &desired.lengths).map_err(Fault::Reference)?;
+        let desired_j0 = (c.friction.is_some() || matches!(self.feedback, Feedback::Joint(_)))
+            .then(|| inverse_jacobian(&desired));
+        let desired_rates = desired_j0.map(|j| j * r.velocity);
         let joint_reference = match self.feedback {
-            Feedback::Joint(_) => Some((desired.lengths, inverse_jacobian(&desired) * r.velocity)),
+            Feedback::Joint(_) => desired_rates.map(|v| (desired.lengths, v)),
             Feedback::Networks(_) => None,
+        };
+        // The lead's minimum-norm model forces τ_m.
+        let model_forces = if lead_time > 0.0 {
+            Some(minimum_norm(&j0, &feed_forward).map_err(|e| match e {
+                DistributionError::Kinematics(k) => Fault::Measurement(k),
+                _ => Fault::NonFiniteCommand,
+            })?)
+        } else {
+            None
         };
 
         // 2b. Feedback (state changes from here on).
@@ -727,23 +870,47 @@ impl HybridController {
         let feedback = match (&mut self.feedback, joint_reference) {
             (Feedback::Networks(networks), _) => {
                 let mut u = TaskVector::zeros();
+                // Reference and state predicted h ahead with the same
+                // acceleration (module docs of `drive`).
+                let ahead = r.acceleration * (0.5 * horizon * horizon);
+                let r_pred = r.position + r.velocity * horizon + ahead;
+                let x_pred = x + xdot * horizon + ahead;
                 for (j, network) in networks.iter_mut().enumerate() {
-                    let out = network.step(r.position[j], x[j], ts)?;
+                    let out = network.step(r_pred[j], x_pred[j], ts)?;
                     u[j] = out.output;
                     network_gains[j] = Vector3::new(out.kp, out.ki, out.kd);
                 }
                 u
             }
             (Feedback::Joint(pid), Some((d_d, v_d))) => {
-                let d = m.lengths.fixed_rows::<3>(0).into_owned();
-                let d_ref = d_d.fixed_rows::<3>(0).into_owned();
+                let d = (m.lengths + m.rates * horizon)
+                    .fixed_rows::<3>(0)
+                    .into_owned();
+                let d_ref = (d_d + v_d * horizon).fixed_rows::<3>(0).into_owned();
                 let rate_error = (v_d - m.rates).fixed_rows::<3>(0).into_owned();
                 let out = pid.step_with_rate(&d_ref, &d, &rate_error, ts)?;
                 j123t * out.output
             }
             (Feedback::Joint(_), None) => return Err(Fault::NonFiniteReference),
         };
-        let position_force = feed_forward + feedback;
+
+        // 2c. Disturbance observer.
+        let disturbance = match (&mut self.observer, &model) {
+            (Some(observer), Some((mass, gravity))) => observer.update(
+                &ObserverInputs {
+                    inverse_jacobian: &j0,
+                    mass,
+                    coriolis: &coriolis_product(&bj, &xdot, &xdot),
+                    gravity,
+                    task_rate: &xdot,
+                    rates: &m.rates,
+                    friction: c.friction.as_ref(),
+                },
+                ts,
+            )?,
+            _ => TaskVector::zeros(),
+        };
+        let position_force = feed_forward + feedback + disturbance;
 
         // 3. Desired forces.
         let minimum = minimum_norm(&j0, &position_force).map_err(|e| match e {
@@ -775,7 +942,25 @@ impl HybridController {
             }
         };
 
-        // 6. Limits.
+        // 6. Drive-side feed-forward: friction and the lead.
+        let friction = match (&c.friction, desired_rates, desired_j0) {
+            (Some(f), Some(v_d), Some(j)) => {
+                let a_d = j * r.acceleration + acceleration_bias(&desired, &r.velocity);
+                Some(friction_feed_forward(f, &v_d, &m.rates, &a_d, horizon))
+            }
+            _ => None,
+        };
+        let friction_forces = friction.map_or(JointVector::zeros(), |f| f.forces);
+        let mut drive_lead = match (model_forces, self.last_model_forces) {
+            (Some(now), Some(before)) => (now - before) * (lead_time / ts),
+            _ => JointVector::zeros(),
+        };
+        if let Some(f) = &friction {
+            drive_lead += f.rate_of_change * lag;
+        }
+        forces += friction_forces + drive_lead;
+
+        // 7. Limits.
         let mut slew_limited = false;
         if let (Some(rate), Some(previous)) = (c.slew_rate, self.last_command) {
             let step = rate * ts;
@@ -796,6 +981,10 @@ impl HybridController {
         }
         self.last_task = x;
         self.last_command = Some(forces);
+        self.last_model_forces = model_forces;
+        if let Some(o) = &mut self.observer {
+            o.record(&forces);
+        }
         if let Some(next) = self.pending.take() {
             self.apply_retune(&next, &j0, &position_force, &minimum, desired_forces[3])?;
         }
@@ -818,6 +1007,9 @@ impl HybridController {
                 network_gains,
                 saturated,
                 slew_limited,
+                friction_feed_forward: friction_forces,
+                drive_lead,
+                disturbance,
             },
         })
     }

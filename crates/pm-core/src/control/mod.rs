@@ -22,9 +22,12 @@ use crate::Real;
 use core::fmt;
 
 pub mod bp_network;
+pub mod drive;
 pub mod force;
+pub mod friction;
 pub mod gains;
 pub mod hybrid;
+pub mod observer;
 pub mod pid;
 pub mod rng;
 pub mod tuning;

@@ -10,6 +10,7 @@
 //! | [`TuningGroup::BpNetwork`] η, amplification | [`super::hybrid::PositionLaw::BpNetwork`] | the incremental form ([`super::bp_network::BpPid::retune`]) |
 //! | [`TuningGroup::Distribution`] | both | limb 4: the force law's integral absorbs the change of `τ_d4`; limbs 1–3 follow from `u_p` and `u_f` in `WrenchConsistent` mode. In `PaperSelection` mode limbs 1–3 take `τ_d` directly and **step** |
 //! | [`TuningGroup::ForceLimit`] | both | nothing to absorb: a command inside the new limit is unchanged; one outside is clamped to it (a step, by intent) |
+//! | [`TuningGroup::Friction`] the friction feed-forward (on, off, values) | both | nothing: the switching cycle's command is the old one's, from the next on the feed-forward is the new one (a step of the change of `f̂_fr`, by intent: at most the change of `F_c + c_v abs(ḋ_d) + f_0` per limb, a few newtons for a re-identified table; the feedback takes up the rest) |
 //!
 //! A group that does not fit the running position law (PID gains for a
 //! BP-network controller, say) is refused ([`RetuneCause::NotApplicable`]).
@@ -18,6 +19,7 @@
 
 use super::ControlError;
 use super::bp_network::Amplification;
+use super::friction::FrictionCompensation;
 use super::hybrid::DesiredForces;
 use super::pid::PidGains;
 use crate::{JointVector, Real};
@@ -37,6 +39,9 @@ pub struct Tuning {
     pub desired_forces: Option<DesiredForces>,
     /// Command saturation per limb (N, > 0).
     pub force_limit: Option<JointVector>,
+    /// The friction feed-forward: `Some(None)` switches it off,
+    /// `Some(Some(f))` on with `f`.
+    pub friction: Option<Option<FrictionCompensation>>,
 }
 
 /// A group of [`Tuning`].
@@ -52,6 +57,8 @@ pub enum TuningGroup {
     Distribution,
     /// [`Tuning::force_limit`].
     ForceLimit,
+    /// [`Tuning::friction`].
+    Friction,
 }
 
 /// Why a group was refused.
