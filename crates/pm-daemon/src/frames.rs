@@ -349,6 +349,8 @@ pub const PARAM_BP_NETWORK: u32 = 1 << 2;
 pub const PARAM_DISTRIBUTION: u32 = 1 << 3;
 /// Group bit: [`ParameterUpdate::force_limit`] (command saturation).
 pub const PARAM_FORCE_LIMIT: u32 = 1 << 4;
+/// Group bit: the friction feed-forward (not yet carried by the frame).
+pub const PARAM_FRICTION: u32 = 1 << 5;
 /// Every defined group bit.
 pub const PARAM_ALL: u32 = 0b1_1111;
 

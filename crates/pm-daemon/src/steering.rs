@@ -57,8 +57,8 @@
 use crate::config::{ReferenceConfig, Remote};
 use crate::frames::{
     PARAM_ALL, PARAM_BP_NETWORK, PARAM_DISTRIBUTION, PARAM_FORCE_LAW, PARAM_FORCE_LIMIT,
-    PARAM_PID_GAINS, ParameterUpdate, REQUEST_CLEAR_FAULT, REQUEST_ENABLE, REQUEST_STOP,
-    ReferenceInput, Rejection, RejectionReason, Request, WIRE_VERSION,
+    PARAM_FRICTION, PARAM_PID_GAINS, ParameterUpdate, REQUEST_CLEAR_FAULT, REQUEST_ENABLE,
+    REQUEST_STOP, ReferenceInput, Rejection, RejectionReason, Request, WIRE_VERSION,
 };
 use crate::state::State;
 use nalgebra::Vector3;
@@ -221,6 +221,7 @@ pub const fn group_bit(group: TuningGroup) -> u32 {
         TuningGroup::BpNetwork => PARAM_BP_NETWORK,
         TuningGroup::Distribution => PARAM_DISTRIBUTION,
         TuningGroup::ForceLimit => PARAM_FORCE_LIMIT,
+        TuningGroup::Friction => PARAM_FRICTION,
     }
 }
 
@@ -290,6 +291,7 @@ pub fn parameter_tuning(update: &ParameterUpdate, last: Option<u64>) -> Result<T
             }
         }),
         force_limit: has(PARAM_FORCE_LIMIT).then(|| JointVector::from(u.force_limit)),
+        friction: None,
     })
 }
 
