@@ -1038,6 +1038,10 @@ pub fn run_to_csv(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pm_core::Params;
+    use pm_core::control::bp_network::Amplification;
+    use pm_core::control::gains::joint_space_design;
+    use pm_core::control::hybrid::PositionLaw;
 
     fn spec(text: &str) -> SweepSpec {
         SweepSpec::from_toml(text).unwrap()
