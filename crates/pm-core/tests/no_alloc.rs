@@ -1,6 +1,7 @@
 //! Zero allocations in the control loop: a counting global allocator
 //! watches 10,000 steps of each controller in each hybrid mode (and each
-//! pose source and distribution), against a test-local plant. Only the
+//! pose source and distribution; plain and with every compensation),
+//! against a test-local plant. Only the
 //! measuring thread's allocations are counted.
 
 #![allow(
@@ -63,11 +64,30 @@ fn ten_thousand_steps_of_every_controller_and_mode_allocate_nothing() {
     let p = Params::paper();
     let mut floor = ForceBounds::symmetric(2000.0);
     floor.min[3] = 20.0;
+    // The compensated controllers run every compensation's path: friction
+    // feed-forward, drive-lag lead, delay prediction, disturbance observer.
+    let drive = pm_core::control::drive::DriveModel {
+        time_constant: 2e-3,
+        delay: 1,
+    };
+    let friction = Some(
+        [pm_core::friction::LimbFriction {
+            viscous: 40.0,
+            coulomb: 15.0,
+            offset: 1.0,
+        }; 4],
+    );
     let bases = [
         HybridConfig::proposed(p).unwrap(),
         HybridConfig::conventional(p).unwrap(),
         HybridConfig::paper_proposed(p),
         HybridConfig::paper_conventional(p),
+        HybridConfig::proposed(p)
+            .unwrap()
+            .compensated(drive, friction),
+        HybridConfig::conventional(p)
+            .unwrap()
+            .compensated(drive, friction),
     ];
     let mut runs = 0;
     for base in bases {
@@ -112,5 +132,5 @@ fn ten_thousand_steps_of_every_controller_and_mode_allocate_nothing() {
             }
         }
     }
-    assert_eq!(runs, 16);
+    assert_eq!(runs, 24);
 }

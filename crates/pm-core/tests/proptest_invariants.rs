@@ -106,27 +106,41 @@ fn reference() -> impl Strategy<Value = Reference> {
         })
 }
 
-/// Every controller variant: proposed and conventional × both modes × both
-/// distributions × both pose sources.
+/// Every controller variant: proposed and conventional, each without and
+/// with every compensation (friction, lag, delay, observer) × both modes ×
+/// both distributions × both pose sources.
 fn variants(params: Params) -> Vec<HybridConfig> {
+    let drive = pm_core::control::drive::DriveModel {
+        time_constant: 2e-3,
+        delay: 1,
+    };
+    let friction = Some(
+        [pm_core::friction::LimbFriction {
+            viscous: 40.0,
+            coulomb: 15.0,
+            offset: 1.0,
+        }; 4],
+    );
     let mut out = Vec::new();
-    for base in [
+    for plain in [
         HybridConfig::proposed(params).unwrap(),
         HybridConfig::conventional(params).unwrap(),
     ] {
-        for mode in [HybridMode::WrenchConsistent, HybridMode::PaperSelection] {
-            for desired_forces in [
-                DesiredForces::MinimumNorm,
-                DesiredForces::Bounded(ForceBounds::symmetric(1500.0)),
-            ] {
-                for pose_source in [PoseSource::ForwardKinematics, PoseSource::Vision] {
-                    out.push(HybridConfig {
-                        mode,
-                        desired_forces,
-                        pose_source,
-                        slew_rate: Some(1e6),
-                        ..base
-                    });
+        for base in [plain, plain.compensated(drive, friction)] {
+            for mode in [HybridMode::WrenchConsistent, HybridMode::PaperSelection] {
+                for desired_forces in [
+                    DesiredForces::MinimumNorm,
+                    DesiredForces::Bounded(ForceBounds::symmetric(1500.0)),
+                ] {
+                    for pose_source in [PoseSource::ForwardKinematics, PoseSource::Vision] {
+                        out.push(HybridConfig {
+                            mode,
+                            desired_forces,
+                            pose_source,
+                            slew_rate: Some(1e6),
+                            ..base
+                        });
+                    }
                 }
             }
         }
