@@ -154,9 +154,16 @@ pub fn design(params: &Params, seed: u64, candidates: u64) -> Option<(Excitation
 }
 
 /// The identification run: the proposed controller (default gains,
-/// `WrenchConsistent`) on `preset` with plant parameters `plant`, tracking
-/// `excitation` for `duration` s; run it with
+/// `WrenchConsistent`, no compensation) on `preset` with plant parameters
+/// `plant`, tracking `excitation` for `duration` s; run it with
 /// [`crate::scenario::run_with_reference`] and `excitation.reference`.
+///
+/// Without compensation because the identification is what gives the
+/// controller its friction table, and because a disturbance observer feeds
+/// the rate sensors' noise back into the commands: the forces then
+/// correlate with the measurement errors, the classic bias of closed-loop
+/// identification (the ±3σ coverage of `coverage_study_at_reduced_size`
+/// falls from 96 % to 83 % with the realistic preset's default controller).
 ///
 /// # Errors
 /// As [`paper_scenario`].
@@ -175,6 +182,12 @@ pub fn excitation_scenario(
         seed,
     )?;
     s.duration = duration;
+    s.controller = crate::scenario::configure_compensation(
+        s.controller,
+        preset.drive_model(),
+        None,
+        crate::scenario::Compensations::NONE,
+    );
     Ok(s)
 }
 

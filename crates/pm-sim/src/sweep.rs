@@ -1102,7 +1102,7 @@ mod tests {
             .unwrap()
         };
         assert_eq!(
-            at(Controller::Bpnn, Some(40.0)).controller,
+            at(Controller::Bpnn, Some(80.0)).controller,
             at(Controller::Bpnn, None).controller
         );
         let pid = at(Controller::Pid, Some(60.0));
@@ -1111,7 +1111,7 @@ mod tests {
         };
         assert_eq!(p.gains, joint_space_design(&Params::paper(), 60.0).unwrap());
         let (PositionLaw::BpNetwork(hi), PositionLaw::BpNetwork(lo)) = (
-            at(Controller::Bpnn, Some(80.0)).controller.position,
+            at(Controller::Bpnn, Some(160.0)).controller.position,
             at(Controller::Bpnn, None).controller.position,
         ) else {
             panic!("bpnn")
