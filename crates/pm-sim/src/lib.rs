@@ -30,6 +30,7 @@
 //! (MCAP log times).
 #![deny(missing_docs)]
 
+pub mod accuracy;
 pub mod calibration;
 pub mod console;
 pub mod coverage;

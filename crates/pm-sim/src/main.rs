@@ -3,6 +3,7 @@
 //! ```text
 //! cargo run --release -p pm-sim -- paper --controller bpnn --out run.mcap
 //! cargo run --release -p pm-sim -- table
+//! cargo run --release -p pm-sim -- accuracy --params params.toml
 //! cargo run --release -p pm-sim -- sweep examples/sweep_map.toml --out results.csv
 //! cargo run --release -p pm-sim -- excite --out run.mcap
 //! cargo run --release -p pm-sim -- identify run.mcap --out params.toml
@@ -14,13 +15,12 @@ use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use pm_core::Params;
 use pm_core::control::hybrid::{HybridMode, PoseSource, PositionLaw};
-use pm_core::control::observer::ObserverConfig;
 use pm_sim::params_file::ParamsFile;
 use pm_sim::plant::CuttingLoad;
 use pm_sim::record::{RunRecorder, write_figure_csv};
 use pm_sim::scenario::{
-    Compensations, ControllerKind, GainSet, Preset, RunResult, Scenario, configure_compensation,
-    paper_scenario, payload_params, run,
+    Compensations, ControllerKind, GainSet, Preset, RunResult, Scenario, paper_scenario,
+    payload_params, run,
 };
 use pm_sim::{say, say_err};
 use std::path::PathBuf;
@@ -83,6 +83,19 @@ enum Command {
         /// Gain set for every run.
         #[arg(long, value_enum, default_value_t = Gains::Default)]
         gains: Gains,
+        /// Seed of the sensor noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// The machine-tool accuracy study on the realistic preset: both
+    /// controllers with every compensation, each one switched off in turn
+    /// and none, on the nominal machine and with +20 % payload and the
+    /// plant's friction ×1.3 (a markdown table).
+    Accuracy {
+        /// The controller's params file with its `[[friction]]` table
+        /// (e.g. what `identify` wrote from a realistic excitation run).
+        #[arg(long)]
+        params: PathBuf,
         /// Seed of the sensor noise.
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -279,68 +292,46 @@ fn describe_stop(result: &RunResult) -> Option<String> {
 }
 
 fn paper(args: &PaperArgs) -> Result<(), String> {
-    let kind = match args.controller {
-        Controller::Bpnn => ControllerKind::BpNetwork,
-        Controller::Pid => ControllerKind::Pid,
+    use pm_sim::sweep;
+    // The run's knobs are the sweep's (one place builds a run from them);
+    // the CLI adds the cutting load, vision and the QP distribution.
+    let run_params = sweep::RunParams {
+        controller: match args.controller {
+            Controller::Bpnn => sweep::Controller::Bpnn,
+            Controller::Pid => sweep::Controller::Pid,
+        },
+        mode: match args.mode {
+            Mode::WrenchConsistent => sweep::Mode::WrenchConsistent,
+            Mode::PaperSelection => sweep::Mode::PaperSelection,
+        },
+        preset: match args.preset {
+            PresetArg::Ideal => sweep::PresetName::Ideal,
+            PresetArg::Realistic => sweep::PresetName::Realistic,
+        },
+        gains: match args.gains {
+            Gains::Default => sweep::Gains::Default,
+            Gains::Paper => sweep::Gains::Paper,
+        },
+        duration: args.duration,
+        seed: args.seed,
+        payload: args.payload,
+        bandwidth: args.bandwidth,
+        friction_scale: (args.friction_scale != 1.0).then_some(args.friction_scale),
+        compensate: args.compensate.map(Compensations::name),
+        observer_bandwidth: args.observer_bandwidth,
+        params: args
+            .params
+            .as_ref()
+            .map(|p| p.to_string_lossy().into_owned()),
+        ..sweep::RunParams::default()
     };
-    let mode = match args.mode {
-        Mode::WrenchConsistent => HybridMode::WrenchConsistent,
-        Mode::PaperSelection => HybridMode::PaperSelection,
-    };
-    let preset = match args.preset {
-        PresetArg::Ideal => Preset::Ideal,
-        PresetArg::Realistic => Preset::Realistic,
-    };
-    let gains = if args.gains == Gains::Paper {
-        GainSet::Paper
-    } else {
-        GainSet::Default
-    };
-    let mut scenario = build(kind, mode, preset, gains, args.payload, args.seed)?;
-    scenario.duration = args.duration;
+    let mut scenario = run_params.scenario().map_err(|e| e.to_string())?;
     if args.cutting {
         scenario.plant.cutting = Some(CuttingLoad::finishing());
     }
     if args.vision {
         scenario.controller.pose_source = PoseSource::Vision;
     }
-    let file = match &args.params {
-        Some(p) => Some(ParamsFile::read(p).map_err(|e| e.to_string())?),
-        None => None,
-    };
-    if let Some(f) = &file {
-        scenario.controller.params = f.params;
-    }
-    if let Some(w) = args.bandwidth {
-        if gains == GainSet::Paper {
-            return Err("--bandwidth: a knob of the default gain design".into());
-        }
-        scenario.controller = scenario
-            .controller
-            .with_bandwidth(w)
-            .map_err(|e| format!("--bandwidth {w}: {e}"))?;
-    }
-    if let Some(w) = args.observer_bandwidth {
-        scenario.controller.observer = Some(ObserverConfig::new(w));
-    }
-    if gains == GainSet::Default {
-        scenario.controller = configure_compensation(
-            scenario.controller,
-            preset.drive_model(),
-            file.as_ref().and_then(ParamsFile::known_friction),
-            args.compensate
-                .unwrap_or(Compensations::default_for(preset)),
-        );
-    } else if args.compensate.is_some_and(|c| c != Compensations::NONE) {
-        return Err("--compensate: the paper's gains run without compensation".into());
-    }
-    if !(args.friction_scale.is_finite() && args.friction_scale >= 0.0) {
-        return Err(format!(
-            "--friction-scale {}: not a finite factor ≥ 0",
-            args.friction_scale
-        ));
-    }
-    scenario.plant.friction = scenario.plant.friction.scaled(args.friction_scale);
     if args.distribution == Distribution::Qp {
         let mut bounds = pm_core::distribution::ForceBounds::symmetric(2000.0);
         if let Some(floor) = args.floor {
@@ -880,6 +871,15 @@ fn table(gains: Gains, seed: u64) -> Result<(), String> {
     Ok(())
 }
 
+fn accuracy(params: &std::path::Path, seed: u64) -> Result<(), String> {
+    use pm_sim::accuracy::{cases, run_cases, table};
+    ParamsFile::read(params).map_err(|e| e.to_string())?;
+    let cases = cases(&params.to_string_lossy(), seed);
+    let outcomes = run_cases(&cases).map_err(|e| e.to_string())?;
+    pm_sim::console::text(&table(&cases, &outcomes));
+    Ok(())
+}
+
 fn capability(out: &PathBuf, points: usize, limit: f64) -> Result<(), String> {
     use pm_core::distribution::ForceBounds;
     use pm_core::dynamics::Wrench;
@@ -963,6 +963,7 @@ fn main() -> ExitCode {
     let outcome = match &cli.command {
         Command::Paper(args) => paper(args),
         Command::Table { gains, seed } => table(*gains, *seed),
+        Command::Accuracy { params, seed } => accuracy(params, *seed),
         Command::Sweep(args) => sweep(args),
         Command::Excite(args) => excite(args),
         Command::Identify(args) => identify(args),

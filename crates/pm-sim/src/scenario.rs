@@ -201,6 +201,13 @@ impl Compensations {
 /// `set` says). Every compensation field is set, so applying it again
 /// replaces the earlier choice; an observer already configured keeps its
 /// bandwidth.
+///
+/// The observer runs in the `WrenchConsistent` mode only: in
+/// `PaperSelection` the limb-4 force law's correction is a task-force
+/// error by design (pm-core `control::hybrid`, step 5), which the observer
+/// takes for a disturbance and feeds back, so the two loops integrate the
+/// same error (realistic preset, joint PID without a friction table: worst
+/// joint RMS 9.3·10⁻⁴ m without the observer, 1.4·10⁻³ m with it).
 #[must_use]
 pub fn configure_compensation(
     config: HybridConfig,
@@ -218,7 +225,7 @@ pub fn configure_compensation(
         drive,
         lag_compensation: set.lag,
         delay_compensation: set.delay,
-        observer: set.observer.then_some(observer),
+        observer: (set.observer && config.mode == HybridMode::WrenchConsistent).then_some(observer),
         ..config
     }
 }
@@ -376,6 +383,7 @@ pub fn paper_scenario(
         (ControllerKind::BpNetwork, GainSet::Paper) => HybridConfig::paper_proposed(params),
         (ControllerKind::Pid, GainSet::Paper) => HybridConfig::paper_conventional(params),
     };
+    base.mode = mode;
     if gains == GainSet::Default {
         base = configure_compensation(
             base,
@@ -386,7 +394,7 @@ pub fn paper_scenario(
     }
     Ok(Scenario {
         duration: 5.0,
-        controller: HybridConfig { mode, ..base },
+        controller: base,
         plant: plant_preset(preset, plant_params, seed),
         delay: preset.delay(),
         initial: None,
