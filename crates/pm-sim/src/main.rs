@@ -19,8 +19,7 @@ use pm_sim::params_file::ParamsFile;
 use pm_sim::plant::CuttingLoad;
 use pm_sim::record::{RunRecorder, write_figure_csv};
 use pm_sim::scenario::{
-    Compensations, ControllerKind, GainSet, Preset, RunResult, Scenario, paper_scenario,
-    payload_params, run,
+    Compensations, ControllerKind, GainSet, Preset, RunResult, Scenario, payload_params, run,
 };
 use pm_sim::{say, say_err};
 use std::path::PathBuf;
@@ -86,6 +85,10 @@ enum Command {
         /// Seed of the sensor noise.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// The controllers' params file (model and `[[friction]]` table)
+        /// for every run.
+        #[arg(long)]
+        params: Option<PathBuf>,
     },
     /// The machine-tool accuracy study on the realistic preset: both
     /// controllers with every compensation, each one switched off in turn
@@ -275,6 +278,7 @@ fn plant_params(payload: f64) -> Result<Params, String> {
     payload_params(payload).map_err(|e| format!("--payload {payload}: {e}"))
 }
 
+/// A table row's scenario, built as `paper` and the sweep build theirs.
 fn build(
     kind: ControllerKind,
     mode: HybridMode,
@@ -282,9 +286,33 @@ fn build(
     gains: GainSet,
     payload: f64,
     seed: u64,
+    params: Option<&std::path::Path>,
 ) -> Result<Scenario, String> {
-    paper_scenario(kind, mode, preset, gains, plant_params(payload)?, seed)
-        .map_err(|e| e.to_string())
+    use pm_sim::sweep;
+    sweep::RunParams {
+        controller: match kind {
+            ControllerKind::BpNetwork => sweep::Controller::Bpnn,
+            ControllerKind::Pid => sweep::Controller::Pid,
+        },
+        mode: match mode {
+            HybridMode::WrenchConsistent => sweep::Mode::WrenchConsistent,
+            HybridMode::PaperSelection => sweep::Mode::PaperSelection,
+        },
+        preset: match preset {
+            Preset::Ideal => sweep::PresetName::Ideal,
+            Preset::Realistic => sweep::PresetName::Realistic,
+        },
+        gains: match gains {
+            GainSet::Default => sweep::Gains::Default,
+            GainSet::Paper => sweep::Gains::Paper,
+        },
+        seed,
+        payload,
+        params: params.map(|p| p.to_string_lossy().into_owned()),
+        ..sweep::RunParams::default()
+    }
+    .scenario()
+    .map_err(|e| e.to_string())
 }
 
 fn describe_stop(result: &RunResult) -> Option<String> {
@@ -796,7 +824,7 @@ fn calib_poses(args: &CalibPosesArgs) -> Result<(), String> {
     Ok(())
 }
 
-fn table(gains: Gains, seed: u64) -> Result<(), String> {
+fn table(gains: Gains, seed: u64, params: Option<&std::path::Path>) -> Result<(), String> {
     let gains = if gains == Gains::Paper {
         GainSet::Paper
     } else {
@@ -822,7 +850,10 @@ fn table(gains: Gains, seed: u64) -> Result<(), String> {
     // The network's adaptation on and off (η = 0 freezes the initial gains).
     let mut runs: Vec<(Scenario, bool)> = Vec::new();
     for (kind, mode, preset, payload) in cases {
-        runs.push((build(kind, mode, preset, gains, payload, seed)?, false));
+        runs.push((
+            build(kind, mode, preset, gains, payload, seed, params)?,
+            false,
+        ));
     }
     for preset in [Preset::Ideal, Preset::Realistic] {
         for payload in [1.0, 1.2] {
@@ -833,6 +864,7 @@ fn table(gains: Gains, seed: u64) -> Result<(), String> {
                 gains,
                 payload,
                 seed,
+                params,
             )?;
             if let PositionLaw::BpNetwork(networks) = &mut s.controller.position {
                 networks.iter_mut().for_each(|n| n.learning_rate = 0.0);
@@ -962,7 +994,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match &cli.command {
         Command::Paper(args) => paper(args),
-        Command::Table { gains, seed } => table(*gains, *seed),
+        Command::Table {
+            gains,
+            seed,
+            params,
+        } => table(*gains, *seed, params.as_deref()),
         Command::Accuracy { params, seed } => accuracy(params, *seed),
         Command::Sweep(args) => sweep(args),
         Command::Excite(args) => excite(args),
