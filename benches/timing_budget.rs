@@ -158,9 +158,29 @@ fn controllers(c: &mut Criterion) {
             )
         })
     });
+    // The machine configuration: every compensation (friction
+    // feed-forward, drive-lag lead, delay prediction, observer).
+    let drive = pm_sim::scenario::Preset::Realistic.drive_model();
+    let friction = Some(
+        [pm_core::friction::LimbFriction {
+            viscous: 40.0,
+            coulomb: 15.0,
+            offset: 0.0,
+        }; 4],
+    );
+    let proposed = HybridConfig::proposed(p).unwrap();
+    let conventional = HybridConfig::conventional(p).unwrap();
     for (name, config) in [
-        ("proposed (BP-PID)", HybridConfig::proposed(p).unwrap()),
-        ("conventional (PID)", HybridConfig::conventional(p).unwrap()),
+        ("proposed (BP-PID)", proposed),
+        ("conventional (PID)", conventional),
+        (
+            "proposed, every compensation",
+            proposed.compensated(drive, friction),
+        ),
+        (
+            "conventional, every compensation",
+            conventional.compensated(drive, friction),
+        ),
     ] {
         let mut controller = HybridController::new(HybridConfig {
             initial_pose: x,
