@@ -20,9 +20,22 @@
 //! up to nine times the design mass. The masses are the diagonal of the
 //! paper model's `M(X)` (task space; diagonal at the home pose) or the
 //! limbs' apparent masses ([`joint_space_design`]) at the home pose
-//! `[0.7, 0, 0]`. Default bandwidth
-//! [`DEFAULT_BANDWIDTH`] = 40 rad/s: a 25th of the 1 kHz sampling rate, so
-//! the zero-order hold and a one-sample delay cost little phase.
+//! `[0.7, 0, 0]`.
+//!
+//! ## The default bandwidth
+//! [`DEFAULT_BANDWIDTH`] = 80 rad/s (a 12th of the 1 kHz sampling rate),
+//! chosen on the realistic plant (2 ms drive lag, friction, noise, a
+//! one-sample delay) with the machine-tool compensations on
+//! ([`super::friction`], [`super::drive`], [`super::observer`]): **half the
+//! bandwidth at which that loop loses stability at the model's payload**
+//! (150 rad/s degrades, 160 rad/s diverges). At 80 rad/s every case of a
+//! 0.6–2× platform and plant friction ×1.0–1.3 tracks eq 44 to ≤ 1.2·10⁻⁵ m
+//! worst-limb RMS (the map is in the project's `docs/accuracy.md`); a
+//! platform 2.5–3× the model's is better served by 40 rad/s. It was 40 rad/s
+//! before the compensations: the uncompensated loop on that plant is
+//! friction-limited at every bandwidth (6.5·10⁻⁴ m at 40, 1.0·10⁻⁴ m at 80)
+//! and stable to about 110 rad/s. On the ideal plant 80 rad/s tracks eq 44
+//! to 3.5·10⁻⁸ m (2.8·10⁻⁷ m at 40).
 
 use super::ControlError;
 use super::pid::PidGains;
@@ -31,7 +44,8 @@ use crate::inverse_kinematics::inverse_kinematics;
 use crate::{Mat3, Params, Real, TaskVector};
 use nalgebra::Vector3;
 
-/// Default closed-loop bandwidth ω of the task-space design (rad/s).
+/// Default closed-loop bandwidth ω of the task-space design (rad/s; module
+/// docs for the choice).
 pub const DEFAULT_BANDWIDTH: Real = 80.0;
 
 /// Default bandwidth of the joint-space design (rad/s). Lower than the

@@ -329,7 +329,7 @@ impl HybridConfig {
 
     /// The proposed controller with the default design: BP-network PIDs
     /// with per-term amplification twice the pole-placement gains
-    /// ([`super::gains`], ω = 40 rad/s), so a network output of 0.5 gives the
+    /// ([`super::gains`], ω = [`DEFAULT_BANDWIDTH`] = 80 rad/s), so a network output of 0.5 gives the
     /// designed gain and its range (0, 1) spans zero to twice it; seeded
     /// random weights within ±[`NETWORK_INIT_HALF_WIDTH`] (a different seed
     /// per coordinate); learning rate [`NETWORK_LEARNING_RATE`]; output
