@@ -45,9 +45,7 @@ use crate::plant::{
 };
 use core::num::NonZeroUsize;
 use pm_core::control::drive::DriveModel;
-use pm_core::control::friction::FrictionCompensation;
 use pm_core::control::hybrid::{Fault, HybridConfig, HybridController, HybridMode};
-use pm_core::control::observer::{DEFAULT_OBSERVER_BANDWIDTH, ObserverConfig};
 use pm_core::distribution::minimum_norm;
 use pm_core::dynamics::{Model, Wrench, body_jacobians, generalized_gravity};
 use pm_core::inverse_kinematics::inverse_kinematics;
@@ -198,16 +196,11 @@ impl Compensations {
 /// `config` with exactly the compensations `set` for drives `drive` and the
 /// controller's own friction table `friction` (a params file's; `None`: the
 /// controller knows no friction, so no friction feed-forward whatever
-/// `set` says). Every compensation field is set, so applying it again
-/// replaces the earlier choice; an observer already configured keeps its
-/// bandwidth.
-///
-/// The observer runs in the `WrenchConsistent` mode only: in
-/// `PaperSelection` the limb-4 force law's correction is a task-force
-/// error by design (pm-core `control::hybrid`, step 5), which the observer
-/// takes for a disturbance and feeds back, so the two loops integrate the
-/// same error (realistic preset, joint PID without a friction table: worst
-/// joint RMS 9.3·10⁻⁴ m without the observer, 1.4·10⁻³ m with it).
+/// `set` says): pm-core's `HybridConfig::compensated` (which also decides
+/// that the observer runs in the `WrenchConsistent` mode only) with the
+/// compensations not in `set` switched off. Every compensation field is
+/// set, so applying it again replaces the earlier choice; an observer
+/// already configured keeps its settings.
 #[must_use]
 pub fn configure_compensation(
     config: HybridConfig,
@@ -215,18 +208,13 @@ pub fn configure_compensation(
     friction: Option<&LimbFrictions>,
     set: Compensations,
 ) -> HybridConfig {
-    let observer = config
-        .observer
-        .unwrap_or(ObserverConfig::new(DEFAULT_OBSERVER_BANDWIDTH));
+    let all = config.compensated(drive, friction.copied());
     HybridConfig {
-        friction: friction
-            .filter(|_| set.friction)
-            .map(|f| FrictionCompensation::new(*f)),
-        drive,
+        friction: all.friction.filter(|_| set.friction),
         lag_compensation: set.lag,
         delay_compensation: set.delay,
-        observer: (set.observer && config.mode == HybridMode::WrenchConsistent).then_some(observer),
-        ..config
+        observer: all.observer.filter(|_| set.observer),
+        ..all
     }
 }
 

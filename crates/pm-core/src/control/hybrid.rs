@@ -314,15 +314,26 @@ impl HybridConfig {
     /// `[[friction]]`, identified or nominal; `None`: no friction
     /// feed-forward), with every compensation on: friction feed-forward on
     /// the desired rates, the drive-lag lead, the delay prediction, and the
-    /// disturbance observer at [`DEFAULT_OBSERVER_BANDWIDTH`].
+    /// disturbance observer (the one configured, else at
+    /// [`DEFAULT_OBSERVER_BANDWIDTH`]).
+    ///
+    /// The observer only in [`HybridMode::WrenchConsistent`]: in
+    /// [`HybridMode::PaperSelection`] the limb-4 force law's correction is a
+    /// task-force error by design (module docs, step 5), which the observer
+    /// takes for a disturbance and feeds back, so the two loops integrate
+    /// the same error (realistic plant, joint PID without a friction table:
+    /// worst joint RMS 9.3·10⁻⁴ m without the observer, 1.4·10⁻³ m with).
     #[must_use]
     pub fn compensated(self, drive: DriveModel, friction: Option<[LimbFriction; 4]>) -> Self {
+        let observer = self
+            .observer
+            .unwrap_or(ObserverConfig::new(DEFAULT_OBSERVER_BANDWIDTH));
         Self {
             friction: friction.map(FrictionCompensation::new),
             drive,
             lag_compensation: true,
             delay_compensation: true,
-            observer: Some(ObserverConfig::new(DEFAULT_OBSERVER_BANDWIDTH)),
+            observer: (self.mode == HybridMode::WrenchConsistent).then_some(observer),
             ..self
         }
     }
