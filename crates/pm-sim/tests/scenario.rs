@@ -243,3 +243,82 @@ fn cli_rejects_bad_arguments_with_a_message() {
         .unwrap();
     assert!(!out.status.success());
 }
+
+#[test]
+fn compensation_sets_parse_print_and_configure_the_controller() {
+    use pm_sim::scenario::{Compensations, configure_compensation};
+    // Every one of the 16 sets prints to a name that parses back to it.
+    let mut seen = std::collections::HashSet::new();
+    for bits in 0..16u8 {
+        let set = Compensations {
+            friction: bits & 1 != 0,
+            lag: bits & 2 != 0,
+            delay: bits & 4 != 0,
+            observer: bits & 8 != 0,
+        };
+        let name = set.name();
+        assert_eq!(Compensations::parse(&name), Ok(set), "{name}");
+        assert!(seen.insert(name));
+    }
+    assert_eq!(Compensations::parse(" all "), Ok(Compensations::ALL));
+    assert_eq!(
+        Compensations::parse("observer,friction").map(|c| c.name()),
+        Ok("friction,observer".to_owned())
+    );
+    for bad in ["", "friction,,lag", "lag,lag", "inertia", "all,lag"] {
+        assert!(Compensations::parse(bad).is_err(), "{bad:?}");
+    }
+    // The preset's defaults: the paper's controller on ideal, the machine's
+    // on realistic; the observer never in PaperSelection mode.
+    let s = |preset, mode| {
+        paper_scenario(
+            ControllerKind::BpNetwork,
+            mode,
+            preset,
+            GainSet::Default,
+            Params::paper(),
+            1,
+        )
+        .unwrap()
+        .controller
+    };
+    let ideal = s(Preset::Ideal, HybridMode::WrenchConsistent);
+    assert!(!ideal.lag_compensation && !ideal.delay_compensation && ideal.observer.is_none());
+    let real = s(Preset::Realistic, HybridMode::WrenchConsistent);
+    assert!(real.lag_compensation && real.delay_compensation && real.observer.is_some());
+    assert_eq!(real.drive, Preset::Realistic.drive_model());
+    assert!(real.friction.is_none(), "no params file, no friction table");
+    assert!(
+        s(Preset::Realistic, HybridMode::PaperSelection)
+            .observer
+            .is_none()
+    );
+    let paper = paper_scenario(
+        ControllerKind::BpNetwork,
+        HybridMode::WrenchConsistent,
+        Preset::Realistic,
+        GainSet::Paper,
+        Params::paper(),
+        1,
+    )
+    .unwrap()
+    .controller;
+    assert!(!paper.lag_compensation && paper.observer.is_none());
+    // A table switches the feed-forward on only where the set says so.
+    let table = [pm_core::friction::LimbFriction {
+        viscous: 40.0,
+        coulomb: 15.0,
+        offset: 0.0,
+    }; 4];
+    let drive = Preset::Realistic.drive_model();
+    let on = configure_compensation(real, drive, Some(&table), Compensations::ALL);
+    assert_eq!(on.friction.map(|f| f.limbs), Some(table));
+    let off = configure_compensation(
+        on,
+        drive,
+        Some(&table),
+        Compensations::parse("lag").unwrap(),
+    );
+    assert!(off.friction.is_none() && off.observer.is_none() && !off.delay_compensation);
+    assert!(off.lag_compensation);
+}
