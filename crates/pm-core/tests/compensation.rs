@@ -157,10 +157,8 @@ fn true_friction() -> [LimbFriction; 4] {
     }; 4]
 }
 
-const DRIVE: DriveModel = DriveModel {
-    time_constant: LAG,
-    delay: 1,
-};
+/// The plant's drives as the controller knows them (`LAG`, one delay).
+const DRIVE: DriveModel = common::MACHINE_DRIVE;
 
 fn proposed() -> HybridConfig {
     HybridConfig::proposed(Params::paper()).unwrap()

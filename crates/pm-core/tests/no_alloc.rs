@@ -66,17 +66,7 @@ fn ten_thousand_steps_of_every_controller_and_mode_allocate_nothing() {
     floor.min[3] = 20.0;
     // The compensated controllers run every compensation's path: friction
     // feed-forward, drive-lag lead, delay prediction, disturbance observer.
-    let drive = pm_core::control::drive::DriveModel {
-        time_constant: 2e-3,
-        delay: 1,
-    };
-    let friction = Some(
-        [pm_core::friction::LimbFriction {
-            viscous: 40.0,
-            coulomb: 15.0,
-            offset: 1.0,
-        }; 4],
-    );
+    let (drive, friction) = (common::MACHINE_DRIVE, Some(common::MACHINE_FRICTION));
     let bases = [
         HybridConfig::proposed(p).unwrap(),
         HybridConfig::conventional(p).unwrap(),

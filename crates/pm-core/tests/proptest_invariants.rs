@@ -9,6 +9,8 @@
 //!   the task force inside its bounds, a command is within its saturation);
 //! * anything else is a typed error.
 
+mod common;
+
 use pm_core::control::hybrid::{
     DesiredForces, HybridConfig, HybridController, HybridMode, Measurement, PoseSource, VisionPose,
 };
@@ -110,17 +112,7 @@ fn reference() -> impl Strategy<Value = Reference> {
 /// with every compensation (friction, lag, delay, observer) × both modes ×
 /// both distributions × both pose sources.
 fn variants(params: Params) -> Vec<HybridConfig> {
-    let drive = pm_core::control::drive::DriveModel {
-        time_constant: 2e-3,
-        delay: 1,
-    };
-    let friction = Some(
-        [pm_core::friction::LimbFriction {
-            viscous: 40.0,
-            coulomb: 15.0,
-            offset: 1.0,
-        }; 4],
-    );
+    let (drive, friction) = (common::MACHINE_DRIVE, Some(common::MACHINE_FRICTION));
     let mut out = Vec::new();
     for plain in [
         HybridConfig::proposed(params).unwrap(),

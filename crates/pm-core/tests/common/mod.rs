@@ -6,6 +6,22 @@ use pm_core::{Params, Real, TaskVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// A machine's drives: a 2 ms force loop and a one-sample delay (the
+/// realistic preset's).
+pub const MACHINE_DRIVE: pm_core::control::drive::DriveModel =
+    pm_core::control::drive::DriveModel {
+        time_constant: 2e-3,
+        delay: 1,
+    };
+
+/// A machine's friction table: 40 N·s/m, 15 N, a 1 N offset per limb.
+pub const MACHINE_FRICTION: [pm_core::friction::LimbFriction; 4] =
+    [pm_core::friction::LimbFriction {
+        viscous: 40.0,
+        coulomb: 15.0,
+        offset: 1.0,
+    }; 4];
+
 /// A seeded generator (same sequence on every machine).
 pub fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
