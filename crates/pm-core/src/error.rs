@@ -283,3 +283,60 @@ impl fmt::Display for DistributionError {
 }
 
 impl core::error::Error for DistributionError {}
+
+/// A machine-tool test path (`crate::trajectory`, SPEC §7) the head cannot
+/// run as configured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum TrajectoryError {
+    /// A setting is NaN or infinite. `name` is the configuration field.
+    NotFinite {
+        /// Field name.
+        name: &'static str,
+    },
+    /// A setting is outside the open interval `(min, max)` it must lie in.
+    OutOfRange {
+        /// Field name.
+        name: &'static str,
+        /// The rejected value (SI).
+        value: f64,
+        /// Exclusive lower limit (SI).
+        min: f64,
+        /// Exclusive upper limit (SI).
+        max: f64,
+    },
+    /// A point of the path is out of the head's reach: the pose putting the
+    /// tip there fails inverse kinematics or leaves the stroke.
+    Unreachable {
+        /// Path parameter φ of the first such point found (rad).
+        phi: f64,
+        /// Why: the kinematic error of that pose.
+        error: KinematicsError,
+    },
+}
+
+impl fmt::Display for TrajectoryError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::NotFinite { name } => write!(f, "`{name}` is not finite"),
+            Self::OutOfRange {
+                name,
+                value,
+                min,
+                max,
+            } => write!(f, "`{name}` = {value} is outside ({min}, {max})"),
+            Self::Unreachable { phi, error } => {
+                write!(f, "the path is out of reach at phi = {phi} rad: {error}")
+            }
+        }
+    }
+}
+
+impl core::error::Error for TrajectoryError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            Self::Unreachable { error, .. } => Some(error),
+            _ => None,
+        }
+    }
+}

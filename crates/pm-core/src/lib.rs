@@ -47,9 +47,10 @@ pub mod jacobian;
 pub mod params;
 pub mod pose;
 pub mod regressor;
+pub mod tool;
 pub mod trajectory;
 
-pub use error::{DistributionError, DynamicsError, KinematicsError, ParamsError};
+pub use error::{DistributionError, DynamicsError, KinematicsError, ParamsError, TrajectoryError};
 pub use params::{ParamValues, Params};
 
 /// The one floating-point type of the crate.
