@@ -13,7 +13,9 @@
 //!   drives, with seeded sensors and an optional cutting load.
 //! * [`scenario`]: the paper's 5 s run (eq 43–45) on the `ideal` or
 //!   `realistic` preset, either controller and hybrid mode; [`metrics`]: its
-//!   figures of merit.
+//!   figures of merit, the tool tip's among them.
+//! * [`machine_test`]: the machine-tool tests of SPEC §7 (the head's circle
+//!   and cone) as scenarios, with their contour error.
 //! * [`optimal`]: the force distribution as a QP and the force capability
 //!   as an LP, with clarabel.
 //! * [`sweep`]: sweeps and Monte Carlo over the scenario (grid axes,
@@ -36,6 +38,7 @@ pub mod coverage;
 pub mod excitation;
 pub mod identification;
 pub mod integrators;
+pub mod machine_test;
 pub mod metrics;
 pub mod optimal;
 pub mod params_file;

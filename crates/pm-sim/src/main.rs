@@ -2,6 +2,7 @@
 //!
 //! ```text
 //! cargo run --release -p pm-sim -- paper --controller bpnn --out run.mcap
+//! cargo run --release -p pm-sim -- paper --trajectory circle --direction cw --polar-csv cw.csv
 //! cargo run --release -p pm-sim -- table
 //! cargo run --release -p pm-sim -- sweep examples/sweep_map.toml --out results.csv
 //! cargo run --release -p pm-sim -- excite --out run.mcap
@@ -15,16 +16,23 @@ use indicatif::{ProgressBar, ProgressStyle};
 use pm_core::Params;
 use pm_core::control::hybrid::{HybridMode, PoseSource, PositionLaw};
 use pm_core::control::observer::ObserverConfig;
+use pm_sim::machine_test::run_test;
+use pm_sim::metrics::ContourPoint;
 use pm_sim::params_file::ParamsFile;
 use pm_sim::plant::CuttingLoad;
 use pm_sim::record::{RunRecorder, write_figure_csv};
 use pm_sim::scenario::{
-    Compensations, ControllerKind, GainSet, Preset, RunResult, Scenario, configure_compensation,
-    paper_scenario, payload_params, run,
+    Compensations, ControllerKind, GainSet, Preset, RunResult, Sample, Scenario,
+    configure_compensation, paper_scenario, payload_params, run,
 };
 use pm_sim::{say, say_err};
 use std::path::PathBuf;
 use std::process::ExitCode;
+
+mod cli {
+    pub mod machine_test;
+}
+use cli::machine_test::{MachineTestArgs, TrajectoryArg};
 
 #[derive(Parser)]
 #[command(
@@ -199,9 +207,10 @@ struct PaperArgs {
     /// Gain set.
     #[arg(long, value_enum, default_value_t = Gains::Default)]
     gains: Gains,
-    /// Simulated time (s).
-    #[arg(long, default_value_t = 5.0)]
-    duration: f64,
+    /// Simulated time (s) (default: 5 s for the paper's trajectory, the
+    /// ramp and --revolutions for a machine-tool test).
+    #[arg(long)]
+    duration: Option<f64>,
     /// Seed of the sensor noise (same seed, same run, bit for bit).
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -252,6 +261,12 @@ struct PaperArgs {
     /// Write the data of the paper's Figs 6-17 as CSV to this file.
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// The reference: the paper's trajectory (eq 44) or a machine-tool
+    /// test (SPEC §7), reported with its contour error.
+    #[arg(long, value_enum, default_value_t = TrajectoryArg::Paper)]
+    trajectory: TrajectoryArg,
+    #[command(flatten)]
+    test: MachineTestArgs,
 }
 
 fn parse_compensations(text: &str) -> Result<Compensations, String> {
@@ -297,7 +312,13 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
         GainSet::Default
     };
     let mut scenario = build(kind, mode, preset, gains, args.payload, args.seed)?;
-    scenario.duration = args.duration;
+    scenario.tool = args.test.tool()?;
+    let test = args.test.test(args.trajectory, &scenario.plant.params)?;
+    scenario.duration = args.test.duration(
+        test.as_ref(),
+        args.duration,
+        scenario.controller.sample_time,
+    )?;
     if args.cutting {
         scenario.plant.cutting = Some(CuttingLoad::finishing());
     }
@@ -363,17 +384,28 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let started = std::time::Instant::now();
-    let result = run(&scenario, |s| {
+    let mut observe = |s: &Sample, contour: Option<&ContourPoint>| {
         if let Some(r) = recorder.as_mut() {
             r.record(s);
+            if let Some(p) = contour {
+                r.record_contour(p);
+            }
         }
         // Shown only for runs longer than a second of wall time.
         if started.elapsed().as_secs_f64() > 1.0 {
             bar.set_position((s.t / scenario.controller.sample_time) as u64);
         }
-    })
-    .map_err(|e| e.to_string())?;
+    };
+    let (result, points) = match &test {
+        None => (run(&scenario, |s| observe(s, None)), Vec::new()),
+        Some(t) => match run_test(&scenario, t, |s, p| observe(s, Some(p))) {
+            Ok(r) => (Ok(r.result), r.points),
+            Err(e) => (Err(e), Vec::new()),
+        },
+    };
+    let result = result.map_err(|e| e.to_string())?;
     bar.finish_and_clear();
+    args.test.write_polar(&result.metrics, &points)?;
     if let Some(r) = recorder {
         let summary = r.finish(&result.metrics).map_err(|e| e.to_string())?;
         if let Some(p) = &args.out {
@@ -812,9 +844,9 @@ fn table(gains: Gains, seed: u64) -> Result<(), String> {
         GainSet::Default
     };
     say!(
-        "| controller | mode | preset | payload | worst joint RMS [1,5] (m) | worst joint max [1,5] (m) | worst force err RMS 1-3 (N) | peak abs(Γ) (N) | saturated | stable |"
+        "| controller | mode | preset | payload | worst joint RMS [1,5] (m) | worst joint max [1,5] (m) | tip RMS [1,5] (µm) | tip max [1,5] (µm) | worst force err RMS 1-3 (N) | peak abs(Γ) (N) | saturated | stable |"
     );
-    say!("|---|---|---|---|---|---|---|---|---|---|");
+    say!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut cases = Vec::new();
     for preset in [Preset::Ideal, Preset::Realistic] {
         for kind in [ControllerKind::BpNetwork, ControllerKind::Pid] {
@@ -856,7 +888,7 @@ fn table(gains: Gains, seed: u64) -> Result<(), String> {
         let m = &result.metrics;
         let worst = |v: &[f64]| v.iter().fold(0.0_f64, |a, b| a.max(*b));
         say!(
-            "| {}{} | {} | {} | {:+.0} % | {:.3e} | {:.3e} | {:.3e} | {:.1} | {} | {} |",
+            "| {}{} | {} | {} | {:+.0} % | {:.3e} | {:.3e} | {:.2} | {:.2} | {:.3e} | {:.1} | {} | {} |",
             m.controller,
             if frozen { " (η = 0)" } else { "" },
             m.mode,
@@ -864,6 +896,8 @@ fn table(gains: Gains, seed: u64) -> Result<(), String> {
             (payload - 1.0) * 100.0,
             worst(&m.joint_rms_1_5),
             worst(&m.joint_max_1_5),
+            m.tcp_rms_1_5 * 1e6,
+            m.tcp_max_1_5 * 1e6,
             worst(&m.force_err_rms_1_5[..3]),
             worst(&m.peak_force),
             m.saturated_samples,

@@ -1,9 +1,17 @@
-//! Run metrics (the `--metrics-json` file). SI units; arrays over limbs are
-//! indexed by limb 1–4, arrays over task coordinates by (z, α, β). Windows
-//! are named after the paper's 5 s run: `0_5` is the whole run `[0, T]`,
-//! `1_5` is `[1 s, T]` (after the start-up transient).
+//! Run metrics (the `--metrics-json` file). SI units, in the JSON as
+//! everywhere (m, rad, N, s; the printed tables show the tool-tip figures
+//! in µm and µrad); arrays over limbs are indexed by limb 1–4, arrays over
+//! task coordinates by (z, α, β). Windows are named after the paper's 5 s
+//! run: `0_5` is the whole run `[0, T]`, `1_5` is `[1 s, T]` (after the
+//! start-up transient).
+//!
+//! The tool-tip figures (SPEC §7) compare the true pose with the reference
+//! at the tip of the scenario's tool ([`pm_core::tool::tool_tracking`]).
+//! A machine-tool test (circle, cone: [`crate::machine_test`]) adds a
+//! [`ContourReport`] over its whole revolutions after the ramp.
 
 use crate::scenario::{Sample, Scenario};
+use pm_core::tool::{Tool, tool_tracking};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
@@ -46,6 +54,17 @@ pub struct Metrics {
     pub preload_rms_1_5: f64,
     /// RMS task error over `[1 s, T]` (m, rad, rad).
     pub task_rms_1_5: [f64; 3],
+    /// Length `L` of the tool the tool-tip figures are of (m, SPEC §7).
+    pub tool_length: f64,
+    /// RMS tool-tip error `|t(X) − t(X_d)|` over `[1 s, T]` (m, SPEC §7).
+    pub tcp_rms_1_5: f64,
+    /// Largest tool-tip error over `[1 s, T]` (m).
+    pub tcp_max_1_5: f64,
+    /// RMS tool-axis error, the angle between `R e_z` and `R_d e_z`, over
+    /// `[1 s, T]` (rad, SPEC §7).
+    pub tool_axis_rms_1_5: f64,
+    /// Largest tool-axis error over `[1 s, T]` (rad).
+    pub tool_axis_max_1_5: f64,
     /// Samples at which any limb's command was saturated.
     pub saturated_samples: usize,
     /// Samples at which the bounded distribution was infeasible (minimum
@@ -57,6 +76,159 @@ pub struct Metrics {
     /// The run completed and its joint errors over the last second stayed
     /// within [`STABLE_BAND`].
     pub stable: bool,
+    /// A machine-tool test's contour report (absent for other runs, and
+    /// from the JSON then).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contour: Option<ContourReport>,
+}
+
+/// One sample of a machine-tool test against the reference tip path
+/// (SPEC §7; [`crate::machine_test::ContourPath::point`] makes it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContourPoint {
+    /// Time (s).
+    pub t: f64,
+    /// The reference's phase `φ_d(t)` on the path (rad).
+    pub phase_d: f64,
+    /// Phase `φ` of the path point nearest the actual tip (rad).
+    pub phase: f64,
+    /// Contour error: distance from the actual tip to that point (m).
+    pub contour: f64,
+    /// The contour error's signed component along the path's outward
+    /// normal in its plane (m): the radial deviation of a circularity test.
+    pub deviation: f64,
+    /// Tool-tip tracking error `|t(X) − t(X_d)|` (m).
+    pub tracking: f64,
+}
+
+/// The whole revolutions of a test after its ramp: `[start, end)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RevolutionWindow {
+    /// First time of the window, the end of the ramp (s).
+    pub start: f64,
+    /// End of the last whole revolution (s).
+    pub end: f64,
+    /// Revolutions in the window.
+    pub revolutions: usize,
+}
+
+impl RevolutionWindow {
+    /// Whether a sample at `t` lies in `[start, end)` (with the sample
+    /// times' 1e-12 s tolerance).
+    #[must_use]
+    pub fn contains(&self, t: f64) -> bool {
+        in_window(t, self.start) && t < self.end - 1e-12
+    }
+}
+
+/// A machine-tool test's figures over its whole revolutions after the ramp
+/// (SPEC §7): tool-tip tracking error and contour error (m), RMS and max.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ContourReport {
+    /// `circle` or `cone`.
+    pub test: String,
+    /// `ccw` or `cw`.
+    pub direction: String,
+    /// Window start (s).
+    pub window_start: f64,
+    /// Window end (s, exclusive).
+    pub window_end: f64,
+    /// Whole revolutions in the window.
+    pub revolutions: usize,
+    /// Samples in the window.
+    pub samples: usize,
+    /// RMS tool-tip tracking error (m).
+    pub tracking_rms: f64,
+    /// Largest tool-tip tracking error (m).
+    pub tracking_max: f64,
+    /// RMS contour error (m).
+    pub contour_rms: f64,
+    /// Largest contour error (m).
+    pub contour_max: f64,
+    /// Most inward signed normal deviation (m).
+    pub deviation_min: f64,
+    /// Most outward signed normal deviation (m).
+    pub deviation_max: f64,
+}
+
+impl ContourReport {
+    /// The report of `points` inside `window` for the test named `test`
+    /// run in `direction`.
+    #[must_use]
+    pub fn new(
+        test: &str,
+        direction: &str,
+        window: RevolutionWindow,
+        points: &[ContourPoint],
+    ) -> Self {
+        let inside: Vec<&ContourPoint> = points.iter().filter(|p| window.contains(p.t)).collect();
+        let mut rms = Rms::<2>::new();
+        let mut max = [0.0; 2];
+        let (mut low, mut high) = (f64::INFINITY, f64::NEG_INFINITY);
+        for p in &inside {
+            let e = [p.tracking, p.contour];
+            rms.push(e);
+            fold_max_abs(&mut max, &e);
+            low = low.min(p.deviation);
+            high = high.max(p.deviation);
+        }
+        let [tracking_rms, contour_rms] = rms.value();
+        Self {
+            test: test.into(),
+            direction: direction.into(),
+            window_start: window.start,
+            window_end: window.end,
+            revolutions: window.revolutions,
+            samples: inside.len(),
+            tracking_rms,
+            tracking_max: max[0],
+            contour_rms,
+            contour_max: max[1],
+            deviation_min: low,
+            deviation_max: high,
+        }
+    }
+
+    /// The window the report covers.
+    #[must_use]
+    pub const fn window(&self) -> RevolutionWindow {
+        RevolutionWindow {
+            start: self.window_start,
+            end: self.window_end,
+            revolutions: self.revolutions,
+        }
+    }
+}
+
+impl core::fmt::Display for ContourReport {
+    /// In µm, as a circularity test prints it.
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let um = 1e6;
+        writeln!(
+            f,
+            "{} {}: {} revolution(s) over [{:.3}, {:.3}) s, {} samples",
+            self.test,
+            self.direction,
+            self.revolutions,
+            self.window_start,
+            self.window_end,
+            self.samples
+        )?;
+        writeln!(
+            f,
+            "  tool-tip tracking error: RMS {:.3} µm, max {:.3} µm",
+            self.tracking_rms * um,
+            self.tracking_max * um
+        )?;
+        writeln!(
+            f,
+            "  contour deviation:       RMS {:.3} µm, max {:.3} µm (normal deviation {:+.3} .. {:+.3} µm)",
+            self.contour_rms * um,
+            self.contour_max * um,
+            self.deviation_min * um,
+            self.deviation_max * um
+        )
+    }
 }
 
 /// A running root mean square: squares summed in push order (so the
@@ -102,6 +274,13 @@ fn joint_error(s: &Sample) -> [f64; 4] {
     (s.lengths - s.lengths_d).into()
 }
 
+/// `[tip error (m), tool-axis error (rad)]` of a sample; NaN where a pose
+/// is invalid (a diverged run).
+fn tool_error(tool: &Tool, s: &Sample) -> [f64; 2] {
+    tool_tracking(tool, &s.task, &s.reference.position)
+        .map_or([f64::NAN; 2], |t| [t.tip_error, t.axis_error])
+}
+
 /// Whether a sample at `t` lies in the window `[t0, T]` (with a 1e-12 s
 /// tolerance for the sample times' rounding).
 fn in_window(t: f64, t0: f64) -> bool {
@@ -143,6 +322,9 @@ pub struct MetricsAccumulator {
     force_1_5: Rms<4>,
     preload_1_5: Rms<1>,
     task_1_5: Rms<3>,
+    tool: Tool,
+    tool_1_5: Rms<2>,
+    tool_max_1_5: [f64; 2],
     saturated: usize,
     infeasible: usize,
     finite: bool,
@@ -177,6 +359,9 @@ impl MetricsAccumulator {
             force_1_5: Rms::new(),
             preload_1_5: Rms::new(),
             task_1_5: Rms::new(),
+            tool: scenario.tool,
+            tool_1_5: Rms::new(),
+            tool_max_1_5: [0.0; 2],
             saturated: 0,
             infeasible: 0,
             finite: true,
@@ -205,6 +390,9 @@ impl MetricsAccumulator {
             self.force_1_5.push(command);
             self.preload_1_5.push([s.status.preload]);
             self.task_1_5.push((s.reference.position - s.task).into());
+            let tool = tool_error(&self.tool, s);
+            self.tool_1_5.push(tool);
+            fold_max_abs(&mut self.tool_max_1_5, &tool);
         }
         self.saturated += usize::from(s.status.saturated.iter().any(|x| *x));
         self.infeasible += usize::from(s.status.distribution_infeasible);
@@ -269,10 +457,16 @@ impl MetricsAccumulator {
             force_rms_1_5: self.force_1_5.value(),
             preload_rms_1_5: self.preload_1_5.value()[0],
             task_rms_1_5: self.task_1_5.value(),
+            tool_length: self.tool.length(),
+            tcp_rms_1_5: self.tool_1_5.value()[0],
+            tcp_max_1_5: self.tool_max_1_5[0],
+            tool_axis_rms_1_5: self.tool_1_5.value()[1],
+            tool_axis_max_1_5: self.tool_max_1_5[1],
             saturated_samples: self.saturated,
             distribution_infeasible_samples: self.infeasible,
             settling_time,
             stable: completed && self.finite && last_second.iter().all(|e| *e <= STABLE_BAND),
+            contour: None,
         }
     }
 }
@@ -328,11 +522,24 @@ impl core::fmt::Display for Metrics {
         )?;
         writeln!(
             f,
+            "tool tip [1,T] (L = {:.3} m): RMS {:.3} µm, max {:.3} µm | tool axis RMS {:.3} µrad, max {:.3} µrad",
+            m.tool_length,
+            m.tcp_rms_1_5 * 1e6,
+            m.tcp_max_1_5 * 1e6,
+            m.tool_axis_rms_1_5 * 1e6,
+            m.tool_axis_max_1_5 * 1e6
+        )?;
+        writeln!(
+            f,
             "settling (10 µm): {} | saturated samples: {} | stable: {}",
             m.settling_time
                 .map_or("never".into(), |t| format!("{t:.3} s")),
             m.saturated_samples,
             m.stable
-        )
+        )?;
+        match &m.contour {
+            Some(c) => write!(f, "{c}"),
+            None => Ok(()),
+        }
     }
 }

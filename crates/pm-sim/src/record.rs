@@ -4,16 +4,19 @@
 //! Per sample: `/task`, `/joints` (true lengths and rates against `IK(X_d)`),
 //! `/forces` (commanded `Γ`, desired `τ_d`, and as "measured" the forces
 //! transmitted to limbs 1–3 with limb 4's load-cell reading), `/controller`
-//! (the BP-network gains) and `/tf` (the platform pose); at the end a
+//! (the BP-network gains), `/tf` (the platform pose) and `/tcp` (the tool
+//! tip of the scenario's tool against the reference's); for a machine-tool
+//! test, `/contour` ([`RunRecorder::record_contour`]); at the end a
 //! `metrics` metadata record holding the metrics JSON.
 
-use crate::metrics::Metrics;
+use crate::metrics::{ContourPoint, Metrics};
 use crate::recording::{
-    ControllerSample, FileSummary, ForceSample, FrameTransform, JointSample, Recorder,
-    RecordingError, TaskSample, Time,
+    ContourSample, ControllerSample, FileSummary, ForceSample, FrameTransform, JointSample,
+    Recorder, RecordingError, TaskSample, TcpSample, Time,
 };
 use crate::scenario::{Sample, Scenario};
 use pm_core::pose::pose;
+use pm_core::tool::Tool;
 use std::io::Write;
 use std::path::Path;
 
@@ -22,6 +25,7 @@ pub struct RunRecorder {
     recorder: Recorder,
     controller: String,
     mode: String,
+    tool: Tool,
     error: Option<RecordingError>,
 }
 
@@ -35,6 +39,7 @@ impl RunRecorder {
             recorder: Recorder::create(path)?,
             controller: scenario.labels.controller.into(),
             mode: scenario.labels.mode.into(),
+            tool: scenario.tool,
             error: None,
         })
     }
@@ -78,7 +83,23 @@ impl RunRecorder {
                 &FrameTransform::platform_in_base(Time::from_nanos(ns), &p),
             )?;
         }
+        r.write(
+            ns,
+            &TcpSample::new(s.t, &self.tool, &s.task, &s.reference.position),
+        )?;
         Ok(())
+    }
+
+    /// Records a machine-tool test's contour point on `/contour` (errors as
+    /// [`Self::record`]).
+    pub fn record_contour(&mut self, p: &ContourPoint) {
+        if self.error.is_some() {
+            return;
+        }
+        let ns = Time::from_secs_f64(p.t).as_nanos();
+        if let Err(e) = self.recorder.write(ns, &ContourSample::from(p)) {
+            self.error = Some(e);
+        }
     }
 
     /// Writes the metrics as a `metrics` metadata record and finishes the file.

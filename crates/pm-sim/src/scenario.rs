@@ -51,6 +51,7 @@ use pm_core::control::observer::{DEFAULT_OBSERVER_BANDWIDTH, ObserverConfig};
 use pm_core::distribution::minimum_norm;
 use pm_core::dynamics::{Model, Wrench, body_jacobians, generalized_gravity};
 use pm_core::inverse_kinematics::inverse_kinematics;
+use pm_core::tool::Tool;
 use pm_core::trajectory::{Reference, paper_trajectory};
 use pm_core::{JointVector, Params, Real, TaskVector};
 
@@ -270,6 +271,8 @@ pub struct Scenario {
     pub qp: Option<crate::optimal::QpDistributor>,
     /// Labels for the metrics.
     pub labels: Labels,
+    /// The tool whose tip the metrics and the recording follow (SPEC §7).
+    pub tool: Tool,
 }
 
 /// Names that identify a run in its metrics.
@@ -396,6 +399,7 @@ pub fn paper_scenario(
             mode: mode_name(mode),
             preset: preset.name(),
         },
+        tool: Tool::default(),
     })
 }
 

@@ -1,8 +1,9 @@
 //! The streaming metrics against a straightforward re-computation from the
 //! run's samples, and the accumulator's bounded memory.
 
-use pm_core::Params;
+use nalgebra::Vector3;
 use pm_core::control::hybrid::HybridMode;
+use pm_core::{Params, TaskVector};
 use pm_sim::metrics::{Metrics, MetricsAccumulator, SETTLING_BAND, STABLE_BAND, compute_metrics};
 use pm_sim::scenario::{ControllerKind, GainSet, Preset, Sample, Scenario, paper_scenario, run};
 
@@ -66,6 +67,36 @@ fn check_against_direct(samples: &[Sample], ts: f64, m: &Metrics) {
         .map(|s| (s.reference.position - s.task).into())
         .collect();
     close(&m.task_rms_1_5, &rms_direct(&task), "task rms");
+    // The tool tip written out from SPEC §1 and §7:
+    // t = [0, −z tan α, z] + L [sβ, −sα cβ, cα cβ].
+    let l = m.tool_length;
+    assert_eq!(l, 0.2);
+    let tip_and_axis = |x: &TaskVector| {
+        let (z, a, b) = (x[0], x[1], x[2]);
+        let axis = Vector3::new(b.sin(), -a.sin() * b.cos(), a.cos() * b.cos());
+        (Vector3::new(0.0, -z * a.tan(), z) + axis * l, axis)
+    };
+    let tool: Vec<[f64; 2]> = after_1
+        .iter()
+        .map(|s| {
+            let (tip, axis) = tip_and_axis(&s.task);
+            let (tip_d, axis_d) = tip_and_axis(&s.reference.position);
+            // The angle between unit vectors from their chord.
+            [
+                (tip - tip_d).norm(),
+                2.0 * ((axis - axis_d).norm() / 2.0).asin(),
+            ]
+        })
+        .collect();
+    let near = |a: f64, b: f64, what: &str| {
+        assert!((a - b).abs() <= 1e-9 * b + 1e-15, "{what}: {a} vs {b}");
+    };
+    let (tool_rms, tool_max) = (rms_direct(&tool), max_direct(&tool));
+    near(m.tcp_rms_1_5, tool_rms[0], "tcp rms");
+    near(m.tcp_max_1_5, tool_max[0], "tcp max");
+    near(m.tool_axis_rms_1_5, tool_rms[1], "axis rms");
+    near(m.tool_axis_max_1_5, tool_max[1], "axis max");
+    assert!(m.contour.is_none());
     assert_eq!(m.samples, samples.len());
     assert_eq!(m.duration, end);
     assert_eq!(

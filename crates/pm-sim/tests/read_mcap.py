@@ -11,7 +11,8 @@ EXPECT.json:
                [{"log_time": ns, "data": {...}}, ...]}}: the messages written,
                of which the first `count` must be read back, equal
   metadata     {name: {key: value}} (complete files)
-  check_pose   compare /tf with /task by SPEC section 1 (same count)
+  check_pose   compare /tf with /task by SPEC section 1 (same count), and
+               /tcp with /task by SPEC section 7 (tool length tool_length)
 
 Prints a JSON report: counts per topic, messages validated against their
 channel's JSON Schema, fields that were null, and the error that ended a
@@ -75,6 +76,26 @@ def check_pose(task, tf):
         # Errors are desired minus actual, computed in the same double arithmetic.
         for e, d, v in (("e_z", "z_d", "z"), ("e_alpha", "alpha_d", "alpha"), ("e_beta", "beta_d", "beta")):
             assert x[e] == x[d] - x[v], (e, x)
+
+
+def check_tcp(task, tcp, length):
+    """/tcp against /task: the tool tip t = [0, -z tan(alpha), z] + L [sin b, -sin a cos b, cos a cos b]
+    of the pose and of the reference, their distance and the angle between the tool axes."""
+    assert len(task) == len(tcp), "check_tcp needs as many /tcp as /task messages"
+
+    def tip_and_axis(z, a, b):
+        axis = (math.sin(b), -math.sin(a) * math.cos(b), math.cos(a) * math.cos(b))
+        return (length * axis[0], -z * math.tan(a) + length * axis[1], z + length * axis[2]), axis
+
+    for (_, _, x), (_, _, c) in zip(task, tcp):
+        assert c["t"] == x["t"]
+        tip, axis = tip_and_axis(x["z"], x["alpha"], x["beta"])
+        tip_d, axis_d = tip_and_axis(x["z_d"], x["alpha_d"], x["beta_d"])
+        for got, want in zip((c["x"], c["y"], c["z"], c["x_d"], c["y_d"], c["z_d"]), tip + tip_d):
+            assert abs(got - want) < 1e-12, (c, tip, tip_d)
+        assert abs(c["tip_error"] - math.dist(tip, tip_d)) < 1e-12, c
+        chord = math.dist(axis, axis_d)
+        assert abs(c["axis_error"] - 2 * math.asin(chord / 2)) < 1e-12, c
 
 
 def main():
@@ -145,6 +166,7 @@ def main():
             assert data == w["data"], (topic, i, data, w["data"])
     if expect.get("check_pose"):
         check_pose(seen["/task"], seen["/tf"])
+        check_tcp(seen["/task"], seen["/tcp"], expect["tool_length"])
     print(json.dumps(report))
 
 

@@ -13,10 +13,12 @@ use std::process::{Command, Stdio};
 
 use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::pose::pose;
+use pm_core::tool::Tool;
 use pm_core::{JointVector, Params, TaskVector};
 use pm_sim::recording::{
-    ControllerSample, ForceSample, FrameTransform, JointSample, LoopSample, Message, Recorder,
-    RecorderOptions, Recording, RecordingError, TaskSample, Time, Topic, json_schema,
+    ContourSample, ControllerSample, ForceSample, FrameTransform, JointSample, LoopSample, Message,
+    Recorder, RecorderOptions, Recording, RecordingError, TaskSample, TcpSample, Time, Topic,
+    json_schema,
 };
 use serde_json::{Value, json};
 
@@ -29,6 +31,8 @@ struct Written {
     controller: Vec<(u64, ControllerSample)>,
     loop_stats: Vec<(u64, LoopSample)>,
     tf: Vec<(u64, FrameTransform)>,
+    tcp: Vec<(u64, TcpSample)>,
+    contour: Vec<(u64, ContourSample)>,
 }
 
 impl Written {
@@ -47,6 +51,8 @@ struct Step {
     controller: ControllerSample,
     loop_stats: LoopSample,
     tf: FrameTransform,
+    tcp: TcpSample,
+    contour: ContourSample,
 }
 
 fn step(params: &Params, k: u64) -> Step {
@@ -93,6 +99,14 @@ fn step(params: &Params, k: u64) -> Step {
             overruns: k / 500,
         },
         tf: FrameTransform::platform_in_base(Time::from_nanos(log_time), &pose(&x).expect("pose")),
+        tcp: TcpSample::new(t, &Tool::default(), &x, &x_d),
+        contour: ContourSample {
+            t,
+            phase_d: 2.0 * t,
+            phase: 2.0 * t - 1e-4 * c,
+            contour: 3e-6 * (1.0 + s * s),
+            deviation: -2e-6 * s,
+        },
     }
 }
 
@@ -111,6 +125,8 @@ fn generate(range: core::ops::Range<u64>) -> Written {
         written.forces.push((t, s.forces));
         written.loop_stats.push((t, s.loop_stats));
         written.tf.push((t, s.tf));
+        written.tcp.push((t, s.tcp));
+        written.contour.push((t, s.contour));
     }
     written
 }
@@ -134,6 +150,8 @@ fn write_steps(
         }
         recorder.write(*t, &written.loop_stats[k].1).expect("write");
         recorder.write(*t, &written.tf[k].1).expect("write");
+        recorder.write(*t, &written.tcp[k].1).expect("write");
+        recorder.write(*t, &written.contour[k].1).expect("write");
         after_step(recorder, k);
     }
 }
@@ -155,6 +173,8 @@ fn assert_recording_equals(recording: &Recording, written: &Written) {
     assert_eq!(recording.controller, Written::messages(&written.controller));
     assert_eq!(recording.loop_stats, Written::messages(&written.loop_stats));
     assert_eq!(recording.tf, Written::messages(&written.tf));
+    assert_eq!(recording.tcp, Written::messages(&written.tcp));
+    assert_eq!(recording.contour, Written::messages(&written.contour));
 }
 
 #[test]
@@ -186,7 +206,7 @@ fn rust_round_trip_keeps_every_value() {
             "{topic:?}"
         );
     }
-    assert_eq!(summary.messages, 2000 * 5 + 200);
+    assert_eq!(summary.messages, 2000 * 7 + 200);
     assert!(summary.chunks > 3, "{summary:?}");
     assert_eq!(summary.metadata, 1);
 }
@@ -236,6 +256,11 @@ fn read_with_python(
         // The daemon's steering topics: registered, empty in a simulation.
         topic_expectation::<pm_sim::recording::ReferenceRejectionSample>(&[], 0),
         topic_expectation::<pm_sim::recording::ParameterSample>(&[], 0),
+        topic_expectation(&written.tcp, counts(Topic::Tcp, written.tcp.len())),
+        topic_expectation(
+            &written.contour,
+            counts(Topic::Contour, written.contour.len()),
+        ),
     ]
     .into_iter()
     .collect();
@@ -244,6 +269,7 @@ fn read_with_python(
         "topics": topics,
         "metadata": expect.metadata,
         "check_pose": expect.check_pose,
+        "tool_length": Tool::default().length(),
     });
     let expect_path = file.with_extension("expect.json");
     std::fs::write(&expect_path, serde_json::to_vec(&expect).expect("json")).expect("write");
@@ -289,7 +315,7 @@ fn python_mcap_reads_and_validates_the_file() {
         check_pose: true,
     };
     let report = read_with_python(&path, &written, |_, n| n, &expect);
-    assert_eq!(report["validated"], json!(1500 * 5 + 150));
+    assert_eq!(report["validated"], json!(1500 * 7 + 150));
     assert_eq!(report["nulls"], json!(0));
     assert_eq!(report["counts"]["/controller"], json!(150));
 }
@@ -318,6 +344,30 @@ fn non_finite_values_are_null_in_json_and_nan_when_read() {
     assert_eq!(back.e_z, 0.0);
     let raw = serde_json::to_value(&diverged).expect("json");
     assert_eq!(raw["z"], Value::Null);
+    // A pose that is no pose has no tool tip: every `/tcp` value but t is NaN.
+    let home = TaskVector::new(0.7, 0.0, 0.0);
+    let lost = TcpSample::new(
+        0.25,
+        &Tool::default(),
+        &TaskVector::new(f64::NAN, 0.0, 0.0),
+        &home,
+    );
+    assert_eq!(lost.t, 0.25);
+    assert!(
+        [
+            lost.x,
+            lost.y,
+            lost.z,
+            lost.x_d,
+            lost.y_d,
+            lost.z_d,
+            lost.tip_error,
+            lost.axis_error
+        ]
+        .iter()
+        .all(|v| v.is_nan()),
+        "{lost:?}"
+    );
 
     let written = Written {
         task: vec![(250_000_000, diverged)],
@@ -614,7 +664,7 @@ fn frame_transform_schema_has_foxglove_layout() {
 /// the daemon and the Python package rely on.
 #[test]
 fn signal_schemas_are_named_documented_scalars() {
-    let expected_fields: [(Topic, &[&str]); 5] = [
+    let expected_fields: [(Topic, &[&str]); 7] = [
         (
             Topic::Task,
             &[
@@ -676,6 +726,24 @@ fn signal_schemas_are_named_documented_scalars() {
                 "latency_ns",
                 "overruns",
             ],
+        ),
+        (
+            Topic::Tcp,
+            &[
+                "t",
+                "x",
+                "y",
+                "z",
+                "x_d",
+                "y_d",
+                "z_d",
+                "tip_error",
+                "axis_error",
+            ],
+        ),
+        (
+            Topic::Contour,
+            &["t", "phase_d", "phase", "contour", "deviation"],
         ),
     ];
     for (topic, fields) in expected_fields {

@@ -11,7 +11,9 @@
 //! does not admit, and read back as NaN (an infinity's sign is lost).
 //! Foxglove shows `null` as a gap in a plot.
 
-use pm_core::{JointVector, TaskVector, pose::Pose};
+use crate::metrics::ContourPoint;
+use pm_core::tool::{Tool, ToolTracking, tool_tracking};
+use pm_core::{JointVector, TaskVector, Vec3, pose::Pose};
 use schemars::{JsonSchema, generate::SchemaSettings};
 use serde::{Deserialize, Deserializer, Serialize, de::DeserializeOwned};
 
@@ -32,6 +34,8 @@ pub const PLATFORM_FRAME: &str = "platform";
 /// | `/tf` | `foxglove.FrameTransform` | [`FrameTransform`] |
 /// | `/reference_rejections` | `pm.ReferenceRejection` | [`ReferenceRejectionSample`] |
 /// | `/parameters` | `pm.Parameters` | [`ParameterSample`] |
+/// | `/tcp` | `pm.Tcp` | [`TcpSample`] |
+/// | `/contour` | `pm.Contour` | [`ContourSample`] |
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {
     /// Task-space pose, reference and error.
@@ -50,11 +54,15 @@ pub enum Topic {
     ReferenceRejections,
     /// Parameter updates a daemon applied or refused (issue 13).
     Parameters,
+    /// The tool tip: actual, desired, and the tool's errors (SPEC §7).
+    Tcp,
+    /// A machine-tool test's contour error (SPEC §7).
+    Contour,
 }
 
 impl Topic {
     /// Number of topics.
-    pub const COUNT: usize = 8;
+    pub const COUNT: usize = 10;
     /// Every topic, in channel-registration order.
     pub const ALL: [Self; Self::COUNT] = [
         Self::Task,
@@ -65,6 +73,8 @@ impl Topic {
         Self::Tf,
         Self::ReferenceRejections,
         Self::Parameters,
+        Self::Tcp,
+        Self::Contour,
     ];
 
     /// The MCAP channel topic, e.g. `"/task"`.
@@ -79,6 +89,8 @@ impl Topic {
             Self::Tf => "/tf",
             Self::ReferenceRejections => "/reference_rejections",
             Self::Parameters => "/parameters",
+            Self::Tcp => "/tcp",
+            Self::Contour => "/contour",
         }
     }
 
@@ -95,6 +107,8 @@ impl Topic {
             Self::Tf => "foxglove.FrameTransform",
             Self::ReferenceRejections => "pm.ReferenceRejection",
             Self::Parameters => "pm.Parameters",
+            Self::Tcp => "pm.Tcp",
+            Self::Contour => "pm.Contour",
         }
     }
 
@@ -116,6 +130,8 @@ impl Topic {
             Self::Tf => json_schema::<FrameTransform>(),
             Self::ReferenceRejections => json_schema::<ReferenceRejectionSample>(),
             Self::Parameters => json_schema::<ParameterSample>(),
+            Self::Tcp => json_schema::<TcpSample>(),
+            Self::Contour => json_schema::<ContourSample>(),
         }
     }
 
@@ -607,6 +623,97 @@ json_struct! {
 
 impl Message for ParameterSample {
     const TOPIC: Topic = Topic::Parameters;
+}
+
+json_struct! {
+    /// `/tcp` (`pm.Tcp`): the tool tip `t = p + L R e_z` (B frame, SPEC §7)
+    /// of the pose and of the reference, the tip error and the tool-axis
+    /// error.
+    pub struct TcpSample {
+        /// Time since the start of the run (s).
+        pub t: f64,
+        /// Tool tip x (m).
+        pub x: f64,
+        /// Tool tip y (m).
+        pub y: f64,
+        /// Tool tip z (m).
+        pub z: f64,
+        /// Desired tool tip x (m).
+        pub x_d: f64,
+        /// Desired tool tip y (m).
+        pub y_d: f64,
+        /// Desired tool tip z (m).
+        pub z_d: f64,
+        /// Tip error |t − t_d| (m).
+        pub tip_error: f64,
+        /// Tool-axis error: angle between R e_z and R_d e_z (rad).
+        pub axis_error: f64,
+    }
+}
+
+impl TcpSample {
+    /// The sample at time `t` (s) of the tip of `tool` at the pose `x` and
+    /// at the reference `x_d` ([`tool_tracking`]); every value but `t` NaN
+    /// (`null` in JSON) if either is no pose (a diverged run).
+    #[must_use]
+    pub fn new(t: f64, tool: &Tool, x: &TaskVector, x_d: &TaskVector) -> Self {
+        let nan = Vec3::repeat(f64::NAN);
+        let tracking = tool_tracking(tool, x, x_d).unwrap_or(ToolTracking {
+            tip: nan,
+            tip_desired: nan,
+            tip_error: f64::NAN,
+            axis_error: f64::NAN,
+        });
+        let (p, d) = (tracking.tip, tracking.tip_desired);
+        Self {
+            t,
+            x: p.x,
+            y: p.y,
+            z: p.z,
+            x_d: d.x,
+            y_d: d.y,
+            z_d: d.z,
+            tip_error: tracking.tip_error,
+            axis_error: tracking.axis_error,
+        }
+    }
+}
+
+impl Message for TcpSample {
+    const TOPIC: Topic = Topic::Tcp;
+}
+
+json_struct! {
+    /// `/contour` (`pm.Contour`): a machine-tool test's tool tip against
+    /// the reference tip path (SPEC §7, `pm_sim::machine_test`).
+    pub struct ContourSample {
+        /// Time since the start of the run (s).
+        pub t: f64,
+        /// Phase of the reference on the path, φ_d(t) (rad).
+        pub phase_d: f64,
+        /// Phase of the path point nearest the tip (rad).
+        pub phase: f64,
+        /// Contour error: distance from the tip to the path (m).
+        pub contour: f64,
+        /// Signed deviation along the path's outward normal (m).
+        pub deviation: f64,
+    }
+}
+
+impl From<&ContourPoint> for ContourSample {
+    fn from(p: &ContourPoint) -> Self {
+        Self {
+            t: p.t,
+            phase_d: p.phase_d,
+            phase: p.phase,
+            contour: p.contour,
+            deviation: p.deviation,
+        }
+    }
+}
+
+impl Message for ContourSample {
+    const TOPIC: Topic = Topic::Contour;
 }
 
 json_struct! {

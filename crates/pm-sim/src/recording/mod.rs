@@ -17,6 +17,8 @@
 //! | `/tf` | `foxglove.FrameTransform` | [`FrameTransform`] | `base` → `platform` pose |
 //! | `/reference_rejections` | `pm.ReferenceRejection` | [`ReferenceRejectionSample`] | `t`, `cycle`, `sequence`, `reason`, `index`, `value`, `limit` (pm-daemon only) |
 //! | `/parameters` | `pm.Parameters` | [`ParameterSample`] | `t`, `cycle`, `sequence`, `outcome`, `groups`, every tunable value (pm-daemon only) |
+//! | `/tcp` | `pm.Tcp` | [`TcpSample`] | `t`, `x`, `y`, `z`, `x_d`, `y_d`, `z_d` (tool tip, B frame), `tip_error`, `axis_error` |
+//! | `/contour` | `pm.Contour` | [`ContourSample`] | `t`, `phase_d`, `phase`, `contour`, `deviation` (pm-sim machine-tool tests only) |
 //!
 //! * Every message carries its time: `t` (s since the start of the run) or,
 //!   for `/tf`, Foxglove's `timestamp {sec, nsec}`. The MCAP log time of a
@@ -44,9 +46,9 @@ mod recorder;
 
 pub use error::RecordingError;
 pub use messages::{
-    BASE_FRAME, ControllerSample, ForceSample, FrameTransform, JointSample, LoopSample, Message,
-    PLATFORM_FRAME, ParameterSample, Quaternion, ReferenceRejectionSample, TaskSample, Time, Topic,
-    Vector3, json_schema,
+    BASE_FRAME, ContourSample, ControllerSample, ForceSample, FrameTransform, JointSample,
+    LoopSample, Message, PLATFORM_FRAME, ParameterSample, Quaternion, ReferenceRejectionSample,
+    TaskSample, TcpSample, Time, Topic, Vector3, json_schema,
 };
 pub use reader::{MetadataRecord, Recording, Salvaged};
 pub use recorder::{Compression, FileSummary, Recorder, RecorderOptions};

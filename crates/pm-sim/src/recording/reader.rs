@@ -10,8 +10,8 @@ use serde::de::DeserializeOwned;
 
 use super::error::RecordingError;
 use super::messages::{
-    ControllerSample, ForceSample, FrameTransform, JointSample, LoopSample, ParameterSample,
-    ReferenceRejectionSample, TaskSample, Topic,
+    ContourSample, ControllerSample, ForceSample, FrameTransform, JointSample, LoopSample,
+    ParameterSample, ReferenceRejectionSample, TaskSample, TcpSample, Topic,
 };
 use super::recorder::{MESSAGE_ENCODING, SCHEMA_ENCODING};
 
@@ -43,6 +43,10 @@ pub struct Recording {
     pub reference_rejections: Vec<ReferenceRejectionSample>,
     /// `/parameters` messages (pm-daemon).
     pub parameters: Vec<ParameterSample>,
+    /// `/tcp` messages.
+    pub tcp: Vec<TcpSample>,
+    /// `/contour` messages (pm-sim machine-tool tests).
+    pub contour: Vec<ContourSample>,
     /// Metadata records, in file order.
     pub metadata: Vec<MetadataRecord>,
     /// Message counts of channels whose topic is not a [`Topic`] (skipped).
@@ -151,6 +155,8 @@ impl Recording {
                     push(&mut recording.reference_rejections, topic, data)?;
                 }
                 Topic::Parameters => push(&mut recording.parameters, topic, data)?,
+                Topic::Tcp => push(&mut recording.tcp, topic, data)?,
+                Topic::Contour => push(&mut recording.contour, topic, data)?,
             }
         }
         // Metadata records sit between chunks; read them up to the damage.
@@ -185,6 +191,8 @@ impl Recording {
             Topic::Tf => self.tf.len(),
             Topic::ReferenceRejections => self.reference_rejections.len(),
             Topic::Parameters => self.parameters.len(),
+            Topic::Tcp => self.tcp.len(),
+            Topic::Contour => self.contour.len(),
         }
     }
 
