@@ -359,6 +359,22 @@ class SimulationResult:
     @property
     def measured_force(self) -> _F64: ...
     @property
+    def tip(self) -> _F64: ...
+    @property
+    def tip_d(self) -> _F64: ...
+    @property
+    def tip_error(self) -> _F64: ...
+    @property
+    def axis_error(self) -> _F64: ...
+    @property
+    def phase_d(self) -> _F64 | None: ...
+    @property
+    def phase(self) -> _F64 | None: ...
+    @property
+    def contour(self) -> _F64 | None: ...
+    @property
+    def deviation(self) -> _F64 | None: ...
+    @property
     def metrics(self) -> dict[str, Any]: ...
     @property
     def stopped(self) -> str | None: ...
@@ -368,10 +384,19 @@ def simulate_paper(
     mode: _Mode | None = None,
     preset: Literal["ideal", "realistic"] = "ideal",
     gains: Literal["default", "paper"] | None = None,
-    duration: float = 5.0,
+    duration: float | None = None,
     seed: int = 1,
     payload: float = 1.0,
     controller_config: HybridConfig | None = None,
+    trajectory: Literal["paper", "circle", "cone"] = "paper",
+    direction: Literal["ccw", "cw"] = "ccw",
+    radius: float | None = None,
+    tilt: float | None = None,
+    height: float | None = None,
+    feed: float | None = None,
+    ramp_time: float | None = None,
+    revolutions: int = 1,
+    tool_length: float | None = None,
 ) -> SimulationResult: ...
 
 # ---------------------------------------------------------------- control

@@ -1,24 +1,34 @@
-"""The paper's Figs 6-17 (and the force-capability maps) as PNG files.
+"""The paper's Figs 6-17 (and the force-capability maps) as PNG files, or
+the circularity plot of the machine-tool tests.
 
     python -m pmech.figures --out DIR [--duration 5] [--preset ideal]
                             [--mcap BPNN.mcap --mcap-pid PID.mcap]
                             [--capability MAP.csv]
+    python -m pmech.figures --out DIR --polar CCW.csv --polar CW.mcap
 
 Figures 6-14 come from the proposed controller's run, Figs 15-17 compare
 it with the conventional PID; the runs are simulated afresh
 (``pmech.simulate_paper``) unless recordings are given (``pmech.read_mcap``
 of ``pm-sim paper --out``). ``--capability`` draws the heat maps of
 ``pm-sim capability --out MAP.csv`` beside the conditioning of J_0.
+``--polar`` draws only ``circularity.png``: the contour deviation of each
+machine-tool test run given (``pm-sim paper --trajectory circle|cone``'s
+``--polar-csv`` or ``--out`` recording) against the phase φ of the
+reference path, magnified around the reference circle, the runs overlaid
+(both directions of a circle, say).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 
 def _pyplot() -> Any:
@@ -123,6 +133,110 @@ def capability_figures(csv: Path, out: Path) -> list[Path]:
     return [_save(fig, out, "capability.png")]
 
 
+@dataclass(frozen=True)
+class PolarRun:
+    """A machine-tool test's contour deviation over its whole revolutions
+    after the ramp (SI units).
+
+    Attributes:
+        test: ``"circle"`` or ``"cone"``.
+        direction: ``"ccw"`` or ``"cw"``.
+        phase: phase φ of the reference path's point nearest the tip (rad), (N,).
+        deviation: signed deviation along the path's outward normal (m), (N,).
+        contour: contour error, the distance to the path (m), (N,).
+    """
+
+    test: str
+    direction: str
+    phase: NDArray[np.float64]
+    deviation: NDArray[np.float64]
+    contour: NDArray[np.float64]
+
+
+def read_polar(path: str | os.PathLike[str]) -> PolarRun:
+    """The polar data of ``pm-sim paper --trajectory ... --polar-csv FILE``
+    (a ``.csv``) or of its ``--out`` recording (a ``.mcap``); for a
+    ``SimulationResult`` see ``polar_run``.
+
+    Raises:
+        ValueError: the file is not a machine-tool test's (no contour data).
+    """
+    path = Path(path)
+    if path.suffix == ".mcap":
+        import pmech
+
+        return polar_run(pmech.read_mcap(str(path)))
+    data = np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding="utf-8")
+    data = np.atleast_1d(data)
+    if data.dtype.names is None or not {"test", "direction", "phase", "deviation"} <= set(data.dtype.names):
+        raise ValueError(f"{path}: not a --polar-csv file")
+    return PolarRun(
+        test=str(data["test"][0]),
+        direction=str(data["direction"][0]),
+        phase=np.asarray(data["phase"], dtype=np.float64),
+        deviation=np.asarray(data["deviation"], dtype=np.float64),
+        contour=np.asarray(data["contour"], dtype=np.float64),
+    )
+
+
+def polar_run(run: Any) -> PolarRun:
+    """The polar data of a run (``SimulationResult`` or ``Recording`` of a
+    machine-tool test): its samples inside ``metrics["contour"]``'s window.
+
+    Raises:
+        ValueError: the run has no contour data or report.
+    """
+    report = (run.metrics or {}).get("contour")
+    if report is None or run.deviation is None:
+        raise ValueError("not a machine-tool test's run (no contour report)")
+    t = np.asarray(run.t)
+    inside = (t >= report["window_start"] - 1e-12) & (t < report["window_end"] - 1e-12)
+    return PolarRun(
+        test=report["test"],
+        direction=report["direction"],
+        phase=np.asarray(run.phase)[inside],
+        deviation=np.asarray(run.deviation)[inside],
+        contour=np.asarray(run.contour)[inside],
+    )
+
+
+def circularity_figure(runs: list[PolarRun], out: Path, name: str = "circularity.png") -> Path:
+    """The circularity plot: each run's deviation against φ, magnified
+    around a reference circle, in the view of the first run's test (a
+    circle seen from +x: φ = 0 up, increasing clockwise; a cone from +z:
+    φ = 0 along +x, increasing counter-clockwise). Returns the file."""
+    if not runs:
+        raise ValueError("circularity_figure needs at least one run")
+    plt = _pyplot()
+    out.mkdir(parents=True, exist_ok=True)
+    peak = max(float(np.nanmax(np.abs(r.deviation))) for r in runs)
+    peak = peak if peak > 0 else 1e-9
+    # The largest deviation drawn as a quarter of the reference radius.
+    radius = 1.0
+    gain = 0.25 * radius / peak
+    fig = plt.figure(figsize=(5.5, 5.5))
+    ax = fig.add_subplot(projection="polar")
+    if runs[0].test == "circle":
+        ax.set_theta_zero_location("N")
+        ax.set_theta_direction(-1)
+    circle = np.linspace(0.0, 2 * np.pi, 721)
+    ax.plot(circle, np.full_like(circle, radius), "k--", lw=0.8, label="reference")
+    for r in runs:
+        order = np.argsort(r.phase)
+        ax.plot(
+            r.phase[order],
+            radius + gain * r.deviation[order],
+            lw=1.0,
+            label=f"{r.test} {r.direction}: max {np.nanmax(r.contour) * 1e6:.2f} µm",
+        )
+    ax.set_rticks([radius - 0.25, radius, radius + 0.25])
+    ax.set_yticklabels([f"{-peak * 1e6:.2f} µm", "0", f"+{peak * 1e6:.2f} µm"])
+    ax.set_rlim(0.0, radius + 0.35)
+    ax.set_title(f"Contour deviation, magnified: the rings are 0 and ±{peak * 1e6:.2f} µm")
+    ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.15), fontsize=8)
+    return _save(fig, out, name)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line (module docs)."""
     parser = argparse.ArgumentParser(prog="python -m pmech.figures", description=__doc__.split("\n\n")[0])
@@ -132,7 +246,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mcap", type=Path, help="recording of the proposed controller (pm-sim paper --out)")
     parser.add_argument("--mcap-pid", type=Path, help="recording of the conventional PID")
     parser.add_argument("--capability", type=Path, help="CSV of pm-sim capability: also draw its heat maps")
+    parser.add_argument(
+        "--polar",
+        type=Path,
+        action="append",
+        help="a machine-tool test's --polar-csv or --out recording (repeatable): draw only the circularity plot",
+    )
     args = parser.parse_args(argv)
+    if args.polar:
+        print(circularity_figure([read_polar(p) for p in args.polar], args.out))
+        return 0
     import pmech
 
     proposed: Any

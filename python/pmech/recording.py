@@ -1,10 +1,13 @@
 """Reading pm-sim's MCAP recordings back into arrays (pure Python, ``mcap``).
 
 A recording (``pm-sim paper --out run.mcap``) holds one JSON message per
-sample on each of ``/task``, ``/joints`` and ``/forces`` (field names of
-pm-sim's ``recording::messages``: ``z, alpha, beta, z_d, ...``,
-``d1 .. d4, d1_d .. d4_d``, ``f1 .. f4, f1_d .. f4_d, f4_meas``) and, once
-finished, a ``metrics`` metadata record ``{"json": <the metrics JSON>}``.
+sample on each of ``/task``, ``/joints``, ``/forces`` and ``/tcp`` (field
+names of pm-sim's ``recording::messages``: ``z, alpha, beta, z_d, ...``,
+``d1 .. d4, d1_d .. d4_d``, ``f1 .. f4, f1_d .. f4_d, f4_meas``,
+``x, y, z, x_d, y_d, z_d, tip_error, axis_error``), for a machine-tool test
+(``--trajectory circle|cone``) also on ``/contour`` (``phase_d, phase,
+contour, deviation``), and, once finished, a ``metrics`` metadata record
+``{"json": <the metrics JSON>}``.
 ``read_mcap`` returns the arrays under the names of ``SimulationResult``.
 JSON round-trips float64 exactly, so a recording reads back bit for bit
 equal to the run (a non-finite value is written as ``null`` and reads back
@@ -24,6 +27,7 @@ from numpy.typing import NDArray
 __all__ = ["Recording", "read_mcap"]
 
 _TOPICS = ("/task", "/joints", "/forces")
+_TOOL_TOPICS = ("/tcp", "/contour")
 _LIMBS = range(1, 5)
 
 
@@ -40,6 +44,17 @@ class Recording:
         command: commanded forces Gamma (N), (N, 4).
         desired_forces: desired forces tau_d (N), (N, 4).
         measured_force: limb 4's force reading (N), (N,).
+        tip: the tool tip of the pose (B frame, m), (N, 3); NaN where the
+            recording has no ``/tcp`` (one written before the tool tip was
+            recorded).
+        tip_d: the reference's tool tip (m), (N, 3).
+        tip_error: tool-tip error (m), (N,).
+        axis_error: tool-axis error (rad), (N,).
+        phase_d: a machine-tool test's reference phase (rad), (N,); None
+            without ``/contour``.
+        phase: phase of the path point nearest the tip (rad), (N,), or None.
+        contour: contour error (m), (N,), or None.
+        deviation: its signed outward-normal component (m), (N,), or None.
         metrics: the run's metrics (the ``metrics`` metadata record), or None
             if the file has none (a recording that was not finished).
         stopped: always None (a recording does not say why a run stopped).
@@ -53,13 +68,21 @@ class Recording:
     command: NDArray[np.float64]
     desired_forces: NDArray[np.float64]
     measured_force: NDArray[np.float64]
+    tip: NDArray[np.float64]
+    tip_d: NDArray[np.float64]
+    tip_error: NDArray[np.float64]
+    axis_error: NDArray[np.float64]
+    phase_d: NDArray[np.float64] | None
+    phase: NDArray[np.float64] | None
+    contour: NDArray[np.float64] | None
+    deviation: NDArray[np.float64] | None
     metrics: dict[str, Any] | None
     stopped: str | None
 
 
 def _collect(reader: Any, messages: dict[str, list[dict[str, Any]]], metrics: list[dict[str, Any]]) -> None:
-    """Appends every message of the three topics and the metrics record, in file order."""
-    for _schema, channel, message in reader.iter_messages(topics=list(_TOPICS), log_time_order=False):
+    """Appends every message of the run's topics and the metrics record, in file order."""
+    for _schema, channel, message in reader.iter_messages(topics=list(_TOPICS + _TOOL_TOPICS), log_time_order=False):
         messages[channel.topic].append(json.loads(message.data))
     for record in reader.iter_metadata():
         if record.name == "metrics" and "json" in record.metadata:
@@ -69,12 +92,12 @@ def _collect(reader: Any, messages: dict[str, list[dict[str, Any]]], metrics: li
 def _read(stream: BinaryIO) -> tuple[dict[str, list[dict[str, Any]]], dict[str, Any] | None]:
     from mcap.reader import NonSeekingReader, make_reader
 
-    messages: dict[str, list[dict[str, Any]]] = {topic: [] for topic in _TOPICS}
+    messages: dict[str, list[dict[str, Any]]] = {topic: [] for topic in _TOPICS + _TOOL_TOPICS}
     metrics: list[dict[str, Any]] = []
     try:
         _collect(make_reader(stream), messages, metrics)
     except Exception:  # noqa: BLE001 - a truncated file has no summary: read it front to back
-        messages = {topic: [] for topic in _TOPICS}
+        messages = {topic: [] for topic in _TOPICS + _TOOL_TOPICS}
         metrics = []
         stream.seek(0)
         try:
@@ -118,10 +141,20 @@ def read_mcap(path: str | os.PathLike[str]) -> Recording:
     """
     with open(path, "rb") as stream:
         messages, metrics = _read(stream)
-    if not any(messages.values()):
+    if not any(messages[topic] for topic in _TOPICS):
         raise ValueError(f"{os.fspath(path)}: no /task, /joints or /forces messages (not a pm-sim recording?)")
-    n = min(len(rows) for rows in messages.values())
-    task, joints, forces = (messages[topic][:n] for topic in _TOPICS)
+    present = [topic for topic in _TOPICS + _TOOL_TOPICS if messages[topic] or topic in _TOPICS]
+    n = min(len(messages[topic]) for topic in present)
+    task, joints, forces, tcp, contour = (messages[topic][:n] for topic in _TOPICS + _TOOL_TOPICS)
+    if tcp:
+        tip, tip_d = _column(tcp, ["x", "y", "z"]), _column(tcp, ["x_d", "y_d", "z_d"])
+        tip_error, axis_error = _column(tcp, ["tip_error", "axis_error"]).T
+    else:
+        tip = tip_d = np.full((n, 3), np.nan)
+        tip_error = axis_error = np.full(n, np.nan)
+    paths: list[NDArray[np.float64] | None] = [None] * 4
+    if contour:
+        paths = list(_column(contour, ["phase_d", "phase", "contour", "deviation"]).T)
     return Recording(
         t=_column(task, ["t"])[:, 0],
         task=_column(task, ["z", "alpha", "beta"]),
@@ -131,6 +164,14 @@ def read_mcap(path: str | os.PathLike[str]) -> Recording:
         command=_column(forces, [f"f{i}" for i in _LIMBS]),
         desired_forces=_column(forces, [f"f{i}_d" for i in _LIMBS]),
         measured_force=_column(forces, ["f4_meas"])[:, 0],
+        tip=tip,
+        tip_d=tip_d,
+        tip_error=tip_error,
+        axis_error=axis_error,
+        phase_d=paths[0],
+        phase=paths[1],
+        contour=paths[2],
+        deviation=paths[3],
         metrics=metrics,
         stopped=None,
     )

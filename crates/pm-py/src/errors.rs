@@ -8,7 +8,7 @@
 //!     ├── KinematicsError   pm_core::KinematicsError: pose, IK, Jacobians, FK
 //!     ├── DynamicsError     pm_core::DynamicsError: M, C, N, task force, forward dynamics
 //!     ├── DistributionError pm_core::DistributionError: minimum-norm and bounded τ
-//!     ├── SimulationError   pm_sim::scenario::SimError: a run that cannot start
+//!     ├── SimulationError   pm_sim::scenario::SimError, pm_core::TrajectoryError: a run that cannot start
 //!     ├── ControlError      pm_core::control::ControlError: a controller configuration out of range
 //!     ├── ControllerFault   pm_core::control::hybrid::Fault: a sample that produced no command
 //!     └── CalibrationError  pm_sim::calibration::CalibrationError: a calibration set that cannot be used
@@ -73,7 +73,8 @@ pyo3::create_exception!(
     SimulationError,
     PmechError,
     "A simulation that cannot start (pm_sim::scenario::SimError): an invalid controller\n\
-     or plant configuration, or a duration that is not finite and positive. A run that\n\
+     or plant configuration, a duration that is not finite and positive, or a machine-tool\n\
+     test out of range or out of reach (pm_core::TrajectoryError). A run that\n\
      goes unstable is not an error: see SimulationResult.stopped and metrics['stable']."
 );
 
@@ -153,6 +154,13 @@ impl CoreError for pm_core::DistributionError {
 }
 
 impl CoreError for pm_sim::scenario::SimError {
+    fn exception(message: String) -> PyErr {
+        SimulationError::new_err(message)
+    }
+}
+
+/// A machine-tool test that cannot run: the simulation cannot start.
+impl CoreError for pm_core::TrajectoryError {
     fn exception(message: String) -> PyErr {
         SimulationError::new_err(message)
     }

@@ -1,17 +1,22 @@
 //! The paper's simulation (§6) from Python (pm_sim::scenario): one run of
 //! `paper_scenario` + `run`, the same scenario as the `pm-sim paper` command
-//! with the same options, with the GIL released.
+//! with the same options, with the GIL released; or, with `trajectory`, a
+//! machine-tool test (SPEC §7, pm_sim::machine_test::run_test).
 
 use numpy::PyArrayDyn;
 use pm_core::control::hybrid::PositionLaw;
-use pm_core::{JointVector, TaskVector};
+use pm_core::tool::{Tool, tool_tracking};
+use pm_core::trajectory::Direction;
+use pm_core::{JointVector, Real, TaskVector, Vec3};
+use pm_sim::machine_test::{MachineTest, TestKind, TestSettings, run_test};
+use pm_sim::metrics::ContourPoint;
 use pm_sim::scenario::{ControllerKind, GainSet, Preset, RunResult, paper_scenario, run};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 use crate::array::{repr_fields, write, write_scalars};
 use crate::control::{MODES, PyHybridConfig};
-use crate::errors::{PmechError, guarded, to_py_err};
+use crate::errors::{PmechError, SimulationError, guarded, to_py_err};
 
 /// One run of the simulator as arrays, one row per controller period
 /// (pm_sim::scenario::RunResult). Returned by ``simulate_paper`` (and, with
@@ -42,6 +47,35 @@ pub(crate) struct PySimulationResult {
     /// Limb 4's force reading (N): (N,).
     #[pyo3(get)]
     measured_force: Py<PyAny>,
+    /// The tool tip t = p + L R e_z of the true pose (B frame, m; SPEC
+    /// §7): (N, 3).
+    #[pyo3(get)]
+    tip: Py<PyArrayDyn<f64>>,
+    /// The reference's tool tip (m): (N, 3).
+    #[pyo3(get)]
+    tip_d: Py<PyArrayDyn<f64>>,
+    /// Tool-tip error |t − t_d| (m): (N,).
+    #[pyo3(get)]
+    tip_error: Py<PyAny>,
+    /// Tool-axis error, the angle between R e_z and R_d e_z (rad): (N,).
+    #[pyo3(get)]
+    axis_error: Py<PyAny>,
+    /// A machine-tool test's reference phase φ_d(t) (rad): (N,); None for
+    /// the paper's trajectory.
+    #[pyo3(get)]
+    phase_d: Option<Py<PyAny>>,
+    /// Phase of the reference path's point nearest the tip (rad): (N,), or
+    /// None.
+    #[pyo3(get)]
+    phase: Option<Py<PyAny>>,
+    /// Contour error, the tip's distance to the reference path (m): (N,),
+    /// or None.
+    #[pyo3(get)]
+    contour: Option<Py<PyAny>>,
+    /// Its signed component along the path's outward normal (m): (N,), or
+    /// None.
+    #[pyo3(get)]
+    deviation: Option<Py<PyAny>>,
     /// The run's metrics (pm_sim::metrics::Metrics), the same dict as the
     /// JSON of ``pm-sim paper --metrics-json``.
     #[pyo3(get)]
@@ -68,8 +102,34 @@ impl PySimulationResult {
 }
 
 impl PySimulationResult {
-    fn new(py: Python<'_>, result: &RunResult) -> PyResult<Self> {
+    /// The arrays of `result`, its tool tip of `tool`, and a test's contour
+    /// `points` (one per sample).
+    fn new(
+        py: Python<'_>,
+        result: &RunResult,
+        tool: &Tool,
+        points: Option<&[ContourPoint]>,
+    ) -> PyResult<Self> {
         let s = &result.samples;
+        let nan = Vec3::repeat(Real::NAN);
+        let tools: Vec<_> = s
+            .iter()
+            .map(|s| tool_tracking(tool, &s.task, &s.reference.position).ok())
+            .collect();
+        let tips = |f: fn(&pm_core::tool::ToolTracking) -> Vec3| -> Vec<Vec3> {
+            tools.iter().map(|t| t.as_ref().map_or(nan, f)).collect()
+        };
+        let errors = |f: fn(&pm_core::tool::ToolTracking) -> Real| -> Vec<Real> {
+            tools
+                .iter()
+                .map(|t| t.as_ref().map_or(Real::NAN, f))
+                .collect()
+        };
+        let contour = |f: fn(&ContourPoint) -> Real| -> PyResult<Option<Py<PyAny>>> {
+            points
+                .map(|p| Ok(write_scalars(py, true, p.iter().map(f).collect())?.unbind()))
+                .transpose()
+        };
         let tasks = |f: fn(&pm_sim::scenario::Sample) -> TaskVector| -> Vec<TaskVector> {
             s.iter().map(f).collect()
         };
@@ -89,6 +149,14 @@ impl PySimulationResult {
             desired_forces: write(py, true, &joints(|s| s.desired_forces))?.unbind(),
             measured_force: write_scalars(py, true, s.iter().map(|s| s.measured_force).collect())?
                 .unbind(),
+            tip: write(py, true, &tips(|t| t.tip))?.unbind(),
+            tip_d: write(py, true, &tips(|t| t.tip_desired))?.unbind(),
+            tip_error: write_scalars(py, true, errors(|t| t.tip_error))?.unbind(),
+            axis_error: write_scalars(py, true, errors(|t| t.axis_error))?.unbind(),
+            phase_d: contour(|p| p.phase_d)?,
+            phase: contour(|p| p.phase)?,
+            contour: contour(|p| p.contour)?,
+            deviation: contour(|p| p.deviation)?,
             metrics: metrics.unbind(),
             stopped: result.stopped.map(|s| s.to_string()),
         })
@@ -113,8 +181,11 @@ pub(crate) fn choose<T: Copy>(what: &str, name: &str, choices: &[(&str, T)]) -> 
 /// The plant's parameters for a payload factor: the paper's, with the
 /// platform mass and inertia scaled (as `pm-sim paper --payload`).
 /// Runs the paper's scenario (§6: trajectory eq 44 at 1 ms) with the GIL
-/// released (pm_sim::scenario::paper_scenario and run). The same options
-/// give the same run as ``pm-sim paper`` (bit for bit, same metrics).
+/// released (pm_sim::scenario::paper_scenario and run), or with
+/// ``trajectory="circle"`` or ``"cone"`` a machine-tool test (SPEC §7,
+/// pm_sim::machine_test::run_test) whose contour report is
+/// ``metrics["contour"]``. The same options give the same run as
+/// ``pm-sim paper`` (bit for bit, same metrics).
 ///
 /// Args:
 ///     controller: ``"bpnn"`` (the paper's BP-network PID, the default) or
@@ -133,6 +204,22 @@ pub(crate) fn choose<T: Copy>(what: &str, name: &str, choices: &[(&str, T)]) -> 
 ///         controller, mode and gains name (which must then be left out):
 ///         how to change a gain. The metrics are labelled with its position
 ///         law and mode.
+///     trajectory: ``"paper"`` (eq 44, the default), ``"circle"`` or
+///         ``"cone"`` (SPEC §7).
+///     direction: a test's sense, ``"ccw"`` (default) or ``"cw"`` (the
+///         circle seen from +x, the cone from +z).
+///     radius: the circle's radius ρ (m; None: 0.02).
+///     tilt: the cone's tilt θ of the tool axis (rad; None: 15°).
+///     height: the tests' tip height h (m; None: 0.9).
+///     feed: the tests' tip feed after the ramp (m/s; None: 2 m/min).
+///     ramp_time: the tests' ramp from rest to the feed (s; None: 0.5).
+///     revolutions: a test's whole revolutions after the ramp when
+///         duration is None.
+///     tool_length: the tool length L of the tool-tip figures (m; None:
+///         0.2).
+///
+/// The duration defaults to 5 s for the paper's trajectory and to the ramp
+/// plus ``revolutions`` for a test.
 ///
 /// Returns:
 ///     SimulationResult.
@@ -140,18 +227,29 @@ pub(crate) fn choose<T: Copy>(what: &str, name: &str, choices: &[(&str, T)]) -> 
 /// Raises:
 ///     ValueError: an unknown option name, or controller_config together
 ///         with controller, mode or gains.
-///     ParamsError: a payload that gives invalid parameters.
-///     SimulationError: the run cannot start (e.g. duration not positive).
+///     ParamsError: a payload or tool length that gives invalid parameters.
+///     SimulationError: the run cannot start (e.g. duration not positive, a
+///         test setting out of range or out of the head's reach, a test's
+///         duration shorter than the ramp and one revolution).
 #[pyfunction]
 #[pyo3(signature = (
     controller=None,
     mode=None,
     preset="ideal",
     gains=None,
-    duration=5.0,
+    duration=None,
     seed=1,
     payload=1.0,
     controller_config=None,
+    trajectory="paper",
+    direction="ccw",
+    radius=None,
+    tilt=None,
+    height=None,
+    feed=None,
+    ramp_time=None,
+    revolutions=1,
+    tool_length=None,
 ))]
 #[allow(clippy::too_many_arguments)]
 fn simulate_paper(
@@ -160,10 +258,19 @@ fn simulate_paper(
     mode: Option<&str>,
     preset: &str,
     gains: Option<&str>,
-    duration: f64,
+    duration: Option<f64>,
     seed: u64,
     payload: f64,
     controller_config: Option<&PyHybridConfig>,
+    trajectory: &str,
+    direction: &str,
+    radius: Option<f64>,
+    tilt: Option<f64>,
+    height: Option<f64>,
+    feed: Option<f64>,
+    ramp_time: Option<f64>,
+    revolutions: usize,
+    tool_length: Option<f64>,
 ) -> PyResult<PySimulationResult> {
     if controller_config.is_some() && (controller.is_some() || mode.is_some() || gains.is_some()) {
         return Err(PyValueError::new_err(
@@ -199,13 +306,60 @@ fn simulate_paper(
     let params = pm_sim::scenario::payload_params(payload).map_err(|e| to_py_err(py, &e, None))?;
     let mut scenario = paper_scenario(kind, mode, preset, gains, params, seed)
         .map_err(|e| to_py_err(py, &e, None))?;
-    scenario.duration = duration;
+    if let Some(length) = tool_length {
+        scenario.tool = Tool::new(length).map_err(|e| to_py_err(py, &e, None))?;
+    }
     if let Some(config) = controller_config {
         scenario.controller = config.0;
     }
-    let result =
-        guarded(py, true, || run(&scenario, |_| {}))?.map_err(|e| to_py_err(py, &e, None))?;
-    PySimulationResult::new(py, &result)
+    let kind = choose(
+        "trajectory",
+        trajectory,
+        &[
+            ("paper", None),
+            ("circle", Some(TestKind::Circle)),
+            ("cone", Some(TestKind::Cone)),
+        ],
+    )?;
+    let spec = TestSettings::default();
+    let settings = TestSettings {
+        direction: choose(
+            "direction",
+            direction,
+            &[("ccw", Direction::Ccw), ("cw", Direction::Cw)],
+        )?,
+        radius: radius.unwrap_or(spec.radius),
+        tilt: tilt.unwrap_or(spec.tilt),
+        height: height.unwrap_or(spec.height),
+        feed: feed.unwrap_or(spec.feed),
+        ramp_time: ramp_time.unwrap_or(spec.ramp_time),
+    };
+    let Some(kind) = kind else {
+        scenario.duration = duration.unwrap_or(5.0);
+        let result =
+            guarded(py, true, || run(&scenario, |_| {}))?.map_err(|e| to_py_err(py, &e, None))?;
+        return PySimulationResult::new(py, &result, &scenario.tool, None);
+    };
+    let test = MachineTest::new(kind, &settings, scenario.tool, &scenario.plant.params)
+        .map_err(|e| to_py_err(py, &e, None))?;
+    let ts = scenario.controller.sample_time;
+    if revolutions == 0 {
+        return Err(PyValueError::new_err("revolutions must be at least 1"));
+    }
+    let shortest = test.duration(1, ts);
+    scenario.duration = match duration {
+        None => test.duration(revolutions, ts),
+        Some(d) if d >= shortest - 1e-9 => d,
+        Some(d) => {
+            return Err(SimulationError::new_err(format!(
+                "duration {d} s: a {} test needs the ramp and one revolution, {shortest:.3} s",
+                kind.name()
+            )));
+        }
+    };
+    let run = guarded(py, true, || run_test(&scenario, &test, |_, _| {}))?
+        .map_err(|e| to_py_err(py, &e, None))?;
+    PySimulationResult::new(py, &run.result, &scenario.tool, Some(&run.points))
 }
 
 /// Adds `simulate_paper` and its result class.
