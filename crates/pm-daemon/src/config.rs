@@ -37,13 +37,24 @@
 //! # params = "params.toml"  # the controller's model: a params file (pm-sim identify), relative to the working directory; unset: the paper's
 //!
 //! [reference]
-//! source = "paper"          # "paper" (eq 44) or "external" (pm/<prefix>/reference)
+//! source = "paper"          # "paper" (eq 44), "circle" or "cone" (SPEC §7, [reference.test]), or "external" (pm/<prefix>/reference)
 //! # Checks of every external sample (crate::steering); a refused one is
 //! # reported on the status and the last accepted position is held.
 //! max_velocity = [0.08, 2.1, 2.1]      # |Ẋ_d| per coordinate (m/s, rad/s, rad/s)
 //! max_acceleration = [0.16, 4.2, 4.2]  # |Ẍ_d| per coordinate (m/s², rad/s², rad/s²)
 //! stroke_margin_m = 0.01               # IK(X_d) must stay this far inside the stroke (m)
 //! continuity_tolerance = [1e-4, 1e-3, 1e-3]  # allowed step beyond max_velocity·Δt (m, rad, rad)
+//!
+//! [reference.test]          # the machine-tool tests (SPEC §7, pm_sim::machine_test); errors quote SI values
+//! direction = "ccw"         # "ccw" or "cw" (the circle seen from +x, the cone from +z)
+//! radius_m = 0.02           # the circle's radius
+//! tilt_deg = 15.0           # the cone's tilt of the tool axis from z
+//! height_m = 0.9            # the tip height: the circle's centre, the cone's tip plane
+//! feed_m_min = 2.0          # the tip feed after the ramp
+//! ramp_s = 0.5              # from rest to the feed (a quintic ramp of the tip speed)
+//!
+//! [tool]
+//! length_m = 0.2            # the tool whose tip the metrics and the recording's /tcp follow (SPEC §7)
 //!
 //! [remote]
 //! start = "auto"            # "auto": run after the hand-shake; "on-request": wait in Ready for REQUEST_ENABLE
@@ -72,8 +83,14 @@
 //! # fifo_priority = 80      # SCHED_FIFO priority, 1–99
 //! ```
 
-use pm_core::Real;
 use pm_core::control::hybrid::HybridMode;
+use pm_core::tool::{DEFAULT_TOOL_LENGTH, Tool};
+use pm_core::trajectory::{
+    DEFAULT_CIRCLE_RADIUS, DEFAULT_FEED, DEFAULT_RAMP_TIME, DEFAULT_TEST_HEIGHT, Direction,
+    Reference, paper_trajectory,
+};
+use pm_core::{Real, TaskVector, TrajectoryError};
+use pm_sim::machine_test::{MachineTest, TestKind, TestSettings};
 use pm_sim::scenario::{ControllerKind, GainSet, Preset};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -118,6 +135,17 @@ pub enum ConfigError {
         value: String,
         /// What it must be.
         why: &'static str,
+    },
+    /// A machine-tool test (`[reference] source = "circle"` or `"cone"`)
+    /// the head cannot run: a setting out of range (its SI value quoted),
+    /// or a point out of reach.
+    #[error("configuration key `{key}`: {source}")]
+    Trajectory {
+        /// The dotted key, e.g. `reference.test.radius_m`.
+        key: &'static str,
+        /// pm-core's refusal.
+        #[source]
+        source: TrajectoryError,
     },
 }
 
@@ -338,6 +366,10 @@ impl Controller {
 pub enum ReferenceSource {
     /// The paper's trajectory (eq 44), timed by the feedback sequence.
     Paper,
+    /// The head's circle of `[reference.test]` (SPEC §7), timed alike.
+    Circle,
+    /// The head's cone of `[reference.test]` (SPEC §7), timed alike.
+    Cone,
     /// The freshest frame on `pm/<prefix>/reference` (hold the start pose
     /// until one arrives).
     External,
@@ -364,6 +396,136 @@ pub struct ReferenceConfig {
     /// Step of `X_d` from the last accepted sample allowed beyond
     /// `max_velocity · Δt` (m, rad, rad).
     pub continuity_tolerance: [Real; 3],
+    /// `[reference.test]`: the settings of the circle and the cone.
+    pub test: TestConfig,
+}
+
+/// A machine-tool test's sense of travel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DirectionName {
+    /// Counter-clockwise (the circle seen from +x, the cone from +z).
+    Ccw,
+    /// Clockwise.
+    Cw,
+}
+
+/// `[reference.test]`: the settings of `source = "circle"` and `"cone"`
+/// (SPEC §7, [`pm_sim::machine_test::TestSettings`]), in the units a
+/// machine-tool test states them; the defaults are the SPEC's.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TestConfig {
+    /// Sense of travel.
+    pub direction: DirectionName,
+    /// The circle's radius (m).
+    pub radius_m: Real,
+    /// The cone's tilt of the tool axis from z (degrees).
+    pub tilt_deg: Real,
+    /// The tip height (m).
+    pub height_m: Real,
+    /// The tip feed after the ramp (m/min).
+    pub feed_m_min: Real,
+    /// The ramp from rest to the feed (s).
+    pub ramp_s: Real,
+}
+
+impl Default for TestConfig {
+    fn default() -> Self {
+        Self {
+            direction: DirectionName::Ccw,
+            radius_m: DEFAULT_CIRCLE_RADIUS,
+            tilt_deg: 15.0,
+            height_m: DEFAULT_TEST_HEIGHT,
+            feed_m_min: DEFAULT_FEED * 60.0,
+            ramp_s: DEFAULT_RAMP_TIME,
+        }
+    }
+}
+
+impl TestConfig {
+    /// The settings in SI units.
+    #[must_use]
+    pub fn settings(&self) -> TestSettings {
+        TestSettings {
+            direction: match self.direction {
+                DirectionName::Ccw => Direction::Ccw,
+                DirectionName::Cw => Direction::Cw,
+            },
+            radius: self.radius_m,
+            tilt: self.tilt_deg.to_radians(),
+            height: self.height_m,
+            feed: self.feed_m_min / 60.0,
+            ramp_time: self.ramp_s,
+        }
+    }
+}
+
+/// The key of `[reference.test]` that a [`TrajectoryError`] is about.
+fn test_key(e: &TrajectoryError) -> &'static str {
+    let name = match e {
+        TrajectoryError::NotFinite { name } | TrajectoryError::OutOfRange { name, .. } => name,
+        _ => "",
+    };
+    match name {
+        "radius" => "reference.test.radius_m",
+        "tilt" => "reference.test.tilt_deg",
+        "height" => "reference.test.height_m",
+        "feed" => "reference.test.feed_m_min",
+        "ramp_time" => "reference.test.ramp_s",
+        _ => "reference.test",
+    }
+}
+
+/// Where the daemon's reference comes from, resolved from `[reference]`
+/// ([`Config::trajectory`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TrajectorySource {
+    /// The paper's trajectory (eq 44).
+    Paper,
+    /// A machine-tool test, validated for the controller's model.
+    Test(MachineTest),
+    /// `pm/<prefix>/reference`.
+    External,
+}
+
+impl TrajectorySource {
+    /// The reference at trajectory time `t` (s); `None` for an external
+    /// source, whose samples the daemon receives.
+    #[must_use]
+    pub fn reference(&self, t: Real) -> Option<Reference> {
+        match self {
+            Self::Paper => Some(paper_trajectory(t)),
+            Self::Test(test) => Some(test.reference(t)),
+            Self::External => None,
+        }
+    }
+
+    /// The pose the run starts from at rest: the test's first point, else
+    /// the paper trajectory's (where an external planner starts too).
+    #[must_use]
+    pub fn start(&self) -> TaskVector {
+        match self {
+            Self::Test(test) => test.reference(0.0).position,
+            Self::Paper | Self::External => paper_trajectory(0.0).position,
+        }
+    }
+}
+
+/// `[tool]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ToolConfig {
+    /// Tool length L (m, SPEC §7).
+    pub length_m: Real,
+}
+
+impl Default for ToolConfig {
+    fn default() -> Self {
+        Self {
+            length_m: DEFAULT_TOOL_LENGTH,
+        }
+    }
 }
 
 impl Default for ReferenceConfig {
@@ -374,6 +536,7 @@ impl Default for ReferenceConfig {
             max_acceleration: [0.16, 4.2, 4.2],
             stroke_margin_m: 0.01,
             continuity_tolerance: [1e-4, 1e-3, 1e-3],
+            test: TestConfig::default(),
         }
     }
 }
@@ -519,6 +682,8 @@ pub struct Config {
     pub recording: RecordingConfig,
     /// `[realtime]`.
     pub realtime: Realtime,
+    /// `[tool]`.
+    pub tool: ToolConfig,
 }
 
 /// Largest drive cycle rate (Hz).
@@ -584,6 +749,44 @@ impl Config {
                     source,
                 }),
         }
+    }
+
+    /// The tool of `[tool]`.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming `tool.length_m`.
+    pub fn tool(&self) -> Result<Tool, ConfigError> {
+        Tool::new(self.tool.length_m).map_err(|_| ConfigError::Invalid {
+            key: "tool.length_m",
+            value: self.tool.length_m.to_string(),
+            why: "must be finite and positive (m)",
+        })
+    }
+
+    /// The reference source of `[reference]`: a test is built for the
+    /// tool of `[tool]` and checked against the controller's model.
+    ///
+    /// # Errors
+    /// [`ConfigError::Trajectory`] naming the `[reference.test]` key, and
+    /// those of [`Self::tool`] and [`Self::controller_params`].
+    pub fn trajectory(&self) -> Result<TrajectorySource, ConfigError> {
+        let kind = match self.reference.source {
+            ReferenceSource::Paper => return Ok(TrajectorySource::Paper),
+            ReferenceSource::External => return Ok(TrajectorySource::External),
+            ReferenceSource::Circle => TestKind::Circle,
+            ReferenceSource::Cone => TestKind::Cone,
+        };
+        MachineTest::new(
+            kind,
+            &self.reference.test.settings(),
+            self.tool()?,
+            &self.controller_params()?,
+        )
+        .map(TrajectorySource::Test)
+        .map_err(|source| ConfigError::Trajectory {
+            key: test_key(&source),
+            source,
+        })
     }
 
     /// The drive cycle period (ns).
@@ -727,6 +930,8 @@ impl Config {
             return Err(bad("realtime.fifo_priority", p, "must be 1–99"));
         }
         self.controller_params()?;
+        self.tool()?;
+        self.trajectory()?;
         Ok(())
     }
 }
@@ -797,6 +1002,54 @@ mod tests {
         c.validate().unwrap();
         assert_eq!(c.remote.start, Start::OnRequest);
         assert!(Config::from_toml("[remote]\nstart = \"later\"\n", Path::new("x.toml")).is_err());
+    }
+
+    #[test]
+    fn machine_tests_are_built_and_their_keys_named() {
+        let parse = |text: &str| Config::from_toml(text, Path::new("x.toml")).unwrap();
+        let c = parse("[reference]\nsource = \"cone\"\n[reference.test]\ndirection = \"cw\"\n");
+        let Ok(TrajectorySource::Test(test)) = c.trajectory() else {
+            panic!("a cone");
+        };
+        assert_eq!(test.kind(), TestKind::Cone);
+        assert_eq!(test.path().direction(), Direction::Cw);
+        let start = c.trajectory().unwrap().start();
+        assert!(
+            (start
+                - TaskVector::new(
+                    0.9 - 0.2 * 15f64.to_radians().cos(),
+                    0.0,
+                    15f64.to_radians()
+                ))
+            .amax()
+                < 1e-15
+        );
+        assert_eq!(parse("").trajectory().unwrap(), TrajectorySource::Paper);
+        for (text, key) in [
+            (
+                "[reference]\nsource = \"circle\"\n[reference.test]\nradius_m = -1.0\n",
+                "`reference.test.radius_m`",
+            ),
+            (
+                "[reference]\nsource = \"cone\"\n[reference.test]\ntilt_deg = 60.0\n",
+                "`reference.test`",
+            ),
+            (
+                "[reference]\nsource = \"cone\"\n[reference.test]\nfeed_m_min = 0.0\n",
+                "`reference.test.feed_m_min`",
+            ),
+            ("[tool]\nlength_m = 0.0\n", "`tool.length_m`"),
+        ] {
+            let e = parse(text).validate().unwrap_err().to_string();
+            assert!(e.contains(key), "{text}: {e}");
+        }
+        // A setting of the other test is not checked.
+        parse("[reference]\nsource = \"circle\"\n[reference.test]\ntilt_deg = 95.0\n")
+            .validate()
+            .unwrap();
+        assert!(
+            Config::from_toml("[reference.test]\nradius = 1.0\n", Path::new("x.toml")).is_err()
+        );
     }
 
     #[test]

@@ -43,7 +43,7 @@
 
 use crate::alloc_count::thread_allocations;
 use crate::clock::{monotonic_ns, wait_readable};
-use crate::config::{Config, ReferenceSource, SafeCommand, Start};
+use crate::config::{Config, SafeCommand, Start, TrajectorySource};
 use crate::frames::{
     CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, DriveMode, ENABLE_ALL, FrameError,
     ParameterUpdate, ReferenceInput, Rejection, RejectionReason, Request, STATUS_BRAKED,
@@ -61,7 +61,7 @@ use core::sync::atomic::{AtomicBool, Ordering};
 use iceoryx2::prelude::FileDescriptorBased;
 use pm_core::control::hybrid::{Fault, HybridConfig, HybridController, Status};
 use pm_core::inverse_kinematics::inverse_kinematics;
-use pm_core::trajectory::{Reference, paper_trajectory};
+use pm_core::trajectory::Reference;
 use pm_core::{JointVector, Params, Real, TaskVector};
 use pm_sim::scenario::static_forces;
 
@@ -124,6 +124,7 @@ pub struct Outcome {
 /// The daemon: configuration, ports, controller and the loop's state.
 pub struct Daemon<'a> {
     config: &'a Config,
+    trajectory: TrajectorySource,
     params: Params,
     period_ns: u64,
     ts: Real,
@@ -191,7 +192,8 @@ impl core::fmt::Debug for Daemon<'_> {
 
 impl<'a> Daemon<'a> {
     /// Configure: the only place that allocates. `controller` must have
-    /// `sample_time = 1 / rate`; `records` is the recording queue (if any);
+    /// `sample_time = 1 / rate`; `trajectory` is the reference source
+    /// ([`Config::trajectory`]); `records` is the recording queue (if any);
     /// `stop` is set by the signal handler.
     ///
     /// # Errors
@@ -199,16 +201,18 @@ impl<'a> Daemon<'a> {
     pub fn new(
         config: &'a Config,
         controller: HybridConfig,
+        trajectory: TrajectorySource,
         ports: DaemonPorts,
         records: Option<RecordSender>,
         stop: &'a AtomicBool,
     ) -> Result<Self, pm_core::control::ControlError> {
         let period_ns = config.period_ns();
         let ts = controller.sample_time;
-        let start = paper_trajectory(0.0).position;
+        let start = trajectory.start();
         let listener_fd = listener_fd(&ports);
         Ok(Self {
             config,
+            trajectory,
             params: controller.params,
             period_ns,
             ts,
@@ -454,19 +458,19 @@ impl<'a> Daemon<'a> {
     /// The reference a cycle without a control step (hand-shake, watchdog
     /// wake-up, stopped without feedback) reports and records: the
     /// external reference in effect (nothing is received in such a
-    /// cycle), or with the paper trajectory, which has no time outside a
-    /// step, the last pose held.
+    /// cycle), or with the daemon's own trajectory (the paper's, a test),
+    /// which has no time outside a step, the last pose held.
     fn reference_without_step(&self) -> Reference {
-        match self.config.reference.source {
-            ReferenceSource::Paper => Reference::hold(self.last_task),
-            ReferenceSource::External => self.reference.reference,
+        match self.trajectory {
+            TrajectorySource::Paper | TrajectorySource::Test(_) => Reference::hold(self.last_task),
+            TrajectorySource::External => self.reference.reference,
         }
     }
 
     fn reference_at(&mut self, t: Real) -> Reference {
-        match self.config.reference.source {
-            ReferenceSource::Paper => paper_trajectory(t),
-            ReferenceSource::External => {
+        match self.trajectory.reference(t) {
+            Some(reference) => reference,
+            None => {
                 self.receive_references();
                 self.reference.reference
             }

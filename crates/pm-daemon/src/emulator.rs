@@ -23,9 +23,11 @@
 //! drives never wait).
 //!
 //! ## Brake
-//! The drives start braked, holding the platform at rest at `X_d(0)` of the
-//! paper trajectory (the simulator's start). They release on the first
-//! command that enables all four limbs in force mode, and brake again when
+//! The drives start braked, holding the platform at rest at
+//! [`EmulatorConfig::start`]: `X_d(0)` of the daemon's reference (the
+//! simulator's start; the paper trajectory's unless told otherwise). They
+//! release on the first command that enables all four limbs in force
+//! mode, and brake again when
 //! a command clears the enable (the daemon's safe stop), when no command has
 //! arrived for `command_timeout_periods` ticks (the drives' own watchdog:
 //! the daemon died or hangs), or when the plant fails. Braked, the limbs are
@@ -51,7 +53,6 @@ use crate::record::CONSOLE_LINES;
 use crate::services::{DrivePorts, create_node, send};
 use core::sync::atomic::{AtomicBool, Ordering};
 use pm_core::control::hybrid::Measurement;
-use pm_core::trajectory::paper_trajectory;
 use pm_core::{JointVector, Params, Real, TaskVector};
 use pm_sim::console::Console;
 use pm_sim::plant::{Plant, PlantConfig};
@@ -266,6 +267,8 @@ pub struct EmulatorConfig {
     /// arrived, so no command is ever missed and a run equals
     /// `pm_sim::scenario::run` whatever the scheduling.
     pub lockstep: bool,
+    /// The pose the drives start braked at, at rest.
+    pub start: TaskVector,
 }
 
 /// What an emulator run did.
@@ -627,7 +630,7 @@ pub fn run_emulator(
     let ports = DrivePorts::open(&node, &config.prefix)?;
     let params = Params::paper();
     let plant_config = plant_preset(config.preset, params, config.seed);
-    let start: TaskVector = paper_trajectory(0.0).position;
+    let start = config.start;
     let hold = static_forces(&plant_config.params, &start).map_err(|_| EmulatorError::StartPose)?;
     let mut drives = Drives {
         config: plant_config,

@@ -16,8 +16,8 @@
 use clap::{Args, Parser, Subcommand};
 use core::sync::atomic::{AtomicBool, Ordering};
 use core::time::Duration;
-use pm_core::Params;
 use pm_core::control::hybrid::PoseSource;
+use pm_core::{Params, TaskVector};
 use pm_daemon::alloc_count::CountingAllocator;
 use pm_daemon::config::{Config, ConfigError, DriveSource, PoseSourceName, PresetName};
 use pm_daemon::daemon::{Daemon, Outcome};
@@ -142,6 +142,10 @@ struct EmulatorArgs {
     /// Frames corrupted.
     #[arg(long, default_value_t = 1)]
     inject_count: u64,
+    /// The pose the drives start braked at, `z,alpha,beta` (m, rad, rad):
+    /// the reference's first point (default: the paper trajectory's).
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    start: Option<Vec<f64>>,
     /// Fault plan (TOML, see the emulator module docs): drop, delay,
     /// duplicate, reorder, corrupt, freeze a drive, stick the force
     /// sensor, jump an encoder, stop publishing.
@@ -210,6 +214,17 @@ fn emulator(args: &EmulatorArgs) -> ExitCode {
             return ExitCode::from(EXIT_CONFIG);
         }
     };
+    let start = match args.start.as_deref() {
+        None => pm_core::trajectory::paper_trajectory(0.0).position,
+        Some(&[z, alpha, beta]) => TaskVector::new(z, alpha, beta),
+        Some(other) => {
+            say_err!(
+                "pm-daemon emulator: --start needs z,alpha,beta, got {} values",
+                other.len()
+            );
+            return ExitCode::from(EXIT_CONFIG);
+        }
+    };
     let stop = install_signal_handler();
     for warning in apply(&RealtimeRequest {
         lock_memory: args.lock_memory,
@@ -229,6 +244,7 @@ fn emulator(args: &EmulatorArgs) -> ExitCode {
         max_duration_s: args.max_duration,
         lockstep: args.lockstep,
         faults,
+        start,
     };
     match run_emulator(&config, &stop) {
         Ok(_) => ExitCode::SUCCESS,
@@ -272,7 +288,7 @@ fn load_config(args: &RunArgs) -> Result<Config, ConfigError> {
     Ok(c)
 }
 
-fn emulator_args(c: &Config) -> Vec<String> {
+fn emulator_args(c: &Config, start: &TaskVector) -> Vec<String> {
     let handshake = c.drives.handshake_timeout_s;
     let mut args: Vec<String> = vec![
         "emulator".into(),
@@ -290,6 +306,8 @@ fn emulator_args(c: &Config) -> Vec<String> {
         std::process::id().to_string(),
         "--max-duration".into(),
         (c.run.duration_s + handshake + 60.0).to_string(),
+        "--start".into(),
+        format!("{},{},{}", start[0], start[1], start[2]),
     ];
     if let Some(d) = &c.services.domain {
         args.extend(["--domain".into(), d.clone()]);
@@ -421,6 +439,8 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
     )
     .map_err(|e| format!("controller: {e}"))?;
     scenario.duration = config.run.duration_s;
+    scenario.tool = config.tool().map_err(|e| e.to_string())?;
+    let trajectory = config.trajectory().map_err(|e| e.to_string())?;
     scenario.controller.params = config.controller_params().map_err(|e| e.to_string())?;
     scenario.controller.sample_time = 1.0 / f64::from(config.run.rate_hz);
     scenario.controller.force_limit = pm_core::JointVector::repeat(c.force_limit_n);
@@ -439,7 +459,7 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
         DriveSource::External => None,
         DriveSource::Emulator => {
             let exe = std::env::current_exe().map_err(|e| format!("own executable: {e}"))?;
-            let child = ChildProcess::spawn(&exe, &emulator_args(config))
+            let child = ChildProcess::spawn(&exe, &emulator_args(config, &trajectory.start()))
                 .map_err(|e| format!("cannot start the drive emulator: {e}"))?;
             say!("pm-daemon: drive emulator started, pid {}", child.pid());
             Some(child)
@@ -456,8 +476,15 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
     }) {
         say_err!("warning: {warning}");
     }
-    let daemon = Daemon::new(config, scenario.controller, ports, Some(records), &stop)
-        .map_err(|e| format!("controller: {e}"))?;
+    let daemon = Daemon::new(
+        config,
+        scenario.controller,
+        trajectory,
+        ports,
+        Some(records),
+        &stop,
+    )
+    .map_err(|e| format!("controller: {e}"))?;
     let (outcome, records) = daemon.run();
     if let Some(r) = records {
         r.finish(metadata(config, &outcome));

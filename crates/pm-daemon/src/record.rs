@@ -5,7 +5,8 @@
 //! daemon recording reads like a simulator recording.
 //!
 //! Per recorded cycle: `/task` (the controller's estimate of X against
-//! X_d), `/joints` (measured lengths and rates against `IK(X_d)`), `/forces`
+//! X_d), `/tcp` (the tool tip of that estimate against the reference's,
+//! for the scenario's tool), `/joints` (measured lengths and rates against `IK(X_d)`), `/forces`
 //! (commanded Γ, desired τ_d, the drives' reported forces), `/controller`
 //! (state machine state, BP-network gains), `/loop` (period, jitter,
 //! compute, latency, overruns) and `/tf`; and, in the cycle they happen,
@@ -40,7 +41,8 @@ use pm_sim::console::Console;
 use pm_sim::metrics::{Metrics, MetricsAccumulator};
 use pm_sim::recording::{
     ControllerSample, FileSummary, ForceSample, FrameTransform, JointSample, LoopSample,
-    ParameterSample, Recorder, RecordingError, ReferenceRejectionSample, TaskSample, Time,
+    ParameterSample, Recorder, RecordingError, ReferenceRejectionSample, TaskSample, TcpSample,
+    Time,
 };
 use pm_sim::scenario::{Sample, Scenario};
 use std::collections::BTreeMap;
@@ -525,6 +527,10 @@ fn write(rec: &mut Recorder, r: &Record, scenario: &Scenario) -> Result<(), Reco
         rec.write(
             ns,
             &TaskSample::new(r.t, &s.task, &r.reference.position, &s.task_rate),
+        )?;
+        rec.write(
+            ns,
+            &TcpSample::new(r.t, &scenario.tool, &s.task, &r.reference.position),
         )?;
     }
     if let Some(f) = &r.feedback {
