@@ -44,9 +44,12 @@ class Recording:
         command: commanded forces Gamma (N), (N, 4).
         desired_forces: desired forces tau_d (N), (N, 4).
         measured_force: limb 4's force reading (N), (N,).
-        tip: the tool tip of the pose (B frame, m), (N, 3); NaN where the
-            recording has no ``/tcp`` (one written before the tool tip was
-            recorded).
+        metrics: the run's metrics (the ``metrics`` metadata record), or None
+            if the file has none (a recording that was not finished).
+        stopped: always None (a recording does not say why a run stopped).
+        tip: the tool tip of the pose (B frame, m), (N, 3); ``read_mcap``
+            fills it with NaN for a recording without ``/tcp`` (one written
+            before the tool tip was recorded).
         tip_d: the reference's tool tip (m), (N, 3).
         tip_error: tool-tip error (m), (N,).
         axis_error: tool-axis error (rad), (N,).
@@ -55,9 +58,6 @@ class Recording:
         phase: phase of the path point nearest the tip (rad), (N,), or None.
         contour: contour error (m), (N,), or None.
         deviation: its signed outward-normal component (m), (N,), or None.
-        metrics: the run's metrics (the ``metrics`` metadata record), or None
-            if the file has none (a recording that was not finished).
-        stopped: always None (a recording does not say why a run stopped).
     """
 
     t: NDArray[np.float64]
@@ -68,16 +68,16 @@ class Recording:
     command: NDArray[np.float64]
     desired_forces: NDArray[np.float64]
     measured_force: NDArray[np.float64]
-    tip: NDArray[np.float64]
-    tip_d: NDArray[np.float64]
-    tip_error: NDArray[np.float64]
-    axis_error: NDArray[np.float64]
-    phase_d: NDArray[np.float64] | None
-    phase: NDArray[np.float64] | None
-    contour: NDArray[np.float64] | None
-    deviation: NDArray[np.float64] | None
     metrics: dict[str, Any] | None
     stopped: str | None
+    tip: NDArray[np.float64] | None = None
+    tip_d: NDArray[np.float64] | None = None
+    tip_error: NDArray[np.float64] | None = None
+    axis_error: NDArray[np.float64] | None = None
+    phase_d: NDArray[np.float64] | None = None
+    phase: NDArray[np.float64] | None = None
+    contour: NDArray[np.float64] | None = None
+    deviation: NDArray[np.float64] | None = None
 
 
 def _collect(reader: Any, messages: dict[str, list[dict[str, Any]]], metrics: list[dict[str, Any]]) -> None:
