@@ -13,7 +13,8 @@
 //!   drives, with seeded sensors and an optional cutting load.
 //! * [`scenario`]: the paper's 5 s run (eq 43–45) on the `ideal` or
 //!   `realistic` preset, either controller and hybrid mode; [`metrics`]: its
-//!   figures of merit.
+//!   figures of merit; [`setup`]: the `pm-sim paper` options (params file,
+//!   bandwidths, compensations, plant friction) that every front end shares.
 //! * [`optimal`]: the force distribution as a QP and the force capability
 //!   as an LP, with clarabel.
 //! * [`sweep`]: sweeps and Monte Carlo over the scenario (grid axes,
@@ -44,4 +45,5 @@ pub mod pose_set;
 pub mod record;
 pub mod recording;
 pub mod scenario;
+pub mod setup;
 pub mod sweep;
