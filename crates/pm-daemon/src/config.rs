@@ -35,6 +35,14 @@
 //! force_limit_n = 2000.0    # command saturation per limb (N)
 //! pose_source = "forward-kinematics"  # or "vision"
 //! # params = "params.toml"  # the controller's model: a params file (pm-sim identify), relative to the working directory; unset: the paper's
+//! # Compensations of the machine (pm-core control::{friction, drive, observer}), as `pm-sim paper`'s options:
+//! # compensate = "all"      # "all", "none", or a list of friction, lag, delay, observer; unset: the preset's ("all" realistic, "none" ideal)
+//! # drive_time_constant_s = 0.002  # the controller's model of its drives: force-loop lag T_a (s); unset: the preset's (realistic 2 ms, ideal 0)
+//! # drive_delay_periods = 1 # ... and whole periods from a measurement to its command's hold (0–4); unset: the preset's (realistic 1, ideal 0)
+//! # bandwidth = 80.0        # closed-loop bandwidth ω of the default gain design (rad/s); unset: 80 (bpnn), 30 (pid)
+//! # observer_bandwidth = 150.0  # disturbance observer bandwidth ω_o (rad/s); unset: 150
+//! # friction_measured_weight = 0.0  # weight of the measured limb rate in the friction feed-forward (0–1); unset: 0
+//! # friction_smoothing_m_s = 0.001  # its Coulomb smoothing velocity v_s (m/s); unset: 1 mm/s
 //!
 //! [reference]
 //! source = "paper"          # "paper" (eq 44) or "external" (pm/<prefix>/reference)
@@ -71,10 +79,32 @@
 //! # cpu = 1                 # pin the loop thread
 //! # fifo_priority = 80      # SCHED_FIFO priority, 1–99
 //! ```
+//!
+//! ## The controller's compensations
+//! [`Config::scenario`] builds the controller as `pm-sim paper` does for
+//! the same options, through [`pm_sim::setup::configure_controller`]: the
+//! params file's model, the gain design's `bandwidth`, the
+//! `observer_bandwidth`, then `compensate` with the drive model
+//! (`drive_time_constant_s`, `drive_delay_periods`) and the params file's
+//! `[[friction]]` table (`ParamsFile::known_friction`: the controller's own
+//! friction, identified or nominal, never the emulator plant's). The
+//! friction feed-forward runs only with such a table and `friction` in
+//! `compensate`; `friction_measured_weight` and `friction_smoothing_m_s`
+//! configure it and are refused without it. With `gains = "paper"` no
+//! compensation runs, and `compensate` (other than `"none"`) and
+//! `bandwidth` are refused. The start-up printout and the recording's
+//! `daemon` metadata (`compensate`, `drive_time_constant_s`,
+//! `drive_delay_periods`, `observer_bandwidth`) say which run.
 
 use pm_core::Real;
-use pm_core::control::hybrid::HybridMode;
-use pm_sim::scenario::{ControllerKind, GainSet, Preset};
+use pm_core::control::ControlError;
+use pm_core::control::drive::DriveModel;
+use pm_core::control::friction::FrictionCompensation;
+use pm_core::control::hybrid::{HybridMode, PoseSource};
+use pm_core::control::observer::ObserverConfig;
+use pm_sim::params_file::ParamsFile;
+use pm_sim::scenario::{Compensations, ControllerKind, GainSet, Preset, Scenario, paper_scenario};
+use pm_sim::setup::{ControllerOptions, SetupError, configure_controller};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -288,6 +318,29 @@ pub struct Controller {
     /// ([`pm_sim::params_file`]); `None`: the paper's. The emulator's plant
     /// keeps the true model.
     pub params: Option<PathBuf>,
+    /// Which compensations run ([`Compensations::parse`]: `"all"`,
+    /// `"none"`, or a list of friction, lag, delay, observer); `None`: the
+    /// drives' preset's default ([`Compensations::default_for`]).
+    pub compensate: Option<String>,
+    /// The controller's model of its drives: force-loop time constant
+    /// `T_a` (s, ≥ 0); `None`: the preset's ([`Preset::drive_model`]).
+    pub drive_time_constant_s: Option<Real>,
+    /// The controller's model of its drives: whole periods between a
+    /// measurement and its command's hold (0 ..=
+    /// [`pm_core::control::drive::MAX_DELAY`]); `None`: the preset's.
+    pub drive_delay_periods: Option<u32>,
+    /// Closed-loop bandwidth ω of the default gain design (rad/s, > 0);
+    /// `None`: the design's default.
+    pub bandwidth: Option<Real>,
+    /// Disturbance observer bandwidth `ω_o` (rad/s, > 0); `None`: pm-core's
+    /// default.
+    pub observer_bandwidth: Option<Real>,
+    /// Weight `w` of the measured limb rate in the friction feed-forward
+    /// (0 ..= 1); `None`: 0 (desired rates only).
+    pub friction_measured_weight: Option<Real>,
+    /// Coulomb smoothing velocity `v_s` of the friction feed-forward (m/s,
+    /// ≥ 0); `None`: 1 mm/s.
+    pub friction_smoothing_m_s: Option<Real>,
 }
 
 impl Default for Controller {
@@ -299,6 +352,13 @@ impl Default for Controller {
             force_limit_n: pm_core::control::hybrid::DEFAULT_FORCE_LIMIT,
             pose_source: PoseSourceName::ForwardKinematics,
             params: None,
+            compensate: None,
+            drive_time_constant_s: None,
+            drive_delay_periods: None,
+            bandwidth: None,
+            observer_bandwidth: None,
+            friction_measured_weight: None,
+            friction_smoothing_m_s: None,
         }
     }
 }
@@ -575,15 +635,23 @@ impl Config {
     /// # Errors
     /// [`ConfigError::File`] naming `controller.params`.
     pub fn controller_params(&self) -> Result<pm_core::Params, ConfigError> {
-        match &self.controller.params {
-            None => Ok(pm_core::Params::paper()),
-            Some(p) => pm_sim::params_file::ParamsFile::read(p)
-                .map(|f| f.params)
-                .map_err(|source| ConfigError::File {
+        Ok(self
+            .controller_file()?
+            .map_or(pm_core::Params::paper(), |f| f.params))
+    }
+
+    /// `controller.params` read, if set.
+    fn controller_file(&self) -> Result<Option<ParamsFile>, ConfigError> {
+        self.controller
+            .params
+            .as_ref()
+            .map(|p| {
+                ParamsFile::read(p).map_err(|source| ConfigError::File {
                     key: "controller.params",
                     source,
-                }),
-        }
+                })
+            })
+            .transpose()
     }
 
     /// The drive cycle period (ns).
@@ -726,7 +794,15 @@ impl Config {
         {
             return Err(bad("realtime.fifo_priority", p, "must be 1–99"));
         }
-        self.controller_params()?;
+        let scenario = self.scenario()?;
+        // Whatever the keys combine to, the controller's own validation.
+        pm_core::control::hybrid::HybridController::new(scenario.controller).map_err(|e| {
+            ConfigError::Invalid {
+                key: "controller",
+                value: e.to_string(),
+                why: "is refused by the controller's validation",
+            }
+        })?;
         Ok(())
     }
 }
@@ -776,6 +852,190 @@ impl Config {
     }
 }
 
+impl Config {
+    /// The scenario the daemon runs (module docs, *The controller's
+    /// compensations*): pm-sim's paper scenario for `[controller] kind`,
+    /// `mode`, `gains` and `[drives] preset` (whose plant the emulator
+    /// runs, with `[drives] seed`), the controller configured through
+    /// [`configure_controller`] with the `[controller]` keys, at sample
+    /// time `1 / [run] rate_hz`, with `force_limit_n` and `pose_source`,
+    /// for `[run] duration_s`.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the first bad `[controller]` key of
+    /// the compensations, or [`ConfigError::File`] if `controller.params`
+    /// is unusable.
+    pub fn scenario(&self) -> Result<Scenario, ConfigError> {
+        let c = &self.controller;
+        let preset = self.drives.preset.preset();
+        let invalid = |key, value: String, why| ConfigError::Invalid { key, value, why };
+        let compensate = c
+            .compensate
+            .as_deref()
+            .map(|text| {
+                Compensations::parse(text).map_err(|_| {
+                    invalid(
+                        "controller.compensate",
+                        format!("{text:?}"),
+                        "must be \"all\", \"none\", or a list of friction, lag, delay, observer, each once",
+                    )
+                })
+            })
+            .transpose()?;
+        let nominal = preset.drive_model();
+        let drive = DriveModel {
+            time_constant: c.drive_time_constant_s.unwrap_or(nominal.time_constant),
+            delay: c.drive_delay_periods.unwrap_or(nominal.delay),
+        };
+        // The values are checked by pm-core's own validation, one key at a time.
+        let ideal = DriveModel::IDEAL;
+        if let Some(t) = c.drive_time_constant_s
+            && (DriveModel {
+                time_constant: t,
+                ..ideal
+            })
+            .validate()
+            .is_err()
+        {
+            return Err(invalid(
+                "controller.drive_time_constant_s",
+                t.to_string(),
+                "must be finite and non-negative (s)",
+            ));
+        }
+        if let Some(n) = c.drive_delay_periods
+            && (DriveModel { delay: n, ..ideal }).validate().is_err()
+        {
+            return Err(invalid(
+                "controller.drive_delay_periods",
+                n.to_string(),
+                "must be 0–4 (periods)",
+            ));
+        }
+        if let Some(w) = c.observer_bandwidth
+            && ObserverConfig::new(w).validate().is_err()
+        {
+            return Err(invalid(
+                "controller.observer_bandwidth",
+                w.to_string(),
+                "must be finite and positive (rad/s)",
+            ));
+        }
+        let file = self.controller_file()?;
+        let gains = c.gain_set();
+        let mut scenario = paper_scenario(
+            c.controller_kind(),
+            c.hybrid_mode(),
+            preset,
+            gains,
+            pm_core::Params::paper(),
+            self.drives.seed,
+        )
+        .map_err(|_| {
+            invalid(
+                "controller.gains",
+                format!("{:?}", c.gains),
+                "has no gain design for the paper's parameters",
+            )
+        })?;
+        let options = ControllerOptions {
+            params: file.as_ref(),
+            bandwidth: c.bandwidth,
+            observer_bandwidth: c.observer_bandwidth,
+            compensate,
+            drive: Some(drive),
+        };
+        let mut controller =
+            configure_controller(scenario.controller, preset, gains, &options).map_err(|e| match e {
+                SetupError::CompensateWithPaperGains => invalid(
+                    "controller.compensate",
+                    format!("{:?}", c.compensate.as_deref().unwrap_or_default()),
+                    "must be \"none\" with gains = \"paper\" (the paper's gains run without compensation)",
+                ),
+                SetupError::BandwidthWithPaperGains => invalid(
+                    "controller.bandwidth",
+                    c.bandwidth.unwrap_or(Real::NAN).to_string(),
+                    "is a knob of the default gain design, not of gains = \"paper\"",
+                ),
+                SetupError::Bandwidth(_, ControlError::InvalidConfig { name: "params" }) => {
+                    invalid(
+                        "controller.params",
+                        format!("{:?}", c.params.as_deref().unwrap_or(Path::new(""))),
+                        "gives no gain design at the design pose (for controller.bandwidth)",
+                    )
+                }
+                _ => invalid(
+                    "controller.bandwidth",
+                    c.bandwidth.unwrap_or(Real::NAN).to_string(),
+                    "must be finite and positive (rad/s)",
+                ),
+            })?;
+        self.configure_friction(&mut controller.friction)?;
+        controller.sample_time = 1.0 / Real::from(self.run.rate_hz.max(1));
+        controller.force_limit = pm_core::JointVector::repeat(c.force_limit_n);
+        controller.pose_source = match c.pose_source {
+            PoseSourceName::ForwardKinematics => PoseSource::ForwardKinematics,
+            PoseSourceName::Vision => PoseSource::Vision,
+        };
+        scenario.controller = controller;
+        scenario.duration = self.run.duration_s;
+        Ok(scenario)
+    }
+
+    /// `friction_measured_weight` and `friction_smoothing_m_s` into the
+    /// friction feed-forward `friction` (the params file's table), each
+    /// checked by pm-core's validation.
+    fn configure_friction(
+        &self,
+        friction: &mut Option<FrictionCompensation>,
+    ) -> Result<(), ConfigError> {
+        type Set = fn(&mut FrictionCompensation, Real);
+        let c = &self.controller;
+        if let Some(f) = friction
+            && f.validate().is_err()
+        {
+            return Err(ConfigError::Invalid {
+                key: "controller.params",
+                value: format!("{:?}", c.params.as_deref().unwrap_or(Path::new(""))),
+                why: "its [[friction]] table must be finite, with viscous and coulomb ≥ 0",
+            });
+        }
+        let settings: [(&'static str, Option<Real>, Set, &'static str); 2] = [
+            (
+                "controller.friction_measured_weight",
+                c.friction_measured_weight,
+                |f, w| f.measured_weight = w,
+                "must be 0–1",
+            ),
+            (
+                "controller.friction_smoothing_m_s",
+                c.friction_smoothing_m_s,
+                |f, v| f.smoothing_velocity = v,
+                "must be finite and non-negative (m/s)",
+            ),
+        ];
+        for (key, value, set, why) in settings {
+            let Some(value) = value else { continue };
+            let invalid = |why| ConfigError::Invalid {
+                key,
+                value: value.to_string(),
+                why,
+            };
+            let Some(f) = friction.as_mut() else {
+                return Err(invalid(
+                    "configures the friction feed-forward, which runs only with a [[friction]] \
+                     table in controller.params and `friction` in controller.compensate",
+                ));
+            };
+            set(f, value);
+            if f.validate().is_err() {
+                return Err(invalid(why));
+            }
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -797,6 +1057,88 @@ mod tests {
         c.validate().unwrap();
         assert_eq!(c.remote.start, Start::OnRequest);
         assert!(Config::from_toml("[remote]\nstart = \"later\"\n", Path::new("x.toml")).is_err());
+    }
+
+    /// The compensation keys: defaults of the preset, the params file's
+    /// friction table, each value checked with an error naming its key.
+    #[test]
+    fn compensation_keys_configure_the_controller() {
+        use pm_sim::setup::compensations_in;
+        let parse = |toml: &str| Config::from_toml(toml, Path::new("x.toml")).unwrap();
+        let error = |toml: &str| parse(toml).validate().unwrap_err().to_string();
+        let realistic = "[drives]\npreset = \"realistic\"\n";
+        let c = parse(realistic).scenario().unwrap().controller;
+        assert_eq!(compensations_in(&c).name(), "lag,delay,observer");
+        assert_eq!(c.drive, Preset::Realistic.drive_model());
+        let ideal = parse("").scenario().unwrap().controller;
+        assert_eq!(compensations_in(&ideal), Compensations::NONE);
+
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("params.toml");
+        let mut file = ParamsFile::of(pm_core::Params::paper());
+        file.friction[2].coulomb = 12.0;
+        file.write(&path).unwrap();
+        let with_file = format!(
+            "{realistic}[controller]\nparams = {path:?}\nfriction_measured_weight = 0.25\n\
+             friction_smoothing_m_s = 0.002\ndrive_delay_periods = 2\nobserver_bandwidth = 90.0\n"
+        );
+        let c = parse(&with_file).scenario().unwrap().controller;
+        assert_eq!(compensations_in(&c), Compensations::ALL);
+        let f = c.friction.unwrap();
+        assert_eq!(
+            (f.limbs, f.measured_weight, f.smoothing_velocity),
+            (file.friction, 0.25, 2e-3)
+        );
+        assert_eq!((c.drive.delay, c.drive.time_constant), (2, 2e-3));
+        assert_eq!(c.observer.unwrap().bandwidth, 90.0);
+        assert_eq!(c.sample_time, 1e-3);
+
+        for (toml, key) in [
+            (
+                "[controller]\ncompensate = \"friction,fast\"\n",
+                "controller.compensate",
+            ),
+            (
+                "[controller]\ngains = \"paper\"\ncompensate = \"lag\"\n",
+                "controller.compensate",
+            ),
+            (
+                "[controller]\ngains = \"paper\"\nbandwidth = 50.0\n",
+                "controller.bandwidth",
+            ),
+            ("[controller]\nbandwidth = -5.0\n", "controller.bandwidth"),
+            (
+                "[controller]\nobserver_bandwidth = 0.0\n",
+                "controller.observer_bandwidth",
+            ),
+            (
+                "[controller]\ndrive_time_constant_s = -1e-3\n",
+                "controller.drive_time_constant_s",
+            ),
+            (
+                "[controller]\ndrive_delay_periods = 5\n",
+                "controller.drive_delay_periods",
+            ),
+            // No friction table: the weight has nothing to configure.
+            (
+                "[controller]\nfriction_measured_weight = 0.5\n",
+                "controller.friction_measured_weight",
+            ),
+        ] {
+            let e = error(toml);
+            assert!(e.contains(&format!("`{key}`")), "{toml}: {e}");
+        }
+        let e = error(&with_file.replace("0.25", "1.5"));
+        assert!(
+            e.contains("`controller.friction_measured_weight`") && e.contains("0–1"),
+            "{e}"
+        );
+        let e = error(&with_file.replace("0.002", "-0.002"));
+        assert!(e.contains("`controller.friction_smoothing_m_s`"), "{e}");
+        // `none` with the paper's gains is what they run anyway.
+        parse("[controller]\ngains = \"paper\"\ncompensate = \"none\"\n")
+            .validate()
+            .unwrap();
     }
 
     #[test]

@@ -16,10 +16,9 @@
 use clap::{Args, Parser, Subcommand};
 use core::sync::atomic::{AtomicBool, Ordering};
 use core::time::Duration;
-use pm_core::Params;
-use pm_core::control::hybrid::PoseSource;
+use pm_core::control::hybrid::HybridConfig;
 use pm_daemon::alloc_count::CountingAllocator;
-use pm_daemon::config::{Config, ConfigError, DriveSource, PoseSourceName, PresetName};
+use pm_daemon::config::{Config, ConfigError, DriveSource, PresetName};
 use pm_daemon::daemon::{Daemon, Outcome};
 use pm_daemon::emulator::{
     EmulatorConfig, FaultKind, FaultPlan, FaultSpec, InjectKind, run_emulator,
@@ -31,7 +30,7 @@ use pm_daemon::record::{WriterConfig, spawn};
 use pm_daemon::services::{DaemonPorts, create_node};
 use pm_daemon::state::{State, StopReason};
 use pm_sim::metrics::Metrics;
-use pm_sim::scenario::paper_scenario;
+use pm_sim::setup::compensations_in;
 use pm_sim::{say, say_err};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -336,11 +335,37 @@ fn wait_for_drives(
     }
 }
 
-fn metadata(c: &Config, o: &Outcome) -> BTreeMap<String, String> {
+/// Which compensations the controller runs, with the drive model and
+/// observer they use.
+fn describe_controller(c: &HybridConfig) -> String {
+    let observer = c.observer.map_or(String::new(), |o| {
+        format!(", observer {} rad/s", o.bandwidth)
+    });
+    format!(
+        "controller compensations: {} (drive model T_a {} s, delay {} periods{observer})",
+        compensations_in(c).name(),
+        c.drive.time_constant,
+        c.drive.delay
+    )
+}
+
+fn metadata(c: &Config, controller: &HybridConfig, o: &Outcome) -> BTreeMap<String, String> {
     let mut m = BTreeMap::new();
     let mut put = |k: &str, v: String| {
         m.insert(k.to_owned(), v);
     };
+    put("compensate", compensations_in(controller).name());
+    put(
+        "drive_time_constant_s",
+        controller.drive.time_constant.to_string(),
+    );
+    put("drive_delay_periods", controller.drive.delay.to_string());
+    put(
+        "observer_bandwidth",
+        controller
+            .observer
+            .map_or("off".into(), |o| o.bandwidth.to_string()),
+    );
     put("state", o.state.name().into());
     put("reason", o.reason.map_or("none", StopReason::name).into());
     put("prefix", c.services.prefix.clone());
@@ -410,24 +435,8 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
         config.run.rate_hz,
         config.run.duration_s
     );
-    let c = &config.controller;
-    let mut scenario = paper_scenario(
-        c.controller_kind(),
-        c.hybrid_mode(),
-        config.drives.preset.preset(),
-        c.gain_set(),
-        Params::paper(),
-        config.drives.seed,
-    )
-    .map_err(|e| format!("controller: {e}"))?;
-    scenario.duration = config.run.duration_s;
-    scenario.controller.params = config.controller_params().map_err(|e| e.to_string())?;
-    scenario.controller.sample_time = 1.0 / f64::from(config.run.rate_hz);
-    scenario.controller.force_limit = pm_core::JointVector::repeat(c.force_limit_n);
-    scenario.controller.pose_source = match c.pose_source {
-        PoseSourceName::ForwardKinematics => PoseSource::ForwardKinematics,
-        PoseSourceName::Vision => PoseSource::Vision,
-    };
+    let scenario = config.scenario().map_err(|e| e.to_string())?;
+    say!("pm-daemon: {}", describe_controller(&scenario.controller));
     let r = &config.recording;
     let (records, writer) = spawn(WriterConfig {
         path: r.enabled.then(|| r.path.clone()),
@@ -460,7 +469,7 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
         .map_err(|e| format!("controller: {e}"))?;
     let (outcome, records) = daemon.run();
     if let Some(r) = records {
-        r.finish(metadata(config, &outcome));
+        r.finish(metadata(config, &scenario.controller, &outcome));
     }
     let written = writer.join().map_err(|_| "the recording thread panicked")?;
     if let Some(c) = child {
