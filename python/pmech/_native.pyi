@@ -646,6 +646,9 @@ class Live:
         amplification: _F64 | None = None,
         force_bounds: _F64 | None = None,
         force_limit: _F64 | None = None,
+        friction: _F64 | None = ...,
+        friction_smoothing: float | None = None,
+        friction_measured_weight: float | None = None,
     ) -> int: ...
     def wait_parameters(self, sequence: int, timeout: float | None = 5.0) -> int: ...
     def enable(self, timeout: float | None = 5.0) -> None: ...

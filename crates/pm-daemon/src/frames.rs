@@ -16,6 +16,20 @@
 //!   ([`crate::clock::monotonic_ns`]) when the frame was made. The daemon and
 //!   the emulator run on one host, so the two clocks are the same clock.
 //!
+//! ## Layout changes
+//! A frame whose layout changes gets a new type name (`…::v2`): iceoryx2
+//! refuses to open a service whose payload type name differs from its
+//! creator's, so a client built against the old layout fails to connect
+//! instead of misreading the new one. [`WIRE_VERSION`] stays the version of
+//! the common header fields.
+//! * `pm::DaemonStatus::v2` (issue 13): the steering counters and
+//!   rejections.
+//! * `pm::ParameterUpdate::v2` (issue 19): the friction group
+//!   ([`PARAM_FRICTION`]: [`ParameterUpdate::friction_enabled`],
+//!   [`ParameterUpdate::friction`], [`ParameterUpdate::friction_smoothing`],
+//!   [`ParameterUpdate::friction_measured_weight`]) appended after
+//!   `force_limit`.
+//!
 //! ## Sign conventions
 //! Forces are along each limb's unit direction `s_i`, positive pushing the
 //! platform away from the base (SPEC §2); rates are `ḋ_i`, positive
@@ -349,10 +363,14 @@ pub const PARAM_BP_NETWORK: u32 = 1 << 2;
 pub const PARAM_DISTRIBUTION: u32 = 1 << 3;
 /// Group bit: [`ParameterUpdate::force_limit`] (command saturation).
 pub const PARAM_FORCE_LIMIT: u32 = 1 << 4;
-/// Group bit: the friction feed-forward (not yet carried by the frame).
+/// Group bit: the friction feed-forward (pm-core `control::friction`):
+/// [`ParameterUpdate::friction_enabled`] (0: off, the other values are
+/// then ignored), [`ParameterUpdate::friction`],
+/// [`ParameterUpdate::friction_smoothing`],
+/// [`ParameterUpdate::friction_measured_weight`].
 pub const PARAM_FRICTION: u32 = 1 << 5;
 /// Every defined group bit.
-pub const PARAM_ALL: u32 = 0b1_1111;
+pub const PARAM_ALL: u32 = 0b11_1111;
 
 /// `pm/<prefix>/parameters`: a change of the controller's tunable
 /// parameters, from a client to the daemon. Only the groups whose bit is set
@@ -362,7 +380,7 @@ pub const PARAM_ALL: u32 = 0b1_1111;
 /// refuses all of it ([`DaemonStatus::parameter_rejection`]).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("pm::ParameterUpdate::v1")]
+#[type_name("pm::ParameterUpdate::v2")]
 pub struct ParameterUpdate {
     /// [`WIRE_VERSION`].
     pub version: u32,
@@ -389,6 +407,19 @@ pub struct ParameterUpdate {
     pub force_max: [f64; 4],
     /// Command saturation per limb (N, > 0).
     pub force_limit: [f64; 4],
+    /// The friction feed-forward on (1) or off (0); any other value is
+    /// refused as an undefined value ([`RejectionReason::Version`]).
+    pub friction_enabled: u32,
+    /// Reserved, zero (keeps the `f64`s aligned without implicit padding).
+    pub reserved: u32,
+    /// The controller's friction per limb 1–4: `[c_v, F_c, f_0]`, viscous
+    /// (N·s/m, ≥ 0), Coulomb (N, ≥ 0) and offset (N), of the law
+    /// `c_v ḋ + F_c tanh(ḋ / v_s) + f_0` (pm-core `friction`).
+    pub friction: [[f64; 3]; 4],
+    /// Coulomb smoothing velocity `v_s` (m/s, ≥ 0; 0 for `sign`).
+    pub friction_smoothing: f64,
+    /// Weight `w` of the measured limb rate against the desired one (0–1).
+    pub friction_measured_weight: f64,
 }
 
 impl ParameterUpdate {
@@ -409,6 +440,11 @@ impl ParameterUpdate {
             force_min: [0.0; 4],
             force_max: [0.0; 4],
             force_limit: [0.0; 4],
+            friction_enabled: 0,
+            reserved: 0,
+            friction: [[0.0; 3]; 4],
+            friction_smoothing: 0.0,
+            friction_measured_weight: 0.0,
         }
     }
 }
@@ -862,6 +898,16 @@ mod tests {
                 value: 9
             })
         );
+    }
+
+    /// The frames that cross the boundary have no implicit padding: each
+    /// is the sum of its fields (a layout change shows here first).
+    #[test]
+    fn parameter_update_has_no_padding() {
+        let header = 2 * size_of::<u32>() + 2 * size_of::<u64>();
+        let values = (2 + 9 + 1 + 9 + 3 * 4) * size_of::<f64>();
+        let friction = 2 * size_of::<u32>() + (12 + 2) * size_of::<f64>();
+        assert_eq!(size_of::<ParameterUpdate>(), header + values + friction);
     }
 
     #[test]

@@ -444,6 +444,7 @@ fn parameter_sample(
 ) -> ParameterSample {
     let g = &p.pid_gains;
     let a = &p.amplification;
+    let f = &p.friction;
     ParameterSample {
         t: r.t,
         cycle: r.cycle,
@@ -486,6 +487,21 @@ fn parameter_sample(
         force_limit_2: p.force_limit[1],
         force_limit_3: p.force_limit[2],
         force_limit_4: p.force_limit[3],
+        friction_enabled: p.friction_enabled,
+        friction_viscous_1: f[0][0],
+        friction_viscous_2: f[1][0],
+        friction_viscous_3: f[2][0],
+        friction_viscous_4: f[3][0],
+        friction_coulomb_1: f[0][1],
+        friction_coulomb_2: f[1][1],
+        friction_coulomb_3: f[2][1],
+        friction_coulomb_4: f[3][1],
+        friction_offset_1: f[0][2],
+        friction_offset_2: f[1][2],
+        friction_offset_3: f[2][2],
+        friction_offset_4: f[3][2],
+        friction_smoothing: p.friction_smoothing,
+        friction_measured_weight: p.friction_measured_weight,
     }
 }
 

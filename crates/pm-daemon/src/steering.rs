@@ -27,8 +27,9 @@
 //!    step, limit: the allowed step).
 //!
 //! ## Parameter updates ([`parameter_tuning`])
-//! Version, defined group bits and an increasing sequence are checked
-//! here; the values by pm-core's own validation
+//! Version, defined group bits (and a defined
+//! [`ParameterUpdate::friction_enabled`]) and an increasing sequence are
+//! checked here; the values by pm-core's own validation
 //! ([`pm_core::control::hybrid::HybridController::retune`]): a group out of
 //! range, or one that does not fit the running position law (PID gains for
 //! the BP-network controller, BP-network settings for the PID), refuses the
@@ -63,10 +64,12 @@ use crate::frames::{
 use crate::state::State;
 use nalgebra::Vector3;
 use pm_core::control::bp_network::Amplification;
+use pm_core::control::friction::FrictionCompensation;
 use pm_core::control::hybrid::{DesiredForces, HybridConfig, PositionLaw};
 use pm_core::control::pid::PidGains;
 use pm_core::control::tuning::{RetuneError, Tuning, TuningGroup};
 use pm_core::distribution::ForceBounds;
+use pm_core::friction::LimbFriction;
 use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::trajectory::Reference;
 use pm_core::{JointVector, Params, Real, TaskVector};
@@ -231,9 +234,14 @@ pub const fn group_bit(group: TuningGroup) -> u32 {
 /// `force_min` and `force_max` all zero select the minimum-norm
 /// distribution, anything else the bounded one.
 ///
+/// The friction group ([`PARAM_FRICTION`]) switches the feed-forward off
+/// (`friction_enabled` 0) or sets it to the frame's per-limb values,
+/// smoothing velocity and measured-rate weight.
+///
 /// # Errors
-/// [`RejectionReason::Version`] (wrong version, or an undefined group bit:
-/// index = the bits), [`RejectionReason::Sequence`].
+/// [`RejectionReason::Version`] (wrong version, an undefined group bit:
+/// index = the bits; a `friction_enabled` other than 0 or 1: index =
+/// [`PARAM_FRICTION`], value = it), [`RejectionReason::Sequence`].
 pub fn parameter_tuning(update: &ParameterUpdate, last: Option<u64>) -> Result<Tuning, Rejection> {
     let refuse = |reason, index, value: Real, limit: Real| {
         rejection(update.sequence, reason, index, value, limit)
@@ -254,6 +262,15 @@ pub fn parameter_tuning(update: &ParameterUpdate, last: Option<u64>) -> Result<T
             Real::NAN,
         ));
     }
+    let has = |bit| update.groups & bit != 0;
+    if has(PARAM_FRICTION) && update.friction_enabled > 1 {
+        return Err(refuse(
+            RejectionReason::Version,
+            PARAM_FRICTION,
+            Real::from(update.friction_enabled),
+            1.0,
+        ));
+    }
     if let Some(last) = last
         && update.sequence <= last
     {
@@ -264,7 +281,6 @@ pub fn parameter_tuning(update: &ParameterUpdate, last: Option<u64>) -> Result<T
             last as Real,
         ));
     }
-    let has = |bit| update.groups & bit != 0;
     let u = update;
     Ok(Tuning {
         force_law: has(PARAM_FORCE_LAW).then_some((u.force_kv, u.force_ki)),
@@ -291,7 +307,17 @@ pub fn parameter_tuning(update: &ParameterUpdate, last: Option<u64>) -> Result<T
             }
         }),
         force_limit: has(PARAM_FORCE_LIMIT).then(|| JointVector::from(u.force_limit)),
-        friction: None,
+        friction: has(PARAM_FRICTION).then(|| {
+            (u.friction_enabled == 1).then(|| FrictionCompensation {
+                limbs: u.friction.map(|[viscous, coulomb, offset]| LimbFriction {
+                    viscous,
+                    coulomb,
+                    offset,
+                }),
+                smoothing_velocity: u.friction_smoothing,
+                measured_weight: u.friction_measured_weight,
+            })
+        }),
     })
 }
 
@@ -333,6 +359,16 @@ pub fn parameters_in_effect(config: &HybridConfig, sequence: u64) -> ParameterUp
         DesiredForces::MinimumNorm => ([0.0; 4], [0.0; 4]),
         DesiredForces::Bounded(b) => (b.min.into(), b.max.into()),
     };
+    let (friction_enabled, friction, friction_smoothing, friction_measured_weight) =
+        match &config.friction {
+            None => (0, [[Real::NAN; 3]; 4], Real::NAN, Real::NAN),
+            Some(f) => (
+                1,
+                f.limbs.map(|l| [l.viscous, l.coulomb, l.offset]),
+                f.smoothing_velocity,
+                f.measured_weight,
+            ),
+        };
     ParameterUpdate {
         version: WIRE_VERSION,
         groups: PARAM_ALL & !(PARAM_PID_GAINS | PARAM_BP_NETWORK) | law_bit,
@@ -346,6 +382,11 @@ pub fn parameters_in_effect(config: &HybridConfig, sequence: u64) -> ParameterUp
         force_min,
         force_max,
         force_limit: config.force_limit.into(),
+        friction_enabled,
+        reserved: 0,
+        friction,
+        friction_smoothing,
+        friction_measured_weight,
     }
 }
 
@@ -555,6 +596,50 @@ mod tests {
         s.accepted(&moving, moving.reference());
         s.refused();
         assert_eq!(s.reference, Reference::hold(moving.reference().position));
+    }
+
+    /// The friction group: on with the frame's values, off, or refused
+    /// for an undefined flag; the values in effect read back as the same
+    /// tuning.
+    #[test]
+    fn the_friction_group_round_trips() {
+        let limb = |viscous, coulomb, offset| LimbFriction {
+            viscous,
+            coulomb,
+            offset,
+        };
+        let f = FrictionCompensation {
+            limbs: [
+                limb(40.0, 15.0, -1.5),
+                limb(35.0, 12.0, 0.0),
+                limb(42.0, 16.0, 2.0),
+                limb(0.0, 9.0, 0.5),
+            ],
+            smoothing_velocity: 2e-3,
+            measured_weight: 0.25,
+        };
+        let mut config = HybridConfig::proposed(Params::paper()).unwrap();
+        config.friction = Some(f);
+        let mut u = parameters_in_effect(&config, 4);
+        assert_ne!(u.groups & PARAM_FRICTION, 0);
+        u.groups = PARAM_FRICTION;
+        assert_eq!(parameter_tuning(&u, None).unwrap().friction, Some(Some(f)));
+        config.friction = None;
+        let off = parameters_in_effect(&config, 5);
+        assert_eq!(off.friction_enabled, 0);
+        assert!(off.friction_smoothing.is_nan() && off.friction[2][1].is_nan());
+        let off = ParameterUpdate::new(5, 0, PARAM_FRICTION);
+        assert_eq!(parameter_tuning(&off, None).unwrap().friction, Some(None));
+        let mut bad = ParameterUpdate::new(6, 0, PARAM_FRICTION);
+        bad.friction_enabled = 2;
+        let e = parameter_tuning(&bad, None).unwrap_err();
+        assert_eq!(
+            (e.reason, e.index, e.value),
+            (RejectionReason::Version as u32, PARAM_FRICTION, 2.0)
+        );
+        // Without the group's bit the flag is not read.
+        bad.groups = PARAM_FORCE_LAW;
+        assert_eq!(parameter_tuning(&bad, None).unwrap().friction, None);
     }
 
     #[test]

@@ -35,12 +35,13 @@ use std::time::Instant;
 use iceoryx2::prelude::ZeroCopySend;
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1};
+use pm_core::control::friction::FrictionCompensation;
 use pm_daemon::clock::{monotonic_ns, sleep_until};
 use pm_daemon::frames::{
     CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, PARAM_BP_NETWORK, PARAM_DISTRIBUTION,
-    PARAM_FORCE_LAW, PARAM_FORCE_LIMIT, PARAM_PID_GAINS, ParameterUpdate, REJECTION_NAMES,
-    REQUEST_CLEAR_FAULT, REQUEST_ENABLE, REQUEST_STOP, ReferenceInput, Rejection, RejectionReason,
-    Request, WIRE_VERSION,
+    PARAM_FORCE_LAW, PARAM_FORCE_LIMIT, PARAM_FRICTION, PARAM_PID_GAINS, ParameterUpdate,
+    REJECTION_NAMES, REQUEST_CLEAR_FAULT, REQUEST_ENABLE, REQUEST_STOP, ReferenceInput, Rejection,
+    RejectionReason, Request, WIRE_VERSION,
 };
 use pm_daemon::services::{MonitorPorts, SteeringPorts, Sub, create_node, send};
 use pm_daemon::state::{State, StopReason};
@@ -417,9 +418,9 @@ impl StreamState {
     }
 }
 
-/// Work for the steering thread.
+/// Work for the steering thread (an update boxed: the frame is 408 bytes).
 enum Job {
-    Parameters(ParameterUpdate, SyncSender<Result<(), String>>),
+    Parameters(Box<ParameterUpdate>, SyncSender<Result<(), String>>),
     Request(u32, SyncSender<Result<u64, String>>),
     Reference(Trajectory, SyncSender<u64>),
 }
@@ -464,7 +465,7 @@ fn steer(
         match job {
             Some(Job::Parameters(mut update, reply)) => {
                 update.timestamp_ns = monotonic_ns();
-                let _ = reply.send(send(&ports.parameters, update).map_err(str::to_owned));
+                let _ = reply.send(send(&ports.parameters, *update).map_err(str::to_owned));
             }
             Some(Job::Request(kind, reply)) => {
                 request_sequence += 1;
@@ -976,6 +977,26 @@ fn rows<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> [[f
     core::array::from_fn(|r| core::array::from_fn(|c| m[(r, c)]))
 }
 
+/// `set_parameters`' `friction`: not given (the group is not sent), `None`
+/// (the feed-forward off) or an array (on with these values).
+enum FrictionArg<'py> {
+    NotGiven,
+    Off,
+    On(Bound<'py, PyAny>),
+}
+
+impl<'a, 'py> FromPyObject<'a, 'py> for FrictionArg<'py> {
+    type Error = PyErr;
+
+    fn extract(obj: pyo3::Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        Ok(if obj.is_none() {
+            Self::Off
+        } else {
+            Self::On(obj.to_owned())
+        })
+    }
+}
+
 #[pymethods]
 impl PyLive {
     #[new]
@@ -1467,16 +1488,24 @@ impl PyLive {
     /// ``pid_gains`` (3, 3) (joint PID, rows limbs 1–3: Kp, Ki, Kd),
     /// ``learning_rate`` + ``amplification`` (3, 3) (the BP network; both),
     /// ``force_bounds`` (2, 4) (rows min, max per limb; all zero: minimum
-    /// norm), ``force_limit`` (4,). The daemon validates the whole update
-    /// with the controller's own checks and applies it at a cycle boundary
-    /// or refuses all of it (``wait_parameters``).
+    /// norm), ``force_limit`` (4,), ``friction`` (the friction feed-forward:
+    /// a (4, 3) array, rows limbs 1–4, columns viscous c_v (N·s/m), Coulomb
+    /// F_c (N), offset f_0 (N), with ``friction_smoothing`` v_s (m/s,
+    /// default 1 mm/s) and ``friction_measured_weight`` w (0–1, default 0),
+    /// as ``HybridConfig.friction``; or None to switch it off). The daemon
+    /// validates the whole update with the controller's own checks and
+    /// applies it at a cycle boundary or refuses all of it
+    /// (``wait_parameters``).
     ///
     /// Raises:
     ///     ValueError: no group given, half a group, wrong shapes, a value
-    ///         that is not finite.
+    ///         that is not finite, ``friction_smoothing`` or
+    ///         ``friction_measured_weight`` without a ``friction`` array.
     ///     LiveError: steering is held by another client.
     #[pyo3(signature = (*, force_kv=None, force_ki=None, pid_gains=None, learning_rate=None,
-                        amplification=None, force_bounds=None, force_limit=None))]
+                        amplification=None, force_bounds=None, force_limit=None,
+                        friction=FrictionArg::NotGiven, friction_smoothing=None,
+                        friction_measured_weight=None))]
     #[allow(clippy::too_many_arguments, reason = "one keyword per parameter")]
     fn set_parameters(
         &self,
@@ -1488,6 +1517,9 @@ impl PyLive {
         amplification: Option<&Bound<'_, PyAny>>,
         force_bounds: Option<&Bound<'_, PyAny>>,
         force_limit: Option<&Bound<'_, PyAny>>,
+        friction: FrictionArg<'_>,
+        friction_smoothing: Option<f64>,
+        friction_measured_weight: Option<f64>,
     ) -> PyResult<u64> {
         let mut update = ParameterUpdate::new(0, 0, 0);
         match (force_kv, force_ki) {
@@ -1540,6 +1572,35 @@ impl PyLive {
             update.force_limit = finite_all("force_limit", [m[0], m[1], m[2], m[3]])?;
             update.groups |= PARAM_FORCE_LIMIT;
         }
+        let settings = friction_smoothing.is_some() || friction_measured_weight.is_some();
+        match friction {
+            FrictionArg::On(f) => {
+                let m = read_one::<4, 3>("friction", &f)?;
+                for r in rows(&m) {
+                    finite_all("friction", r)?;
+                }
+                let defaults = FrictionCompensation::new(Default::default());
+                update.friction = rows(&m);
+                update.friction_smoothing = finite(
+                    "friction_smoothing",
+                    friction_smoothing.unwrap_or(defaults.smoothing_velocity),
+                )?;
+                update.friction_measured_weight = finite(
+                    "friction_measured_weight",
+                    friction_measured_weight.unwrap_or(defaults.measured_weight),
+                )?;
+                update.friction_enabled = 1;
+                update.groups |= PARAM_FRICTION;
+            }
+            _ if settings => {
+                return Err(PyValueError::new_err(
+                    "friction_smoothing and friction_measured_weight configure the friction \
+                     feed-forward: give them with a friction array",
+                ));
+            }
+            FrictionArg::Off => update.groups |= PARAM_FRICTION,
+            FrictionArg::NotGiven => {}
+        }
         if update.groups == 0 {
             return Err(PyValueError::new_err(
                 "set_parameters needs at least one group",
@@ -1554,7 +1615,7 @@ impl PyLive {
         let (reply, answer) = std::sync::mpsc::sync_channel(1);
         steering
             .jobs
-            .send(Job::Parameters(update, reply))
+            .send(Job::Parameters(Box::new(update), reply))
             .map_err(|_| LiveError::new_err("the steering thread stopped"))?;
         drop(guard);
         py.detach(move || answer.recv())

@@ -602,6 +602,36 @@ json_struct! {
         pub force_limit_3: f64,
         /// Command saturation of limb 4 (N).
         pub force_limit_4: f64,
+        /// The friction feed-forward on (1) or off (0; its values `null`).
+        pub friction_enabled: u32,
+        /// Viscous friction `c_v` of limb 1 (N·s/m).
+        pub friction_viscous_1: f64,
+        /// Viscous friction `c_v` of limb 2 (N·s/m).
+        pub friction_viscous_2: f64,
+        /// Viscous friction `c_v` of limb 3 (N·s/m).
+        pub friction_viscous_3: f64,
+        /// Viscous friction `c_v` of limb 4 (N·s/m).
+        pub friction_viscous_4: f64,
+        /// Coulomb friction `F_c` of limb 1 (N).
+        pub friction_coulomb_1: f64,
+        /// Coulomb friction `F_c` of limb 2 (N).
+        pub friction_coulomb_2: f64,
+        /// Coulomb friction `F_c` of limb 3 (N).
+        pub friction_coulomb_3: f64,
+        /// Coulomb friction `F_c` of limb 4 (N).
+        pub friction_coulomb_4: f64,
+        /// Force offset `f_0` of limb 1 (N).
+        pub friction_offset_1: f64,
+        /// Force offset `f_0` of limb 2 (N).
+        pub friction_offset_2: f64,
+        /// Force offset `f_0` of limb 3 (N).
+        pub friction_offset_3: f64,
+        /// Force offset `f_0` of limb 4 (N).
+        pub friction_offset_4: f64,
+        /// Coulomb smoothing velocity `v_s` (m/s).
+        pub friction_smoothing: f64,
+        /// Weight of the measured limb rate in the feed-forward (0–1).
+        pub friction_measured_weight: f64,
     }
 }
 

@@ -16,7 +16,7 @@
 //! | `/loop` | `pm.Loop` | [`LoopSample`] | `t`, `cycle`, `period_ns`, `jitter_ns`, `compute_ns`, `latency_ns`, `overruns` |
 //! | `/tf` | `foxglove.FrameTransform` | [`FrameTransform`] | `base` → `platform` pose |
 //! | `/reference_rejections` | `pm.ReferenceRejection` | [`ReferenceRejectionSample`] | `t`, `cycle`, `sequence`, `reason`, `index`, `value`, `limit` (pm-daemon only) |
-//! | `/parameters` | `pm.Parameters` | [`ParameterSample`] | `t`, `cycle`, `sequence`, `outcome`, `groups`, every tunable value (pm-daemon only) |
+//! | `/parameters` | `pm.Parameters` | [`ParameterSample`] | `t`, `cycle`, `sequence`, `outcome`, `groups`, every tunable value, the friction table in effect (pm-daemon only) |
 //!
 //! * Every message carries its time: `t` (s since the start of the run) or,
 //!   for `/tf`, Foxglove's `timestamp {sec, nsec}`. The MCAP log time of a
