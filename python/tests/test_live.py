@@ -314,6 +314,40 @@ def test_gain_change_takes_effect_at_one_cycle(start) -> None:
             conn.set_parameters(force_limit=np.ones(3))
 
 
+def test_friction_update_at_rest_adds_the_offsets(start) -> None:
+    """The friction group over the wire: holding the start pose (no reference sent), the
+    desired rates are zero, so from the cycle after the switch the command grows by the
+    law's offsets f_0 (c_v 0 + F_c tanh 0 + f_0); a negative Coulomb force is refused by the
+    controller with the group's bit (PARAM_FRICTION = 32)."""
+    d = start("friction", EXTERNAL, "--rate", "500", "--duration", "4")
+    law = np.array([[40.0, 15.0, 1.5], [40.0, 15.0, -2.0], [40.0, 15.0, 0.5], [40.0, 15.0, 3.0]])
+    with d.connect() as conn:
+        wait_state(conn, "running")
+        time.sleep(0.5)
+        cycle = conn.wait_parameters(conn.set_parameters(friction=law, friction_smoothing=2e-3), timeout=10)
+        time.sleep(0.1)
+        frames = conn.latest()
+        cmd = frames["command_force"]
+        commanded = np.flatnonzero(np.isfinite(cmd).all(axis=1))
+        k = np.flatnonzero(frames["sequence"] == cycle)[0]
+        before, at, after = commanded[commanded < k][-1], k, commanded[commanded > k][0]
+        assert k in commanded
+        print(f"\nfriction on at cycle {cycle}: steps {cmd[at] - cmd[before]}, {cmd[after] - cmd[at]} N")
+        np.testing.assert_allclose(cmd[at] - cmd[before], 0.0, atol=1e-3)
+        np.testing.assert_allclose(cmd[after] - cmd[at], law[:, 2], atol=1e-3)
+        bad = law.copy()
+        bad[1, 1] = -1.0
+        with pytest.raises(live.ParameterRejected) as e:
+            conn.wait_parameters(conn.set_parameters(friction=bad), timeout=10)
+        assert e.value.reason == "invalid-parameter" and e.value.index == 32
+        with pytest.raises(ValueError, match="friction array"):
+            conn.set_parameters(friction_smoothing=1e-3)
+        with pytest.raises(ValueError, match="shape"):
+            conn.set_parameters(friction=law[:, :2].copy())
+        with pytest.raises(ValueError, match="finite"):
+            conn.set_parameters(friction=np.full((4, 3), np.nan))
+
+
 REMOTE = '[remote]\nstart = "on-request"\nallow_enable = {enable}\nallow_clear_fault = {clear}\n'
 
 

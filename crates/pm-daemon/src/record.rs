@@ -7,7 +7,7 @@
 //! Per recorded cycle: `/task` (the controller's estimate of X against
 //! X_d), `/joints` (measured lengths and rates against `IK(X_d)`), `/forces`
 //! (commanded Γ, desired τ_d, the drives' reported forces), `/controller`
-//! (state machine state, BP-network gains), `/loop` (period, jitter,
+//! (state machine state, BP-network gains, the compensations' terms), `/loop` (period, jitter,
 //! compute, latency, overruns) and `/tf`; and, in the cycle they happen,
 //! `/reference_rejections` (a refused reference sample) and `/parameters`
 //! (a parameter update applied or refused). A cycle without feedback (a
@@ -572,7 +572,8 @@ fn write(rec: &mut Recorder, r: &Record, scenario: &Scenario) -> Result<(), Reco
             scenario.labels.mode,
             state,
             gains.as_ref().filter(|_| adaptive),
-        ),
+        )
+        .with_compensation(r.status.as_ref()),
     )?;
     let t = &r.timing;
     rec.write(

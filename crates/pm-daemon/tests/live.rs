@@ -7,14 +7,17 @@ mod common;
 
 use common::{WAIT, daemon, dir_with_config, lift, unique};
 use core::time::Duration;
-use pm_core::Params;
 use pm_core::control::bp_network::Amplification;
-use pm_core::control::hybrid::{HybridConfig, PositionLaw};
+use pm_core::control::hybrid::{HybridConfig, HybridController, Measurement, PositionLaw};
+use pm_core::inverse_kinematics::inverse_kinematics;
+use pm_core::trajectory::{Reference, paper_trajectory};
+use pm_core::{JointVector, Params};
 use pm_daemon::clock::monotonic_ns;
+use pm_daemon::config::Config;
 use pm_daemon::frames::{
-    CycleFrame, DaemonStatus, DriveCommand, PARAM_BP_NETWORK, PARAM_FORCE_LAW, PARAM_PID_GAINS,
-    ParameterUpdate, REQUEST_CLEAR_FAULT, REQUEST_ENABLE, REQUEST_STOP, ReferenceInput,
-    RejectionReason, Request, WIRE_VERSION,
+    CycleFrame, DaemonStatus, DriveCommand, PARAM_BP_NETWORK, PARAM_FORCE_LAW, PARAM_FRICTION,
+    PARAM_PID_GAINS, ParameterUpdate, REQUEST_CLEAR_FAULT, REQUEST_ENABLE, REQUEST_STOP,
+    ReferenceInput, RejectionReason, Request, WIRE_VERSION,
 };
 use pm_daemon::services::{MonitorPorts, SteeringPorts, Sub, create_node, send};
 use pm_daemon::state::{State, StopReason};
@@ -356,6 +359,202 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
         (end.z_d - target).abs() < 1e-12 && (end.z - target).abs() < 5e-4,
         "{end:?}"
     );
+}
+
+/// The friction law `c_v v + F_c tanh(v / v_s) + f_0` per limb (written
+/// here, not pm-core's), `law` rows `[c_v, F_c, f_0]`.
+fn friction_law(law: &[[f64; 3]; 4], smoothing: f64, v: &JointVector) -> JointVector {
+    JointVector::from_fn(|i, _| {
+        let [c_v, f_c, f_0] = law[i];
+        c_v * v[i] + f_c * (v[i] / smoothing).tanh() + f_0
+    })
+}
+
+/// Desired limb rates of the paper trajectory at `t`, by central
+/// differences of its inverse kinematics (not through `J_0`).
+fn desired_rates(t: f64) -> JointVector {
+    let h = 1e-6;
+    let lengths = |t| {
+        inverse_kinematics(&Params::paper(), &paper_trajectory(t).position)
+            .unwrap()
+            .lengths
+    };
+    (lengths(t + h) - lengths(t - h)) / (2.0 * h)
+}
+
+/// The friction group over the wire (issue 19), on the paper trajectory
+/// at 200 Hz: an update switching the feed-forward on with a table, a
+/// smoothing velocity and a measured-rate weight is applied at a cycle
+/// boundary; one with a negative Coulomb force is refused by the
+/// controller's validation with the friction group's bit; one switching
+/// it off is applied. A twin controller without friction, fed every
+/// cycle's measurement and reference from the cycle frames, gives the
+/// daemon's command up to the switching cycle; from the cycle after it
+/// the two differ by exactly the friction law at `v = (1 − w) ḋ_d + w ḋ`
+/// (computed here), and after the switch-off by nothing again. The
+/// recording's `/parameters` carries the table in effect.
+#[test]
+fn a_friction_update_adds_the_friction_law_from_the_next_cycle() {
+    // At 200 Hz the default design (80 rad/s) saturates limbs 1 and 3 now and then,
+    // which hides the feed-forward; 30 rad/s does not.
+    let (dir, cfg) = dir_with_config(&format!("{BASE}[controller]\nbandwidth = 30.0\n"));
+    let names = unique("friction");
+    let (node, _) = create_node("test-steering", Some(&names.domain)).unwrap();
+    let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
+    let steering = SteeringPorts::open(&node, &names.prefix).unwrap();
+    let out = dir.path().join("run.mcap");
+    let mut daemon = daemon(&cfg, &names, &out, &["--duration", "2.0"]);
+    let law = [
+        [30.0, 10.0, 1.5],
+        [45.0, 20.0, -2.0],
+        [20.0, 5.0, 0.5],
+        [60.0, 12.0, 3.0],
+    ];
+    let (smoothing, weight) = (2e-3, 0.5);
+    let on = ParameterUpdate {
+        friction_enabled: 1,
+        friction: law,
+        friction_smoothing: smoothing,
+        friction_measured_weight: weight,
+        ..update(1, PARAM_FRICTION)
+    };
+    let mut bad = on;
+    bad.sequence = 2;
+    bad.friction[1][1] = -1.0;
+    let updates = [on, bad, update(3, PARAM_FRICTION)];
+    let (mut frames, mut statuses, mut sent) = (Vec::new(), Vec::new(), 0);
+    let until = Instant::now() + WAIT;
+    while daemon.wait_exit_timeout(Duration::from_millis(5)).is_none() {
+        assert!(Instant::now() < until, "the run did not end");
+        drain_all(&monitor.cycle, &mut frames);
+        drain_all(&monitor.status, &mut statuses);
+        let running = frames
+            .last()
+            .filter(|f: &&CycleFrame| f.state == State::Running as u32);
+        if let Some(f) = running
+            && sent < updates.len()
+            && f.t >= [0.5, 0.8, 1.2][sent]
+        {
+            send(&steering.parameters, updates[sent]).unwrap();
+            sent += 1;
+        }
+    }
+    drain_all(&monitor.cycle, &mut frames);
+    drain_all(&monitor.status, &mut statuses);
+    assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
+    assert_eq!(sent, 3, "the run ended early");
+    for w in frames.windows(2) {
+        assert_eq!(w[1].sequence, w[0].sequence + 1, "a cycle frame was lost");
+    }
+    let last = statuses.last().unwrap();
+    let r = last.parameter_rejection;
+    assert_eq!((last.parameter_sequence, last.parameter_rejected), (3, 1));
+    assert_eq!(
+        (r.sequence, r.reason, r.index),
+        (2, RejectionReason::InvalidParameter as u32, PARAM_FRICTION)
+    );
+    let switch = |sequence| {
+        frames
+            .iter()
+            .find(|f| f.parameter_sequence == sequence)
+            .expect("applied")
+            .sequence
+    };
+    let (on_cycle, off_cycle) = (switch(1), switch(3));
+
+    // The twin: the daemon's own controller configuration, without the update.
+    let config = Config::load(&cfg).unwrap().scenario().unwrap().controller;
+    assert!(config.friction.is_none());
+    let mut twin = HybridController::new(config).unwrap();
+    let mut with_friction: Vec<(f64, JointVector)> = Vec::new();
+    let mut without = 0;
+    let mut worst = 0.0_f64;
+    for f in frames
+        .iter()
+        .filter(|f| f.state == State::Running as u32 && f.feedback_sequence != 0)
+    {
+        let reference = Reference {
+            position: f.reference_position.into(),
+            velocity: f.reference_velocity.into(),
+            acceleration: f.reference_acceleration.into(),
+        };
+        assert_eq!(reference, paper_trajectory(f.t), "cycle {}", f.sequence);
+        let measurement = Measurement {
+            lengths: f.lengths.into(),
+            rates: f.rates.into(),
+            force: f.measured_force[3],
+            vision: None,
+        };
+        let expected = twin.step(&measurement, &reference).unwrap().forces;
+        let difference = JointVector::from(f.command_force) - expected;
+        if (on_cycle + 1..=off_cycle).contains(&f.sequence) {
+            let v = desired_rates(f.t) * (1.0 - weight) + JointVector::from(f.rates) * weight;
+            let friction = friction_law(&law, smoothing, &v);
+            let off_by = (difference - friction).amax();
+            worst = worst.max(off_by);
+            // The difference quotient's error (1e-10 m/s) through tanh's slope F_c / v_s.
+            assert!(off_by < 1e-5, "cycle {}: {difference:?}", f.sequence);
+            with_friction.push((f.t, friction));
+        } else {
+            // The force law's integral absorbs each switch (bumpless), to rounding.
+            assert!(
+                difference.amax() < 1e-9,
+                "cycle {}: {difference:?}",
+                f.sequence
+            );
+            without += 1;
+        }
+    }
+    println!(
+        "friction on at cycle {on_cycle}, off at {off_cycle}: {} cycles with the law \
+         (worst {worst:.2e} N off it), {without} without",
+        with_friction.len()
+    );
+    assert!(
+        with_friction.len() > 100 && without > 150,
+        "{} {without}",
+        with_friction.len()
+    );
+
+    let rec = pm_sim::recording::Recording::read(&out).unwrap();
+    let p = &rec.parameters;
+    assert_eq!(p.len(), 3, "{p:?}");
+    assert_eq!((p[0].outcome.as_str(), p[0].cycle), ("applied", on_cycle));
+    assert_eq!(
+        (
+            p[0].friction_enabled,
+            p[0].friction_coulomb_2,
+            p[0].friction_offset_4
+        ),
+        (1, 20.0, 3.0)
+    );
+    assert_eq!(
+        (p[0].friction_smoothing, p[0].friction_measured_weight),
+        (smoothing, weight)
+    );
+    assert_eq!(
+        (p[1].outcome.as_str(), p[1].index, p[1].friction_viscous_3),
+        ("invalid-parameter", PARAM_FRICTION, 20.0),
+        "refused: the values in effect"
+    );
+    assert_eq!(
+        (p[2].outcome.as_str(), p[2].friction_enabled),
+        ("applied", 0)
+    );
+    assert!(p[2].friction_coulomb_1.is_nan());
+    // The recorded /controller feed-forward is the same law, cycle by cycle.
+    let mut matched = 0;
+    for (t, friction) in &with_friction {
+        if let Some(c) = rec.controller.iter().find(|c| c.t == *t) {
+            let recorded = [c.friction_f1, c.friction_f2, c.friction_f3, c.friction_f4];
+            assert!(
+                (JointVector::from(recorded) - friction).amax() < 1e-5,
+                "t {t}: {recorded:?} vs {friction:?}"
+            );
+            matched += 1;
+        }
+    }
+    assert_eq!(matched, with_friction.len());
 }
 
 /// Polls the status until `until` holds for one (bounded by [`WAIT`]).

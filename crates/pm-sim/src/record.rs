@@ -4,7 +4,8 @@
 //! Per sample: `/task`, `/joints` (true lengths and rates against `IK(X_d)`),
 //! `/forces` (commanded `Γ`, desired `τ_d`, and as "measured" the forces
 //! transmitted to limbs 1–3 with limb 4's load-cell reading), `/controller`
-//! (the BP-network gains) and `/tf` (the platform pose); at the end a
+//! (the BP-network gains, the compensations' terms) and `/tf` (the
+//! platform pose); at the end a
 //! `metrics` metadata record holding the metrics JSON.
 
 use crate::metrics::Metrics;
@@ -70,7 +71,8 @@ impl RunRecorder {
         let gains = (self.controller == "bpnn").then_some(&s.status.network_gains);
         r.write(
             ns,
-            &ControllerSample::new(s.t, &self.controller, &self.mode, "running".into(), gains),
+            &ControllerSample::new(s.t, &self.controller, &self.mode, "running".into(), gains)
+                .with_compensation(Some(&s.status)),
         )?;
         if let Ok(p) = pose(&s.task) {
             r.write(

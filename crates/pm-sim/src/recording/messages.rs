@@ -11,6 +11,7 @@
 //! does not admit, and read back as NaN (an infinity's sign is lost).
 //! Foxglove shows `null` as a gap in a plot.
 
+use pm_core::control::hybrid::Status;
 use pm_core::{JointVector, TaskVector, pose::Pose};
 use schemars::{JsonSchema, generate::SchemaSettings};
 use serde::{Deserialize, Deserializer, Serialize, de::DeserializeOwned};
@@ -404,7 +405,12 @@ json_struct! {
     /// `/controller` (`pm.Controller`): which controller runs, in which state,
     /// and the BP network's current PID gains over (z, α, β) (paper eq 36),
     /// as the controller reports them; `null` (NaN) for a controller without
-    /// adaptive gains.
+    /// adaptive gains. Then the machine-tool compensations' terms of the
+    /// controller's status (pm-core `control::hybrid::Status`): the friction
+    /// feed-forward and the drive lead per limb (added to `Γ`), and the
+    /// disturbance observer's task-force estimate (added to `u_p`); 0 when a
+    /// compensation is off, `null` (NaN) in a cycle without a controller
+    /// step.
     pub struct ControllerSample {
         /// Time since the start of the run (s).
         pub t: f64,
@@ -432,12 +438,35 @@ json_struct! {
         pub ki_beta: f64,
         /// Derivative gain on β.
         pub kd_beta: f64,
+        /// Friction feed-forward `f̂_fr` of limb 1 (N).
+        pub friction_f1: f64,
+        /// Friction feed-forward `f̂_fr` of limb 2 (N).
+        pub friction_f2: f64,
+        /// Friction feed-forward `f̂_fr` of limb 3 (N).
+        pub friction_f3: f64,
+        /// Friction feed-forward `f̂_fr` of limb 4 (N).
+        pub friction_f4: f64,
+        /// Lead through the drives' lag and delay, limb 1 (N).
+        pub drive_lead_f1: f64,
+        /// Lead through the drives' lag and delay, limb 2 (N).
+        pub drive_lead_f2: f64,
+        /// Lead through the drives' lag and delay, limb 3 (N).
+        pub drive_lead_f3: f64,
+        /// Lead through the drives' lag and delay, limb 4 (N).
+        pub drive_lead_f4: f64,
+        /// Disturbance estimate `d̂` on z (N).
+        pub disturbance_z: f64,
+        /// Disturbance estimate `d̂` on α (N·m).
+        pub disturbance_alpha: f64,
+        /// Disturbance estimate `d̂` on β (N·m).
+        pub disturbance_beta: f64,
     }
 }
 
 impl ControllerSample {
     /// A sample with the BP-network gains `[Kp, Ki, Kd]` per coordinate
-    /// (z, α, β), or NaN (`null` in JSON) for a controller without them.
+    /// (z, α, β), or NaN (`null` in JSON) for a controller without them;
+    /// the compensations' terms NaN until [`Self::with_compensation`].
     #[must_use]
     pub fn new(
         t: f64,
@@ -461,6 +490,42 @@ impl ControllerSample {
             kp_beta: gain(2, 0),
             ki_beta: gain(2, 1),
             kd_beta: gain(2, 2),
+            friction_f1: f64::NAN,
+            friction_f2: f64::NAN,
+            friction_f3: f64::NAN,
+            friction_f4: f64::NAN,
+            drive_lead_f1: f64::NAN,
+            drive_lead_f2: f64::NAN,
+            drive_lead_f3: f64::NAN,
+            drive_lead_f4: f64::NAN,
+            disturbance_z: f64::NAN,
+            disturbance_alpha: f64::NAN,
+            disturbance_beta: f64::NAN,
+        }
+    }
+
+    /// This sample with the friction feed-forward, the drive lead and the
+    /// disturbance estimate of `status` (NaN without a status: a cycle in
+    /// which the controller did not step).
+    #[must_use]
+    pub fn with_compensation(self, status: Option<&Status>) -> Self {
+        let nan = JointVector::repeat(f64::NAN);
+        let friction = status.map_or(nan, |s| s.friction_feed_forward);
+        let lead = status.map_or(nan, |s| s.drive_lead);
+        let d = status.map_or(TaskVector::repeat(f64::NAN), |s| s.disturbance);
+        Self {
+            friction_f1: friction[0],
+            friction_f2: friction[1],
+            friction_f3: friction[2],
+            friction_f4: friction[3],
+            drive_lead_f1: lead[0],
+            drive_lead_f2: lead[1],
+            drive_lead_f3: lead[2],
+            drive_lead_f4: lead[3],
+            disturbance_z: d[0],
+            disturbance_alpha: d[1],
+            disturbance_beta: d[2],
+            ..self
         }
     }
 }

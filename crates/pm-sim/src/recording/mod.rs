@@ -12,7 +12,7 @@
 //! | `/task` | `pm.Task` | [`TaskSample`] | `t`, `z`, `alpha`, `beta`, `*_d`, `e_*`, `*_dot` |
 //! | `/joints` | `pm.Joints` | [`JointSample`] | `t`, `d1`…`d4`, `d1_d`…`d4_d`, `e1`…`e4`, `v1`…`v4` |
 //! | `/forces` | `pm.Forces` | [`ForceSample`] | `t`, `f1`…`f4` (Γ), `f1_d`…`f4_d` (τ_d), `f1_meas`…`f4_meas` |
-//! | `/controller` | `pm.Controller` | [`ControllerSample`] | `t`, `controller`, `mode`, `state`, `kp_z` … `kd_beta` |
+//! | `/controller` | `pm.Controller` | [`ControllerSample`] | `t`, `controller`, `mode`, `state`, `kp_z` … `kd_beta`, `friction_f1` … `f4`, `drive_lead_f1` … `f4`, `disturbance_z`, `_alpha`, `_beta` |
 //! | `/loop` | `pm.Loop` | [`LoopSample`] | `t`, `cycle`, `period_ns`, `jitter_ns`, `compute_ns`, `latency_ns`, `overruns` |
 //! | `/tf` | `foxglove.FrameTransform` | [`FrameTransform`] | `base` → `platform` pose |
 //! | `/reference_rejections` | `pm.ReferenceRejection` | [`ReferenceRejectionSample`] | `t`, `cycle`, `sequence`, `reason`, `index`, `value`, `limit` (pm-daemon only) |
