@@ -264,7 +264,12 @@ pub struct EmulatorConfig {
     /// a tick waits (polling at a tenth of the period, up to the command
     /// timeout) until the command computed from the previous frame has
     /// arrived, so no command is ever missed and a run equals
-    /// `pm_sim::scenario::run` whatever the scheduling.
+    /// `pm_sim::scenario::run` whatever the scheduling. So that it does
+    /// with sensor noise too, braked frames read the sensors of a copy of
+    /// the plant (each the plant's next reading, the noise not drawn; the
+    /// rates as read, not zero) and the release draws the last one's: the
+    /// run's noise sequence starts at the frame the controller first steps
+    /// on, as the simulator's.
     pub lockstep: bool,
 }
 
@@ -313,6 +318,8 @@ struct Drives {
     silent: u64,
     summary: EmulatorSummary,
     released_at: u64,
+    /// [`EmulatorConfig::lockstep`].
+    lockstep: bool,
     /// The console, on a thread of its own: a stdout nobody reads must not
     /// hold up the drives' clock.
     console: Console,
@@ -341,6 +348,10 @@ impl Drives {
         self.braked = false;
         self.released_at = sequence;
         self.pending = self.plant.drive_forces();
+        if self.lockstep {
+            // The draws of the last braked frame (EmulatorConfig::lockstep).
+            let _ = self.plant.measure();
+        }
         pm_sim::say_to!(self.console, "emulator: event=release seq={sequence}");
     }
 
@@ -399,7 +410,12 @@ impl Drives {
 
     fn frame(&mut self, sequence: u64, period_ns: u64) -> (DriveFeedback, PoseFeedback) {
         let now = monotonic_ns();
-        let m = self.plant.measure().unwrap_or(Measurement {
+        let reading = if self.braked && self.lockstep {
+            self.plant.clone().measure()
+        } else {
+            self.plant.measure()
+        };
+        let m = reading.unwrap_or(Measurement {
             lengths: JointVector::repeat(Real::NAN),
             rates: JointVector::repeat(Real::NAN),
             force: Real::NAN,
@@ -426,7 +442,9 @@ impl Drives {
             }
             s
         });
-        let rate = if self.braked {
+        // Locked limbs do not move; in lock-step the reading stays the
+        // simulator's (EmulatorConfig::lockstep).
+        let rate = if self.braked && !self.lockstep {
             [0.0; 4]
         } else {
             m.rates.into()
@@ -641,6 +659,7 @@ pub fn run_emulator(
         silent: 0,
         summary: EmulatorSummary::default(),
         released_at: 0,
+        lockstep: config.lockstep,
         console: Console::spawn(CONSOLE_LINES).map_err(EmulatorError::Console)?,
     };
     let period_ns = crate::clock::NANOS_PER_SEC / u64::from(config.rate_hz.max(1));
