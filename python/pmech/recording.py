@@ -3,8 +3,11 @@
 A recording (``pm-sim paper --out run.mcap``) holds one JSON message per
 sample on each of ``/task``, ``/joints`` and ``/forces`` (field names of
 pm-sim's ``recording::messages``: ``z, alpha, beta, z_d, ...``,
-``d1 .. d4, d1_d .. d4_d``, ``f1 .. f4, f1_d .. f4_d, f4_meas``) and, once
-finished, a ``metrics`` metadata record ``{"json": <the metrics JSON>}``.
+``d1 .. d4, d1_d .. d4_d``, ``f1 .. f4, f1_d .. f4_d, f4_meas``), on
+``/controller`` the compensations' terms (``friction_f1 .. friction_f4``,
+``drive_lead_f1 .. drive_lead_f4``, ``disturbance_z, disturbance_alpha,
+disturbance_beta``) and, once finished, a ``metrics`` metadata record
+``{"json": <the metrics JSON>}``.
 ``read_mcap`` returns the arrays under the names of ``SimulationResult``.
 JSON round-trips float64 exactly, so a recording reads back bit for bit
 equal to the run (a non-finite value is written as ``null`` and reads back
@@ -24,7 +27,9 @@ from numpy.typing import NDArray
 __all__ = ["Recording", "read_mcap"]
 
 _TOPICS = ("/task", "/joints", "/forces")
+_CONTROLLER = "/controller"
 _LIMBS = range(1, 5)
+_AXES = ("z", "alpha", "beta")
 
 
 @dataclass(frozen=True)
@@ -40,6 +45,11 @@ class Recording:
         command: commanded forces Gamma (N), (N, 4).
         desired_forces: desired forces tau_d (N), (N, 4).
         measured_force: limb 4's force reading (N), (N,).
+        friction_feed_forward: the controller's friction feed-forward (N), (N, 4).
+        drive_lead: the controller's lead through the drives' lag and delay (N), (N, 4).
+        disturbance: the disturbance observer's estimate (N, N m, N m), (N, 3).
+            These three are NaN for a recording without them (written
+            before the compensations were recorded).
         metrics: the run's metrics (the ``metrics`` metadata record), or None
             if the file has none (a recording that was not finished).
         stopped: always None (a recording does not say why a run stopped).
@@ -53,13 +63,16 @@ class Recording:
     command: NDArray[np.float64]
     desired_forces: NDArray[np.float64]
     measured_force: NDArray[np.float64]
+    friction_feed_forward: NDArray[np.float64]
+    drive_lead: NDArray[np.float64]
+    disturbance: NDArray[np.float64]
     metrics: dict[str, Any] | None
     stopped: str | None
 
 
 def _collect(reader: Any, messages: dict[str, list[dict[str, Any]]], metrics: list[dict[str, Any]]) -> None:
-    """Appends every message of the three topics and the metrics record, in file order."""
-    for _schema, channel, message in reader.iter_messages(topics=list(_TOPICS), log_time_order=False):
+    """Appends every message of the three topics and /controller, and the metrics record, in file order."""
+    for _schema, channel, message in reader.iter_messages(topics=[*_TOPICS, _CONTROLLER], log_time_order=False):
         messages[channel.topic].append(json.loads(message.data))
     for record in reader.iter_metadata():
         if record.name == "metrics" and "json" in record.metadata:
@@ -69,12 +82,12 @@ def _collect(reader: Any, messages: dict[str, list[dict[str, Any]]], metrics: li
 def _read(stream: BinaryIO) -> tuple[dict[str, list[dict[str, Any]]], dict[str, Any] | None]:
     from mcap.reader import NonSeekingReader, make_reader
 
-    messages: dict[str, list[dict[str, Any]]] = {topic: [] for topic in _TOPICS}
+    messages: dict[str, list[dict[str, Any]]] = {topic: [] for topic in (*_TOPICS, _CONTROLLER)}
     metrics: list[dict[str, Any]] = []
     try:
         _collect(make_reader(stream), messages, metrics)
     except Exception:  # noqa: BLE001 - a truncated file has no summary: read it front to back
-        messages = {topic: [] for topic in _TOPICS}
+        messages = {topic: [] for topic in (*_TOPICS, _CONTROLLER)}
         metrics = []
         stream.seek(0)
         try:
@@ -100,6 +113,14 @@ def _column(rows: list[dict[str, Any]], fields: list[str]) -> NDArray[np.float64
         raise ValueError(f"not a pm-sim recording: a message is malformed ({e})") from e
 
 
+def _optional_column(rows: list[dict[str, Any]], n: int, fields: list[str]) -> NDArray[np.float64]:
+    """``_column`` of the first n rows, or NaN (n, len(fields)) if fewer rows have the fields."""
+    first = rows[:n]
+    if len(first) == n and all(isinstance(row, dict) and fields[0] in row for row in first):
+        return _column(first, fields)
+    return np.full((n, len(fields)), np.nan)
+
+
 def read_mcap(path: str | os.PathLike[str]) -> Recording:
     """Reads a pm-sim recording (``pm-sim paper --out FILE``) into arrays.
 
@@ -118,10 +139,11 @@ def read_mcap(path: str | os.PathLike[str]) -> Recording:
     """
     with open(path, "rb") as stream:
         messages, metrics = _read(stream)
-    if not any(messages.values()):
+    if not any(messages[topic] for topic in _TOPICS):
         raise ValueError(f"{os.fspath(path)}: no /task, /joints or /forces messages (not a pm-sim recording?)")
-    n = min(len(rows) for rows in messages.values())
+    n = min(len(messages[topic]) for topic in _TOPICS)
     task, joints, forces = (messages[topic][:n] for topic in _TOPICS)
+    controller = messages[_CONTROLLER]
     return Recording(
         t=_column(task, ["t"])[:, 0],
         task=_column(task, ["z", "alpha", "beta"]),
@@ -131,6 +153,9 @@ def read_mcap(path: str | os.PathLike[str]) -> Recording:
         command=_column(forces, [f"f{i}" for i in _LIMBS]),
         desired_forces=_column(forces, [f"f{i}_d" for i in _LIMBS]),
         measured_force=_column(forces, ["f4_meas"])[:, 0],
+        friction_feed_forward=_optional_column(controller, n, [f"friction_f{i}" for i in _LIMBS]),
+        drive_lead=_optional_column(controller, n, [f"drive_lead_f{i}" for i in _LIMBS]),
+        disturbance=_optional_column(controller, n, [f"disturbance_{a}" for a in _AXES]),
         metrics=metrics,
         stopped=None,
     )

@@ -382,3 +382,84 @@ def test_random_samples_give_a_finite_command_or_a_fault(params: pmech.Params, m
 
     check()
     assert outcomes["command"] > 20 and outcomes["fault"] > 20, outcomes
+
+
+# ---------------------------------------------------------------- compensations (issue 19)
+
+LAW = np.array([[40.0, 15.0, 0.5], [35.0, 12.0, -1.0], [42.0, 16.0, 2.0], [0.0, 9.0, 0.0]])
+
+
+def test_compensation_properties(params: pmech.Params) -> None:
+    c = pmech.HybridConfig.proposed(params)
+    assert c.friction is None and c.observer_bandwidth is None
+    assert (c.drive_time_constant, c.drive_delay, c.lag_compensation, c.delay_compensation) == (0.0, 0, False, False)
+    with pytest.raises(ValueError, match="no friction feed-forward"):
+        c.friction_smoothing  # noqa: B018
+    c.friction = LAW
+    np.testing.assert_array_equal(c.friction, LAW)
+    assert (c.friction_smoothing, c.friction_measured_weight) == (1e-3, 0.0)  # FrictionCompensation::new
+    c.friction_smoothing, c.friction_measured_weight = 2e-3, 0.5
+    c.friction = 2 * LAW  # keeps the smoothing and the weight
+    assert (c.friction_smoothing, c.friction_measured_weight) == (2e-3, 0.5)
+    c.observer_bandwidth = 120.0
+    c.drive_time_constant, c.drive_delay, c.lag_compensation, c.delay_compensation = 2e-3, 1, True, True
+    assert (c.observer_bandwidth, c.drive_time_constant, c.drive_delay) == (120.0, 2e-3, 1)
+    pmech.HybridController(c)
+    c.friction, c.observer_bandwidth = None, None
+    assert c.friction is None and c.observer_bandwidth is None
+
+    full = pmech.HybridConfig.proposed(params).compensated(2e-3, 1, LAW)
+    assert (full.lag_compensation, full.delay_compensation, full.drive_delay) == (True, True, 1)
+    assert full.observer_bandwidth == 150.0  # pm-core's default
+    np.testing.assert_array_equal(full.friction, LAW)
+    assert pmech.HybridConfig.proposed(params).compensated(2e-3, 1).friction is None
+    faster = c.with_bandwidth(160.0)  # twice the default design: P scales with omega^2
+    np.testing.assert_allclose(faster.amplification[:, 0], 4 * c.amplification[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(faster.amplification[:, 2], 2 * c.amplification[:, 2], rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("change", "error"),
+    [
+        (lambda c: setattr(c, "friction", np.where(LAW == 15.0, -15.0, LAW)), pmech.ControlError),
+        (lambda c: setattr(c, "friction", np.full((4, 3), np.nan)), pmech.ControlError),
+        (lambda c: setattr(c, "friction", LAW[:, :2].copy()), ValueError),
+        (lambda c: (setattr(c, "friction", LAW), setattr(c, "friction_measured_weight", 1.5)), pmech.ControlError),
+        (lambda c: setattr(c, "observer_bandwidth", -1.0), pmech.ControlError),
+        (lambda c: setattr(c, "drive_time_constant", float("nan")), pmech.ControlError),
+        (lambda c: setattr(c, "drive_delay", 9), pmech.ControlError),
+        (lambda c: c.with_bandwidth(0.0), pmech.ControlError),
+        (lambda c: c.compensated(2e-3, 1, np.ones(4)), ValueError),
+    ],
+)
+def test_bad_compensation_values_raise(params: pmech.Params, change, error) -> None:  # type: ignore[no-untyped-def]
+    c = pmech.HybridConfig.proposed(params)
+    with pytest.raises(error):
+        change(c)
+        pmech.HybridController(c)
+
+
+def test_friction_feed_forward_is_the_friction_law(params: pmech.Params) -> None:
+    """A controller with a friction table and one without, fed the same samples, differ by
+    exactly c_v v + F_c tanh(v / v_s) + f_0 at v = (1 - w) d_d' + w d' (computed here; the
+    desired rates d_d' by central differences of the inverse kinematics)."""
+    plain = pmech.HybridConfig.proposed(params)
+    friction = plain.copy()
+    friction.friction, friction.friction_smoothing, friction.friction_measured_weight = LAW, 2e-3, 0.25
+    a, b = pmech.HybridController(plain), pmech.HybridController(friction)
+    rng = np.random.default_rng(5)
+    for k in range(0, 400, 7):
+        t, h = k * TS, 1e-6
+        r = pmech.paper_trajectory(t)
+        desired = (pmech.ik(params, eq44(t + h)[0]) - pmech.ik(params, eq44(t - h)[0])) / (2 * h)
+        lengths = pmech.ik(params, r.position + rng.normal(0.0, 1e-4, 3))  # a consistent pose off X_d
+        rates = desired + rng.normal(0.0, 1e-3, 4)
+        ca = a.step(lengths, rates, 40.0, r.position, r.velocity, r.acceleration)
+        cb = b.step(lengths, rates, 40.0, r.position, r.velocity, r.acceleration)
+        v = 0.75 * desired + 0.25 * rates
+        law = LAW[:, 0] * v + LAW[:, 1] * np.tanh(v / 2e-3) + LAW[:, 2]
+        np.testing.assert_allclose(cb.forces - ca.forces, law, rtol=0, atol=1e-5, err_msg=f"t = {t}")
+        np.testing.assert_allclose(cb.status.friction_feed_forward, law, rtol=0, atol=1e-5)
+        np.testing.assert_array_equal(ca.status.friction_feed_forward, np.zeros(4))
+        assert cb.status.drive_lead.shape == (4,) and cb.status.disturbance.shape == (3,)
+        np.testing.assert_array_equal(cb.status.disturbance, np.zeros(3))  # no observer

@@ -333,8 +333,8 @@ def test_friction_update_at_rest_adds_the_offsets(start) -> None:
         before, at, after = commanded[commanded < k][-1], k, commanded[commanded > k][0]
         assert k in commanded
         print(f"\nfriction on at cycle {cycle}: steps {cmd[at] - cmd[before]}, {cmd[after] - cmd[at]} N")
-        np.testing.assert_allclose(cmd[at] - cmd[before], 0.0, atol=1e-3)
-        np.testing.assert_allclose(cmd[after] - cmd[at], law[:, 2], atol=1e-3)
+        np.testing.assert_allclose(cmd[at] - cmd[before], 0.0, atol=1e-6)
+        np.testing.assert_allclose(cmd[after] - cmd[at], law[:, 2], atol=1e-6)
         bad = law.copy()
         bad[1, 1] = -1.0
         with pytest.raises(live.ParameterRejected) as e:

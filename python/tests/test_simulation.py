@@ -79,6 +79,57 @@ def test_metrics_equal_the_cli(tmp_path, options):
     assert pmech.simulate_paper(duration=duration, **options).metrics == cli
 
 
+# The paper's model (SPEC §5) with the realistic preset's nominal friction, as a params file.
+PARAMS_TOML = """
+[geometry]
+base_radius = 0.2
+platform_radius = 0.339
+stroke_min = 0.45
+stroke_max = 1.05
+gravity = [0.0, 0.0, -9.807]
+
+[platform]
+mass = 12.75
+inertia = [[0.077, 0.0, 0.0], [0.0, 0.107, 0.0], [0.0, 0.0, 0.183]]
+
+[lower]
+mass = 0.95
+com = 0.23
+inertia = [[0.0288, 0.0, 0.0], [0.0, 0.0289, 0.0], [0.0, 0.0, 0.0005]]
+
+[upper]
+mass = 1.1
+com = 0.22
+inertia = [[0.0265, 0.0, 0.0], [0.0, 0.0267, 0.0], [0.0, 0.0, 0.0003]]
+""" + 4 * "\n[[friction]]\nviscous = 40.0\ncoulomb = 15.0\noffset = 0.0\n"
+
+COMPENSATED = {"compensate": "all", "friction_scale": 1.2, "bandwidth": 70.0, "observer_bandwidth": 120.0}
+
+
+def test_compensated_run_equals_the_cli(tmp_path):
+    """The realistic preset with every compensation and a params file (friction table), a
+    plant with 20 % more friction, other bandwidths: the metrics of ``pm-sim paper`` with
+    the same options, and its recording's compensation terms, read back by read_mcap."""
+    params = tmp_path / "params.toml"
+    params.write_text(PARAMS_TOML, encoding="utf-8")
+    args = ["paper", "--preset", "realistic", "--duration", "1", "--params", str(params)]
+    for key, value in COMPENSATED.items():
+        args += [f"--{key.replace('_', '-')}", str(value)]
+    pm_sim(*args, "--metrics-json", str(tmp_path / "m.json"), "--out", str(tmp_path / "run.mcap"))
+    cli = json.loads((tmp_path / "m.json").read_text(encoding="utf-8"))
+    run = pmech.simulate_paper(preset="realistic", duration=1.0, params=params, **COMPENSATED)  # type: ignore[arg-type]
+    assert run.metrics == cli
+    recording = pmech.read_mcap(tmp_path / "run.mcap")
+    for name in [*ARRAYS, "friction_feed_forward", "drive_lead", "disturbance"]:
+        np.testing.assert_allclose(getattr(recording, name), getattr(run, name), rtol=1e-12, atol=1e-12, err_msg=name)
+    # The terms are the controller's: friction about F_c + c_v |v| once moving, a lead, an estimate.
+    assert 14.0 < np.abs(run.friction_feed_forward[500:]).max() < 60.0
+    assert np.abs(run.drive_lead).max() > 0.1 and np.abs(run.disturbance).max() > 0.1
+    plain = pmech.simulate_paper(preset="realistic", duration=1.0, compensate="none", friction_scale=1.2)
+    assert np.array_equal(plain.friction_feed_forward, np.zeros_like(plain.friction_feed_forward))
+    assert plain.metrics["joint_rms_0_5"] != run.metrics["joint_rms_0_5"]
+
+
 def test_mcap_round_trip(tmp_path):
     path = tmp_path / "run.mcap"
     pm_sim("paper", "--duration", "1", "--out", str(path))
@@ -126,6 +177,22 @@ def test_errors():
         pmech.simulate_paper(payload=-1.0)
     with pytest.raises(OverflowError):
         pmech.simulate_paper(seed=-1)
+    with pytest.raises(ValueError, match="^compensate: unknown compensation `fast`"):
+        pmech.simulate_paper(compensate="friction,fast")
+    with pytest.raises(ValueError, match="paper's gains run without compensation"):
+        pmech.simulate_paper(gains="paper", compensate="all")
+    with pytest.raises(ValueError, match="bandwidth"):
+        pmech.simulate_paper(gains="paper", bandwidth=50.0)
+    with pytest.raises(ValueError, match="friction scale -1"):
+        pmech.simulate_paper(friction_scale=-1.0)
+    with pytest.raises(ValueError, match="controller_config replaces"):
+        pmech.simulate_paper(controller_config=pmech.HybridConfig.proposed(pmech.Params.paper()), compensate="all")
+    with pytest.raises(OSError, match="missing.toml"):
+        pmech.simulate_paper(params="missing.toml")
+    with pytest.raises(pmech.ControlError, match="bandwidth"):
+        pmech.simulate_paper(bandwidth=-1.0)
+    with pytest.raises(pmech.SimulationError, match="observer"):
+        pmech.simulate_paper(preset="realistic", observer_bandwidth=0.0)
 
 
 def test_the_gil_is_released_during_a_run():

@@ -10,11 +10,15 @@
 
 use numpy::{PyArrayDyn, PyArrayMethods};
 use pm_core::control::bp_network::Amplification;
+use pm_core::control::drive::DriveModel;
+use pm_core::control::friction::FrictionCompensation;
 use pm_core::control::hybrid::{
     Command, DesiredForces, HybridConfig, HybridController, HybridMode, Measurement, PoseSource,
     PositionLaw, VisionPose,
 };
+use pm_core::control::observer::ObserverConfig;
 use pm_core::distribution::ForceBounds;
+use pm_core::friction::LimbFriction;
 use pm_core::trajectory::{Reference, paper_trajectory as core_paper_trajectory};
 use pm_core::{JointVector, Mat3, TaskVector};
 use pyo3::exceptions::{PyTypeError, PyValueError};
@@ -35,6 +39,17 @@ const POSE_SOURCES: [(&str, PoseSource); 2] = [
     ("forward-kinematics", PoseSource::ForwardKinematics),
     ("vision", PoseSource::Vision),
 ];
+
+/// A (4, 3) float64 array of per-limb `[c_v, F_c, f_0]` as pm-core's
+/// limb frictions (rows limbs 1–4).
+fn limb_frictions(friction: &Bound<'_, PyAny>) -> PyResult<[LimbFriction; 4]> {
+    let m = read_one::<4, 3>("friction", friction)?;
+    Ok(core::array::from_fn(|i| LimbFriction {
+        viscous: m[(i, 0)],
+        coulomb: m[(i, 1)],
+        offset: m[(i, 2)],
+    }))
+}
 
 fn name_of<T: PartialEq>(value: T, choices: &[(&'static str, T)]) -> &'static str {
     choices
@@ -66,6 +81,14 @@ impl PyHybridConfig {
                 "this configuration's position law is the joint PID: use pid_gains",
             )),
         }
+    }
+
+    fn friction_compensation(&mut self) -> PyResult<&mut FrictionCompensation> {
+        self.0.friction.as_mut().ok_or_else(|| {
+            PyValueError::new_err(
+                "this configuration has no friction feed-forward: set friction first",
+            )
+        })
     }
 
     fn pid(&mut self) -> PyResult<&mut pm_core::control::pid::PidConfig<3>> {
@@ -395,6 +418,178 @@ impl PyHybridConfig {
         Ok(())
     }
 
+    /// The friction feed-forward's friction (pm_core::control::friction), from
+    /// the controller's own params (a params file's ``[[friction]]``, never
+    /// the plant's): a (4, 3) array, rows limbs 1–4, columns viscous c_v
+    /// (N·s/m), Coulomb F_c (N), offset f_0 (N) of the law
+    /// c_v ḋ + F_c tanh(ḋ / v_s) + f_0; or None (off, the default). Setting
+    /// an array keeps ``friction_smoothing`` and
+    /// ``friction_measured_weight`` (1 mm/s and 0 when it was off).
+    #[getter]
+    fn get_friction<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArrayDyn<f64>>>> {
+        self.0
+            .friction
+            .map(|f| {
+                let m = nalgebra::SMatrix::<f64, 4, 3>::from_fn(|i, j| {
+                    let l = f.limbs[i];
+                    [l.viscous, l.coulomb, l.offset][j]
+                });
+                write(py, false, &[m])
+            })
+            .transpose()
+    }
+
+    #[setter]
+    fn set_friction(&mut self, friction: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        self.0.friction = match friction {
+            None => None,
+            Some(f) => {
+                let limbs = limb_frictions(f)?;
+                Some(match self.0.friction {
+                    Some(old) => FrictionCompensation { limbs, ..old },
+                    None => FrictionCompensation::new(limbs),
+                })
+            }
+        };
+        Ok(())
+    }
+
+    /// The friction feed-forward's Coulomb smoothing velocity v_s (m/s, ≥ 0;
+    /// 0 for sign).
+    ///
+    /// Raises:
+    ///     ValueError: the friction feed-forward is off (``friction`` None).
+    #[getter]
+    fn get_friction_smoothing(&mut self) -> PyResult<f64> {
+        Ok(self.friction_compensation()?.smoothing_velocity)
+    }
+
+    #[setter]
+    fn set_friction_smoothing(&mut self, v: f64) -> PyResult<()> {
+        self.friction_compensation()?.smoothing_velocity = v;
+        Ok(())
+    }
+
+    /// The friction feed-forward's weight w of the measured limb rate against
+    /// the desired one (0–1; 0: desired rates only).
+    ///
+    /// Raises:
+    ///     ValueError: the friction feed-forward is off (``friction`` None).
+    #[getter]
+    fn get_friction_measured_weight(&mut self) -> PyResult<f64> {
+        Ok(self.friction_compensation()?.measured_weight)
+    }
+
+    #[setter]
+    fn set_friction_measured_weight(&mut self, w: f64) -> PyResult<()> {
+        self.friction_compensation()?.measured_weight = w;
+        Ok(())
+    }
+
+    /// The controller's model of its drives: force-loop time constant T_a
+    /// (s, ≥ 0; 0: ideal drives, the default) (pm_core::control::drive).
+    #[getter]
+    fn get_drive_time_constant(&self) -> f64 {
+        self.0.drive.time_constant
+    }
+
+    #[setter]
+    fn set_drive_time_constant(&mut self, t: f64) {
+        self.0.drive.time_constant = t;
+    }
+
+    /// The controller's model of its drives: whole sample periods between a
+    /// measurement and its command's hold (0–4; default 0).
+    #[getter]
+    fn get_drive_delay(&self) -> u32 {
+        self.0.drive.delay
+    }
+
+    #[setter]
+    fn set_drive_delay(&mut self, periods: u32) {
+        self.0.drive.delay = periods;
+    }
+
+    /// Lead (T_a + h) d/dt on the feed-forward through the drives' lag (and
+    /// delay), on or off (default).
+    #[getter]
+    fn get_lag_compensation(&self) -> bool {
+        self.0.lag_compensation
+    }
+
+    #[setter]
+    fn set_lag_compensation(&mut self, on: bool) {
+        self.0.lag_compensation = on;
+    }
+
+    /// Prediction one drive delay ahead, on or off (default).
+    #[getter]
+    fn get_delay_compensation(&self) -> bool {
+        self.0.delay_compensation
+    }
+
+    #[setter]
+    fn set_delay_compensation(&mut self, on: bool) {
+        self.0.delay_compensation = on;
+    }
+
+    /// The disturbance observer's bandwidth ω_o (rad/s, > 0), or None (off,
+    /// the default) (pm_core::control::observer). Setting a bandwidth keeps
+    /// the estimate's clamp (pm-core's default when it was off).
+    #[getter]
+    fn get_observer_bandwidth(&self) -> Option<f64> {
+        self.0.observer.map(|o| o.bandwidth)
+    }
+
+    #[setter]
+    fn set_observer_bandwidth(&mut self, bandwidth: Option<f64>) {
+        self.0.observer = bandwidth.map(|w| match self.0.observer {
+            Some(o) => ObserverConfig { bandwidth: w, ..o },
+            None => ObserverConfig::new(w),
+        });
+    }
+
+    /// This configuration for a machine whose drives have the force-loop lag
+    /// ``drive_time_constant`` (s) and ``drive_delay`` periods of delay, and
+    /// whose limbs' friction the controller knows as ``friction`` ((4, 3),
+    /// as the ``friction`` property; None: no friction feed-forward), with
+    /// every compensation on: friction feed-forward, lag lead, delay
+    /// prediction, disturbance observer at pm-core's default bandwidth
+    /// (HybridConfig::compensated).
+    ///
+    /// Raises:
+    ///     TypeError, ValueError: friction is not a float64 (4, 3) array.
+    #[pyo3(signature = (drive_time_constant, drive_delay, friction=None))]
+    fn compensated(
+        &self,
+        drive_time_constant: f64,
+        drive_delay: u32,
+        friction: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let drive = DriveModel {
+            time_constant: drive_time_constant,
+            delay: drive_delay,
+        };
+        let friction = friction.map(limb_frictions).transpose()?;
+        Ok(Self(self.0.compensated(drive, friction)))
+    }
+
+    /// This configuration with its default gains re-designed at the
+    /// closed-loop bandwidth ``omega`` (rad/s) (HybridConfig::with_bandwidth:
+    /// the joint PID's triple pole, or the BP networks' amplification scaled
+    /// term by term; a literal amplification, as the paper's, is left
+    /// alone).
+    ///
+    /// Raises:
+    ///     ControlError: omega not finite and positive, or parameters whose
+    ///         design pose is degenerate.
+    fn with_bandwidth(&self, py: Python<'_>, omega: f64) -> PyResult<Self> {
+        self.0
+            .with_bandwidth(omega)
+            .map(Self)
+            .map_err(|e| config_error(py, &e))
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "HybridConfig(position_law={:?}, mode={:?}, model={:?}, sample_time={})",
@@ -459,6 +654,18 @@ pub(crate) struct PyStatus {
     /// The slew-rate limit acted.
     #[pyo3(get)]
     slew_limited: bool,
+    /// Friction feed-forward f̂_fr per limb (N), added to Γ; zeros when off:
+    /// (4,).
+    #[pyo3(get)]
+    friction_feed_forward: Py<PyArrayDyn<f64>>,
+    /// Lead through the drives' lag and delay, (T_a + h) τ̇_m + T_a ḟ_fr,
+    /// per limb (N), added to Γ; zeros when off: (4,).
+    #[pyo3(get)]
+    drive_lead: Py<PyArrayDyn<f64>>,
+    /// The disturbance observer's estimate d̂ (task force: N, N·m, N·m),
+    /// added to u_p; zeros when off: (3,).
+    #[pyo3(get)]
+    disturbance: Py<PyArrayDyn<f64>>,
 }
 
 #[pymethods]
@@ -526,6 +733,9 @@ impl PyCommand {
             network_gains: write(py, false, &[gains])?.unbind(),
             saturated: s.saturated,
             slew_limited: s.slew_limited,
+            friction_feed_forward: joint(py, &s.friction_feed_forward)?,
+            drive_lead: joint(py, &s.drive_lead)?,
+            disturbance: task(py, &s.disturbance)?,
         };
         Ok(Self {
             forces: joint(py, &c.forces)?,

@@ -5,13 +5,17 @@
 use numpy::PyArrayDyn;
 use pm_core::control::hybrid::PositionLaw;
 use pm_core::{JointVector, TaskVector};
-use pm_sim::scenario::{ControllerKind, GainSet, Preset, RunResult, paper_scenario, run};
-use pyo3::exceptions::PyValueError;
+use pm_sim::params_file::{ParamsFile, ParamsFileError};
+use pm_sim::scenario::{
+    Compensations, ControllerKind, GainSet, Preset, RunResult, paper_scenario, run,
+};
+use pm_sim::setup::{ControllerOptions, SetupError, configure_controller, scale_plant_friction};
+use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::array::{repr_fields, write, write_scalars};
 use crate::control::{MODES, PyHybridConfig};
-use crate::errors::{PmechError, guarded, to_py_err};
+use crate::errors::{ParamsError, PmechError, guarded, to_py_err};
 
 /// One run of the simulator as arrays, one row per controller period
 /// (pm_sim::scenario::RunResult). Returned by ``simulate_paper`` (and, with
@@ -42,6 +46,18 @@ pub(crate) struct PySimulationResult {
     /// Limb 4's force reading (N): (N,).
     #[pyo3(get)]
     measured_force: Py<PyAny>,
+    /// The controller's friction feed-forward f̂_fr (N; zeros when off):
+    /// (N, 4).
+    #[pyo3(get)]
+    friction_feed_forward: Py<PyArrayDyn<f64>>,
+    /// The controller's lead through the drives' lag and delay (N; zeros
+    /// when off): (N, 4).
+    #[pyo3(get)]
+    drive_lead: Py<PyArrayDyn<f64>>,
+    /// The disturbance observer's estimate d̂ (N, N·m, N·m; zeros when
+    /// off): (N, 3).
+    #[pyo3(get)]
+    disturbance: Py<PyArrayDyn<f64>>,
     /// The run's metrics (pm_sim::metrics::Metrics), the same dict as the
     /// JSON of ``pm-sim paper --metrics-json``.
     #[pyo3(get)]
@@ -89,6 +105,10 @@ impl PySimulationResult {
             desired_forces: write(py, true, &joints(|s| s.desired_forces))?.unbind(),
             measured_force: write_scalars(py, true, s.iter().map(|s| s.measured_force).collect())?
                 .unbind(),
+            friction_feed_forward: write(py, true, &joints(|s| s.status.friction_feed_forward))?
+                .unbind(),
+            drive_lead: write(py, true, &joints(|s| s.status.drive_lead))?.unbind(),
+            disturbance: write(py, true, &tasks(|s| s.status.disturbance))?.unbind(),
             metrics: metrics.unbind(),
             stopped: result.stopped.map(|s| s.to_string()),
         })
@@ -130,18 +150,35 @@ pub(crate) fn choose<T: Copy>(what: &str, name: &str, choices: &[(&str, T)]) -> 
 ///     payload: plant platform mass and inertia as a multiple of the
 ///         controller's (1.2 = +20 % payload).
 ///     controller_config: a HybridConfig to run instead of the one that
-///         controller, mode and gains name (which must then be left out):
-///         how to change a gain. The metrics are labelled with its position
-///         law and mode.
+///         controller, mode, gains and the controller options below name
+///         (which must then be left out): how to change a gain. The metrics
+///         are labelled with its position law and mode.
+///     compensate: the controller's compensations of the machine:
+///         ``"all"``, ``"none"``, or a comma-separated list of friction,
+///         lag, delay, observer (default: all on the realistic preset, none
+///         on the ideal one; never with the paper's gains).
+///     params: a params file (path): the controller's model and its
+///         ``[[friction]]`` table for the friction feed-forward.
+///     friction_scale: the plant's viscous and Coulomb friction as a
+///         multiple of the preset's (≥ 0).
+///     bandwidth: closed-loop bandwidth ω of the default gain design
+///         (rad/s).
+///     observer_bandwidth: the disturbance observer's bandwidth (rad/s).
 ///
 /// Returns:
 ///     SimulationResult.
 ///
 /// Raises:
-///     ValueError: an unknown option name, or controller_config together
-///         with controller, mode or gains.
-///     ParamsError: a payload that gives invalid parameters.
-///     SimulationError: the run cannot start (e.g. duration not positive).
+///     ValueError: an unknown option name, controller_config together with
+///         controller, mode, gains or a controller option, compensate that
+///         does not parse, bandwidth or compensation with the paper's
+///         gains, a friction_scale that is negative or not finite.
+///     OSError: the params file cannot be read.
+///     ParamsError: a payload that gives invalid parameters, a params file
+///         that is malformed or not a valid model.
+///     ControlError: a bandwidth the gain design refuses.
+///     SimulationError: the run cannot start (e.g. duration not positive,
+///         an observer bandwidth that is not positive).
 #[pyfunction]
 #[pyo3(signature = (
     controller=None,
@@ -152,6 +189,11 @@ pub(crate) fn choose<T: Copy>(what: &str, name: &str, choices: &[(&str, T)]) -> 
     seed=1,
     payload=1.0,
     controller_config=None,
+    compensate=None,
+    params=None,
+    friction_scale=1.0,
+    bandwidth=None,
+    observer_bandwidth=None,
 ))]
 #[allow(clippy::too_many_arguments)]
 fn simulate_paper(
@@ -164,10 +206,22 @@ fn simulate_paper(
     seed: u64,
     payload: f64,
     controller_config: Option<&PyHybridConfig>,
+    compensate: Option<&str>,
+    params: Option<std::path::PathBuf>,
+    friction_scale: f64,
+    bandwidth: Option<f64>,
+    observer_bandwidth: Option<f64>,
 ) -> PyResult<PySimulationResult> {
-    if controller_config.is_some() && (controller.is_some() || mode.is_some() || gains.is_some()) {
+    let controller_options = compensate.is_some()
+        || params.is_some()
+        || bandwidth.is_some()
+        || observer_bandwidth.is_some();
+    if controller_config.is_some()
+        && (controller.is_some() || mode.is_some() || gains.is_some() || controller_options)
+    {
         return Err(PyValueError::new_err(
-            "controller_config replaces controller, mode and gains: pass one or the other",
+            "controller_config replaces controller, mode, gains, compensate, params, bandwidth \
+             and observer_bandwidth: pass one or the other",
         ));
     }
     let kind = match controller_config.map(|c| c.0.position) {
@@ -196,16 +250,53 @@ fn simulate_paper(
         gains.unwrap_or("default"),
         &[("default", GainSet::Default), ("paper", GainSet::Paper)],
     )?;
-    let params = pm_sim::scenario::payload_params(payload).map_err(|e| to_py_err(py, &e, None))?;
-    let mut scenario = paper_scenario(kind, mode, preset, gains, params, seed)
+    let plant_params =
+        pm_sim::scenario::payload_params(payload).map_err(|e| to_py_err(py, &e, None))?;
+    let mut scenario = paper_scenario(kind, mode, preset, gains, plant_params, seed)
         .map_err(|e| to_py_err(py, &e, None))?;
     scenario.duration = duration;
-    if let Some(config) = controller_config {
-        scenario.controller = config.0;
-    }
+    let file = params
+        .map(|p| ParamsFile::read(&p).map_err(|e| params_file_err(&e)))
+        .transpose()?;
+    let compensate = compensate
+        .map(|c| {
+            Compensations::parse(c).map_err(|e| PyValueError::new_err(format!("compensate: {e}")))
+        })
+        .transpose()?;
+    let options = ControllerOptions {
+        params: file.as_ref(),
+        bandwidth,
+        observer_bandwidth,
+        compensate,
+        drive: None,
+    };
+    scenario.controller = match controller_config {
+        Some(config) => config.0,
+        None => configure_controller(scenario.controller, preset, gains, &options)
+            .map_err(|e| setup_err(py, e))?,
+    };
+    scale_plant_friction(&mut scenario.plant, friction_scale).map_err(|e| setup_err(py, e))?;
     let result =
         guarded(py, true, || run(&scenario, |_| {}))?.map_err(|e| to_py_err(py, &e, None))?;
     PySimulationResult::new(py, &result)
+}
+
+/// A params file that cannot be used: `OSError` if it cannot be read,
+/// else `ParamsError` (pm-sim's message names the file and the key).
+fn params_file_err(e: &ParamsFileError) -> PyErr {
+    match e {
+        ParamsFileError::Io { .. } => PyOSError::new_err(e.to_string()),
+        _ => ParamsError::new_err(e.to_string()),
+    }
+}
+
+/// A refused option: `ControlError` for a gain design that fails, else
+/// `ValueError`.
+fn setup_err(py: Python<'_>, e: SetupError) -> PyErr {
+    match e {
+        SetupError::Bandwidth(_, c) => to_py_err(py, &c, None),
+        _ => PyValueError::new_err(e.to_string()),
+    }
 }
 
 /// Adds `simulate_paper` and its result class.
