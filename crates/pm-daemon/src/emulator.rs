@@ -30,7 +30,8 @@
 //! arrived for `command_timeout_periods` ticks (the drives' own watchdog:
 //! the daemon died or hangs), or when the plant fails. Braked, the limbs are
 //! locked: the plant is frozen at rest where it was, the feedback reports
-//! [`STATUS_BRAKED`] and zero rates. Each brake and release is printed as a
+//! [`STATUS_BRAKED`] and zero rates (in lock-step the rates as the sensors
+//! read them, [`EmulatorConfig::lockstep`]). Each brake and release is printed as a
 //! line `emulator: event=… seq=…` on stdout, through a
 //! [`Console`] thread so that a stdout nobody reads never holds up the
 //! drives' clock.
