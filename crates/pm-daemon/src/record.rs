@@ -8,7 +8,7 @@
 //! X_d), `/tcp` (the tool tip of that estimate against the reference's,
 //! for the scenario's tool), `/joints` (measured lengths and rates against `IK(X_d)`), `/forces`
 //! (commanded Γ, desired τ_d, the drives' reported forces), `/controller`
-//! (state machine state, BP-network gains), `/loop` (period, jitter,
+//! (state machine state, BP-network gains, the compensations' terms), `/loop` (period, jitter,
 //! compute, latency, overruns) and `/tf`; and, in the cycle they happen,
 //! `/reference_rejections` (a refused reference sample) and `/parameters`
 //! (a parameter update applied or refused). A cycle without feedback (a
@@ -446,6 +446,7 @@ fn parameter_sample(
 ) -> ParameterSample {
     let g = &p.pid_gains;
     let a = &p.amplification;
+    let f = &p.friction;
     ParameterSample {
         t: r.t,
         cycle: r.cycle,
@@ -488,6 +489,21 @@ fn parameter_sample(
         force_limit_2: p.force_limit[1],
         force_limit_3: p.force_limit[2],
         force_limit_4: p.force_limit[3],
+        friction_enabled: p.friction_enabled,
+        friction_viscous_1: f[0][0],
+        friction_viscous_2: f[1][0],
+        friction_viscous_3: f[2][0],
+        friction_viscous_4: f[3][0],
+        friction_coulomb_1: f[0][1],
+        friction_coulomb_2: f[1][1],
+        friction_coulomb_3: f[2][1],
+        friction_coulomb_4: f[3][1],
+        friction_offset_1: f[0][2],
+        friction_offset_2: f[1][2],
+        friction_offset_3: f[2][2],
+        friction_offset_4: f[3][2],
+        friction_smoothing: p.friction_smoothing,
+        friction_measured_weight: p.friction_measured_weight,
     }
 }
 
@@ -562,7 +578,8 @@ fn write(rec: &mut Recorder, r: &Record, scenario: &Scenario) -> Result<(), Reco
             scenario.labels.mode,
             state,
             gains.as_ref().filter(|_| adaptive),
-        ),
+        )
+        .with_compensation(r.status.as_ref()),
     )?;
     let t = &r.timing;
     rec.write(

@@ -13,7 +13,9 @@
 //!   drives, with seeded sensors and an optional cutting load.
 //! * [`scenario`]: the paper's 5 s run (eq 43–45) on the `ideal` or
 //!   `realistic` preset, either controller and hybrid mode; [`metrics`]: its
-//!   figures of merit, the tool tip's among them.
+//!   figures of merit, the tool tip's among them; [`setup`]: the
+//!   `pm-sim paper` options (params file, bandwidths, compensations, plant
+//!   friction) that every front end shares.
 //! * [`machine_test`]: the machine-tool tests of SPEC §7 (the head's circle
 //!   and cone) as scenarios, with their contour error.
 //! * [`optimal`]: the force distribution as a QP and the force capability
@@ -48,4 +50,5 @@ pub mod pose_set;
 pub mod record;
 pub mod recording;
 pub mod scenario;
+pub mod setup;
 pub mod sweep;

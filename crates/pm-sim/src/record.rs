@@ -4,9 +4,10 @@
 //! Per sample: `/task`, `/joints` (true lengths and rates against `IK(X_d)`),
 //! `/forces` (commanded `Γ`, desired `τ_d`, and as "measured" the forces
 //! transmitted to limbs 1–3 with limb 4's load-cell reading), `/controller`
-//! (the BP-network gains), `/tf` (the platform pose) and `/tcp` (the tool
-//! tip of the scenario's tool against the reference's); for a machine-tool
-//! test, `/contour` ([`RunRecorder::record_contour`]); at the end a
+//! (the BP-network gains, the compensations' terms), `/tf` (the platform
+//! pose) and `/tcp` (the tool tip of the scenario's tool against the
+//! reference's); for a machine-tool test, `/contour`
+//! ([`RunRecorder::record_contour`]); at the end a
 //! `metrics` metadata record holding the metrics JSON.
 
 use crate::metrics::{ContourPoint, Metrics};
@@ -75,7 +76,8 @@ impl RunRecorder {
         let gains = (self.controller == "bpnn").then_some(&s.status.network_gains);
         r.write(
             ns,
-            &ControllerSample::new(s.t, &self.controller, &self.mode, "running".into(), gains),
+            &ControllerSample::new(s.t, &self.controller, &self.mode, "running".into(), gains)
+                .with_compensation(Some(&s.status)),
         )?;
         if let Ok(p) = pose(&s.task) {
             r.write(

@@ -12,6 +12,7 @@
 //! Foxglove shows `null` as a gap in a plot.
 
 use crate::metrics::ContourPoint;
+use pm_core::control::hybrid::Status;
 use pm_core::tool::{Tool, ToolTracking, tool_tracking};
 use pm_core::{JointVector, TaskVector, Vec3, pose::Pose};
 use schemars::{JsonSchema, generate::SchemaSettings};
@@ -420,7 +421,12 @@ json_struct! {
     /// `/controller` (`pm.Controller`): which controller runs, in which state,
     /// and the BP network's current PID gains over (z, α, β) (paper eq 36),
     /// as the controller reports them; `null` (NaN) for a controller without
-    /// adaptive gains.
+    /// adaptive gains. Then the machine-tool compensations' terms of the
+    /// controller's status (pm-core `control::hybrid::Status`): the friction
+    /// feed-forward and the drive lead per limb (added to `Γ`), and the
+    /// disturbance observer's task-force estimate (added to `u_p`); 0 when a
+    /// compensation is off, `null` (NaN) in a cycle without a controller
+    /// step.
     pub struct ControllerSample {
         /// Time since the start of the run (s).
         pub t: f64,
@@ -448,12 +454,35 @@ json_struct! {
         pub ki_beta: f64,
         /// Derivative gain on β.
         pub kd_beta: f64,
+        /// Friction feed-forward `f̂_fr` of limb 1 (N).
+        pub friction_f1: f64,
+        /// Friction feed-forward `f̂_fr` of limb 2 (N).
+        pub friction_f2: f64,
+        /// Friction feed-forward `f̂_fr` of limb 3 (N).
+        pub friction_f3: f64,
+        /// Friction feed-forward `f̂_fr` of limb 4 (N).
+        pub friction_f4: f64,
+        /// Lead through the drives' lag and delay, limb 1 (N).
+        pub drive_lead_f1: f64,
+        /// Lead through the drives' lag and delay, limb 2 (N).
+        pub drive_lead_f2: f64,
+        /// Lead through the drives' lag and delay, limb 3 (N).
+        pub drive_lead_f3: f64,
+        /// Lead through the drives' lag and delay, limb 4 (N).
+        pub drive_lead_f4: f64,
+        /// Disturbance estimate `d̂` on z (N).
+        pub disturbance_z: f64,
+        /// Disturbance estimate `d̂` on α (N·m).
+        pub disturbance_alpha: f64,
+        /// Disturbance estimate `d̂` on β (N·m).
+        pub disturbance_beta: f64,
     }
 }
 
 impl ControllerSample {
     /// A sample with the BP-network gains `[Kp, Ki, Kd]` per coordinate
-    /// (z, α, β), or NaN (`null` in JSON) for a controller without them.
+    /// (z, α, β), or NaN (`null` in JSON) for a controller without them;
+    /// the compensations' terms NaN until [`Self::with_compensation`].
     #[must_use]
     pub fn new(
         t: f64,
@@ -477,6 +506,42 @@ impl ControllerSample {
             kp_beta: gain(2, 0),
             ki_beta: gain(2, 1),
             kd_beta: gain(2, 2),
+            friction_f1: f64::NAN,
+            friction_f2: f64::NAN,
+            friction_f3: f64::NAN,
+            friction_f4: f64::NAN,
+            drive_lead_f1: f64::NAN,
+            drive_lead_f2: f64::NAN,
+            drive_lead_f3: f64::NAN,
+            drive_lead_f4: f64::NAN,
+            disturbance_z: f64::NAN,
+            disturbance_alpha: f64::NAN,
+            disturbance_beta: f64::NAN,
+        }
+    }
+
+    /// This sample with the friction feed-forward, the drive lead and the
+    /// disturbance estimate of `status` (NaN without a status: a cycle in
+    /// which the controller did not step).
+    #[must_use]
+    pub fn with_compensation(self, status: Option<&Status>) -> Self {
+        let nan = JointVector::repeat(f64::NAN);
+        let friction = status.map_or(nan, |s| s.friction_feed_forward);
+        let lead = status.map_or(nan, |s| s.drive_lead);
+        let d = status.map_or(TaskVector::repeat(f64::NAN), |s| s.disturbance);
+        Self {
+            friction_f1: friction[0],
+            friction_f2: friction[1],
+            friction_f3: friction[2],
+            friction_f4: friction[3],
+            drive_lead_f1: lead[0],
+            drive_lead_f2: lead[1],
+            drive_lead_f3: lead[2],
+            drive_lead_f4: lead[3],
+            disturbance_z: d[0],
+            disturbance_alpha: d[1],
+            disturbance_beta: d[2],
+            ..self
         }
     }
 }
@@ -618,6 +683,36 @@ json_struct! {
         pub force_limit_3: f64,
         /// Command saturation of limb 4 (N).
         pub force_limit_4: f64,
+        /// The friction feed-forward on (1) or off (0; its values `null`).
+        pub friction_enabled: u32,
+        /// Viscous friction `c_v` of limb 1 (N·s/m).
+        pub friction_viscous_1: f64,
+        /// Viscous friction `c_v` of limb 2 (N·s/m).
+        pub friction_viscous_2: f64,
+        /// Viscous friction `c_v` of limb 3 (N·s/m).
+        pub friction_viscous_3: f64,
+        /// Viscous friction `c_v` of limb 4 (N·s/m).
+        pub friction_viscous_4: f64,
+        /// Coulomb friction `F_c` of limb 1 (N).
+        pub friction_coulomb_1: f64,
+        /// Coulomb friction `F_c` of limb 2 (N).
+        pub friction_coulomb_2: f64,
+        /// Coulomb friction `F_c` of limb 3 (N).
+        pub friction_coulomb_3: f64,
+        /// Coulomb friction `F_c` of limb 4 (N).
+        pub friction_coulomb_4: f64,
+        /// Force offset `f_0` of limb 1 (N).
+        pub friction_offset_1: f64,
+        /// Force offset `f_0` of limb 2 (N).
+        pub friction_offset_2: f64,
+        /// Force offset `f_0` of limb 3 (N).
+        pub friction_offset_3: f64,
+        /// Force offset `f_0` of limb 4 (N).
+        pub friction_offset_4: f64,
+        /// Coulomb smoothing velocity `v_s` (m/s).
+        pub friction_smoothing: f64,
+        /// Weight of the measured limb rate in the feed-forward (0–1).
+        pub friction_measured_weight: f64,
     }
 }
 
