@@ -1149,6 +1149,8 @@ impl Config {
             compensate,
             drive: Some(drive),
         };
+        // The sample time first: the default design depends on it.
+        scenario.controller.sample_time = 1.0 / Real::from(self.run.rate_hz.max(1));
         let mut controller =
             configure_controller(scenario.controller, preset, gains, &options).map_err(|e| match e {
                 SetupError::CompensateWithPaperGains => invalid(
@@ -1175,7 +1177,6 @@ impl Config {
                 ),
             })?;
         self.configure_friction(&mut controller.friction)?;
-        controller.sample_time = 1.0 / Real::from(self.run.rate_hz.max(1));
         controller.force_limit = pm_core::JointVector::repeat(c.force_limit_n);
         controller.pose_source = match c.pose_source {
             PoseSourceName::ForwardKinematics => PoseSource::ForwardKinematics,

@@ -9,6 +9,9 @@
 //!    ([`ParamsFile::params`]);
 //! 2. `bandwidth`: the default gains re-designed at ω
 //!    ([`HybridConfig::with_bandwidth`]; refused with the paper's gains);
+//!    without it, the default gains re-designed at
+//!    [`HybridConfig::default_bandwidth`] if the configuration's sample time
+//!    (set before) lowers it (`ω T_s ≤ 0.2`: 40 rad/s at 200 Hz);
 //! 3. `observer_bandwidth`: the disturbance observer's `ω_o` (it runs only
 //!    if the compensations include the observer);
 //! 4. `compensate` (default [`Compensations::default_for`] the preset) with
@@ -91,6 +94,18 @@ pub fn configure_controller(
         config = config
             .with_bandwidth(omega)
             .map_err(|e| SetupError::Bandwidth(omega, e))?;
+    } else if gains == GainSet::Default {
+        let omega = config.default_bandwidth();
+        let at_1_ms = HybridConfig {
+            sample_time: pm_core::control::hybrid::DEFAULT_SAMPLE_TIME,
+            ..config
+        }
+        .default_bandwidth();
+        if omega < at_1_ms {
+            config = config
+                .with_bandwidth(omega)
+                .map_err(|e| SetupError::Bandwidth(omega, e))?;
+        }
     }
     if let Some(w) = options.observer_bandwidth {
         config.observer = Some(ObserverConfig::new(w));
@@ -291,6 +306,50 @@ mod tests {
             ),
             Err(SetupError::Bandwidth(-1.0, _))
         ));
+    }
+
+    /// At 200 Hz the default design drops to ω T_s = 0.2 (40 rad/s for the
+    /// BP networks; the joint PID's 30 rad/s stays), unless a bandwidth is
+    /// given; at 1 kHz nothing changes.
+    #[test]
+    fn slow_sampling_lowers_the_default_bandwidth() {
+        for (kind, nominal) in [
+            (
+                ControllerKind::BpNetwork,
+                pm_core::control::gains::DEFAULT_BANDWIDTH,
+            ),
+            (
+                ControllerKind::Pid,
+                pm_core::control::gains::JOINT_BANDWIDTH,
+            ),
+        ] {
+            let mut s = paper_scenario(
+                kind,
+                HybridMode::WrenchConsistent,
+                Preset::Ideal,
+                GainSet::Default,
+                Params::paper(),
+                1,
+            )
+            .unwrap();
+            let at = |c: HybridConfig, options: &ControllerOptions<'_>| {
+                configure_controller(c, Preset::Ideal, GainSet::Default, options).unwrap()
+            };
+            let none = ControllerOptions::default();
+            assert_eq!(at(s.controller, &none), s.controller);
+            s.controller.sample_time = 5e-3;
+            let slow = at(s.controller, &none);
+            let want = s.controller.with_bandwidth(nominal.min(40.0)).unwrap();
+            assert_eq!(slow.position, want.position, "{kind:?}");
+            let chosen = ControllerOptions {
+                bandwidth: Some(60.0),
+                ..ControllerOptions::default()
+            };
+            assert_eq!(
+                at(s.controller, &chosen).position,
+                s.controller.with_bandwidth(60.0).unwrap().position
+            );
+        }
     }
 
     #[test]

@@ -60,14 +60,13 @@
 use crate::metrics::{Metrics, compute_metrics};
 use crate::params_file::ParamsFile;
 use crate::scenario::{
-    Compensations, ControllerKind, GainSet, Preset, Scenario, SimError, Stop,
-    configure_compensation, paper_scenario, payload_params, run,
+    Compensations, ControllerKind, GainSet, Preset, Scenario, SimError, Stop, paper_scenario,
+    payload_params, run,
 };
+use crate::setup::{ControllerOptions, SetupError, configure_controller, scale_plant_friction};
 use core::panic::AssertUnwindSafe;
 use pm_core::Real;
-use pm_core::control::ControlError;
 use pm_core::control::hybrid::HybridMode;
-use pm_core::control::observer::ObserverConfig;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -217,14 +216,12 @@ pub enum BuildError {
     /// The scenario could not be built.
     #[error("{0}")]
     Sim(#[from] SimError),
-    /// The gain design failed (e.g. a non-positive bandwidth).
-    #[error("bandwidth: {0}")]
-    Design(ControlError),
-    /// `bandwidth` applies to the default gain design only.
-    #[error("bandwidth is a knob of the default gain design, not of gains = \"paper\"")]
-    BandwidthWithPaperGains,
-    /// `compensate` does not parse, or asks for compensation with the
-    /// paper's gains.
+    /// The controller or plant options give no configuration
+    /// (`pm_sim::setup`: a bandwidth or compensation with the paper's
+    /// gains, a gain design that fails, a bad friction scale).
+    #[error("{0}")]
+    Setup(#[from] SetupError),
+    /// `compensate` does not parse.
     #[error("compensate: {0}")]
     Compensate(String),
     /// `params` cannot be read.
@@ -264,37 +261,18 @@ impl RunParams {
             Some(p) => Some(ParamsFile::read(p).map_err(|e| BuildError::Params(e.to_string()))?),
             None => None,
         };
-        if let Some(f) = &file {
-            s.controller.params = f.params;
-        }
-        if let Some(omega) = self.bandwidth {
-            if gains == GainSet::Paper {
-                return Err(BuildError::BandwidthWithPaperGains);
-            }
-            s.controller = s
-                .controller
-                .with_bandwidth(omega)
-                .map_err(BuildError::Design)?;
-        }
-        if let Some(w) = self.observer_bandwidth {
-            s.controller.observer = Some(ObserverConfig::new(w));
-        }
-        let set = match &self.compensate {
-            Some(text) => Compensations::parse(text).map_err(BuildError::Compensate)?,
-            None => Compensations::default_for(preset),
+        let compensate = match &self.compensate {
+            Some(text) => Some(Compensations::parse(text).map_err(BuildError::Compensate)?),
+            None => None,
         };
-        if gains == GainSet::Default {
-            s.controller = configure_compensation(
-                s.controller,
-                preset.drive_model(),
-                file.as_ref().and_then(ParamsFile::known_friction),
-                set,
-            );
-        } else if set != Compensations::NONE && self.compensate.is_some() {
-            return Err(BuildError::Compensate(
-                "the paper's gains run without compensation".into(),
-            ));
-        }
+        let options = ControllerOptions {
+            params: file.as_ref(),
+            bandwidth: self.bandwidth,
+            observer_bandwidth: self.observer_bandwidth,
+            compensate,
+            drive: None,
+        };
+        s.controller = configure_controller(s.controller, preset, gains, &options)?;
         if let Some(kv) = self.kv {
             s.controller.force_law.kv = kv;
         }
@@ -311,7 +289,7 @@ impl RunParams {
             s.plant.friction.coulomb = c;
         }
         if let Some(f) = self.friction_scale {
-            s.plant.friction = s.plant.friction.scaled(f);
+            scale_plant_friction(&mut s.plant, f)?;
         }
         Ok(s)
     }
@@ -1143,7 +1121,7 @@ mod tests {
         };
         assert_eq!(
             paper.scenario().unwrap_err(),
-            BuildError::BandwidthWithPaperGains
+            BuildError::Setup(SetupError::BandwidthWithPaperGains)
         );
     }
 

@@ -48,6 +48,22 @@ use nalgebra::Vector3;
 /// docs for the choice).
 pub const DEFAULT_BANDWIDTH: Real = 80.0;
 
+/// The largest `ω T_s` of the default design: at sample times above
+/// [`DEFAULT_BANDWIDTH`]'s 1 ms the default bandwidth drops to
+/// `MAX_BANDWIDTH_SAMPLE_PRODUCT / T_s` (40 rad/s at 200 Hz, the design
+/// that served there before 80 rad/s became the default; at 200 Hz the
+/// 80 rad/s design saturates limbs 1 and 3 and a dropped frame makes it
+/// diverge). [`default_bandwidth`] applies it.
+pub const MAX_BANDWIDTH_SAMPLE_PRODUCT: Real = 0.2;
+
+/// A design's default bandwidth `nominal` (rad/s; [`DEFAULT_BANDWIDTH`] or
+/// [`JOINT_BANDWIDTH`]) at sample time `ts` (s): `nominal`, or
+/// [`MAX_BANDWIDTH_SAMPLE_PRODUCT`]` / ts` if that is lower.
+#[must_use]
+pub fn default_bandwidth(nominal: Real, ts: Real) -> Real {
+    nominal.min(MAX_BANDWIDTH_SAMPLE_PRODUCT / ts)
+}
+
 /// Default bandwidth of the joint-space design (rad/s). Lower than the
 /// task-space one because the per-limb design ignores the coupling of limbs
 /// 1 and 3 ([`joint_space_design`]): their common mode has a fifth of the

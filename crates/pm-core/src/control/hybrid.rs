@@ -69,7 +69,9 @@ use super::bp_network::{Amplification, BpPid, BpPidConfig, PAPER_AMPLIFICATION, 
 use super::drive::DriveModel;
 use super::force::{ForceLaw, ForceLawConfig};
 use super::friction::{FrictionCompensation, friction_feed_forward};
-use super::gains::{DEFAULT_BANDWIDTH, JOINT_BANDWIDTH, joint_space_design, task_space_design};
+use super::gains::{
+    AxisGains, DEFAULT_BANDWIDTH, JOINT_BANDWIDTH, joint_space_design, task_space_design,
+};
 use super::observer::{
     DEFAULT_OBSERVER_BANDWIDTH, DisturbanceObserver, ObserverConfig, ObserverInputs,
 };
@@ -282,10 +284,10 @@ impl HybridConfig {
     /// This configuration with its default gains re-designed at bandwidth
     /// `omega` (rad/s): the joint PID gets [`joint_space_design`] at `omega`
     /// (as [`Self::conventional`] at [`JOINT_BANDWIDTH`]); the BP networks'
-    /// amplification, which [`Self::proposed`] makes proportional to
-    /// [`task_space_design`] at [`DEFAULT_BANDWIDTH`], is scaled by the
-    /// ratio of the two designs term by term (a literal amplification, as
-    /// the paper's, is left alone).
+    /// per-term amplification becomes twice [`task_space_design`] at `omega`
+    /// (as [`Self::proposed`] at [`DEFAULT_BANDWIDTH`]; a literal
+    /// amplification, as the paper's, is left alone). The design replaces
+    /// the gains, so applying it twice is applying the second.
     ///
     /// # Errors
     /// [`ControlError::InvalidConfig`] for a non-positive bandwidth
@@ -295,18 +297,28 @@ impl HybridConfig {
         match &mut self.position {
             PositionLaw::JointPid(pid) => pid.gains = joint_space_design(&self.params, omega)?,
             PositionLaw::BpNetwork(networks) => {
-                let new = task_space_design(&self.params, omega)?;
-                let old = task_space_design(&self.params, DEFAULT_BANDWIDTH)?;
-                for ((n, g), g0) in networks.iter_mut().zip(new).zip(old) {
-                    if let Amplification::PerTerm { k_p, k_i, k_d } = &mut n.amplification {
-                        *k_p *= g.kp / g0.kp;
-                        *k_i *= g.ki / g0.ki;
-                        *k_d *= g.kd / g0.kd;
+                let design = task_space_design(&self.params, omega)?;
+                for (n, g) in networks.iter_mut().zip(design) {
+                    if let Amplification::PerTerm { .. } = n.amplification {
+                        n.amplification = network_amplification(&g);
                     }
                 }
             }
         }
         Ok(self)
+    }
+
+    /// The default design's bandwidth for this configuration's position
+    /// law at its sample time (rad/s): [`super::gains::default_bandwidth`]
+    /// of [`DEFAULT_BANDWIDTH`] (BP networks) or [`JOINT_BANDWIDTH`] (joint
+    /// PID).
+    #[must_use]
+    pub fn default_bandwidth(&self) -> Real {
+        let nominal = match self.position {
+            PositionLaw::BpNetwork(_) => DEFAULT_BANDWIDTH,
+            PositionLaw::JointPid(_) => JOINT_BANDWIDTH,
+        };
+        super::gains::default_bandwidth(nominal, self.sample_time)
     }
 
     /// This configuration for a machine whose drives are `drive` and whose
@@ -353,12 +365,7 @@ impl HybridConfig {
         let design = task_space_design(&params, DEFAULT_BANDWIDTH)?;
         let limit = task_force_limit(&params, DEFAULT_FORCE_LIMIT)?;
         let networks = [0, 1, 2].map(|j| {
-            let g = design[j];
-            let mut c = BpPidConfig::new(Amplification::PerTerm {
-                k_p: 2.0 * g.kp,
-                k_i: 2.0 * g.ki,
-                k_d: 2.0 * g.kd,
-            });
+            let mut c = BpPidConfig::new(network_amplification(&design[j]));
             c.learning_rate = NETWORK_LEARNING_RATE;
             if let WeightInit::SeededUniform { seed, .. } = c.init {
                 c.init = WeightInit::SeededUniform {
@@ -410,6 +417,17 @@ impl HybridConfig {
                 PositionLaw::JointPid(PidConfig::new(PidGains::paper_joint())),
             )
         }
+    }
+}
+
+/// The default design's per-term amplification of one BP network: twice
+/// the pole-placement gains `g`, so the network's neutral output 0.5 gives
+/// the design and its range (0, 1) spans zero to twice it.
+fn network_amplification(g: &AxisGains) -> Amplification {
+    Amplification::PerTerm {
+        k_p: 2.0 * g.kp,
+        k_i: 2.0 * g.ki,
+        k_d: 2.0 * g.kd,
     }
 }
 
