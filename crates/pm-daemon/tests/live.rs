@@ -77,7 +77,7 @@ fn cycle_frames_number_every_cycle_and_match_the_commands() {
         .filter(|f| f.state == pm_daemon::state::State::Running as u32)
         .collect();
     assert!(running.len() >= 190, "{} running frames", running.len());
-    let mut matched = 0;
+    let (mut matched, mut stepped) = (0, 0);
     for f in &running {
         if let Some(c) = by_sequence.get(&f.command_sequence) {
             assert_eq!(c.force, f.command_force, "cycle {}", f.sequence);
@@ -85,6 +85,12 @@ fn cycle_frames_number_every_cycle_and_match_the_commands() {
             assert_eq!(c.timestamp_ns, f.timestamp_ns);
             matched += 1;
         }
+        // A watchdog wake-up (no feedback in time: a VM stall) has no
+        // step, so no measurement, latency or compute time to check.
+        if f.feedback_sequence == 0 {
+            continue;
+        }
+        stepped += 1;
         // The reference lengths are tracked: after the start-up transient
         // (the 200 Hz loop saturates at first), within 2 mm of the measured.
         for i in 0..4 {
@@ -95,6 +101,11 @@ fn cycle_frames_number_every_cycle_and_match_the_commands() {
         }
         assert!(f.latency_ns > 0 && f.compute_ns > 0, "{f:?}");
     }
+    assert!(
+        stepped >= running.len() - 20,
+        "{stepped} of {}",
+        running.len()
+    );
     assert!(
         matched >= running.len() - 20,
         "{matched} of {}",
@@ -137,8 +148,15 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
     let out = dir.path().join("run.mcap");
     let mut daemon = daemon(&cfg, &names, &out, &["--duration", "2.5"]);
     daemon.wait_line("state: running");
-    let PositionLaw::BpNetwork(networks) =
-        HybridConfig::proposed(Params::paper()).unwrap().position
+    // The daemon's controller: the default design at its 200 Hz.
+    let proposed = HybridConfig {
+        sample_time: 1.0 / 200.0,
+        ..HybridConfig::proposed(Params::paper()).unwrap()
+    };
+    let PositionLaw::BpNetwork(networks) = proposed
+        .with_bandwidth(proposed.default_bandwidth())
+        .unwrap()
+        .position
     else {
         unreachable!()
     };
