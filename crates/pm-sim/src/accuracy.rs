@@ -117,16 +117,23 @@ pub fn worst(values: &[f64]) -> f64 {
     values.iter().copied().fold(0.0, f64::max)
 }
 
-/// The study as a markdown table: worst-limb joint RMS and max over
-/// [1 s, T], per controller, machine and compensation set.
+/// The study as a markdown table: worst-limb joint RMS and max and the
+/// tool tip's RMS and max error over [1 s, T], per controller, machine and
+/// compensation set.
 #[must_use]
 pub fn table(cases: &[Case], outcomes: &[Outcome]) -> String {
     let mut out = String::from(
-        "| controller | machine | compensation | worst joint RMS [1,5] (m) | worst joint max [1,5] (m) | status |\n|---|---|---|---|---|---|\n",
+        "| controller | machine | compensation | worst joint RMS [1,5] (m) | worst joint max [1,5] (m) | tip RMS / max [1,5] (µm) | status |\n|---|---|---|---|---|---|---|\n",
     );
     for (c, o) in cases.iter().zip(outcomes) {
-        let (rms, max) = o.metrics.as_ref().map_or((f64::NAN, f64::NAN), |m| {
-            (worst(&m.joint_rms_1_5), worst(&m.joint_max_1_5))
+        let nan = f64::NAN;
+        let (rms, max, tip_rms, tip_max) = o.metrics.as_ref().map_or((nan, nan, nan, nan), |m| {
+            (
+                worst(&m.joint_rms_1_5),
+                worst(&m.joint_max_1_5),
+                m.tcp_rms_1_5 * 1e6,
+                m.tcp_max_1_5 * 1e6,
+            )
         });
         let status = if o.reason.is_empty() {
             o.status.name().to_owned()
@@ -134,7 +141,7 @@ pub fn table(cases: &[Case], outcomes: &[Outcome]) -> String {
             format!("{}: {}", o.status.name(), o.reason)
         };
         out.push_str(&format!(
-            "| {} | {} | {} | {rms:.3e} | {max:.3e} | {status} |\n",
+            "| {} | {} | {} | {rms:.3e} | {max:.3e} | {tip_rms:.2} / {tip_max:.2} | {status} |\n",
             match c.run.params.controller {
                 Controller::Bpnn => "bpnn",
                 Controller::Pid => "pid",
