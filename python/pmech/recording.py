@@ -83,14 +83,14 @@ class Recording:
     disturbance: NDArray[np.float64]
     metrics: dict[str, Any] | None
     stopped: str | None
-    tip: NDArray[np.float64] | None = None
-    tip_d: NDArray[np.float64] | None = None
-    tip_error: NDArray[np.float64] | None = None
-    axis_error: NDArray[np.float64] | None = None
-    phase_d: NDArray[np.float64] | None = None
-    phase: NDArray[np.float64] | None = None
-    contour: NDArray[np.float64] | None = None
-    deviation: NDArray[np.float64] | None = None
+    tip: NDArray[np.float64]
+    tip_d: NDArray[np.float64]
+    tip_error: NDArray[np.float64]
+    axis_error: NDArray[np.float64]
+    phase_d: NDArray[np.float64] | None
+    phase: NDArray[np.float64] | None
+    contour: NDArray[np.float64] | None
+    deviation: NDArray[np.float64] | None
 
 
 def _collect(reader: Any, messages: dict[str, list[dict[str, Any]]], metrics: list[dict[str, Any]]) -> None:
