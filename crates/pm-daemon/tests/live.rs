@@ -22,6 +22,7 @@ use pm_daemon::frames::{
 use pm_daemon::services::{MonitorPorts, SteeringPorts, Sub, create_node, send};
 use pm_daemon::state::{State, StopReason};
 use pm_sim::recording::Recording;
+use pm_sim::recording::messages::ControllerSample;
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -561,9 +562,13 @@ fn a_friction_update_adds_the_friction_law_from_the_next_cycle() {
     );
     assert!(p[2].friction_coulomb_1.is_nan());
     // The recorded /controller feed-forward is the same law, cycle by cycle.
+    // A missed cycle (a VM stall) is recorded at the time its feedback was
+    // due, the time of the stepped cycle after it, without a status (NaN):
+    // the stepped cycle's row is the one with a feed-forward.
     let mut matched = 0;
     for (t, friction) in &with_friction {
-        if let Some(c) = rec.controller.iter().find(|c| c.t == *t) {
+        let stepped = |c: &&ControllerSample| c.t == *t && !c.friction_f1.is_nan();
+        if let Some(c) = rec.controller.iter().find(stepped) {
             let recorded = [c.friction_f1, c.friction_f2, c.friction_f3, c.friction_f4];
             assert!(
                 (JointVector::from(recorded) - friction).amax() < 1e-5,
