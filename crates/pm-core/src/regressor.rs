@@ -294,6 +294,88 @@ pub fn standard_parameters(params: &Params, friction: &[LimbFriction; LIMBS]) ->
     pi
 }
 
+/// Length of the structured parameter vector θ: what a [`Params`] and a
+/// friction table can hold (module docs of [`structured_index`]).
+pub const STRUCTURED: usize = 7 + 7 + 8 + LIMBS * FRICTION_PARAMS;
+/// Index in θ of the first friction parameter (limb 1's `c_v`).
+pub const STRUCTURED_FRICTION_OFFSET: usize = 22;
+/// The structured regressor `Y S` (3 × [`STRUCTURED`]).
+pub type StructuredRegressor = SMatrix<Real, 3, STRUCTURED>;
+/// A structured parameter vector θ ([`structured_index`] for the layout).
+pub type StructuredVector = SVector<Real, STRUCTURED>;
+
+/// The structure `π = S θ` of a model a [`Params`] can describe: the entry
+/// of θ that π's entry `k` equals, or `None` where π's entry is zero or
+/// never enters (the lower sublimbs' masses: their columns of `Y` are
+/// zero). S selects (each row at most one 1), so this is all of it.
+///
+/// θ ([`STRUCTURED`] = 34 entries):
+/// * 0–6: the platform's mass and its inertia about A
+///   `[m, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz]` (its centre of mass at A: no
+///   first moment);
+/// * 7–13: one lower sublimb shared by the four limbs, `m_1 e_1` and its
+///   inertia about `B_i` (its mass never enters: the reference point is
+///   fixed);
+/// * 14–21: one upper sublimb shared by the four, `m_2`, `m_2 c_z`
+///   (`c_z = −e_2`) and its inertia about `A_i`;
+/// * 22–33: per limb `[c_v, F_c, f_0]`.
+#[must_use]
+pub const fn structured_index(k: usize) -> Option<usize> {
+    if k >= PARAMS {
+        return None;
+    }
+    if k >= FRICTION_OFFSET {
+        return Some(STRUCTURED_FRICTION_OFFSET + (k - FRICTION_OFFSET));
+    }
+    let (body, n) = (k / BODY_PARAMS, k % BODY_PARAMS);
+    let lower = body % 2 == 1;
+    match (body, n) {
+        (0, 0) => Some(0),
+        (0, 4..) => Some(1 + n - 4),
+        (0, _) => None,
+        (_, 3) if lower => Some(7),
+        (_, 4..) if lower => Some(8 + n - 4),
+        (_, 0) if !lower => Some(14),
+        (_, 3) if !lower => Some(15),
+        (_, 4..) if !lower => Some(16 + n - 4),
+        _ => None,
+    }
+}
+
+/// The structured regressor `Y S` of a regressor `y` ([`structured_index`]).
+#[must_use]
+pub fn structured_regressor(y: &Regressor) -> StructuredRegressor {
+    let mut out = StructuredRegressor::zeros();
+    for k in 0..PARAMS {
+        if let Some(j) = structured_index(k) {
+            for r in 0..3 {
+                out[(r, j)] += y[(r, k)];
+            }
+        }
+    }
+    out
+}
+
+/// θ of a model and its limb friction, with `π = S θ` equal to
+/// [`standard_parameters`] (each θ entry read off limb 1's bodies, which
+/// the other limbs' equal).
+#[must_use]
+pub fn structured_parameters(
+    params: &Params,
+    friction: &[LimbFriction; LIMBS],
+) -> StructuredVector {
+    let pi = standard_parameters(params, friction);
+    let mut theta = StructuredVector::zeros();
+    // Bodies 0–2 (platform, limb 1's sublimbs) and the friction hold every
+    // θ entry; later limbs map onto the same ones.
+    for k in (0..3 * BODY_PARAMS).chain(FRICTION_OFFSET..PARAMS) {
+        if let Some(j) = structured_index(k) {
+            theta[j] = pi[k];
+        }
+    }
+    theta
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -325,6 +407,43 @@ mod tests {
         v.lower_inertia = sym([0.028, 0.021, 0.006], [0.002, -0.001, 0.0015]);
         v.upper_inertia = sym([0.026, 0.019, 0.005], [-0.0015, 0.001, 0.002]);
         Params::new(v).expect("valid generic model")
+    }
+
+    #[test]
+    fn structured_parameters_rebuild_the_standard_ones() {
+        // π = S θ entry by entry, for a model with generic inertias and
+        // friction, and Y S θ = Y π at random motions.
+        let params = generic_params();
+        let friction = [0, 1, 2, 3].map(|i| LimbFriction {
+            viscous: 30.0 + i as Real,
+            coulomb: 12.0 - i as Real,
+            offset: 0.5 * i as Real - 0.7,
+        });
+        let pi = standard_parameters(&params, &friction);
+        let theta = structured_parameters(&params, &friction);
+        // The lower sublimbs' masses are the one exception: never in θ,
+        // their columns are zero (checked below).
+        let lower_mass =
+            |k: usize| k < FRICTION_OFFSET && k % BODY_PARAMS == 0 && (k / BODY_PARAMS) % 2 == 1;
+        for k in 0..PARAMS {
+            let rebuilt = structured_index(k).map_or(0.0, |j| theta[j]);
+            if !lower_mass(k) {
+                assert_eq!(rebuilt, pi[k], "π[{k}]");
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..20 {
+            let (x, xd, xdd) = random_motion(&mut rng);
+            let limbs = inverse_kinematics(&params, &x).unwrap();
+            let y = regressor(&limbs, &xd, &xdd, &params.values().gravity, 1e-3).unwrap();
+            for k in (0..PARAMS).filter(|&k| lower_mass(k)) {
+                assert_eq!(y.column(k).amax(), 0.0);
+            }
+            let direct = y * pi;
+            let structured = structured_regressor(&y) * theta;
+            assert!((direct - structured).amax() < 1e-9 * direct.amax().max(1.0));
+        }
+        assert_eq!(structured_index(PARAMS), None);
     }
 
     #[test]

@@ -354,6 +354,8 @@ pub fn parameters_in_effect(config: &HybridConfig, sequence: u64) -> ParameterUp
                 Amplification::Single(k) => [k; 3],
             }),
         ),
+        // No group retunes the adaptive law.
+        PositionLaw::Adaptive(_) => (0, nan3, Real::NAN, nan3),
     };
     let (force_min, force_max) = match config.desired_forces {
         DesiredForces::MinimumNorm => ([0.0; 4], [0.0; 4]),

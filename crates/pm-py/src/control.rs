@@ -80,6 +80,9 @@ impl PyHybridConfig {
             PositionLaw::JointPid(_) => Err(PyValueError::new_err(
                 "this configuration's position law is the joint PID: use pid_gains",
             )),
+            PositionLaw::Adaptive(_) => Err(PyValueError::new_err(
+                "this configuration's position law is the adaptive law: it has no BP networks",
+            )),
         }
     }
 
@@ -96,6 +99,9 @@ impl PyHybridConfig {
             PositionLaw::JointPid(p) => Ok(p),
             PositionLaw::BpNetwork(_) => Err(PyValueError::new_err(
                 "this configuration's position law is the BP network: use amplification",
+            )),
+            PositionLaw::Adaptive(_) => Err(PyValueError::new_err(
+                "this configuration's position law is the adaptive law: it has no PID gains",
             )),
         }
     }
@@ -196,13 +202,15 @@ impl PyHybridConfig {
     }
 
     /// The position feedback: ``"bp-network"`` (three BP-network PIDs in
-    /// task space, eq 36) or ``"joint-pid"`` (PID on limbs 1–3). Read-only:
-    /// choose it with the constructor.
+    /// task space, eq 36), ``"joint-pid"`` (PID on limbs 1–3) or
+    /// ``"adaptive"`` (the adapted model's feed-forward and a PD on the
+    /// reference-velocity error). Read-only: choose it with the constructor.
     #[getter]
     fn position_law(&self) -> &'static str {
         match self.0.position {
             PositionLaw::BpNetwork(_) => "bp-network",
             PositionLaw::JointPid(_) => "joint-pid",
+            PositionLaw::Adaptive(_) => "adaptive",
         }
     }
 

@@ -341,12 +341,14 @@ fn simulate_paper(
     let kind = match controller_config.map(|c| c.0.position) {
         Some(PositionLaw::BpNetwork(_)) => ControllerKind::BpNetwork,
         Some(PositionLaw::JointPid(_)) => ControllerKind::Pid,
+        Some(PositionLaw::Adaptive(_)) => ControllerKind::Adaptive,
         None => choose(
             "controller",
             controller.unwrap_or("bpnn"),
             &[
                 ("bpnn", ControllerKind::BpNetwork),
                 ("pid", ControllerKind::Pid),
+                ("adaptive", ControllerKind::Adaptive),
             ],
         )?,
     };

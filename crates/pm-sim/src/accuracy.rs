@@ -145,6 +145,7 @@ pub fn table(cases: &[Case], outcomes: &[Outcome]) -> String {
             match c.run.params.controller {
                 Controller::Bpnn => "bpnn",
                 Controller::Pid => "pid",
+                Controller::Adaptive => "adaptive",
             },
             c.machine.name,
             c.label

@@ -52,8 +52,8 @@ use pm_core::forward_kinematics::{FkOptions, forward_kinematics};
 use pm_core::inverse_kinematics::{LimbGeometry, inverse_kinematics};
 use pm_core::jacobian::inverse_jacobian;
 use pm_core::regressor::{
-    BODY_NAMES, BODY_PARAM_NAMES, BODY_PARAMS, FRICTION_OFFSET, FRICTION_PARAM_NAMES,
-    FRICTION_PARAMS, PARAMS, ParamVector, Regressor, regressor,
+    BODY_NAMES, BODY_PARAM_NAMES, FRICTION_OFFSET, FRICTION_PARAM_NAMES, FRICTION_PARAMS, PARAMS,
+    ParamVector, Regressor, regressor, structured_index,
 };
 use pm_core::{JointVector, LIMBS, Mat3, ParamValues, Params, Real, TaskVector, Vec3};
 use rand::{Rng, SeedableRng};
@@ -67,8 +67,7 @@ pub const MIN_BATCHES: usize = 20;
 
 /// Relative threshold on `|R_jj|` (unit-norm columns) for the numerical rank.
 pub const RANK_TOLERANCE: Real = 1e-8;
-/// Length of the structured parameter vector θ (module docs).
-pub const STRUCTURED: usize = 7 + 7 + 8 + LIMBS * FRICTION_PARAMS;
+pub use pm_core::regressor::STRUCTURED;
 
 /// Why identification failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -136,33 +135,17 @@ pub fn structured_names() -> Vec<String> {
     names
 }
 
-/// The map S (102 × [`STRUCTURED`]) with `π = S θ` (module docs).
+/// The map S (102 × [`STRUCTURED`]) with `π = S θ` (module docs), from
+/// [`pm_core::regressor::structured_index`].
 #[must_use]
 pub fn structured_map() -> Mat<Real> {
-    let mut s = Mat::<Real>::zeros(PARAMS, STRUCTURED);
-    // Platform: m, then the six inertia entries.
-    s[(0, 0)] = 1.0;
-    for k in 0..6 {
-        s[(4 + k, 1 + k)] = 1.0;
-    }
-    for i in 0..LIMBS {
-        let lower = (1 + 2 * i) * BODY_PARAMS;
-        let upper = (2 + 2 * i) * BODY_PARAMS;
-        s[(lower + 3, 7)] = 1.0;
-        s[(upper, 14)] = 1.0;
-        s[(upper + 3, 15)] = 1.0;
-        for k in 0..6 {
-            s[(lower + 4 + k, 8 + k)] = 1.0;
-            s[(upper + 4 + k, 16 + k)] = 1.0;
+    Mat::from_fn(PARAMS, STRUCTURED, |k, j| {
+        if structured_index(k) == Some(j) {
+            1.0
+        } else {
+            0.0
         }
-        for k in 0..FRICTION_PARAMS {
-            s[(
-                FRICTION_OFFSET + i * FRICTION_PARAMS + k,
-                22 + i * FRICTION_PARAMS + k,
-            )] = 1.0;
-        }
-    }
-    s
+    })
 }
 
 /// Friction and offset of the four limbs, as in θ.
@@ -172,21 +155,9 @@ pub type LimbFrictions = [pm_core::friction::LimbFriction; LIMBS];
 /// [`pm_core::regressor::standard_parameters`], `π = S θ`.
 #[must_use]
 pub fn structured_parameters(params: &Params, friction: &LimbFrictions) -> Vec<Real> {
-    let pi = pm_core::regressor::standard_parameters(params, friction);
-    let mut theta = vec![0.0; STRUCTURED];
-    theta[0] = pi[0];
-    for k in 0..6 {
-        theta[1 + k] = pi[4 + k];
-        theta[8 + k] = pi[BODY_PARAMS + 4 + k];
-        theta[16 + k] = pi[2 * BODY_PARAMS + 4 + k];
-    }
-    theta[7] = pi[BODY_PARAMS + 3];
-    theta[14] = pi[2 * BODY_PARAMS];
-    theta[15] = pi[2 * BODY_PARAMS + 3];
-    for k in 0..LIMBS * FRICTION_PARAMS {
-        theta[22 + k] = pi[FRICTION_OFFSET + k];
-    }
-    theta
+    pm_core::regressor::structured_parameters(params, friction)
+        .as_slice()
+        .to_vec()
 }
 
 /// The model a structured θ describes, with the lower sublimb's mass (which
@@ -1418,7 +1389,7 @@ mod tests {
         let s = structured_map();
         let pi = standard_parameters(&params, &friction());
         // Every entry but the lower sublimbs' masses, which θ leaves out.
-        let lower_masses = [1, 3, 5, 7].map(|b| b * BODY_PARAMS);
+        let lower_masses = [1, 3, 5, 7].map(|b| b * pm_core::regressor::BODY_PARAMS);
         for p in (0..PARAMS).filter(|p| !lower_masses.contains(p)) {
             let v: Real = (0..STRUCTURED).map(|c| s[(p, c)] * theta[c]).sum();
             assert!((v - pi[p]).abs() < 1e-15, "π[{p}]");

@@ -166,6 +166,8 @@ enum Controller {
     Bpnn,
     /// The conventional baseline: fixed-gain PID on limbs 1-3's lengths.
     Pid,
+    /// Adaptive: the model and friction adapted online (Slotine–Li style, regressor at the reference).
+    Adaptive,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -309,6 +311,7 @@ fn build(
         controller: match kind {
             ControllerKind::BpNetwork => sweep::Controller::Bpnn,
             ControllerKind::Pid => sweep::Controller::Pid,
+            ControllerKind::Adaptive => sweep::Controller::Adaptive,
         },
         mode: match mode {
             HybridMode::WrenchConsistent => sweep::Mode::WrenchConsistent,
@@ -343,6 +346,7 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
         controller: match args.controller {
             Controller::Bpnn => sweep::Controller::Bpnn,
             Controller::Pid => sweep::Controller::Pid,
+            Controller::Adaptive => sweep::Controller::Adaptive,
         },
         mode: match args.mode {
             Mode::WrenchConsistent => sweep::Mode::WrenchConsistent,

@@ -44,11 +44,13 @@ use crate::plant::{
     DriveConfig, FrictionConfig, Integration, Plant, PlantConfig, PlantError, SensorConfig,
 };
 use core::num::NonZeroUsize;
+use pm_core::control::ControlError;
 use pm_core::control::drive::DriveModel;
 use pm_core::control::hybrid::{Fault, HybridConfig, HybridController, HybridMode};
 use pm_core::distribution::minimum_norm;
 use pm_core::dynamics::{Model, Wrench, body_jacobians, generalized_gravity};
 use pm_core::inverse_kinematics::inverse_kinematics;
+use pm_core::friction::LimbFriction;
 use pm_core::tool::Tool;
 use pm_core::trajectory::{Reference, paper_trajectory};
 use pm_core::{JointVector, Params, Real, TaskVector};
@@ -226,15 +228,18 @@ pub enum ControllerKind {
     BpNetwork,
     /// The conventional baseline: joint PID.
     Pid,
+    /// The adaptive law (pm-core `control::adaptive`).
+    Adaptive,
 }
 
 impl ControllerKind {
-    /// `"bpnn"` or `"pid"`.
+    /// `"bpnn"`, `"pid"` or `"adaptive"`.
     #[must_use]
     pub const fn name(self) -> &'static str {
         match self {
             Self::BpNetwork => "bpnn",
             Self::Pid => "pid",
+            Self::Adaptive => "adaptive",
         }
     }
 }
@@ -373,6 +378,15 @@ pub fn paper_scenario(
         }
         (ControllerKind::BpNetwork, GainSet::Paper) => HybridConfig::paper_proposed(params),
         (ControllerKind::Pid, GainSet::Paper) => HybridConfig::paper_conventional(params),
+        // The paper's parameters know no friction: the law starts from none.
+        (ControllerKind::Adaptive, GainSet::Default) => {
+            HybridConfig::adaptive(params, &[LimbFriction::default(); 4])
+                .map_err(SimError::Config)?
+        }
+        // The paper has no adaptive law, so no gains of its own for it.
+        (ControllerKind::Adaptive, GainSet::Paper) => {
+            return Err(SimError::Config(ControlError::InvalidConfig { name: "gains" }));
+        }
     };
     base.mode = mode;
     if gains == GainSet::Default {

@@ -6,7 +6,8 @@
 //! On the configuration [`crate::scenario::paper_scenario`] built, in this
 //! order:
 //! 1. `params`: the controller's model from a params file
-//!    ([`ParamsFile::params`]);
+//!    ([`ParamsFile::params`]); the adaptive law's start values become
+//!    the file's model and friction table (its default design);
 //! 2. `bandwidth`: the default gains re-designed at ω
 //!    ([`HybridConfig::with_bandwidth`]; refused with the paper's gains);
 //!    without it, the default gains re-designed at
@@ -34,7 +35,9 @@ use crate::scenario::{Compensations, GainSet, Preset, configure_compensation};
 use pm_core::Real;
 use pm_core::control::ControlError;
 use pm_core::control::drive::DriveModel;
-use pm_core::control::hybrid::HybridConfig;
+use pm_core::control::adaptive::AdaptiveConfig;
+use pm_core::control::gains::DEFAULT_BANDWIDTH;
+use pm_core::control::hybrid::{HybridConfig, PositionLaw};
 use pm_core::control::observer::ObserverConfig;
 
 /// The controller options of `pm-sim paper` (module docs); `None` keeps
@@ -86,6 +89,11 @@ pub fn configure_controller(
 ) -> Result<HybridConfig, SetupError> {
     if let Some(file) = options.params {
         config.params = file.params;
+        // The adaptive law starts from the file's model and friction table.
+        if let PositionLaw::Adaptive(law) = &mut config.position {
+            *law = AdaptiveConfig::design(&file.params, &file.friction, DEFAULT_BANDWIDTH)
+                .map_err(|e| SetupError::Bandwidth(DEFAULT_BANDWIDTH, e))?;
+        }
     }
     if let Some(omega) = options.bandwidth {
         if gains == GainSet::Paper {

@@ -96,6 +96,8 @@ pub enum Controller {
     Bpnn,
     /// The joint PID (`ControllerKind::Pid`).
     Pid,
+    /// The adaptive law (`ControllerKind::Adaptive`).
+    Adaptive,
 }
 
 /// The hybrid mode (`HybridMode`, by its `mode_name`).
@@ -239,6 +241,7 @@ impl RunParams {
         let kind = match self.controller {
             Controller::Bpnn => ControllerKind::BpNetwork,
             Controller::Pid => ControllerKind::Pid,
+            Controller::Adaptive => ControllerKind::Adaptive,
         };
         let mode = match self.mode {
             Mode::WrenchConsistent => HybridMode::WrenchConsistent,
@@ -1030,6 +1033,7 @@ mod tests {
         for (c, k) in [
             (Controller::Bpnn, ControllerKind::BpNetwork),
             (Controller::Pid, ControllerKind::Pid),
+            (Controller::Adaptive, ControllerKind::Adaptive),
         ] {
             assert_eq!(serde_json::to_value(c).unwrap(), k.name());
         }

@@ -106,7 +106,7 @@ fn check_bandwidth(omega: Real) -> Result<(), ControlError> {
 }
 
 /// Task-space mass matrix of the paper model at [`DESIGN_POSE`].
-fn design_mass_matrix(
+pub(crate) fn design_mass_matrix(
     params: &Params,
 ) -> Result<(Mat3, crate::jacobian::InverseJacobian), ControlError> {
     let limbs = inverse_kinematics(params, &TaskVector::from(DESIGN_POSE))

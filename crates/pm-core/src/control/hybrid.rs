@@ -65,6 +65,7 @@
 //! Deterministic: [`HybridController::reset`] restores the state right
 //! after construction, so two runs from a reset are bit-identical.
 
+use super::adaptive::{AdaptiveConfig, AdaptiveLaw};
 use super::bp_network::{Amplification, BpPid, BpPidConfig, PAPER_AMPLIFICATION, WeightInit};
 use super::drive::DriveModel;
 use super::force::{ForceLaw, ForceLawConfig};
@@ -88,6 +89,7 @@ use crate::friction::LimbFriction;
 use crate::inverse_kinematics::{check_stroke, inverse_kinematics};
 use crate::jacobian::{InverseJacobian, acceleration_bias, forward_jacobian, inverse_jacobian};
 use crate::pose::task_from_rotation_height;
+use crate::regressor::{StructuredVector, regressor, structured_regressor};
 use crate::trajectory::Reference;
 use crate::{JointVector, Mat3, Params, Real, TaskVector};
 use core::fmt;
@@ -187,6 +189,9 @@ pub enum PositionLaw {
     BpNetwork([BpPidConfig; 3]),
     /// Fixed-gain PID on the lengths of limbs 1–3, the conventional baseline.
     JointPid(PidConfig<3>),
+    /// The adaptive law ([`super::adaptive`]): the feed-forward's model and
+    /// friction adapted online, PD-like feedback on `s = ė + Λ e`.
+    Adaptive(AdaptiveConfig),
 }
 
 /// Configuration of a [`HybridController`]; validated by
@@ -304,6 +309,7 @@ impl HybridConfig {
                     }
                 }
             }
+            PositionLaw::Adaptive(a) => *a = a.with_bandwidth(&self.params, omega)?,
         }
         Ok(self)
     }
@@ -315,7 +321,7 @@ impl HybridConfig {
     #[must_use]
     pub fn default_bandwidth(&self) -> Real {
         let nominal = match self.position {
-            PositionLaw::BpNetwork(_) => DEFAULT_BANDWIDTH,
+            PositionLaw::BpNetwork(_) | PositionLaw::Adaptive(_) => DEFAULT_BANDWIDTH,
             PositionLaw::JointPid(_) => JOINT_BANDWIDTH,
         };
         super::gains::default_bandwidth(nominal, self.sample_time)
@@ -327,7 +333,9 @@ impl HybridConfig {
     /// feed-forward), with every compensation on: friction feed-forward on
     /// the desired rates, the drive-lag lead, the delay prediction, and the
     /// disturbance observer (the one configured, else at
-    /// [`DEFAULT_OBSERVER_BANDWIDTH`]).
+    /// [`DEFAULT_OBSERVER_BANDWIDTH`]). The adaptive law estimates its
+    /// friction itself (from the table it was built with), so `friction`
+    /// is ignored for it.
     ///
     /// The observer only in [`HybridMode::WrenchConsistent`]: in
     /// [`HybridMode::PaperSelection`] the limb-4 force law's correction is a
@@ -340,8 +348,11 @@ impl HybridConfig {
         let observer = self
             .observer
             .unwrap_or(ObserverConfig::new(DEFAULT_OBSERVER_BANDWIDTH));
+        let adaptive = matches!(self.position, PositionLaw::Adaptive(_));
         Self {
-            friction: friction.map(FrictionCompensation::new),
+            friction: friction
+                .filter(|_| !adaptive)
+                .map(FrictionCompensation::new),
             drive,
             lag_compensation: true,
             delay_compensation: true,
@@ -391,6 +402,19 @@ impl HybridConfig {
         pid.output_min = Vector3::repeat(-DEFAULT_FORCE_LIMIT);
         pid.output_max = Vector3::repeat(DEFAULT_FORCE_LIMIT);
         Ok(Self::base(params, PositionLaw::JointPid(pid)))
+    }
+
+    /// The adaptive law ([`super::adaptive`]) with its default design
+    /// ([`AdaptiveConfig::design`] at [`DEFAULT_BANDWIDTH`]), starting from
+    /// the controller's model `params` and friction table `friction`; force
+    /// law [`ForceLawConfig::default`]. Its friction feed-forward is its own
+    /// (the adapted table), so [`Self::friction`] stays `None`.
+    ///
+    /// # Errors
+    /// As [`Self::proposed`].
+    pub fn adaptive(params: Params, friction: &[LimbFriction; 4]) -> Result<Self, ControlError> {
+        let law = AdaptiveConfig::design(&params, friction, DEFAULT_BANDWIDTH)?;
+        Ok(Self::base(params, PositionLaw::Adaptive(law)))
     }
 
     /// The proposed controller with the paper's numbers (§6): literal
@@ -537,6 +561,10 @@ pub struct Status {
     /// The disturbance observer's estimate `d̂` added to `u_p` (task
     /// force; 0 when off).
     pub disturbance: TaskVector,
+    /// The adaptive law's estimates θ̂ after this sample's update
+    /// ([`crate::regressor::structured_index`] for the layout; `None` for
+    /// the other laws).
+    pub estimates: Option<StructuredVector>,
 }
 
 /// Actuator forces for the four drives, with the sample's status.
@@ -556,6 +584,7 @@ pub struct Command {
 enum Feedback {
     Networks([BpPid; 3]),
     Joint(Pid<3>),
+    Adaptive(AdaptiveLaw),
 }
 
 /// The hybrid force/position controller (module docs).
@@ -616,6 +645,10 @@ impl HybridController {
             return invalid("desired_forces");
         }
         if let Some(f) = &config.friction {
+            if matches!(config.position, PositionLaw::Adaptive(_)) {
+                // The adaptive law's friction feed-forward is its own.
+                return invalid("friction");
+            }
             f.validate()?;
         }
         config.drive.validate()?;
@@ -628,6 +661,7 @@ impl HybridController {
                 Feedback::Networks([BpPid::new(c[0])?, BpPid::new(c[1])?, BpPid::new(c[2])?])
             }
             PositionLaw::JointPid(c) => Feedback::Joint(Pid::new(c)?),
+            PositionLaw::Adaptive(c) => Feedback::Adaptive(AdaptiveLaw::new(c)?),
         };
         Ok(Self {
             feedback,
@@ -691,6 +725,9 @@ impl HybridController {
             next.force_limit = l;
         }
         if let Some(f) = tuning.friction {
+            if f.is_some() && matches!(next.position, PositionLaw::Adaptive(_)) {
+                return refuse(TuningGroup::Friction, RetuneCause::NotApplicable);
+            }
             if let Some(f) = &f {
                 f.validate().map_err(invalid(TuningGroup::Friction))?;
             }
@@ -726,6 +763,9 @@ impl HybridController {
                     n.retune(c.learning_rate, c.amplification)?;
                 }
             }
+            // No group retunes the adaptive law (freeze and reset are
+            // the controller's methods).
+            (Feedback::Adaptive(_), PositionLaw::Adaptive(_)) => {}
             // retune never changes the law's kind.
             _ => return Err(ControlError::InvalidConfig { name: "position" }),
         }
@@ -757,11 +797,46 @@ impl HybridController {
         self.pending.as_ref().unwrap_or(&self.config)
     }
 
+    /// The adaptive law's estimates θ̂ (`None` for the other laws).
+    #[must_use]
+    pub fn adaptive_estimates(&self) -> Option<&StructuredVector> {
+        match &self.feedback {
+            Feedback::Adaptive(a) => Some(a.estimates()),
+            _ => None,
+        }
+    }
+
+    /// Stops (`true`) or restarts the adaptive law's update, keeping its
+    /// estimates acting; `false` (nothing done) for the other laws.
+    pub fn set_adaptation_frozen(&mut self, frozen: bool) -> bool {
+        match &mut self.feedback {
+            Feedback::Adaptive(a) => {
+                a.set_frozen(frozen);
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Returns the adaptive law's estimates to their start values (the
+    /// rest of the state is kept); `false` (nothing done) for the other
+    /// laws.
+    pub fn reset_adaptation(&mut self) -> bool {
+        match &mut self.feedback {
+            Feedback::Adaptive(a) => {
+                a.reset();
+                true
+            }
+            _ => false,
+        }
+    }
+
     /// Back to the state right after [`Self::new`], bit for bit.
     pub fn reset(&mut self) {
         match &mut self.feedback {
             Feedback::Networks(n) => n.iter_mut().for_each(BpPid::reset),
             Feedback::Joint(p) => p.reset(),
+            Feedback::Adaptive(a) => a.reset(),
         }
         self.force_law.reset();
         if let Some(o) = &mut self.observer {
@@ -857,15 +932,41 @@ impl HybridController {
         };
         let lead_time = horizon + lag;
 
-        // 2a. Feed-forward (eq 33).
+        // The reference must be reachable (in stroke) for every law; the
+        // joint PID also tracks its lengths. Checked before any state changes.
+        let desired = inverse_kinematics(&c.params, &r.position).map_err(Fault::Reference)?;
+        check_stroke(&c.params, &desired.lengths).map_err(Fault::Reference)?;
+
+        // 2a. Feed-forward (eq 33): the model's, or the adaptive law's
+        // `Y_b(X_d, Ẋ_d, Ẍ_d) θ̂_b` with its structured regressor at the
+        // reference.
+        let adaptive = match &self.feedback {
+            Feedback::Adaptive(law) => {
+                let y = regressor(
+                    &desired,
+                    &r.velocity,
+                    &r.acceleration,
+                    &c.params.values().gravity,
+                    law.config().smoothing_velocity,
+                )
+                .map_err(|_| Fault::NonFiniteReference)?;
+                let y = structured_regressor(&y);
+                Some((y, law.feed_forward(&y), law.friction()))
+            }
+            _ => None,
+        };
         let model = (c.feed_forward || self.observer.is_some())
             .then(|| (mass_matrix(&bj), generalized_gravity(&bj, &Wrench::zero())));
-        let feed_forward = match (&model, c.feed_forward) {
-            (Some((mass, gravity)), true) => {
+        let feed_forward = match (&model, &adaptive, c.feed_forward) {
+            (_, Some((_, ff, _)), true) => *ff,
+            (Some((mass, gravity)), None, true) => {
                 mass * r.acceleration + coriolis_product(&bj, &xdot, &r.velocity) + gravity
             }
             _ => TaskVector::zeros(),
         };
+        // The friction law in effect: the adaptive law's estimates, else the
+        // configured table.
+        let friction_law = adaptive.as_ref().map(|(_, _, f)| *f).or(c.friction);
         // Limbs 1–3's part of J_0ᵀ (3×3) and limb 4's column.
         let j123t: Mat3 = j0.fixed_rows::<3>(0).transpose();
         let j4: TaskVector = j0.row(3).transpose();
@@ -873,16 +974,12 @@ impl HybridController {
         if c.mode == HybridMode::WrenchConsistent && !j123t_lu.is_invertible() {
             return Err(Fault::SingularPositionLimbs);
         }
-        // The reference must be reachable (in stroke) for either law; the
-        // joint PID also tracks its lengths. Checked before any state changes.
-        let desired = inverse_kinematics(&c.params, &r.position).map_err(Fault::Reference)?;
-        check_stroke(&c.params, &desired.lengths).map_err(Fault::Reference)?;
-        let desired_j0 = (c.friction.is_some() || matches!(self.feedback, Feedback::Joint(_)))
+        let desired_j0 = (friction_law.is_some() || matches!(self.feedback, Feedback::Joint(_)))
             .then(|| inverse_jacobian(&desired));
         let desired_rates = desired_j0.map(|j| j * r.velocity);
         let joint_reference = match self.feedback {
             Feedback::Joint(_) => desired_rates.map(|v| (desired.lengths, v)),
-            Feedback::Networks(_) => None,
+            Feedback::Networks(_) | Feedback::Adaptive(_) => None,
         };
         // The lead's minimum-norm model forces τ_m.
         let model_forces = if lead_time > 0.0 {
@@ -921,6 +1018,17 @@ impl HybridController {
                 j123t * out.output
             }
             (Feedback::Joint(_), None) => return Err(Fault::NonFiniteReference),
+            (Feedback::Adaptive(law), _) => {
+                // The error predicted h ahead as for the networks; the
+                // shared acceleration term cancels in its rate.
+                let e = (r.position - x) + (r.velocity - xdot) * horizon;
+                let s = law.sliding(&e, &(r.velocity - xdot));
+                let u = law.feedback(&s);
+                if let Some((y, _, _)) = &adaptive {
+                    law.update(y, &s, ts)?;
+                }
+                u
+            }
         };
 
         // 2c. Disturbance observer.
@@ -933,7 +1041,7 @@ impl HybridController {
                     gravity,
                     task_rate: &xdot,
                     rates: &m.rates,
-                    friction: c.friction.as_ref(),
+                    friction: friction_law.as_ref(),
                 },
                 ts,
             )?,
@@ -972,7 +1080,7 @@ impl HybridController {
         };
 
         // 6. Drive-side feed-forward: friction and the lead.
-        let friction = match (&c.friction, desired_rates, desired_j0) {
+        let friction = match (&friction_law, desired_rates, desired_j0) {
             (Some(f), Some(v_d), Some(j)) => {
                 let a_d = j * r.acceleration + acceleration_bias(&desired, &r.velocity);
                 Some(friction_feed_forward(f, &v_d, &m.rates, &a_d, horizon))
@@ -1039,6 +1147,7 @@ impl HybridController {
                 friction_feed_forward: friction_forces,
                 drive_lead,
                 disturbance,
+                estimates: self.adaptive_estimates().copied(),
             },
         })
     }

@@ -21,6 +21,7 @@
 use crate::Real;
 use core::fmt;
 
+pub mod adaptive;
 pub mod bp_network;
 pub mod drive;
 pub mod force;
