@@ -170,6 +170,7 @@ fn controllers(c: &mut Criterion) {
     );
     let proposed = HybridConfig::proposed(p).unwrap();
     let conventional = HybridConfig::conventional(p).unwrap();
+    let adaptive = HybridConfig::adaptive(p, friction.as_ref().unwrap()).unwrap();
     for (name, config) in [
         ("proposed (BP-PID)", proposed),
         ("conventional (PID)", conventional),
@@ -180,6 +181,11 @@ fn controllers(c: &mut Criterion) {
         (
             "conventional, every compensation",
             conventional.compensated(drive, friction),
+        ),
+        ("adaptive", adaptive),
+        (
+            "adaptive, every compensation",
+            adaptive.compensated(drive, None),
         ),
     ] {
         let mut controller = HybridController::new(HybridConfig {

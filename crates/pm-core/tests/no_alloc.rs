@@ -78,6 +78,11 @@ fn ten_thousand_steps_of_every_controller_and_mode_allocate_nothing() {
         HybridConfig::conventional(p)
             .unwrap()
             .compensated(drive, friction),
+        // The adaptive law: its update, projection and friction estimates.
+        HybridConfig::adaptive(p, &common::MACHINE_FRICTION).unwrap(),
+        HybridConfig::adaptive(p, &common::MACHINE_FRICTION)
+            .unwrap()
+            .compensated(drive, None),
     ];
     let mut runs = 0;
     for base in bases {
@@ -122,5 +127,5 @@ fn ten_thousand_steps_of_every_controller_and_mode_allocate_nothing() {
             }
         }
     }
-    assert_eq!(runs, 24);
+    assert_eq!(runs, 32);
 }

@@ -274,6 +274,13 @@ struct PaperArgs {
     /// preset's (1.3: 30 % above what the controller's params file says).
     #[arg(long, default_value_t = 1.0)]
     friction_scale: f64,
+    /// A tool change: this mass (kg) added to the plant's platform at
+    /// --payload-step-time (the controller is not told).
+    #[arg(long)]
+    payload_step: Option<f64>,
+    /// When the payload step happens (s).
+    #[arg(long, default_value_t = pm_sim::sweep::DEFAULT_PAYLOAD_STEP_TIME)]
+    payload_step_time: f64,
     /// Write the metrics as JSON to this file.
     #[arg(long)]
     metrics_json: Option<PathBuf>,
@@ -370,6 +377,8 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
             .params
             .as_ref()
             .map(|p| p.to_string_lossy().into_owned()),
+        payload_step_mass: args.payload_step,
+        payload_step_time: args.payload_step_time,
         ..sweep::RunParams::default()
     };
     let mut scenario = run_params.scenario().map_err(|e| e.to_string())?;

@@ -42,6 +42,11 @@ pub struct Metrics {
     pub joint_rms_1_5: [f64; 4],
     /// Largest |joint error| over `[1 s, T]` (m).
     pub joint_max_1_5: [f64; 4],
+    /// RMS joint error over `[3 s, T]` (m): after an adaptation's
+    /// transient.
+    pub joint_rms_3_5: [f64; 4],
+    /// RMS joint error over the last second `[T − 1 s, T]` (m).
+    pub joint_rms_last_second: [f64; 4],
     /// RMS of `Γ − τ_d` over `[1 s, T]` (N); limbs 1–3 are the position-
     /// controlled ones, limb 4's entry is its force-law correction.
     pub force_err_rms_1_5: [f64; 4],
@@ -317,6 +322,7 @@ pub struct MetricsAccumulator {
     joint_0_5: Rms<4>,
     joint_1_5: Rms<4>,
     joint_max_1_5: [f64; 4],
+    joint_3_5: Rms<4>,
     force_err_1_5: Rms<4>,
     peak_force: [f64; 4],
     force_1_5: Rms<4>,
@@ -354,6 +360,7 @@ impl MetricsAccumulator {
             joint_0_5: Rms::new(),
             joint_1_5: Rms::new(),
             joint_max_1_5: [0.0; 4],
+            joint_3_5: Rms::new(),
             force_err_1_5: Rms::new(),
             peak_force: [0.0; 4],
             force_1_5: Rms::new(),
@@ -394,6 +401,9 @@ impl MetricsAccumulator {
             self.tool_1_5.push(tool);
             fold_max_abs(&mut self.tool_max_1_5, &tool);
         }
+        if in_window(s.t, 3.0) {
+            self.joint_3_5.push(e);
+        }
         self.saturated += usize::from(s.status.saturated.iter().any(|x| *x));
         self.infeasible += usize::from(s.status.distribution_infeasible);
         self.finite &= e.iter().all(|x| x.is_finite());
@@ -430,10 +440,12 @@ impl MetricsAccumulator {
     pub fn finish(&self, completed: bool) -> Metrics {
         let end = self.last_t.map_or(0.0, |t| t + self.sample_time);
         let mut last_second = [0.0; 4];
+        let mut last_second_rms = Rms::<4>::new();
         if let Some(t) = self.last_t {
             let t0 = last_second_start(t, self.sample_time);
             for (_, e) in self.recent.iter().filter(|(t, _)| in_window(*t, t0)) {
                 fold_max_abs(&mut last_second, e);
+                last_second_rms.push(*e);
             }
         }
         let settling_time = if !self.any_outside {
@@ -452,6 +464,8 @@ impl MetricsAccumulator {
             joint_rms_0_5: self.joint_0_5.value(),
             joint_rms_1_5: self.joint_1_5.value(),
             joint_max_1_5: self.joint_max_1_5,
+            joint_rms_3_5: self.joint_3_5.value(),
+            joint_rms_last_second: last_second_rms.value(),
             force_err_rms_1_5: self.force_err_1_5.value(),
             peak_force: self.peak_force,
             force_rms_1_5: self.force_1_5.value(),

@@ -189,6 +189,41 @@ pub struct PlantConfig {
     pub cutting: Option<CuttingLoad>,
     /// Integration over a sample period.
     pub integration: Integration,
+    /// Optional change of the platform's payload during the run (a tool
+    /// change).
+    pub payload_step: Option<PayloadStep>,
+}
+
+/// A payload added to the platform at a time (a tool change): from the
+/// first sample period that starts at or after `time`, the platform's mass
+/// is `m + mass` and its inertia about A is scaled by `(m + mass) / m` (the
+/// payload distributed as the platform is, its centre of mass at A, as
+/// [`crate::scenario::payload_params`] scales them).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PayloadStep {
+    /// When (s).
+    pub time: Real,
+    /// Added mass (kg; negative removes, the platform's mass must stay
+    /// positive).
+    pub mass: Real,
+}
+
+impl PayloadStep {
+    /// The model after the step.
+    ///
+    /// # Errors
+    /// [`PlantError::InvalidConfig`] (`payload_step`) for a non-finite time
+    /// or mass, or a platform mass that would not stay positive.
+    pub fn apply(&self, params: &Params) -> Result<Params, PlantError> {
+        let mut v = *params.values();
+        let scale = (v.platform_mass + self.mass) / v.platform_mass;
+        if !(self.time.is_finite() && self.mass.is_finite() && scale > 0.0) {
+            return Err(PlantError::InvalidConfig("payload_step"));
+        }
+        v.platform_mass += self.mass;
+        v.platform_inertia *= scale;
+        Params::new(v).map_err(|_| PlantError::InvalidConfig("payload_step"))
+    }
 }
 
 /// Why the plant could not advance.
@@ -209,6 +244,8 @@ pub enum PlantError {
 /// The plant's right-hand side for a held command over one period.
 struct Dynamics<'a> {
     config: &'a PlantConfig,
+    /// The true parameters over this period (the payload step's after it).
+    params: &'a Params,
     command: JointVector,
 }
 
@@ -234,7 +271,7 @@ impl System<STATE> for Dynamics<'_> {
 
     fn derivative(&self, t: Real, x: &State) -> Result<State, PlantError> {
         let (task, task_rate, f_a) = split(x);
-        let params = &self.config.params;
+        let params = self.params;
         let limbs = inverse_kinematics(params, &task).map_err(DynamicsError::from)?;
         let bj = body_jacobians(params, &limbs, Model::Exact);
         let rates = bj.inverse_jacobian * task_rate;
@@ -259,6 +296,19 @@ impl System<STATE> for Dynamics<'_> {
     }
 }
 
+/// The true parameters at `time`: `nominal`, or `stepped`'s after its time
+/// (a period that starts at it counts as after).
+fn params_at<'a>(
+    stepped: &'a Option<(Real, Params)>,
+    nominal: &'a Params,
+    time: Real,
+) -> &'a Params {
+    match stepped {
+        Some((at, after)) if time >= at - 1e-12 => after,
+        _ => nominal,
+    }
+}
+
 /// What an encoder of resolution `resolution` (m; 0: exact) reads for the
 /// lengths `lengths`: each quantised to the nearest multiple.
 #[must_use]
@@ -279,6 +329,8 @@ pub struct Plant {
     time: Real,
     rng: ChaCha8Rng,
     adaptive: Option<DormandPrince5<STATE>>,
+    /// The payload step's time and the parameters after it.
+    stepped: Option<(Real, Params)>,
 }
 
 impl Plant {
@@ -324,6 +376,10 @@ impl Plant {
             Integration::Fixed { .. } => None,
         };
         inverse_kinematics(&c.params, x).map_err(DynamicsError::from)?;
+        let stepped = match &c.payload_step {
+            Some(p) => Some((p.time, p.apply(&c.params)?)),
+            None => None,
+        };
         let mut state = State::zeros();
         state.fixed_rows_mut::<3>(0).copy_from(x);
         state.fixed_rows_mut::<4>(6).copy_from(f_a);
@@ -333,6 +389,7 @@ impl Plant {
             state,
             time: 0.0,
             adaptive,
+            stepped,
         })
     }
 
@@ -340,6 +397,13 @@ impl Plant {
     #[must_use]
     pub fn config(&self) -> &PlantConfig {
         &self.config
+    }
+
+    /// The true parameters now: the configuration's, or after a
+    /// [`PayloadStep`] that is due, the stepped ones.
+    #[must_use]
+    pub fn params(&self) -> &Params {
+        params_at(&self.stepped, &self.config.params, self.time)
     }
 
     /// Simulation time (s).
@@ -372,7 +436,7 @@ impl Plant {
     /// [`PlantError::Dynamics`] if the state is not a valid pose.
     pub fn joints(&self) -> Result<(JointVector, JointVector), PlantError> {
         let (task, rate, _) = split(&self.state);
-        let limbs = inverse_kinematics(&self.config.params, &task).map_err(DynamicsError::from)?;
+        let limbs = inverse_kinematics(self.params(), &task).map_err(DynamicsError::from)?;
         Ok((limbs.lengths, inverse_jacobian(&limbs) * rate))
     }
 
@@ -393,6 +457,7 @@ impl Plant {
         let (lengths, rates) = self.joints()?;
         let d = Dynamics {
             config: &self.config,
+            params: self.params(),
             command: JointVector::zeros(),
         };
         Ok((lengths, rates, d.transmitted(&self.drive_forces(), &rates)))
@@ -404,7 +469,7 @@ impl Plant {
     /// As [`Self::joints`].
     pub fn mechanical_energy(&self) -> Result<Real, PlantError> {
         let (task, rate, _) = split(&self.state);
-        let params = &self.config.params;
+        let params = self.params();
         let limbs = inverse_kinematics(params, &task).map_err(DynamicsError::from)?;
         let bj = body_jacobians(params, &limbs, Model::Exact);
         Ok(pm_core::dynamics::kinetic_energy(&bj, &rate)
@@ -419,6 +484,7 @@ impl Plant {
     pub fn derivative(&self, command: &JointVector) -> Result<State, PlantError> {
         let dynamics = Dynamics {
             config: &self.config,
+            params: self.params(),
             command: *command,
         };
         dynamics.derivative(self.time, &self.state)
@@ -481,8 +547,10 @@ impl Plant {
                 .fixed_rows_mut::<4>(6)
                 .copy_from(&command.map(|u| u.clamp(-limit, limit)));
         }
+        let params = params_at(&self.stepped, &self.config.params, self.time);
         let dynamics = Dynamics {
             config: &self.config,
+            params,
             command: *command,
         };
         let (t0, t1) = (self.time, self.time + ts);

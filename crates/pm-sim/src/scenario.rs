@@ -49,8 +49,8 @@ use pm_core::control::drive::DriveModel;
 use pm_core::control::hybrid::{Fault, HybridConfig, HybridController, HybridMode};
 use pm_core::distribution::minimum_norm;
 use pm_core::dynamics::{Model, Wrench, body_jacobians, generalized_gravity};
-use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::friction::LimbFriction;
+use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::tool::Tool;
 use pm_core::trajectory::{Reference, paper_trajectory};
 use pm_core::{JointVector, Params, Real, TaskVector};
@@ -324,6 +324,7 @@ pub fn plant_preset(preset: Preset, params: Params, seed: u64) -> PlantConfig {
                 method: FixedStep::BogackiShampine3,
                 substeps: NonZeroUsize::MIN,
             },
+            payload_step: None,
         },
         Preset::Realistic => PlantConfig {
             params,
@@ -350,6 +351,7 @@ pub fn plant_preset(preset: Preset, params: Params, seed: u64) -> PlantConfig {
                 method: FixedStep::BogackiShampine3,
                 substeps: NonZeroUsize::new(4).unwrap_or(NonZeroUsize::MIN),
             },
+            payload_step: None,
         },
     }
 }
@@ -385,7 +387,9 @@ pub fn paper_scenario(
         }
         // The paper has no adaptive law, so no gains of its own for it.
         (ControllerKind::Adaptive, GainSet::Paper) => {
-            return Err(SimError::Config(ControlError::InvalidConfig { name: "gains" }));
+            return Err(SimError::Config(ControlError::InvalidConfig {
+                name: "gains",
+            }));
         }
     };
     base.mode = mode;

@@ -59,6 +59,7 @@
 
 use crate::metrics::{Metrics, compute_metrics};
 use crate::params_file::ParamsFile;
+use crate::plant::PayloadStep;
 use crate::scenario::{
     Compensations, ControllerKind, GainSet, Preset, Scenario, SimError, Stop, paper_scenario,
     payload_params, run,
@@ -83,6 +84,9 @@ use std::sync::Mutex;
 /// on the realistic preset); a limit cycle swings between the limits
 /// (1600–1900 N RMS at `K_v` = 1.1–8).
 pub const FORCE_LOOP_BAND: Real = 500.0;
+
+/// Default time of a payload step (s): mid-run of the paper's 5 s.
+pub const DEFAULT_PAYLOAD_STEP_TIME: Real = 2.5;
 
 /// Most runs one spec may expand to.
 pub const MAX_RUNS: usize = 10_000_000;
@@ -180,6 +184,11 @@ pub struct RunParams {
     /// The controller's params file (model and `[[friction]]` table), as
     /// `pm-sim paper --params`.
     pub params: Option<String>,
+    /// Mass added to the plant's platform at [`Self::payload_step_time`]
+    /// (kg; a tool change, `plant::PayloadStep`); `None`: no step.
+    pub payload_step_mass: Option<Real>,
+    /// When the payload step happens (s).
+    pub payload_step_time: Real,
 }
 
 impl Default for RunParams {
@@ -205,6 +214,8 @@ impl Default for RunParams {
             compensate: None,
             observer_bandwidth: None,
             params: None,
+            payload_step_mass: None,
+            payload_step_time: DEFAULT_PAYLOAD_STEP_TIME,
         }
     }
 }
@@ -294,6 +305,10 @@ impl RunParams {
         if let Some(f) = self.friction_scale {
             scale_plant_friction(&mut s.plant, f)?;
         }
+        s.plant.payload_step = self.payload_step_mass.map(|mass| PayloadStep {
+            time: self.payload_step_time,
+            mass,
+        });
         Ok(s)
     }
 }

@@ -43,14 +43,28 @@
 //! fast the dominant, well-excited parameters adapt and the weakly
 //! excited ones adapt in proportion to the force they make.
 //! [`DEFAULT_ADAPTATION_RATE`] puts the platform's mass (its weight,
-//! 125 N, on z) near 20 /s.
+//! 125 N, on z) near 20 /s. The inertias make torque only through the
+//! angular accelerations (about 1 rad/s² on eq 44, where the masses carry
+//! `g`), so at the same γ they would adapt at ~10⁻³ /s, i.e. not at all
+//! within a run; their gains carry [`INERTIA_RATE_FACTOR`] = 10³.
+//! Measured on the ideal plant with a +50 % payload (worst-limb joint RMS
+//! over [3, 5] s; the same law started from the true model: 5.9·10⁻⁷ m):
+//! factor 1: 1.4·10⁻⁶ m, 10²: 9.8·10⁻⁷, 10³: 6.3·10⁻⁷, 10⁴: 8.4·10⁻⁷.
+//! γ itself is not the lever: 0.25–4 give 1.4–1.6·10⁻⁶ m, 16 gives
+//! 4.9·10⁻⁶ and 64 7.2·10⁻⁵ (the mass then adapts faster than the 80 rad/s
+//! loop).
 //!
 //! ## The projection (after every update)
 //! 1. a box `θ_min ≤ θ̂ ≤ θ_max` ([`AdaptiveConfig::lower`],
 //!    [`AdaptiveConfig::upper`]; by default the start ± [`DEFAULT_RANGE`]
 //!    scales), which bounds the estimates whatever the noise;
 //! 2. masses at least [`MASS_FLOOR`] of their start value, viscous and
-//!    Coulomb friction non-negative (offsets are free);
+//!    Coulomb friction non-negative (offsets are free), the upper
+//!    sublimb's centre of mass on the limb within
+//!    [`AdaptiveConfig::com_reach`] of `A_i` (SPEC: `0 ≤ e_2 ≤
+//!    stroke_min`, first moment `−m_2 e_2`), so a small mass estimate does
+//!    not carry a first moment that only a huge inertia could make
+//!    consistent;
 //! 3. each body's pseudo-inertia `J = [[Σ, h], [hᵀ, m]] ⪰ 0`
 //!    (`Σ = ½ tr(I_O) 1 − I_O`, `h = m c`; Wensing, Kim & Slotine 2017) —
 //!    physically consistent inertia: with `m > 0` that is
@@ -60,6 +74,13 @@
 //!    sublimb, whose mass never enters: `Σ ⪰ 0`, which is what a mass
 //!    large enough needs). The eigen-decomposition runs only for a body
 //!    whose Cholesky test fails.
+//!
+//! The steps run in this order and once (not an exact projection onto the
+//! intersection): physical consistency comes last because it is the
+//! constraint that matters, so an inertia entry may end beyond its box by
+//! at most the magnitude of the eigenvalues clipped in step 3 — bounded,
+//! since step 1 bounded the entries those eigenvalues come from. Masses,
+//! first moments and friction always end inside their boxes.
 //!
 //! ## Freeze and reset
 //! [`AdaptiveLaw::set_frozen`] stops the update (the estimates keep
@@ -77,6 +98,12 @@ use crate::{LIMBS, Mat3, Params, Real, TaskVector};
 
 /// Default adaptation rate γ (module docs, *The gain design*).
 pub const DEFAULT_ADAPTATION_RATE: Real = 4.0;
+/// Factor on the adaptation gain of the inertia entries (module docs, *The
+/// gain design*).
+pub const INERTIA_RATE_FACTOR: Real = 1e3;
+/// θ's inertia entries: the platform's, the lower and the upper sublimb's
+/// six each.
+const INERTIA_ENTRIES: [core::ops::Range<usize>; 3] = [1..7, 8..14, 16..22];
 /// Default half-width of the box around the start values, in scales.
 pub const DEFAULT_RANGE: Real = 5.0;
 /// Smallest mass, as a fraction of the start value.
@@ -151,6 +178,10 @@ pub struct AdaptiveConfig {
     /// ([`FrictionCompensation::measured_weight`]); the regressor always
     /// uses the desired rates.
     pub measured_weight: Real,
+    /// Farthest the upper sublimb's centre of mass may sit from `A_i`
+    /// along the limb (m; > 0): SPEC's `0 ≤ e_2 ≤ stroke_min`, so the
+    /// projection keeps its first moment in `[−m_2 · reach, 0]`.
+    pub com_reach: Real,
     /// Start with the update stopped.
     pub frozen: bool,
 }
@@ -176,15 +207,20 @@ impl AdaptiveConfig {
         let (m, _) = design_mass_matrix(params)?;
         let initial = structured_parameters(params, friction);
         let scales = ParameterScale::DEFAULT.scales(&initial);
+        let mut gain = scales.component_mul(&scales) * DEFAULT_ADAPTATION_RATE;
+        for j in INERTIA_ENTRIES.into_iter().flatten() {
+            gain[j] *= INERTIA_RATE_FACTOR;
+        }
         Ok(Self {
             damping: TaskVector::from_fn(|j, _| 3.0 * omega * m[(j, j)]),
             lambda: TaskVector::repeat(omega),
-            gain: scales.component_mul(&scales) * DEFAULT_ADAPTATION_RATE,
+            gain,
             initial,
             lower: initial - scales * DEFAULT_RANGE,
             upper: initial + scales * DEFAULT_RANGE,
             smoothing_velocity: DEFAULT_SMOOTHING_VELOCITY,
             measured_weight: 0.0,
+            com_reach: params.values().stroke_min,
             frozen: false,
         })
     }
@@ -225,7 +261,9 @@ impl AdaptiveConfig {
             && self.initial[14] > 0.0
             && self.smoothing_velocity.is_finite()
             && self.smoothing_velocity >= 0.0
-            && (0.0..=1.0).contains(&self.measured_weight);
+            && (0.0..=1.0).contains(&self.measured_weight)
+            && self.com_reach.is_finite()
+            && self.com_reach > 0.0;
         if ok {
             Ok(())
         } else {
@@ -366,6 +404,7 @@ impl AdaptiveLaw {
         }
         t[0] = t[0].max(MASS_FLOOR * c.initial[0]);
         t[14] = t[14].max(MASS_FLOOR * c.initial[14]);
+        t[15] = t[15].clamp(-t[14] * c.com_reach, 0.0);
         for i in 0..LIMBS {
             let f = STRUCTURED_FRICTION_OFFSET + 3 * i;
             t[f] = t[f].max(0.0);
@@ -459,9 +498,26 @@ mod tests {
         for i in 0..LIMBS {
             assert!(t[F + 3 * i] >= 0.0 && t[F + 3 * i + 1] >= 0.0);
         }
+        // Masses, first moments and friction inside their boxes; inertia
+        // entries within the box widened by its width (module docs).
+        let inertia_entry = |j: usize| matches!(j, 1..=6 | 8..=13 | 16..=21);
+        let mut inertia_checked = 0;
         for j in 0..STRUCTURED {
-            assert!(l.config().lower[j] <= t[j] + 1e-12 && t[j] <= l.config().upper[j] + 1e-12);
+            let (lo, hi) = (l.config().lower[j], l.config().upper[j]);
+            let slack = if inertia_entry(j) {
+                inertia_checked += 1;
+                hi - lo
+            } else {
+                1e-12
+            };
+            assert!(
+                lo - slack <= t[j] && t[j] <= hi + slack,
+                "θ[{j}] = {}",
+                t[j]
+            );
         }
+        assert_eq!(inertia_checked, 18);
+        assert!(-t[14] * l.config().com_reach <= t[15] && t[15] <= 0.0);
         let tol = -1e-12;
         assert!(pseudo_inertia_min_eigenvalue(t[0], [0.0; 3], &inertia(&t, 1)) >= tol);
         assert!(pseudo_inertia_min_eigenvalue(t[14], [0.0, 0.0, t[15]], &inertia(&t, 16)) >= tol);
