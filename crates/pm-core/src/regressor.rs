@@ -423,8 +423,9 @@ mod tests {
         let theta = structured_parameters(&params, &friction);
         // The lower sublimbs' masses are the one exception: never in θ,
         // their columns are zero (checked below).
-        let lower_mass =
-            |k: usize| k < FRICTION_OFFSET && k % BODY_PARAMS == 0 && (k / BODY_PARAMS) % 2 == 1;
+        let lower_mass = |k: usize| {
+            k < FRICTION_OFFSET && k.is_multiple_of(BODY_PARAMS) && (k / BODY_PARAMS) % 2 == 1
+        };
         for k in 0..PARAMS {
             let rebuilt = structured_index(k).map_or(0.0, |j| theta[j]);
             if !lower_mass(k) {

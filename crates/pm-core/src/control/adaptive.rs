@@ -145,7 +145,7 @@ impl ParameterScale {
             0 | 14 => self.mass,
             7 | 15 => self.first_moment,
             _ if j < STRUCTURED_FRICTION_OFFSET => self.inertia,
-            _ if (j - STRUCTURED_FRICTION_OFFSET) % 3 == 0 => self.viscous,
+            _ if (j - STRUCTURED_FRICTION_OFFSET).is_multiple_of(3) => self.viscous,
             _ => self.force,
         }
     }
