@@ -301,7 +301,7 @@ def python_closed_loop(config: pmech.HybridConfig, duration: float) -> tuple[np.
     return np.array(tasks), np.array(commands)
 
 
-@pytest.mark.parametrize("make", [pmech.HybridConfig.proposed, pmech.HybridConfig.conventional])
+@pytest.mark.parametrize("make", [pmech.HybridConfig.proposed, pmech.HybridConfig.conventional, pmech.HybridConfig.adaptive])
 def test_python_loop_agrees_with_the_rust_simulator(params: pmech.Params, make) -> None:  # type: ignore[no-untyped-def]
     config = make(params)
     duration = 0.3
@@ -312,6 +312,37 @@ def test_python_loop_agrees_with_the_rust_simulator(params: pmech.Params, make) 
     np.testing.assert_allclose(tasks, run.task, rtol=0, atol=1e-10)
     np.testing.assert_allclose(commands, run.command, rtol=0, atol=1e-6)
     assert np.abs(run.command).max() > 10.0  # the comparison is not of zeros
+
+
+def test_adaptive_estimates_freeze_and_reset(params: pmech.Params) -> None:
+    friction = np.tile([40.0, 15.0, 0.0], (4, 1))
+    config = pmech.HybridConfig.adaptive(params, friction)
+    ctrl = pmech.HybridController(config)
+    x = np.array([0.7, 0.0, 0.5])
+    lengths, rates = measurement_at(params, x, np.zeros(3))
+    # A platform 1 mm below the reference: the estimates move every sample.
+    target = x + np.array([1e-3, 0.0, 0.0])
+    first = ctrl.step(lengths, rates, 0.0, target).status.estimates
+    assert first is not None and first.shape == (34,)
+    # Near the start values (one update): the platform mass, the table's viscous friction.
+    assert abs(first[0] - params.platform_mass) < 0.05 * params.platform_mass
+    assert np.allclose(first[22::3], 40.0, rtol=1e-3)
+    second = ctrl.step(lengths, rates, 0.0, target).status.estimates
+    assert second is not None and np.abs(second - first).max() > 0.0
+    assert ctrl.set_adaptation_frozen(True)
+    held = ctrl.step(lengths, rates, 0.0, target).status.estimates
+    assert held is not None and np.array_equal(held, second)
+    assert ctrl.reset_adaptation()
+    assert ctrl.set_adaptation_frozen(True)
+    again = ctrl.step(lengths, rates, 0.0, target).status.estimates
+    # Back at the start values (frozen: no update after the reset).
+    assert again is not None and again[0] == pytest.approx(params.platform_mass, rel=1e-12)
+    assert first[0] != again[0]
+    bp = pmech.HybridController(pmech.HybridConfig.proposed(params))
+    assert bp.step(lengths, rates, 0.0, target).status.estimates is None
+    assert not bp.set_adaptation_frozen(True) and not bp.reset_adaptation()
+    with pytest.raises(ValueError):
+        pmech.HybridConfig.adaptive(params, np.zeros((3, 3)))
 
 
 def test_simulate_with_a_config(params: pmech.Params) -> None:

@@ -29,7 +29,7 @@
 //! lockstep = false          # emulator ticks wait for each command (simulation in the loop, not real time)
 //!
 //! [controller]
-//! kind = "bpnn"             # "bpnn" (BP-network PID, the paper's) or "pid" (joint PID)
+//! kind = "bpnn"             # "bpnn" (BP-network PID, the paper's), "pid" (joint PID) or "adaptive"
 //! gains = "default"         # "default" (pm-core design) or "paper" (eq 45 as printed)
 //! mode = "wrench-consistent"  # or "paper-selection" (eq 39 literally)
 //! force_limit_n = 2000.0    # command saturation per limb (N)
@@ -296,6 +296,9 @@ pub enum Kind {
     Bpnn,
     /// Fixed-gain joint PID (the conventional baseline).
     Pid,
+    /// The adaptive law (pm-core `control::adaptive`): the model and the
+    /// friction adapted online, starting from `params`' model and table.
+    Adaptive,
 }
 
 /// Gain set.
@@ -398,6 +401,7 @@ impl Controller {
         match self.kind {
             Kind::Bpnn => ControllerKind::BpNetwork,
             Kind::Pid => ControllerKind::Pid,
+            Kind::Adaptive => ControllerKind::Adaptive,
         }
     }
 
@@ -1267,6 +1271,27 @@ mod tests {
 
     /// The compensation keys: defaults of the preset, the params file's
     /// friction table, each value checked with an error naming its key.
+    #[test]
+    fn the_adaptive_kind_starts_from_the_params_file() {
+        use pm_core::control::hybrid::PositionLaw;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("params.toml");
+        let mut file = ParamsFile::of(pm_core::Params::paper());
+        file.friction[1].viscous = 33.0;
+        file.write(&path).unwrap();
+        let text = format!("[controller]\nkind = \"adaptive\"\nparams = {path:?}\n");
+        let c = Config::from_toml(&text, Path::new("x.toml")).unwrap();
+        c.validate().unwrap();
+        let scenario = c.scenario().unwrap();
+        let PositionLaw::Adaptive(law) = scenario.controller.position else {
+            panic!("{:?}", scenario.controller.position)
+        };
+        // θ's viscous friction of limb 2 (pm_core::regressor's layout).
+        let viscous = pm_core::regressor::STRUCTURED_FRICTION_OFFSET + 3;
+        assert_eq!(law.initial[viscous], 33.0);
+        assert_eq!(scenario.labels.controller, "adaptive");
+    }
+
     #[test]
     fn compensation_keys_configure_the_controller() {
         use pm_sim::setup::compensations_in;

@@ -134,6 +134,31 @@ impl PyHybridConfig {
             .map_err(|e| config_error(py, &e))
     }
 
+    /// The adaptive law, default design at 80 rad/s
+    /// (HybridConfig::adaptive, pm_core::control::adaptive): the model's
+    /// feed-forward and the limbs' friction adapted online from params and
+    /// ``friction`` ((4, 3) rows [viscous N·s/m, Coulomb N, offset N] per
+    /// limb; None: zero friction), projected onto physical bodies.
+    ///
+    /// Raises:
+    ///     TypeError, ValueError: friction is not a float64 (4, 3) array.
+    ///     ControlError: the design pose is degenerate for params.
+    #[staticmethod]
+    #[pyo3(signature = (params, friction=None))]
+    fn adaptive(
+        py: Python<'_>,
+        params: &PyParams,
+        friction: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let friction = friction
+            .map(limb_frictions)
+            .transpose()?
+            .unwrap_or_default();
+        HybridConfig::adaptive(params.0, &friction)
+            .map(Self)
+            .map_err(|e| config_error(py, &e))
+    }
+
     /// The proposed controller with the paper's numbers (§6): K = diag(8700,
     /// 300, 70), zero initial weights, K_v = 120. Unstable on this model;
     /// kept so that it can be shown (HybridConfig::paper_proposed).
@@ -674,6 +699,12 @@ pub(crate) struct PyStatus {
     /// added to u_p; zeros when off: (3,).
     #[pyo3(get)]
     disturbance: Py<PyArrayDyn<f64>>,
+    /// The adaptive law's estimates θ̂ after this sample's update: (34,),
+    /// the structured parameters (pm_core::regressor: platform mass and
+    /// inertia, the sublimbs', then viscous, Coulomb, offset per limb);
+    /// None for the other laws.
+    #[pyo3(get)]
+    estimates: Option<Py<PyArrayDyn<f64>>>,
 }
 
 #[pymethods]
@@ -744,6 +775,10 @@ impl PyCommand {
             friction_feed_forward: joint(py, &s.friction_feed_forward)?,
             drive_lead: joint(py, &s.drive_lead)?,
             disturbance: task(py, &s.disturbance)?,
+            estimates: s
+                .estimates
+                .map(|e| write(py, false, core::slice::from_ref(&e)).map(Bound::unbind))
+                .transpose()?,
         };
         Ok(Self {
             forces: joint(py, &c.forces)?,
@@ -781,6 +816,18 @@ impl PyHybridController {
     /// Back to the state right after construction, bit for bit.
     fn reset(&mut self) {
         self.0.reset();
+    }
+
+    /// Stops (True) or restarts the adaptive law's update, its estimates
+    /// still acting; returns False (nothing done) for the other laws.
+    fn set_adaptation_frozen(&mut self, frozen: bool) -> bool {
+        self.0.set_adaptation_frozen(frozen)
+    }
+
+    /// Returns the adaptive law's estimates to their start values, the rest
+    /// of the state kept; returns False (nothing done) for the other laws.
+    fn reset_adaptation(&mut self) -> bool {
+        self.0.reset_adaptation()
     }
 
     /// One sample period: the measurement taken at this sample and the
