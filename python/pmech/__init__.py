@@ -2,7 +2,10 @@
 
 Thin bindings of the Rust crates pm-core and pm-sim (module
 ``pmech._native``); every name mirrors the Rust one. ``read_mcap`` (pure
-Python, the ``mcap`` package) reads a pm-sim recording back into arrays. The project's SPEC.md fixes frames, limb
+Python, the ``mcap`` package) reads a pm-sim recording back into arrays; ``Plant`` and ``PlantBatch``
+step pm-sim's plant from Python, and the submodule ``pmech.gym`` (needs
+the ``gymnasium`` extra, ``pmech[gym]``) wraps it as a Gymnasium
+environment. The project's SPEC.md fixes frames, limb
 numbering (1-4) and units (SI: m, rad, kg, N, s); equations ``(eq N)`` are
 those of the paper.
 
@@ -22,7 +25,7 @@ Conventions
 * Failures reported by pm-core raise ``PmechError`` (a ``ValueError``) or a
   subclass (``ParamsError``, ``KinematicsError``, ``DynamicsError``,
   ``DistributionError``, ``SimulationError``, ``ControlError``,
-  ``ControllerFault``) with the Rust message; a
+  ``ControllerFault``, ``PlantError``) with the Rust message; a
   vectorised call stops at the first failing row and sets the exception's
   ``row``. Vectorised calls release the GIL.
 
@@ -63,9 +66,14 @@ from pmech._native import (
     Live,
     LiveError,
     LiveFrames,
+    Measurement,
+    MeasurementBatch,
     ParameterRejected,
     Params,
     ParamsError,
+    Plant,
+    PlantBatch,
+    PlantError,
     PlatformJacobian,
     PmechError,
     Pose,
@@ -146,9 +154,14 @@ __all__ = [
     "Live",
     "LiveError",
     "LiveFrames",
+    "Measurement",
+    "MeasurementBatch",
     "ParameterRejected",
     "Params",
     "ParamsError",
+    "Plant",
+    "PlantBatch",
+    "PlantError",
     "PlatformJacobian",
     "PmechError",
     "Pose",

@@ -91,6 +91,11 @@ __all__ = [
     "identify_arrays",
     "identify_mcap",
     "structured_parameters",
+    "Measurement",
+    "MeasurementBatch",
+    "Plant",
+    "PlantBatch",
+    "PlantError",
 ]
 
 __version__: Final[str]
@@ -409,6 +414,149 @@ def simulate_paper(
     bandwidth: float | None = None,
     observer_bandwidth: float | None = None,
 ) -> SimulationResult: ...
+
+# ---------------------------------------------------------------- plant
+
+_Preset: TypeAlias = Literal["ideal", "realistic"]
+
+class PlantError(PmechError):
+    """A plant that cannot start or advance (pm_sim::plant::PlantError)."""
+
+@final
+class Measurement:
+    """One sample of the plant's sensors (pm_core::control::hybrid::Measurement)."""
+
+    @property
+    def t(self) -> float: ...
+    @property
+    def lengths(self) -> _F64: ...
+    @property
+    def rates(self) -> _F64: ...
+    @property
+    def force(self) -> float: ...
+    @property
+    def vision(self) -> tuple[_F64, float]: ...
+
+@final
+class Plant:
+    """The pm-sim plant stepped one sample period per call (pm_sim::plant::sampled)."""
+
+    def __new__(
+        cls,
+        preset: _Preset = "ideal",
+        *,
+        params: Params | None = None,
+        payload: float = 1.0,
+        friction_scale: float = 1.0,
+        cutting: bool = False,
+        seed: int = 1,
+        sample_time: float = 1e-3,
+        delay: bool | None = None,
+    ) -> Plant: ...
+    def reset(self, x0: _F64 | None = None, xdot0: _F64 | None = None, seed: int | None = None) -> Measurement: ...
+    def step(self, forces: _F64) -> Measurement: ...
+    @property
+    def t(self) -> float: ...
+    @property
+    def task(self) -> _F64: ...
+    @property
+    def task_rate(self) -> _F64: ...
+    @property
+    def drive_forces(self) -> _F64: ...
+    @property
+    def lengths(self) -> _F64: ...
+    @property
+    def rates(self) -> _F64: ...
+    @property
+    def transmitted(self) -> _F64: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def preset(self) -> str: ...
+    @property
+    def sample_time(self) -> float: ...
+    @property
+    def delay(self) -> bool: ...
+    @property
+    def force_limit(self) -> float: ...
+    @property
+    def params(self) -> Params: ...
+
+@final
+class MeasurementBatch:
+    """One sample of N plants' sensors, as (N, ...) arrays."""
+
+    @property
+    def ok(self) -> NDArray[np.bool_]: ...
+    @property
+    def t(self) -> _F64: ...
+    @property
+    def lengths(self) -> _F64: ...
+    @property
+    def rates(self) -> _F64: ...
+    @property
+    def force(self) -> _F64: ...
+    @property
+    def vision_rotation(self) -> _F64: ...
+    @property
+    def vision_height(self) -> _F64: ...
+
+@final
+class PlantBatch:
+    """N pm-sim plants stepped together on rayon with the GIL released."""
+
+    def __new__(
+        cls,
+        n: int,
+        preset: _Preset = "ideal",
+        *,
+        params: Params | None = None,
+        payload: float = 1.0,
+        friction_scale: float = 1.0,
+        cutting: bool = False,
+        seed: int = 1,
+        sample_time: float = 1e-3,
+        delay: bool | None = None,
+    ) -> PlantBatch: ...
+    def reset(
+        self,
+        x0: _F64 | None = None,
+        xdot0: _F64 | None = None,
+        seed: int | None = None,
+        mask: NDArray[np.bool_] | None = None,
+    ) -> MeasurementBatch: ...
+    def step(self, forces: _F64, mask: NDArray[np.bool_] | None = None) -> MeasurementBatch: ...
+    def __len__(self) -> int: ...
+    @property
+    def n(self) -> int: ...
+    @property
+    def errors(self) -> list[str | None]: ...
+    @property
+    def t(self) -> _F64: ...
+    @property
+    def task(self) -> _F64: ...
+    @property
+    def task_rate(self) -> _F64: ...
+    @property
+    def drive_forces(self) -> _F64: ...
+    @property
+    def lengths(self) -> _F64: ...
+    @property
+    def rates(self) -> _F64: ...
+    @property
+    def transmitted(self) -> _F64: ...
+    @property
+    def seeds(self) -> list[int]: ...
+    @property
+    def preset(self) -> str: ...
+    @property
+    def sample_time(self) -> float: ...
+    @property
+    def delay(self) -> bool: ...
+    @property
+    def force_limit(self) -> float: ...
+    @property
+    def params(self) -> Params: ...
 
 # ---------------------------------------------------------------- control
 

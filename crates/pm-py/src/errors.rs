@@ -11,6 +11,7 @@
 //!     ├── SimulationError   pm_sim::scenario::SimError, pm_core::TrajectoryError: a run that cannot start
 //!     ├── ControlError      pm_core::control::ControlError: a controller configuration out of range
 //!     ├── ControllerFault   pm_core::control::hybrid::Fault: a sample that produced no command
+//!     ├── PlantError        pm_sim::plant::PlantError: a plant that cannot start or advance
 //!     └── CalibrationError  pm_sim::calibration::CalibrationError: a calibration set that cannot be used
 //! ```
 //!
@@ -98,6 +99,16 @@ pyo3::create_exception!(
 
 pyo3::create_exception!(
     pmech,
+    PlantError,
+    PmechError,
+    "A plant that cannot start or advance (pm_sim::plant::PlantError): a drive command\n\
+     that is not finite, a start pose that is not valid, or a plant that left its valid\n\
+     state (the platform out of the representable workspace, a degenerate limb, a\n\
+     non-finite state): the end of an episode, not of the interpreter."
+);
+
+pyo3::create_exception!(
+    pmech,
     CalibrationError,
     PmechError,
     "A calibration set that cannot be used (pm_sim::calibration::CalibrationError): too\n\
@@ -120,6 +131,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ControlError", py.get_type::<ControlError>())?;
     m.add("ControllerFault", py.get_type::<ControllerFault>())?;
     m.add("CalibrationError", py.get_type::<CalibrationError>())?;
+    m.add("PlantError", py.get_type::<PlantError>())?;
     Ok(())
 }
 
@@ -175,6 +187,12 @@ impl CoreError for pm_core::control::ControlError {
 impl CoreError for pm_sim::calibration::CalibrationError {
     fn exception(message: String) -> PyErr {
         CalibrationError::new_err(message)
+    }
+}
+
+impl CoreError for pm_sim::plant::PlantError {
+    fn exception(message: String) -> PyErr {
+        PlantError::new_err(message)
     }
 }
 

@@ -14,7 +14,8 @@
 //! * `params`, `pose`, `inverse_kinematics`, `jacobian`,
 //!   `forward_kinematics`, `dynamics`, `distribution`, `control`: the bindings of the
 //!   pm-core modules of the same names, each with a `register` function
-//!   that `native` calls; `simulation`: pm-sim's paper scenario. A new
+//!   that `native` calls; `simulation`: pm-sim's paper scenario; `plant`:
+//!   pm-sim's plant as a stepped object (`Plant`, `PlantBatch`). A new
 //!   module gets a file of the same name and one line here.
 //!
 //! ## Conventions
@@ -35,6 +36,7 @@ mod inverse_kinematics;
 mod jacobian;
 mod live;
 mod params;
+mod plant;
 mod pose;
 mod simulation;
 mod sweep;
@@ -57,6 +59,7 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     dynamics::register(m)?;
     distribution::register(m)?;
     simulation::register(m)?;
+    plant::register(m)?;
     control::register(m)?;
     sweep::register(m)?;
     live::register(m)?;

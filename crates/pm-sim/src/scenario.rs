@@ -40,8 +40,9 @@
 use crate::identification::LimbFrictions;
 use crate::integrators::FixedStep;
 use crate::metrics::{Metrics, compute_metrics};
+use crate::plant::sampled::SampledPlant;
 use crate::plant::{
-    DriveConfig, FrictionConfig, Integration, Plant, PlantConfig, PlantError, SensorConfig,
+    DriveConfig, FrictionConfig, Integration, PlantConfig, PlantError, SensorConfig,
 };
 use core::num::NonZeroUsize;
 use pm_core::control::drive::DriveModel;
@@ -469,7 +470,17 @@ pub enum Stop {
 /// # Errors
 /// [`pm_core::ParamsError`] for a non-positive or non-finite `payload`.
 pub fn payload_params(payload: Real) -> Result<Params, pm_core::ParamsError> {
-    let mut v = pm_core::ParamValues::paper();
+    with_payload(&Params::paper(), payload)
+}
+
+/// `params` with the platform's mass and inertia scaled by `payload` (the
+/// plant of a payload the controller does not know about; 1.0 gives
+/// `params` back).
+///
+/// # Errors
+/// [`pm_core::ParamsError`] for a non-positive or non-finite `payload`.
+pub fn with_payload(params: &Params, payload: Real) -> Result<Params, pm_core::ParamsError> {
+    let mut v = *params.values();
     v.platform_mass *= payload;
     v.platform_inertia *= payload;
     Params::new(v)
@@ -530,12 +541,16 @@ pub fn run_with_reference(
     let mut controller = HybridController::new(scenario.controller).map_err(SimError::Config)?;
     let ts = scenario.controller.sample_time;
     let start = scenario.initial.unwrap_or(trajectory(0.0).position);
-    let plant_params = scenario.plant.params;
-    let hold = static_forces(&plant_params, &start).map_err(SimError::Plant)?;
-    let mut plant = Plant::new(scenario.plant, &start, &hold).map_err(SimError::Plant)?;
+    let mut plant = SampledPlant::new(
+        scenario.plant,
+        ts,
+        scenario.delay,
+        &start,
+        &TaskVector::zeros(),
+    )
+    .map_err(SimError::Plant)?;
     let steps = (scenario.duration / ts).round() as usize;
     let mut samples = Vec::with_capacity(steps);
-    let mut pending = hold;
     let mut qp = scenario.qp;
     let mut stopped = None;
     for k in 0..steps {
@@ -560,7 +575,7 @@ pub fn run_with_reference(
             }
         };
         let (Ok((lengths, rates, transmitted)), Ok(desired)) = (
-            plant.joint_forces(),
+            plant.plant().joint_forces(),
             inverse_kinematics(&scenario.controller.params, &reference.position),
         ) else {
             stopped = Some(Stop::Plant(t, PlantError::InvalidConfig("state")));
@@ -568,8 +583,8 @@ pub fn run_with_reference(
         };
         let sample = Sample {
             t,
-            task: plant.task(),
-            task_rate: plant.task_rate(),
+            task: plant.plant().task(),
+            task_rate: plant.plant().task_rate(),
             reference,
             lengths,
             rates,
@@ -582,13 +597,7 @@ pub fn run_with_reference(
         };
         observe(&sample);
         samples.push(sample);
-        let applied = if scenario.delay {
-            pending
-        } else {
-            command.forces
-        };
-        pending = command.forces;
-        if let Err(e) = plant.advance(&applied, ts) {
+        if let Err(e) = plant.advance(&command.forces) {
             stopped = Some(Stop::Plant(t + ts, e));
             break;
         }

@@ -27,6 +27,12 @@
 //! * limb 4's force: `τ_4` plus white noise and an offset;
 //! * vision (paper §5): the rotation `R` perturbed by a small random
 //!   rotation `Rot(x, n_α) Rot(y, n_β)` and the height with noise.
+//!
+//! [`sampled`]: the plant as a sampled controller sees it (measurement,
+//! held command, computation delay), the one stepped API of the scenario
+//! runner and of `pmech.Plant`.
+
+pub mod sampled;
 
 use crate::integrators::{AdaptiveOptions, DormandPrince5, FixedStep, System};
 use core::num::NonZeroUsize;
@@ -204,6 +210,9 @@ pub enum PlantError {
     /// A configuration value is out of range.
     #[error("plant configuration `{0}` is out of range")]
     InvalidConfig(&'static str),
+    /// A drive command that is not finite (NaN or infinite).
+    #[error("the drive command is not finite")]
+    NonFiniteCommand,
 }
 
 /// The plant's right-hand side for a held command over one period.
