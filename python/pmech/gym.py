@@ -52,7 +52,7 @@ num_envs=64, vectorization_mode="vector_entry_point")``.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import gymnasium
 import numpy as np
@@ -76,7 +76,7 @@ OBSERVATION = (
 _TRACKING_SCALE = 1e-3  # m: the reward's unit of tracking error (1 mm)
 
 
-def default_controller(preset: str) -> pmech.HybridConfig:
+def default_controller(preset: Literal["ideal", "realistic"]) -> pmech.HybridConfig:
     """The built-in controller of ``action="residual"``: the proposed BP-network PID
     (``HybridConfig.proposed(Params.paper())``), with every compensation for the
     realistic preset's drives (2 ms lag, one-sample delay) on that preset, as
@@ -111,7 +111,7 @@ class _Task:
         self.preset = preset
         self.residual = action == "residual"
         self.steps = max(1, round(duration / sample_time))
-        t = np.arange(self.steps + 1) * sample_time
+        t = np.asarray(np.arange(self.steps + 1) * sample_time, dtype=np.float64)
         reference = pmech.paper_trajectory(t)
         self.reference = np.hstack([reference.position, reference.velocity, reference.acceleration])
         self.lengths_d = pmech.ik(pmech.Params.paper(), np.ascontiguousarray(reference.position))
@@ -173,7 +173,7 @@ class TiltingHeadEnv(gymnasium.Env[NDArray[np.float64], NDArray[np.float64]]):
 
     def __init__(
         self,
-        preset: str = "ideal",
+        preset: Literal["ideal", "realistic"] = "ideal",
         *,
         action: str = "forces",
         duration: float = 1.0,
@@ -256,7 +256,7 @@ class TiltingHeadEnv(gymnasium.Env[NDArray[np.float64], NDArray[np.float64]]):
         return self._obs, -2.0 * (high - low) / _TRACKING_SCALE, True, False, {"reason": reason}
 
 
-class TiltingHeadVectorEnv(VectorEnv[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]):
+class TiltingHeadVectorEnv(VectorEnv[NDArray[np.float64], NDArray[np.float64], NDArray[Any]]):
     """``num_envs`` TiltingHeadEnv over one ``pmech.PlantBatch`` (gymnasium's
     ``VectorEnv`` API, next-step autoreset: the step after an episode ends resets
     that environment and returns its first observation with reward 0).
@@ -272,7 +272,7 @@ class TiltingHeadVectorEnv(VectorEnv[NDArray[np.float64], NDArray[np.float64], N
     def __init__(
         self,
         num_envs: int = 1,
-        preset: str = "ideal",
+        preset: Literal["ideal", "realistic"] = "ideal",
         *,
         action: str = "forces",
         duration: float = 1.0,
@@ -330,7 +330,7 @@ class TiltingHeadVectorEnv(VectorEnv[NDArray[np.float64], NDArray[np.float64], N
 
     def step(
         self, actions: Any
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+    ) -> tuple[NDArray[np.float64], NDArray[Any], NDArray[Any], NDArray[Any], dict[str, Any]]:
         """One sample period of every environment (class docs)."""
         if self._m is None:
             raise gymnasium.error.ResetNeeded("call reset() before step()")

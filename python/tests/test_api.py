@@ -69,6 +69,8 @@ def test_results_are_not_constructible():
         pmech.ForwardKinematics,
         pmech.Distribution,
         pmech.SimulationResult,
+        pmech.Measurement,
+        pmech.MeasurementBatch,
     ):
         try:
             cls()

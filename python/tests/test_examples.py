@@ -11,7 +11,10 @@ import pytest
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 NOTEBOOKS = sorted(EXAMPLES.glob("*.ipynb"))
 # What each notebook prints when it worked.
-EXPECTED_TEXT = {"live.ipynb": "rejected by the daemon: out-of-stroke"}
+EXPECTED_TEXT = {
+    "live.ipynb": "rejected by the daemon: out-of-stroke",
+    "plant.ipynb": "bit for bit with simulate_paper: True",
+}
 # Notebooks that start pm-daemon.
 NEEDS_DAEMON = {"live.ipynb"}
 
