@@ -2,14 +2,18 @@
 
 Usage: .venv/bin/python python/benchmarks/bench_plant.py [N]
 Steps N plants (default 64) one sample period, both ways, on both presets,
-and prints the best time per step of all N plants and the speed-up. The
-batch runs on rayon's threads (RAYON_NUM_THREADS, default one per core)
-with the GIL released; the loop makes N Python calls.
+400 times, and prints the fastest and the median time of one step of all
+N plants, the fastest per plant, and the speed-up. The batch runs on
+rayon's threads (RAYON_NUM_THREADS, default one per core) with the GIL
+released; the loop makes N Python calls. With RAYON_NUM_THREADS=1 the
+per-plant difference is the cost of a Python call of Plant.step over the
+Rust step.
 """
 
 from __future__ import annotations
 
 import os
+import statistics
 import sys
 import timeit
 
@@ -17,9 +21,12 @@ import numpy as np
 import pmech
 
 
-def best(stmt, number: int, repeat: int = 7) -> float:
-    """Best time per call (s) over `repeat` runs of `number` calls."""
-    return min(timeit.repeat(stmt, number=number, repeat=repeat)) / number
+def timed(stmt, repeat: int = 400) -> tuple[float, float]:
+    """Fastest and median time of one call (s) over `repeat` calls, each timed
+    alone (a longer timed run is preempted on a loaded machine; the fastest
+    call is the one nothing else interrupted)."""
+    times = timeit.repeat(stmt, number=1, repeat=repeat)
+    return min(times), statistics.median(times)
 
 
 def main() -> None:
@@ -41,11 +48,12 @@ def main() -> None:
         def batched() -> None:
             batch.step(forces)
 
-        t_loop = best(loop, 50)
-        t_batch = best(batched, 50)
+        (loop_min, loop_med), (batch_min, batch_med) = timed(loop), timed(batched)
         print(
-            f"{preset:10s} {n} x Plant.step {t_loop * 1e6:9.1f} us | PlantBatch.step {t_batch * 1e6:8.1f} us"
-            f" | speed-up {t_loop / t_batch:5.1f}x"
+            f"{preset:10s} {n} x Plant.step {loop_min * 1e6:8.1f} us, median {loop_med * 1e6:8.1f}"
+            f" | PlantBatch.step {batch_min * 1e6:8.1f} us, median {batch_med * 1e6:8.1f}"
+            f" | per plant {loop_min / n * 1e6:5.2f} / {batch_min / n * 1e6:5.2f} us"
+            f" | speed-up {loop_min / batch_min:4.1f}x, median {loop_med / batch_med:4.1f}x"
         )
 
 
