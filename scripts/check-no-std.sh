@@ -1,9 +1,19 @@
 #!/usr/bin/env bash
-# pm-core must not pull in std or alloc. No embedded target can be installed
-# here, so check the dependency graph instead: nalgebra without its `std`
-# feature and no crate in pm-core's normal dependencies enabling one.
+# pm-core on a microcontroller (docs/embedded.md).
+# 1. pm-core must not pull in std or alloc: the dependency graph (nalgebra
+#    without its `std` feature, no crate enabling one) and the source.
+# 2. Cross-builds pm-core for thumbv7em-none-eabihf (Cortex-M4F/M7) and
+#    thumbv8m.main-none-eabihf (Cortex-M33), adding each target with rustup
+#    first. A target that cannot be installed is reported and skipped (the
+#    graph check of 1 still stands); that alone never fails the check.
+# 3. The firmware of crates/pm-core/embedded: rustfmt and clippy, and
+#    qemu-system-arm installed (apt-get, only if missing; a failure is
+#    reported, not fatal) for the root package's tests/embedded_qemu.rs,
+#    which `cargo test` runs (and which skips, saying why, without QEMU or
+#    the target).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
 tree=$(cargo tree -p pm-core -e normal,features --locked --prefix none)
 if echo "$tree" | grep -E '"(std|alloc)"' ; then
   echo "pm-core's dependency graph enables std or alloc (above)" >&2
@@ -14,4 +24,55 @@ if grep -rnE '\bextern crate (std|alloc)\b|\buse (std|alloc)::' crates/pm-core/s
   echo "pm-core source uses std or alloc (above)" >&2
   exit 1
 fi
-echo "pm-core: no std, no alloc"
+echo "pm-core: no std, no alloc in its dependency graph or source"
+
+installed() {
+  [ -n "$(ls "$(rustc --print target-libdir --target "$1" 2>/dev/null)"/libcore-* 2>/dev/null)" ]
+}
+firmware_target=""
+for target in thumbv7em-none-eabihf thumbv8m.main-none-eabihf; do
+  if ! installed "$target"; then
+    rustup target add "$target" || true
+  fi
+  if installed "$target"; then
+    cargo build -p pm-core --target "$target" --locked --quiet
+    echo "pm-core: cross-built for $target"
+    [ "$target" = thumbv7em-none-eabihf ] && firmware_target=yes
+  else
+    echo "pm-core: the $target target could not be installed; not cross-built" \
+      "(the dependency-graph check above stands)"
+  fi
+done
+
+if [ -n "$firmware_target" ]; then
+  (
+    cd crates/pm-core/embedded
+    cargo fmt -- --check
+    cargo clippy --locked --quiet -- -D warnings
+  )
+  echo "firmware (crates/pm-core/embedded): fmt and clippy clean"
+else
+  echo "firmware (crates/pm-core/embedded): thumbv7em-none-eabihf missing, not linted;" \
+    "tests/embedded_qemu.rs will skip"
+fi
+
+if ! command -v qemu-system-arm > /dev/null; then
+  # As root, or through sudo where it needs no password (CI runners).
+  as_root=""
+  [ "$(id -u)" = 0 ] || { sudo -n true 2> /dev/null && as_root="sudo -n"; }
+  if command -v apt-get > /dev/null && { [ "$(id -u)" = 0 ] || [ -n "$as_root" ]; }; then
+    echo "installing qemu-system-arm (apt-get)"
+    log=$(mktemp)
+    { $as_root apt-get install -y --no-install-recommends qemu-system-arm \
+      || { $as_root apt-get update && $as_root apt-get install -y --no-install-recommends qemu-system-arm; }; } \
+      > "$log" 2>&1 \
+      || echo "apt-get could not install qemu-system-arm (its output: $log)"
+  else
+    echo "qemu-system-arm missing and no apt-get as root here: not installed"
+  fi
+fi
+if command -v qemu-system-arm > /dev/null; then
+  echo "qemu-system-arm: $(qemu-system-arm --version | head -n 1)"
+else
+  echo "qemu-system-arm is missing: tests/embedded_qemu.rs will skip"
+fi

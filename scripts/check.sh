@@ -10,12 +10,12 @@ echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy"
 cargo clippy --workspace --all-targets --locked -- -D warnings
+echo "== pm-core on a microcontroller: no std/alloc, cross-builds, firmware lints, QEMU (before cargo test, which runs the firmware)"
+bash scripts/check-no-std.sh
 echo "== cargo test"
 cargo test --workspace --locked
 echo "== cargo doc (warnings are errors)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked --quiet
-echo "== no_std build of pm-core (no std, no alloc in the dependency graph)"
-bash scripts/check-no-std.sh
 echo "== Python package: pip install . (maturin builds crates/pm-py), stubtest, pytest"
 .venv/bin/pip install --quiet --disable-pip-version-check .
 .venv/bin/python -m mypy.stubtest pmech
