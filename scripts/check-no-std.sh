@@ -37,7 +37,7 @@ for target in thumbv7em-none-eabihf thumbv8m.main-none-eabihf; do
   if installed "$target"; then
     cargo build -p pm-core --target "$target" --locked --quiet
     echo "pm-core: cross-built for $target"
-    [ "$target" = thumbv7em-none-eabihf ] && firmware_target=yes
+    if [ "$target" = thumbv7em-none-eabihf ]; then firmware_target=yes; fi
   else
     echo "pm-core: the $target target could not be installed; not cross-built" \
       "(the dependency-graph check above stands)"
