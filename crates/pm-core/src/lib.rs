@@ -33,6 +33,15 @@
 //! assert!((limbs.lengths[0] - 0.713667289428).abs() < 1e-12);
 //! # Ok::<(), pm_core::KinematicsError>(())
 //! ```
+//!
+//! ## Targets
+//! `#![no_std]` without `alloc` (`scripts/check-no-std.sh` checks the
+//! dependency graph and the source) and cross-built for
+//! `thumbv7em-none-eabihf` (Cortex-M4F/M7) and `thumbv8m.main-none-eabihf`
+//! (Cortex-M33). The firmware in `embedded/` runs both controllers under
+//! QEMU on a Cortex-M4F (`f64` in software) and a Cortex-M7 (`f64` in its
+//! FPU); their commands equal the host's bit for bit, and a step costs
+//! what the repository's `docs/embedded.md` reports.
 #![no_std]
 #![deny(missing_docs)]
 
