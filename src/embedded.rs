@@ -165,7 +165,7 @@ pub fn encode(measurements: &[Measurement]) -> Vec<u8> {
 /// A message if the length is not a whole number of samples.
 pub fn decode(bytes: &[u8]) -> Result<Vec<Measurement>, String> {
     let sample = VALUES * 8;
-    if bytes.len() % sample != 0 {
+    if !bytes.len().is_multiple_of(sample) {
         return Err(format!(
             "{} bytes is not a whole number of {sample}-byte samples",
             bytes.len()
