@@ -786,6 +786,8 @@ class Identification:
     def residual_rms(self) -> _F64: ...
     @property
     def correlation_samples(self) -> float: ...
+    @property
+    def consistency(self) -> dict[str, Any] | None: ...
     def model(self) -> tuple[Params, _F64]: ...
     def write_params(self, path: str | os.PathLike[str]) -> None: ...
 
@@ -808,6 +810,7 @@ def identify_mcap(
     smoothing_velocity: float = 1e-3,
     momentum: bool = False,
     min_rate: float | None = None,
+    consistent: bool = False,
 ) -> Identification: ...
 def identify_arrays(
     t: _F64,
@@ -825,6 +828,7 @@ def identify_arrays(
     smoothing_velocity: float = 1e-3,
     momentum: bool = False,
     min_rate: float | None = None,
+    consistent: bool = False,
 ) -> Identification: ...
 
 # ---------------------------------------------------------------- calibration

@@ -5,13 +5,17 @@
     res.estimate, res.sigma, res.names, res.combinations
     res.table                                           # pandas.DataFrame, one row per base parameter
     res.write_params("params.toml")                     # for `pm-sim paper --params`, the daemon
+    res = pmech.identify("excite.mcap", consistent=True)  # every body physical (an SDP)
     base = pmech.base_parameters()                      # rank, combinations, the base regressor
 
 The options are those of ``pm-sim identify`` (``cutoff``, ``delay``,
 ``drive_time_constant``, ``measured_rates``, ``trim``, ``decimation``,
 ``parallel_cutoff``, ``smoothing_velocity``, ``momentum``: the momentum
 form over each hold period, exact under the zero-order hold; ``min_rate``:
-the equations near a limb slower than this left out); the estimate, its batch-means
+the equations near a limb slower than this left out; ``consistent``: the
+physically consistent estimate, the weighted least squares constrained to
+bodies whose pseudo-inertias are positive semidefinite and to friction
+>= 0, as ``pm-sim identify --consistent``); the estimate, its batch-means
 standard deviations and the base parameters are pm_sim::identification's.
 The table needs ``pandas`` (the ``sweep`` extra).
 """
@@ -49,6 +53,11 @@ class IdentificationResult:
         combinations: K (r, 34 - r), base = theta[independent] + K @ theta[dependent].
         theta: a structured theta (34,) with the estimated base values.
         rank, condition, samples: of the fit.
+        consistency: None for the least squares; for ``consistent=True`` a
+            dict (``unconstrained`` the least-squares base parameters (r,),
+            ``lower_mass``, ``data_cost`` the weighted residual's increase
+            in units of its variance, ``unconstrained_physical``,
+            ``newton_steps``); ``sigma`` is then the least squares'.
         native: the ``_native.Identification`` (``model()``, ``write_params``).
     """
 
@@ -64,6 +73,7 @@ class IdentificationResult:
     rank: int
     condition: float
     samples: int
+    consistency: dict[str, Any] | None
     native: _native.Identification
 
     @property
@@ -103,7 +113,10 @@ def identify(
     A ``Recording`` carries no limb rates, so ``measured_rates=True`` needs
     the file. Raises ``IdentificationError`` (a ``PmechError``) for an
     unusable recording or a failed estimate, ``ValueError`` for
-    ``measured_rates`` with a ``Recording``.
+    ``measured_rates`` with a ``Recording``. ``consistent=True`` returns
+    the physically consistent estimate (pm_sim::identification::consistent):
+    every body's pseudo-inertia positive semidefinite and friction >= 0,
+    instead of the inertias projected to the nearest PSD ones.
     """
     if isinstance(path_or_recording, Recording):
         if options.get("measured_rates"):
@@ -132,5 +145,6 @@ def identify(
         rank=base.rank,
         condition=native.condition,
         samples=native.samples,
+        consistency=native.consistency,
         native=native,
     )

@@ -17,6 +17,7 @@ use pm_sim::params_file::ParamsFile;
 use pm_sim::recording::{ForceSample, JointSample, Recording};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 use crate::array::{read, read_one, read_scalars, repr_fields};
 use crate::errors::{PmechError, guarded};
@@ -308,6 +309,28 @@ impl PyIdentification {
         PyArray1::from_vec(py, self.id.theta.clone())
     }
 
+    /// ``None`` for the least-squares estimate; for a consistent one
+    /// (``consistent=True``; pm_sim::identification::consistent::Consistency)
+    /// a dict: ``unconstrained`` (r,) the least-squares base parameters,
+    /// ``lower_mass`` (kg) the lower sublimb's mass of the physical model,
+    /// ``data_cost`` the weighted residual's increase over the least
+    /// squares in units of its variance (Δχ²), ``unconstrained_physical``
+    /// whether the least squares was already physical (then unchanged),
+    /// ``newton_steps``.
+    #[getter]
+    fn consistency<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some(c) = &self.id.consistency else {
+            return Ok(None);
+        };
+        let out = PyDict::new(py);
+        out.set_item("unconstrained", PyArray1::from_vec(py, c.unconstrained.clone()))?;
+        out.set_item("lower_mass", c.lower_mass)?;
+        out.set_item("data_cost", c.data_cost)?;
+        out.set_item("unconstrained_physical", c.unconstrained_physical)?;
+        out.set_item("newton_steps", c.newton_steps)?;
+        Ok(Some(out))
+    }
+
     /// Motion samples used.
     #[getter]
     fn samples(&self) -> usize {
@@ -410,10 +433,17 @@ fn run(
     nominal: Option<&PyParams>,
     options: &DataOptions,
     smoothing_velocity: f64,
+    consistent: bool,
 ) -> PyResult<PyIdentification> {
     let nominal = nominal.map_or_else(Params::paper, |p| p.0);
     let id = guarded(py, true, || {
-        identify(recording, &nominal, options, smoothing_velocity)
+        identify(recording, &nominal, options, smoothing_velocity).and_then(|id| {
+            if consistent {
+                pm_sim::identification::consistent::consistent(&id, &nominal)
+            } else {
+                Ok(id)
+            }
+        })
     })?
     .map_err(|e| id_err(&e))?;
     Ok(PyIdentification {
@@ -443,6 +473,12 @@ fn run(
 ///     min_rate: leave out the equations near a sample where a limb moves
 ///         slower than this (m/s), None for none (differentiated form).
 ///     smoothing_velocity: the Coulomb law's ``v_s`` (m/s).
+///     consistent: the physically consistent estimate
+///         (pm_sim::identification::consistent: the weighted least squares
+///         constrained to bodies whose pseudo-inertias are PSD and to
+///         friction ≥ 0, a semidefinite program) instead of the inertias
+///         projected to the nearest PSD ones; as ``pm-sim identify
+///         --consistent``.
 ///
 /// Raises:
 ///     IdentificationError: an unreadable recording or a failed estimate.
@@ -450,10 +486,10 @@ fn run(
 #[pyo3(signature = (
     path, nominal=None, cutoff=Some(20.0), delay=0, drive_time_constant=0.0,
     measured_rates=false, trim=1.0, decimation=5, parallel_cutoff=None,
-    smoothing_velocity=1e-3, momentum=false, min_rate=None,
+    smoothing_velocity=1e-3, momentum=false, min_rate=None, consistent=false,
 ), text_signature = "(path, nominal=None, cutoff=20.0, delay=0, drive_time_constant=0.0, \
     measured_rates=False, trim=1.0, decimation=5, parallel_cutoff=None, smoothing_velocity=0.001, \
-    momentum=False, min_rate=None)")]
+    momentum=False, min_rate=None, consistent=False)")]
 #[allow(clippy::too_many_arguments)]
 fn identify_mcap(
     py: Python<'_>,
@@ -469,6 +505,7 @@ fn identify_mcap(
     smoothing_velocity: f64,
     momentum: bool,
     min_rate: Option<f64>,
+    consistent: bool,
 ) -> PyResult<PyIdentification> {
     let recording = guarded(py, true, || Recording::read(&path))?
         .map_err(|e| id_err(&format!("{}: {e}", path.display())))?;
@@ -483,7 +520,7 @@ fn identify_mcap(
         momentum,
         min_rate,
     );
-    run(py, &recording, nominal, &o, smoothing_velocity)
+    run(py, &recording, nominal, &o, smoothing_velocity, consistent)
 }
 
 /// Identifies the structured base parameters from arrays: sample times
@@ -499,9 +536,10 @@ fn identify_mcap(
     t, lengths, forces, rates=None, nominal=None, cutoff=Some(20.0), delay=0,
     drive_time_constant=0.0, measured_rates=false, trim=1.0, decimation=5,
     parallel_cutoff=None, smoothing_velocity=1e-3, momentum=false, min_rate=None,
+    consistent=false,
 ), text_signature = "(t, lengths, forces, rates=None, nominal=None, cutoff=20.0, delay=0, \
     drive_time_constant=0.0, measured_rates=False, trim=1.0, decimation=5, parallel_cutoff=None, \
-    smoothing_velocity=0.001, momentum=False, min_rate=None)")]
+    smoothing_velocity=0.001, momentum=False, min_rate=None, consistent=False)")]
 #[allow(clippy::too_many_arguments)]
 fn identify_arrays(
     py: Python<'_>,
@@ -520,6 +558,7 @@ fn identify_arrays(
     smoothing_velocity: f64,
     momentum: bool,
     min_rate: Option<f64>,
+    consistent: bool,
 ) -> PyResult<PyIdentification> {
     let d = read::<LIMBS, 1>("lengths", lengths)?;
     if !d.batched {
@@ -552,7 +591,7 @@ fn identify_arrays(
         momentum,
         min_rate,
     );
-    run(py, &recording, nominal, &o, smoothing_velocity)
+    run(py, &recording, nominal, &o, smoothing_velocity, consistent)
 }
 
 /// Adds the identification functions, classes and exception.

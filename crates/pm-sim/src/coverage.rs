@@ -11,6 +11,7 @@
 //! the rate noise), as a recording of a real machine would hold them.
 
 use crate::excitation::{Excitation, design, excitation_scenario, record_excitation};
+use crate::identification::consistent::{Comparison, compare};
 use crate::identification::{
     DataOptions, Identification, IdentificationError, LimbFrictions, identify,
     structured_parameters,
@@ -278,4 +279,73 @@ pub fn coverage(options: &CoverageOptions) -> Result<Coverage, CoverageError> {
         overall,
         runs,
     })
+}
+
+/// One run of [`consistency_study`]: the truth, the least squares' σ and
+/// the three estimates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConsistencyRun {
+    /// Seed.
+    pub seed: u64,
+    /// The plant's true base parameters.
+    pub truth: Vec<Real>,
+    /// The least squares' reported standard deviations.
+    pub std_dev: Vec<Real>,
+    /// Least squares, projected and consistent estimates
+    /// ([`crate::identification::consistent::compare`]).
+    pub comparison: Comparison,
+}
+
+impl ConsistencyRun {
+    /// `|est − true| / σ` per base parameter of one of the estimates.
+    #[must_use]
+    pub fn normalised_errors(&self, estimate: &[Real]) -> Vec<Real> {
+        estimate
+            .iter()
+            .zip(&self.truth)
+            .zip(&self.std_dev)
+            .map(|((e, t), s)| (e - t).abs() / s.max(Real::MIN_POSITIVE))
+            .collect()
+    }
+}
+
+/// The coverage study's runs (same excitation, seeds and data options as
+/// [`coverage`]) with each identification compared three ways: least
+/// squares, its projected params-file model and the physically consistent
+/// estimate (issue 20). Returns the base parameters' names and the runs.
+///
+/// # Errors
+/// As [`coverage`]; [`CoverageError::Identification`] also if the
+/// comparison fails.
+pub fn consistency_study(
+    options: &CoverageOptions,
+) -> Result<(Vec<String>, Vec<ConsistencyRun>), CoverageError> {
+    if options.seeds == 0 {
+        return Err(CoverageError::Option("seeds"));
+    }
+    let (excitation, _) = design(&Params::paper(), 1, 8).ok_or_else(|| CoverageError::Run {
+        seed: options.first_seed,
+        what: "no feasible excitation".into(),
+    })?;
+    let seeds: Vec<u64> = (options.first_seed..options.first_seed + options.seeds).collect();
+    let runs: Vec<(Vec<String>, ConsistencyRun)> = seeds
+        .par_iter()
+        .map(|&seed| {
+            let (id, truth) = run_seed(&excitation, options, seed)?;
+            let comparison = compare(&id, &Params::paper())
+                .map_err(|source| CoverageError::Identification { seed, source })?;
+            let names = (0..id.base.rank).map(|j| id.base.describe(j)).collect();
+            Ok((
+                names,
+                ConsistencyRun {
+                    seed,
+                    truth,
+                    std_dev: id.estimate.std_dev,
+                    comparison,
+                },
+            ))
+        })
+        .collect::<Result<_, CoverageError>>()?;
+    let names = runs.first().map(|r| r.0.clone()).unwrap_or_default();
+    Ok((names, runs.into_iter().map(|r| r.1).collect()))
 }

@@ -45,6 +45,8 @@
 //! long (at least one sample, at most a [`MIN_BATCHES`]-th of the record),
 //! so that the blocks' sums are nearly independent.
 
+pub mod consistent;
+
 use crate::recording::Recording;
 use faer::Mat;
 use faer::linalg::solvers::SolveLstsqCore;
@@ -64,6 +66,11 @@ use rand_chacha::ChaCha8Rng;
 pub const BATCH_TIMES: Real = 10.0;
 /// Fewest batches of the σ estimate (module docs).
 pub const MIN_BATCHES: usize = 20;
+
+/// Smallest eigenvalue (kg·m²) of an identified platform inertia: a
+/// `Params` needs it definite ([`params_from_structured`] projects to it,
+/// [`consistent::consistent`] constrains it).
+pub const PLATFORM_INERTIA_FLOOR: Real = 1e-6;
 
 /// Relative threshold on `|R_jj|` (unit-norm columns) for the numerical rank.
 pub const RANK_TOLERANCE: Real = 1e-8;
@@ -98,6 +105,10 @@ pub enum IdentificationError {
     /// The identified values do not form a valid model.
     #[error("identified model: {0}")]
     Model(#[from] pm_core::ParamsError),
+    /// The physically consistent estimate ([`consistent::consistent`])
+    /// failed: no strictly physical start, or no convergence.
+    #[error("consistent estimate: {0}")]
+    Consistent(String),
 }
 
 /// Names of the 102 standard parameters, e.g. `platform.ixx`, `limb3.viscous`.
@@ -225,8 +236,8 @@ pub fn params_from_structured(
     // Weakly identified entries (the sublimbs' tiny axial inertias and their
     // products) can leave an inertia slightly indefinite within its σ: take
     // the nearest positive semidefinite one (eigenvalues clipped; the
-    // platform's to 1e-6 kg·m² for definiteness).
-    v.platform_inertia = nearest_psd(&v.platform_inertia, 1e-6);
+    // platform's to PLATFORM_INERTIA_FLOOR for definiteness).
+    v.platform_inertia = nearest_psd(&v.platform_inertia, PLATFORM_INERTIA_FLOOR);
     v.lower_inertia = nearest_psd(&v.lower_inertia, 0.0);
     v.upper_inertia = nearest_psd(&v.upper_inertia, 0.0);
     let params = Params::new(v)?;
@@ -502,6 +513,14 @@ pub struct Estimate {
     pub rows: usize,
     /// Condition number of the weighted, column-scaled base regressor.
     pub condition: Real,
+    /// R (r × r, upper triangular) of the QR factorisation of the weighted
+    /// base regressor `W_w`, so that `‖W_w β − b_w‖² = ‖R (β − β̂)‖² +
+    /// ‖W_w β̂ − b_w‖²` for every β (the data term of
+    /// [`consistent::consistent`]).
+    pub weighted_r: Mat<Real>,
+    /// σ̂ of the weighted fit, `‖W_w β̂ − b_w‖ / √(n − r)` (about 1: the rows
+    /// are weighted by their residual RMS).
+    pub residual_sigma: Real,
 }
 
 /// Solves `W_1 β = b` by QR, then with rows weighted per task coordinate
@@ -601,6 +620,8 @@ pub fn estimate(w1: &Mat<Real>, b: &Mat<Real>) -> Result<Estimate, Identificatio
         (Some(&hi), Some(&lo)) if lo > 0.0 => hi / lo,
         _ => Real::INFINITY,
     };
+    let weighted_r =
+        Mat::<Real>::from_fn(r, r, |i, j| if j >= i { rr[(i, j)] * d[j] } else { 0.0 });
     Ok(Estimate {
         values: x.col(0).iter().copied().collect(),
         std_dev,
@@ -610,6 +631,8 @@ pub fn estimate(w1: &Mat<Real>, b: &Mat<Real>) -> Result<Estimate, Identificatio
         residual_rms: rms,
         rows: n,
         condition,
+        weighted_r,
+        residual_sigma: sigma2.sqrt(),
     })
 }
 
@@ -1172,21 +1195,37 @@ fn put_rows(
 pub struct Identification {
     /// The base parameters of the structured parameterisation.
     pub base: BaseParameters,
-    /// Their estimate.
+    /// Their estimate (for a consistent identification, the base values
+    /// of its θ with the unconstrained estimate's standard deviations).
     pub estimate: Estimate,
-    /// A structured θ with those base values (the rest at the nominal's).
+    /// A structured θ with those base values (the rest at the nominal's,
+    /// or fixed by the constraints of a consistent identification).
     pub theta: Vec<Real>,
     /// Motion samples used.
     pub samples: usize,
+    /// `None` for the least-squares estimate; how the physically
+    /// consistent one ([`consistent::consistent`]) departs from it.
+    pub consistency: Option<consistent::Consistency>,
 }
 
 impl Identification {
-    /// The identified model and limb friction ([`params_from_structured`]).
+    /// The identified model and limb friction ([`params_from_structured`]
+    /// on `nominal`, with the lower sublimb's mass of a consistent
+    /// identification).
     ///
     /// # Errors
     /// [`IdentificationError::Model`] if the estimate is not a valid model.
     pub fn model(&self, nominal: &Params) -> Result<(Params, LimbFrictions), IdentificationError> {
-        params_from_structured(&self.theta, nominal)
+        match &self.consistency {
+            None => params_from_structured(&self.theta, nominal),
+            Some(c) => {
+                let values = ParamValues {
+                    lower_mass: c.lower_mass,
+                    ..*nominal.values()
+                };
+                params_from_structured(&self.theta, &Params::new(values)?)
+            }
+        }
     }
 }
 
@@ -1254,6 +1293,7 @@ pub fn identify(
         estimate,
         theta,
         samples,
+        consistency: None,
     })
 }
 

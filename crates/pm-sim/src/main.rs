@@ -571,6 +571,12 @@ struct IdentifyArgs {
     /// Coulomb smoothing velocity of the friction model (m/s).
     #[arg(long, default_value_t = 1e-3)]
     smoothing: f64,
+    /// Physically consistent estimate: the weighted least squares
+    /// constrained to physical bodies (each pseudo-inertia PSD, friction
+    /// ≥ 0; a semidefinite program) instead of the inertias projected to
+    /// the nearest PSD ones afterwards.
+    #[arg(long)]
+    consistent: bool,
 }
 
 fn identify(args: &IdentifyArgs) -> Result<(), String> {
@@ -597,7 +603,12 @@ fn identify(args: &IdentifyArgs) -> Result<(), String> {
         min_rate: args.min_rate,
     };
     let started = std::time::Instant::now();
-    let id = identify(&recording, &nominal, &options, args.smoothing).map_err(|e| e.to_string())?;
+    let mut id =
+        identify(&recording, &nominal, &options, args.smoothing).map_err(|e| e.to_string())?;
+    if args.consistent {
+        id = pm_sim::identification::consistent::consistent(&id, &nominal)
+            .map_err(|e| e.to_string())?;
+    }
     let elapsed = started.elapsed();
     say!(
         "{} samples, {} equations, rank {} of {} structured parameters, cond {:.1}, {:.0} ms",
@@ -622,11 +633,100 @@ fn identify(args: &IdentifyArgs) -> Result<(), String> {
     if !none.is_empty() {
         say!("not identifiable: {}", none.join(", "));
     }
+    if let Some(c) = &id.consistency {
+        say!(
+            "consistent: {}; Δχ² {:.4} over the least squares, lower sublimb mass {:.6} kg, {} Newton steps",
+            if c.unconstrained_physical {
+                "the least-squares bodies are physical (unchanged)"
+            } else {
+                "constraints active"
+            },
+            c.data_cost,
+            c.lower_mass,
+            c.newton_steps
+        );
+    }
     ParamsFile::identified(&id, &nominal)
         .map_err(|e| e.to_string())?
         .write(&args.out)
         .map_err(|e| e.to_string())?;
     say!("wrote {}", args.out.display());
+    Ok(())
+}
+
+/// `identify-coverage --consistent`: per estimate, the ±3σ coverage and
+/// the normalised errors over every run and base parameter, and the runs
+/// whose bodies are physical.
+fn consistency_study(options: &pm_sim::coverage::CoverageOptions) -> Result<(), String> {
+    use pm_sim::coverage::ConsistencyRun;
+    let (names, runs) =
+        pm_sim::coverage::consistency_study(options).map_err(|e| e.to_string())?;
+    say!(
+        "| estimate | runs with a model | within ±3σ | median abs(err)/σ | RMS err/σ | max abs(err)/σ | runs physical |"
+    );
+    say!("|---|---|---|---|---|---|---|");
+    type Pick = fn(&ConsistencyRun) -> (Option<&[f64]>, bool);
+    let rows: [(&str, Pick); 3] = [
+        ("least squares", |r| {
+            (
+                Some(r.comparison.least_squares.as_slice()),
+                r.comparison.least_squares_physical,
+            )
+        }),
+        ("projected (params file)", |r| {
+            (
+                r.comparison.projected.as_deref(),
+                r.comparison.projected_physical,
+            )
+        }),
+        ("consistent (SDP)", |r| {
+            (
+                Some(r.comparison.consistent.as_slice()),
+                r.comparison.consistent_physical,
+            )
+        }),
+    ];
+    for (label, pick) in rows {
+        let with_model: Vec<&[f64]> = runs.iter().filter_map(|r| pick(r).0).collect();
+        let mut z: Vec<f64> = runs
+            .iter()
+            .filter_map(|r| pick(r).0.map(|e| r.normalised_errors(e)))
+            .flatten()
+            .collect();
+        z.sort_by(f64::total_cmp);
+        let cells = z.len().max(1) as f64;
+        let inside = z.iter().filter(|&&v| v <= options.sigmas).count() as f64;
+        let rms = (z.iter().map(|v| v * v).sum::<f64>() / cells).sqrt();
+        let physical = runs.iter().filter(|r| pick(r).1).count();
+        say!(
+            "| {label} | {} | {:.1} % | {:.3} | {:.3} | {:.2} | {physical} of {} |",
+            with_model.len(),
+            100.0 * inside / cells,
+            z.get(z.len() / 2).copied().unwrap_or(f64::NAN),
+            rms,
+            z.last().copied().unwrap_or(f64::NAN),
+            runs.len()
+        );
+    }
+    // How far each method moves the estimate: the largest change of any
+    // base parameter (in σ) from the least squares.
+    let shift = |pick: fn(&ConsistencyRun) -> Option<&[f64]>| {
+        runs.iter()
+            .filter_map(|r| pick(r).map(|e| (e, r)))
+            .flat_map(|(e, r)| {
+                e.iter()
+                    .zip(&r.comparison.least_squares)
+                    .zip(&r.std_dev)
+                    .map(|((a, b), s)| (a - b).abs() / s)
+            })
+            .fold(0.0, f64::max)
+    };
+    say!(
+        "{} base parameters; largest departure from the least squares: projected {:.3}σ, consistent {:.3}σ",
+        names.len(),
+        shift(|r| r.comparison.projected.as_deref()),
+        shift(|r| Some(r.comparison.consistent.as_slice()))
+    );
     Ok(())
 }
 
@@ -659,6 +759,11 @@ struct CoverageArgs {
     /// Leave out the equations near a limb slower than this (m/s); 0: none.
     #[arg(long, default_value_t = 0.01)]
     min_rate: f64,
+    /// Compare the least squares, its projected model (the params file of
+    /// `identify`) and the physically consistent estimate (`identify
+    /// --consistent`) on the same runs instead.
+    #[arg(long)]
+    consistent: bool,
 }
 
 fn identify_coverage(args: &CoverageArgs) -> Result<(), String> {
@@ -675,6 +780,9 @@ fn identify_coverage(args: &CoverageArgs) -> Result<(), String> {
         options.preset = Preset::Ideal;
         options.data.delay = 0;
         options.data.drive_time_constant = 0.0;
+    }
+    if args.consistent {
+        return consistency_study(&options);
     }
     let c = pm_sim::coverage::coverage(&options).map_err(|e| e.to_string())?;
     say!("| base parameter | within ±3σ | median abs(err)/σ | max abs(err)/σ | within ±3σ_white |");
