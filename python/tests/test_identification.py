@@ -122,6 +122,51 @@ def test_momentum_form_recovers_every_base_parameter(excitation):
     assert (np.abs(diff.estimate - truth) / np.maximum(np.abs(truth), 1e-2)).max() > 10 * rel.max()
 
 
+def pseudo_inertias(model: pmech.Params) -> list[np.ndarray]:
+    """Each body's 4x4 pseudo-inertia [[tr(I)/2 1 - I, h], [h^T, m]] about
+    its reference point (platform at A, lower sublimb at B_i, upper at A_i,
+    limb frame), from the model's centre-of-mass values by the parallel
+    axis theorem, in numpy (independent of pm_sim)."""
+    out = []
+    for m, c, ic in [
+        (model.platform_mass, np.zeros(3), model.platform_inertia),
+        (model.lower_mass, np.array([0.0, 0.0, model.lower_com]), model.lower_inertia),
+        (model.upper_mass, np.array([0.0, 0.0, -model.upper_com]), model.upper_inertia),
+    ]:
+        io = np.asarray(ic) + m * (c @ c * np.eye(3) - np.outer(c, c))
+        j = np.zeros((4, 4))
+        j[:3, :3] = 0.5 * np.trace(io) * np.eye(3) - io
+        j[:3, 3] = j[3, :3] = m * c
+        j[3, 3] = m
+        out.append(j)
+    return out
+
+
+def test_consistent_estimate_is_physical_and_recovers_the_truth(excitation):
+    """consistent=True (the semidefinite program): on noise-free data from a
+    physical plant it is the least squares, so every base parameter within
+    1e-6 of the truth as above, and every body's pseudo-inertia (numpy's
+    eigenvalues) positive semidefinite."""
+    p = pmech.Params.paper()
+    values = p.values()
+    values.update(platform_mass=1.2 * p.platform_mass, platform_inertia=1.2 * p.platform_inertia)
+    plant = pmech.Params(**values)
+    res = pmech.identify(excitation, cutoff=None, measured_rates=True, momentum=True, consistent=True)
+    truth = res.native.base.values(pmech.structured_parameters(plant))
+    rel = np.abs(res.estimate - truth) / np.maximum(np.abs(truth), 1e-2)
+    assert rel.max() <= 1e-6, dict(zip(res.names, rel))
+    info = res.consistency
+    assert info is not None and info["unconstrained"].shape == (26,)
+    assert set(info) == {"unconstrained", "lower_mass", "data_cost", "unconstrained_physical", "newton_steps"}
+    assert info["data_cost"] >= 0.0 and info["lower_mass"] > 0.0
+    model, friction = res.model()
+    for j in pseudo_inertias(model):
+        e = np.linalg.eigvalsh(j)
+        assert e.min() >= -1e-9 * e.max(), e
+    assert np.all(friction[:, :2] >= 0.0)
+    assert pmech.identify(excitation, cutoff=None, measured_rates=True, momentum=True).consistency is None
+
+
 def test_identify_errors(tmp_path):
     with pytest.raises(pmech.IdentificationError, match="missing.mcap"):
         pmech.identify(tmp_path / "missing.mcap")

@@ -323,7 +323,10 @@ impl PyIdentification {
             return Ok(None);
         };
         let out = PyDict::new(py);
-        out.set_item("unconstrained", PyArray1::from_vec(py, c.unconstrained.clone()))?;
+        out.set_item(
+            "unconstrained",
+            PyArray1::from_vec(py, c.unconstrained.clone()),
+        )?;
         out.set_item("lower_mass", c.lower_mass)?;
         out.set_item("data_cost", c.data_cost)?;
         out.set_item("unconstrained_physical", c.unconstrained_physical)?;

@@ -659,8 +659,7 @@ fn identify(args: &IdentifyArgs) -> Result<(), String> {
 /// whose bodies are physical.
 fn consistency_study(options: &pm_sim::coverage::CoverageOptions) -> Result<(), String> {
     use pm_sim::coverage::ConsistencyRun;
-    let (names, runs) =
-        pm_sim::coverage::consistency_study(options).map_err(|e| e.to_string())?;
+    let (names, runs) = pm_sim::coverage::consistency_study(options).map_err(|e| e.to_string())?;
     say!(
         "| estimate | runs with a model | within ±3σ | median abs(err)/σ | RMS err/σ | max abs(err)/σ | runs physical |"
     );

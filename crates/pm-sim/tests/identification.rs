@@ -183,3 +183,41 @@ fn coverage_study_at_reduced_size() {
         without.overall
     );
 }
+
+/// The physically consistent estimate on realistic runs (issue 20; 2 seeds
+/// of 10 s, the full comparison is `pm-sim identify-coverage --seeds 50
+/// --duration 20 --consistent`): every run's bodies are physical
+/// (`consistent::is_physical`: each pseudo-inertia's eigenvalues, friction
+/// ≥ 0; the unit tests check the model's independently), and its base
+/// parameters are no less
+/// accurate than the least squares' beyond the stated factor 1.1 (RMS of
+/// `|err|/σ` over runs and base parameters; the bar of the issue is "no
+/// worse than the projected estimate").
+#[test]
+fn consistent_estimate_is_physical_on_realistic_runs() {
+    use pm_sim::coverage::{CoverageOptions, consistency_study};
+    let options = CoverageOptions::realistic(2, 10.0);
+    let (names, runs) = consistency_study(&options).expect("study");
+    assert_eq!(runs.len(), 2);
+    let rms = |pick: &dyn Fn(&pm_sim::coverage::ConsistencyRun) -> Vec<Real>| {
+        let z: Vec<Real> = runs
+            .iter()
+            .flat_map(|r| r.normalised_errors(&pick(r)))
+            .collect();
+        (z.iter().map(|v| v * v).sum::<Real>() / z.len() as Real).sqrt()
+    };
+    let ls = rms(&|r| r.comparison.least_squares.clone());
+    let cons = rms(&|r| r.comparison.consistent.clone());
+    eprintln!(
+        "{} base parameters, RMS |err|/σ: least squares {ls:.3}, consistent {cons:.3}; physical: least squares {:?}, projected {:?}",
+        names.len(),
+        runs.iter()
+            .map(|r| r.comparison.least_squares_physical)
+            .collect::<Vec<_>>(),
+        runs.iter()
+            .map(|r| r.comparison.projected_physical)
+            .collect::<Vec<_>>()
+    );
+    assert!(runs.iter().all(|r| r.comparison.consistent_physical));
+    assert!(cons <= 1.1 * ls, "{cons} vs {ls}");
+}
