@@ -77,10 +77,12 @@
 //!
 //! The steps run in this order and once (not an exact projection onto the
 //! intersection): physical consistency comes last because it is the
-//! constraint that matters, so an inertia entry may end beyond its box by
-//! at most the magnitude of the eigenvalues clipped in step 3 — bounded,
-//! since step 1 bounded the entries those eigenvalues come from. Masses,
-//! first moments and friction always end inside their boxes.
+//! constraint that matters, so an inertia entry may end beyond its box —
+//! bounded: with `M` the largest bound of the body's six boxed entries,
+//! `|Σ| ≤ 4.5 M`, each clipped eigenvalue moves by at most that, and an
+//! entry of `I = tr(Σ) 1 − Σ` by at most four times it, so `|I_jk| ≤ 18 M`
+//! (plus `m_2 · reach²` for the upper sublimb's axial term). Masses, first
+//! moments and friction always end inside their boxes.
 //!
 //! ## Freeze and reset
 //! [`AdaptiveLaw::set_frozen`] stops the update (the estimates keep
@@ -499,19 +501,29 @@ mod tests {
             assert!(t[F + 3 * i] >= 0.0 && t[F + 3 * i + 1] >= 0.0);
         }
         // Masses, first moments and friction inside their boxes; inertia
-        // entries within the box widened by its width (module docs).
-        let inertia_entry = |j: usize| matches!(j, 1..=6 | 8..=13 | 16..=21);
+        // entries within the bound of the module docs: 18 M (+ the upper
+        // sublimb's axial term m_2 reach²), M the body's largest box bound.
+        let c = l.config();
         let mut inertia_checked = 0;
-        for j in 0..STRUCTURED {
-            let (lo, hi) = (l.config().lower[j], l.config().upper[j]);
-            let slack = if inertia_entry(j) {
-                inertia_checked += 1;
-                hi - lo
+        for range in INERTIA_ENTRIES {
+            let m = range
+                .clone()
+                .map(|j| c.lower[j].abs().max(c.upper[j].abs()))
+                .fold(0.0, Real::max);
+            let axial = if range.start == 16 {
+                t[14] * c.com_reach * c.com_reach
             } else {
-                1e-12
+                0.0
             };
+            for j in range {
+                inertia_checked += 1;
+                assert!(t[j].abs() <= 18.0 * m + axial + 1e-9, "θ[{j}] = {}", t[j]);
+            }
+        }
+        for j in (0..STRUCTURED).filter(|j| !INERTIA_ENTRIES.iter().any(|r| r.contains(j))) {
+            let (lo, hi) = (c.lower[j], c.upper[j]);
             assert!(
-                lo - slack <= t[j] && t[j] <= hi + slack,
+                lo - 1e-12 <= t[j] && t[j] <= hi + 1e-12,
                 "θ[{j}] = {}",
                 t[j]
             );
@@ -521,8 +533,11 @@ mod tests {
         let tol = -1e-12;
         assert!(pseudo_inertia_min_eigenvalue(t[0], [0.0; 3], &inertia(&t, 1)) >= tol);
         assert!(pseudo_inertia_min_eigenvalue(t[14], [0.0, 0.0, t[15]], &inertia(&t, 16)) >= tol);
-        // The lower sublimb: some mass makes it physical (a large one).
-        assert!(pseudo_inertia_min_eigenvalue(1e6, [0.0, 0.0, t[7]], &inertia(&t, 8)) >= tol);
+        // The lower sublimb, whose mass never enters: Σ ⪰ 0 (a mass large
+        // enough then makes it physical).
+        let i = inertia(&t, 8);
+        let sigma = Mat3::identity() * (0.5 * i.trace()) - i;
+        assert!(sigma.symmetric_eigen().eigenvalues.min() >= tol);
         // The update moved the estimates (the test is not vacuous).
         assert!((t - l.config().initial).amax() > 1e-3);
     }
