@@ -23,6 +23,13 @@ pub const SETTLING_BAND: f64 = 1e-5;
 /// millimetre errors is poor tracking, not instability.
 pub const STABLE_BAND: f64 = 5e-3;
 
+/// Reads a per-limb metric whose entries JSON may hold as `null` (serde
+/// writes a NaN so) as NaN.
+fn nullable_joints<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 4], D::Error> {
+    let v = <[Option<f64>; 4]>::deserialize(d)?;
+    Ok(v.map(|x| x.unwrap_or(f64::NAN)))
+}
+
 /// The metrics of one run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
@@ -43,7 +50,9 @@ pub struct Metrics {
     /// Largest |joint error| over `[1 s, T]` (m).
     pub joint_max_1_5: [f64; 4],
     /// RMS joint error over `[3 s, T]` (m): after an adaptation's
-    /// transient.
+    /// transient. NaN (`null` in JSON, read back as NaN) for a run shorter
+    /// than 3 s.
+    #[serde(deserialize_with = "nullable_joints")]
     pub joint_rms_3_5: [f64; 4],
     /// RMS joint error over the last second `[T − 1 s, T]` (m).
     pub joint_rms_last_second: [f64; 4],
@@ -555,5 +564,33 @@ impl core::fmt::Display for Metrics {
             Some(c) => write!(f, "{c}"),
             None => Ok(()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::RunParams;
+
+    #[test]
+    fn a_run_shorter_than_three_seconds_round_trips_through_json() {
+        let scenario = RunParams {
+            duration: 2.0,
+            ..RunParams::default()
+        }
+        .scenario()
+        .unwrap();
+        let result = crate::scenario::run(&scenario, |_| {}).unwrap();
+        let m = &result.metrics;
+        assert!(m.joint_rms_3_5.iter().all(|x| x.is_nan()));
+        assert!(m.joint_rms_1_5.iter().all(|x| x.is_finite() && *x > 0.0));
+        let json = serde_json::to_string(m).unwrap();
+        assert!(
+            json.contains("\"joint_rms_3_5\":[null,null,null,null]"),
+            "{json}"
+        );
+        let back: Metrics = serde_json::from_str(&json).unwrap();
+        assert!(back.joint_rms_3_5.iter().all(|x| x.is_nan()));
+        assert_eq!(back.joint_rms_1_5, m.joint_rms_1_5);
     }
 }
