@@ -39,6 +39,7 @@ fn rms_3_5(
     result
         .metrics
         .joint_rms_3_5
+        .expect("a 5 s run reaches 3 s")
         .iter()
         .copied()
         .fold(0.0, Real::max)

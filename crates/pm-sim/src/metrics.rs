@@ -23,13 +23,6 @@ pub const SETTLING_BAND: f64 = 1e-5;
 /// millimetre errors is poor tracking, not instability.
 pub const STABLE_BAND: f64 = 5e-3;
 
-/// Reads a per-limb metric whose entries JSON may hold as `null` (serde
-/// writes a NaN so) as NaN.
-fn nullable_joints<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 4], D::Error> {
-    let v = <[Option<f64>; 4]>::deserialize(d)?;
-    Ok(v.map(|x| x.unwrap_or(f64::NAN)))
-}
-
 /// The metrics of one run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
@@ -50,10 +43,9 @@ pub struct Metrics {
     /// Largest |joint error| over `[1 s, T]` (m).
     pub joint_max_1_5: [f64; 4],
     /// RMS joint error over `[3 s, T]` (m): after an adaptation's
-    /// transient. NaN (`null` in JSON, read back as NaN) for a run shorter
-    /// than 3 s.
-    #[serde(deserialize_with = "nullable_joints")]
-    pub joint_rms_3_5: [f64; 4],
+    /// transient. `None` (`null` in JSON) for a run that does not reach
+    /// 3 s.
+    pub joint_rms_3_5: Option<[f64; 4]>,
     /// RMS joint error over the last second `[T − 1 s, T]` (m).
     pub joint_rms_last_second: [f64; 4],
     /// RMS of `Γ − τ_d` over `[1 s, T]` (N); limbs 1–3 are the position-
@@ -473,7 +465,7 @@ impl MetricsAccumulator {
             joint_rms_0_5: self.joint_0_5.value(),
             joint_rms_1_5: self.joint_1_5.value(),
             joint_max_1_5: self.joint_max_1_5,
-            joint_rms_3_5: self.joint_3_5.value(),
+            joint_rms_3_5: (self.joint_3_5.n > 0).then(|| self.joint_3_5.value()),
             joint_rms_last_second: last_second_rms.value(),
             force_err_rms_1_5: self.force_err_1_5.value(),
             peak_force: self.peak_force,
@@ -582,15 +574,11 @@ mod tests {
         .unwrap();
         let result = crate::scenario::run(&scenario, |_| {}).unwrap();
         let m = &result.metrics;
-        assert!(m.joint_rms_3_5.iter().all(|x| x.is_nan()));
+        assert_eq!(m.joint_rms_3_5, None);
         assert!(m.joint_rms_1_5.iter().all(|x| x.is_finite() && *x > 0.0));
         let json = serde_json::to_string(m).unwrap();
-        assert!(
-            json.contains("\"joint_rms_3_5\":[null,null,null,null]"),
-            "{json}"
-        );
+        assert!(json.contains("\"joint_rms_3_5\":null"), "{json}");
         let back: Metrics = serde_json::from_str(&json).unwrap();
-        assert!(back.joint_rms_3_5.iter().all(|x| x.is_nan()));
-        assert_eq!(back.joint_rms_1_5, m.joint_rms_1_5);
+        assert_eq!(&back, m);
     }
 }
