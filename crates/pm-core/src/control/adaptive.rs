@@ -39,7 +39,7 @@
 //! magnitude, at least [`ParameterScale`]'s floor of its kind): a
 //! parameter error of one scale that makes a task force of magnitude `F`
 //! at the reference decays with a rate near `γ F² / K_D`, so `γ`
-//! ([`AdaptiveConfig::rate`], 1/(N·m·s)… in the units of `Yᵀ s`) sets how
+//! ([`DEFAULT_ADAPTATION_RATE`]) sets how
 //! fast the dominant, well-excited parameters adapt and the weakly
 //! excited ones adapt in proportion to the force they make.
 //! [`DEFAULT_ADAPTATION_RATE`] puts the platform's mass (its weight,
