@@ -391,7 +391,7 @@ class SimulationResult:
     def stopped(self) -> str | None: ...
 
 def simulate_paper(
-    controller: Literal["bpnn", "pid"] | None = None,
+    controller: Literal["bpnn", "pid", "adaptive"] | None = None,
     mode: _Mode | None = None,
     preset: Literal["ideal", "realistic"] = "ideal",
     gains: Literal["default", "paper"] | None = None,

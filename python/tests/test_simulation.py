@@ -161,7 +161,7 @@ def test_read_mcap_errors(tmp_path):
 
 
 def test_errors():
-    with pytest.raises(ValueError, match=r'^controller must be one of "bpnn", "pid", got "lqr"$'):
+    with pytest.raises(ValueError, match=r'^controller must be one of "bpnn", "pid", "adaptive", got "lqr"$'):
         pmech.simulate_paper("lqr")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="^mode must be one of"):
         pmech.simulate_paper(mode="hybrid")  # type: ignore[arg-type]
