@@ -40,9 +40,9 @@ use pm_core::{JointVector, Real};
 use pm_sim::console::Console;
 use pm_sim::metrics::{Metrics, MetricsAccumulator};
 use pm_sim::recording::{
-    ControllerSample, FileSummary, ForceSample, FrameTransform, JointSample, LoopSample,
-    ParameterSample, Recorder, RecordingError, ReferenceRejectionSample, TaskSample, TcpSample,
-    Time,
+    ControllerSample, EstimatesSample, FileSummary, ForceSample, FrameTransform, JointSample,
+    LoopSample, ParameterSample, Recorder, RecordingError, ReferenceRejectionSample, TaskSample,
+    TcpSample, Time,
 };
 use pm_sim::scenario::{Sample, Scenario};
 use std::collections::BTreeMap;
@@ -581,6 +581,9 @@ fn write(rec: &mut Recorder, r: &Record, scenario: &Scenario) -> Result<(), Reco
         )
         .with_compensation(r.status.as_ref()),
     )?;
+    if let Some(theta) = r.status.as_ref().and_then(|s| s.estimates.as_ref()) {
+        rec.write(ns, &EstimatesSample::new(r.t, theta))?;
+    }
     let t = &r.timing;
     rec.write(
         ns,

@@ -12,8 +12,8 @@
 
 use crate::metrics::{ContourPoint, Metrics};
 use crate::recording::{
-    ContourSample, ControllerSample, FileSummary, ForceSample, FrameTransform, JointSample,
-    Recorder, RecordingError, TaskSample, TcpSample, Time,
+    ContourSample, ControllerSample, EstimatesSample, FileSummary, ForceSample, FrameTransform,
+    JointSample, Recorder, RecordingError, TaskSample, TcpSample, Time,
 };
 use crate::scenario::{Sample, Scenario};
 use pm_core::pose::pose;
@@ -79,6 +79,9 @@ impl RunRecorder {
             &ControllerSample::new(s.t, &self.controller, &self.mode, "running".into(), gains)
                 .with_compensation(Some(&s.status)),
         )?;
+        if let Some(theta) = &s.status.estimates {
+            r.write(ns, &EstimatesSample::new(s.t, theta))?;
+        }
         if let Ok(p) = pose(&s.task) {
             r.write(
                 ns,

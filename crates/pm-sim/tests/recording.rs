@@ -16,9 +16,9 @@ use pm_core::pose::pose;
 use pm_core::tool::Tool;
 use pm_core::{JointVector, Params, TaskVector};
 use pm_sim::recording::{
-    ContourSample, ControllerSample, ForceSample, FrameTransform, JointSample, LoopSample, Message,
-    Recorder, RecorderOptions, Recording, RecordingError, TaskSample, TcpSample, Time, Topic,
-    json_schema,
+    ContourSample, ControllerSample, EstimatesSample, ForceSample, FrameTransform, JointSample,
+    LoopSample, Message, Recorder, RecorderOptions, Recording, RecordingError, TaskSample,
+    TcpSample, Time, Topic, json_schema,
 };
 use serde_json::{Value, json};
 
@@ -33,6 +33,7 @@ struct Written {
     tf: Vec<(u64, FrameTransform)>,
     tcp: Vec<(u64, TcpSample)>,
     contour: Vec<(u64, ContourSample)>,
+    estimates: Vec<(u64, EstimatesSample)>,
 }
 
 impl Written {
@@ -53,6 +54,7 @@ struct Step {
     tf: FrameTransform,
     tcp: TcpSample,
     contour: ContourSample,
+    estimates: EstimatesSample,
 }
 
 fn step(params: &Params, k: u64) -> Step {
@@ -118,10 +120,15 @@ fn step(params: &Params, k: u64) -> Step {
             contour: 3e-6 * (1.0 + s * s),
             deviation: -2e-6 * s,
         },
+        estimates: EstimatesSample::new(
+            t,
+            &pm_core::regressor::StructuredVector::from_fn(|j, _| (j + 1) as f64 * (1.0 + 0.1 * s)),
+        ),
     }
 }
 
-/// Steps `range` of [`step`], per channel (`/controller` every 10th step).
+/// Steps `range` of [`step`], per channel (`/controller` and `/estimates`
+/// every 10th step).
 fn generate(range: core::ops::Range<u64>) -> Written {
     let params = Params::paper();
     let mut written = Written::default();
@@ -130,6 +137,7 @@ fn generate(range: core::ops::Range<u64>) -> Written {
         let t = s.log_time;
         if k % 10 == 0 {
             written.controller.push((t, s.controller));
+            written.estimates.push((t, s.estimates));
         }
         written.task.push((t, s.task));
         written.joints.push((t, s.joints));
@@ -157,6 +165,9 @@ fn write_steps(
         if k % 10 == 0 {
             recorder
                 .write(*t, &written.controller[k / 10].1)
+                .expect("write");
+            recorder
+                .write(*t, &written.estimates[k / 10].1)
                 .expect("write");
         }
         recorder.write(*t, &written.loop_stats[k].1).expect("write");
@@ -186,6 +197,7 @@ fn assert_recording_equals(recording: &Recording, written: &Written) {
     assert_eq!(recording.tf, Written::messages(&written.tf));
     assert_eq!(recording.tcp, Written::messages(&written.tcp));
     assert_eq!(recording.contour, Written::messages(&written.contour));
+    assert_eq!(recording.estimates, Written::messages(&written.estimates));
 }
 
 #[test]
@@ -217,7 +229,7 @@ fn rust_round_trip_keeps_every_value() {
             "{topic:?}"
         );
     }
-    assert_eq!(summary.messages, 2000 * 7 + 200);
+    assert_eq!(summary.messages, 2000 * 7 + 2 * 200);
     assert!(summary.chunks > 3, "{summary:?}");
     assert_eq!(summary.metadata, 1);
 }
@@ -271,6 +283,10 @@ fn read_with_python(
         topic_expectation(
             &written.contour,
             counts(Topic::Contour, written.contour.len()),
+        ),
+        topic_expectation(
+            &written.estimates,
+            counts(Topic::Estimates, written.estimates.len()),
         ),
     ]
     .into_iter()
@@ -326,7 +342,7 @@ fn python_mcap_reads_and_validates_the_file() {
         check_pose: true,
     };
     let report = read_with_python(&path, &written, |_, n| n, &expect);
-    assert_eq!(report["validated"], json!(1500 * 7 + 150));
+    assert_eq!(report["validated"], json!(1500 * 7 + 2 * 150));
     assert_eq!(report["nulls"], json!(0));
     assert_eq!(report["counts"]["/controller"], json!(150));
 }
@@ -465,7 +481,10 @@ fn killed_writer_leaves_a_file_readable_to_its_last_chunk() {
     let report = read_with_python(
         &path,
         &generate(0..350),
-        |topic, _| if topic == Topic::Controller { 30 } else { 300 },
+        |topic, _| match topic {
+            Topic::Controller | Topic::Estimates => 30,
+            _ => 300,
+        },
         &TRUNCATED,
     );
     assert_eq!(report["counts"]["/task"], json!(300));
@@ -523,6 +542,7 @@ fn truncated_copies_yield_every_complete_chunk() {
             "cut at {cut}"
         );
         assert_eq!(salvaged.recording.controller.len(), steps.div_ceil(10));
+        assert_eq!(salvaged.recording.estimates.len(), steps.div_ceil(10));
     }
 
     // The same for Python at a cut in the middle of the sixth data chunk.
@@ -534,7 +554,7 @@ fn truncated_copies_yield_every_complete_chunk() {
         &truncated,
         &written,
         |topic, _| {
-            if topic == Topic::Controller {
+            if matches!(topic, Topic::Controller | Topic::Estimates) {
                 steps / 10
             } else {
                 steps
@@ -857,4 +877,38 @@ fn time_conversions() {
         123_456_789_012
     );
     assert_eq!(Time::from_nanos(u64::MAX).sec, u32::MAX);
+}
+
+/// `/estimates`' field paths are the structured parameters' names (less
+/// the `.inertia` level), each θ entry in its own field, and the sample
+/// reads back to the same θ.
+#[test]
+fn estimates_fields_are_the_structured_parameters() {
+    use pm_core::regressor::{STRUCTURED, StructuredVector};
+    let names = pm_sim::identification::structured_names();
+    assert_eq!(names.len(), STRUCTURED);
+    let mut leaves = Vec::new();
+    shape(&json_schema::<EstimatesSample>(), "", &mut leaves);
+    let numbers: Vec<&String> = leaves
+        .iter()
+        .filter(|(path, kind)| kind == "number" && path != "t")
+        .map(|(path, _)| path)
+        .collect();
+    assert_eq!(numbers.len(), STRUCTURED);
+    for (j, name) in names.iter().enumerate() {
+        let mut theta = StructuredVector::zeros();
+        theta[j] = 1.0;
+        let sample = EstimatesSample::new(0.5, &theta);
+        assert_eq!(sample.theta(), theta);
+        let value = serde_json::to_value(&sample).expect("json");
+        let set: Vec<&&String> = numbers
+            .iter()
+            .filter(|path| {
+                let v = path.split('.').fold(&value, |v, key| &v[key]);
+                v.as_f64() == Some(1.0)
+            })
+            .collect();
+        assert_eq!(set.len(), 1, "θ[{j}] in {set:?}");
+        assert_eq!(&set[0].replace(".inertia", ""), name, "θ[{j}]");
+    }
 }

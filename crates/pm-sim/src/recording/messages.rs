@@ -13,6 +13,7 @@
 
 use crate::metrics::ContourPoint;
 use pm_core::control::hybrid::Status;
+use pm_core::regressor::{STRUCTURED_FRICTION_OFFSET, StructuredVector};
 use pm_core::tool::{Tool, ToolTracking, tool_tracking};
 use pm_core::{JointVector, TaskVector, Vec3, pose::Pose};
 use schemars::{JsonSchema, generate::SchemaSettings};
@@ -37,6 +38,7 @@ pub const PLATFORM_FRAME: &str = "platform";
 /// | `/parameters` | `pm.Parameters` | [`ParameterSample`] |
 /// | `/tcp` | `pm.Tcp` | [`TcpSample`] |
 /// | `/contour` | `pm.Contour` | [`ContourSample`] |
+/// | `/estimates` | `pm.Estimates` | [`EstimatesSample`] |
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {
     /// Task-space pose, reference and error.
@@ -59,11 +61,13 @@ pub enum Topic {
     Tcp,
     /// A machine-tool test's contour error (SPEC §7).
     Contour,
+    /// The adaptive law's parameter estimates θ̂ (issue 20).
+    Estimates,
 }
 
 impl Topic {
     /// Number of topics.
-    pub const COUNT: usize = 10;
+    pub const COUNT: usize = 11;
     /// Every topic, in channel-registration order.
     pub const ALL: [Self; Self::COUNT] = [
         Self::Task,
@@ -76,6 +80,7 @@ impl Topic {
         Self::Parameters,
         Self::Tcp,
         Self::Contour,
+        Self::Estimates,
     ];
 
     /// The MCAP channel topic, e.g. `"/task"`.
@@ -92,6 +97,7 @@ impl Topic {
             Self::Parameters => "/parameters",
             Self::Tcp => "/tcp",
             Self::Contour => "/contour",
+            Self::Estimates => "/estimates",
         }
     }
 
@@ -110,6 +116,7 @@ impl Topic {
             Self::Parameters => "pm.Parameters",
             Self::Tcp => "pm.Tcp",
             Self::Contour => "pm.Contour",
+            Self::Estimates => "pm.Estimates",
         }
     }
 
@@ -133,6 +140,7 @@ impl Topic {
             Self::Parameters => json_schema::<ParameterSample>(),
             Self::Tcp => json_schema::<TcpSample>(),
             Self::Contour => json_schema::<ContourSample>(),
+            Self::Estimates => json_schema::<EstimatesSample>(),
         }
     }
 
@@ -809,6 +817,184 @@ impl From<&ContourPoint> for ContourSample {
 
 impl Message for ContourSample {
     const TOPIC: Topic = Topic::Contour;
+}
+
+json_struct! {
+    /// A body's inertia about its reference point, in the structured
+    /// parameters' layout (`pm_core::regressor::structured_index`).
+    pub struct InertiaEstimate {
+        /// `I_xx` (kg·m²).
+        pub ixx: f64,
+        /// `I_xy` (kg·m²).
+        pub ixy: f64,
+        /// `I_xz` (kg·m²).
+        pub ixz: f64,
+        /// `I_yy` (kg·m²).
+        pub iyy: f64,
+        /// `I_yz` (kg·m²).
+        pub iyz: f64,
+        /// `I_zz` (kg·m²).
+        pub izz: f64,
+    }
+}
+
+json_struct! {
+    /// The platform's estimates: mass and inertia about A.
+    pub struct PlatformEstimate {
+        /// Mass (kg).
+        pub m: f64,
+        /// Inertia about A in `A-uvw`.
+        pub inertia: InertiaEstimate,
+    }
+}
+
+json_struct! {
+    /// The lower sublimb's estimates (shared by the four limbs): first
+    /// moment and inertia about `B_i`.
+    pub struct LowerEstimate {
+        /// First moment `m_1 e_1` (kg·m).
+        pub mz: f64,
+        /// Inertia about `B_i`, limb frame.
+        pub inertia: InertiaEstimate,
+    }
+}
+
+json_struct! {
+    /// The upper sublimb's estimates (shared by the four limbs): mass,
+    /// first moment and inertia about `A_i`.
+    pub struct UpperEstimate {
+        /// Mass `m_2` (kg).
+        pub m: f64,
+        /// First moment `m_2 c_z` (kg·m; `c_z = −e_2`).
+        pub mz: f64,
+        /// Inertia about `A_i`, limb frame.
+        pub inertia: InertiaEstimate,
+    }
+}
+
+json_struct! {
+    /// One limb's friction estimates (`pm_core::friction`'s law).
+    pub struct FrictionEstimate {
+        /// Viscous coefficient `c_v` (N·s/m).
+        pub viscous: f64,
+        /// Coulomb force `F_c` (N).
+        pub coulomb: f64,
+        /// Offset `f_0` (N).
+        pub offset: f64,
+    }
+}
+
+json_struct! {
+    /// `/estimates` (`pm.Estimates`): the adaptive law's estimates θ̂ after
+    /// a sample's update (`pm_core::control::adaptive`), one message per
+    /// controller sample of a run with that law. The field paths are the
+    /// structured parameters' names (`pm_sim::identification::structured_names`
+    /// with `.inertia.` before an inertia entry: `platform.inertia.ixx`).
+    pub struct EstimatesSample {
+        /// Time since the start of the run (s).
+        pub t: f64,
+        /// The platform.
+        pub platform: PlatformEstimate,
+        /// The lower sublimb.
+        pub lower: LowerEstimate,
+        /// The upper sublimb.
+        pub upper: UpperEstimate,
+        /// Limb 1's friction.
+        pub limb1: FrictionEstimate,
+        /// Limb 2's friction.
+        pub limb2: FrictionEstimate,
+        /// Limb 3's friction.
+        pub limb3: FrictionEstimate,
+        /// Limb 4's friction.
+        pub limb4: FrictionEstimate,
+    }
+}
+
+impl InertiaEstimate {
+    fn new(t: &StructuredVector, at: usize) -> Self {
+        Self {
+            ixx: t[at],
+            ixy: t[at + 1],
+            ixz: t[at + 2],
+            iyy: t[at + 3],
+            iyz: t[at + 4],
+            izz: t[at + 5],
+        }
+    }
+
+    fn write(&self, t: &mut StructuredVector, at: usize) {
+        let v = [self.ixx, self.ixy, self.ixz, self.iyy, self.iyz, self.izz];
+        t.fixed_rows_mut::<6>(at).copy_from_slice(&v);
+    }
+}
+
+impl FrictionEstimate {
+    fn new(t: &StructuredVector, limb: usize) -> Self {
+        let f = STRUCTURED_FRICTION_OFFSET + 3 * limb;
+        Self {
+            viscous: t[f],
+            coulomb: t[f + 1],
+            offset: t[f + 2],
+        }
+    }
+
+    fn write(&self, t: &mut StructuredVector, limb: usize) {
+        let f = STRUCTURED_FRICTION_OFFSET + 3 * limb;
+        t.fixed_rows_mut::<3>(f)
+            .copy_from_slice(&[self.viscous, self.coulomb, self.offset]);
+    }
+}
+
+impl EstimatesSample {
+    /// The sample at time `t` (s) of the estimates `theta`
+    /// (`pm_core::regressor::structured_index`'s layout).
+    #[must_use]
+    pub fn new(t: f64, theta: &StructuredVector) -> Self {
+        Self {
+            t,
+            platform: PlatformEstimate {
+                m: theta[0],
+                inertia: InertiaEstimate::new(theta, 1),
+            },
+            lower: LowerEstimate {
+                mz: theta[7],
+                inertia: InertiaEstimate::new(theta, 8),
+            },
+            upper: UpperEstimate {
+                m: theta[14],
+                mz: theta[15],
+                inertia: InertiaEstimate::new(theta, 16),
+            },
+            limb1: FrictionEstimate::new(theta, 0),
+            limb2: FrictionEstimate::new(theta, 1),
+            limb3: FrictionEstimate::new(theta, 2),
+            limb4: FrictionEstimate::new(theta, 3),
+        }
+    }
+
+    /// The estimates θ̂ back in `structured_index`'s layout.
+    #[must_use]
+    pub fn theta(&self) -> StructuredVector {
+        let mut t = StructuredVector::zeros();
+        t[0] = self.platform.m;
+        self.platform.inertia.write(&mut t, 1);
+        t[7] = self.lower.mz;
+        self.lower.inertia.write(&mut t, 8);
+        t[14] = self.upper.m;
+        t[15] = self.upper.mz;
+        self.upper.inertia.write(&mut t, 16);
+        for (i, f) in [&self.limb1, &self.limb2, &self.limb3, &self.limb4]
+            .into_iter()
+            .enumerate()
+        {
+            f.write(&mut t, i);
+        }
+        t
+    }
+}
+
+impl Message for EstimatesSample {
+    const TOPIC: Topic = Topic::Estimates;
 }
 
 json_struct! {

@@ -46,9 +46,9 @@ mod recorder;
 
 pub use error::RecordingError;
 pub use messages::{
-    BASE_FRAME, ContourSample, ControllerSample, ForceSample, FrameTransform, JointSample,
-    LoopSample, Message, PLATFORM_FRAME, ParameterSample, Quaternion, ReferenceRejectionSample,
-    TaskSample, TcpSample, Time, Topic, Vector3, json_schema,
+    BASE_FRAME, ContourSample, ControllerSample, EstimatesSample, ForceSample, FrameTransform,
+    JointSample, LoopSample, Message, PLATFORM_FRAME, ParameterSample, Quaternion,
+    ReferenceRejectionSample, TaskSample, TcpSample, Time, Topic, Vector3, json_schema,
 };
 pub use reader::{MetadataRecord, Recording, Salvaged};
 pub use recorder::{Compression, FileSummary, Recorder, RecorderOptions};

@@ -10,8 +10,8 @@ use serde::de::DeserializeOwned;
 
 use super::error::RecordingError;
 use super::messages::{
-    ContourSample, ControllerSample, ForceSample, FrameTransform, JointSample, LoopSample,
-    ParameterSample, ReferenceRejectionSample, TaskSample, TcpSample, Topic,
+    ContourSample, ControllerSample, EstimatesSample, ForceSample, FrameTransform, JointSample,
+    LoopSample, ParameterSample, ReferenceRejectionSample, TaskSample, TcpSample, Topic,
 };
 use super::recorder::{MESSAGE_ENCODING, SCHEMA_ENCODING};
 
@@ -47,6 +47,8 @@ pub struct Recording {
     pub tcp: Vec<TcpSample>,
     /// `/contour` messages (pm-sim machine-tool tests).
     pub contour: Vec<ContourSample>,
+    /// `/estimates` messages (a run of the adaptive law).
+    pub estimates: Vec<EstimatesSample>,
     /// Metadata records, in file order.
     pub metadata: Vec<MetadataRecord>,
     /// Message counts of channels whose topic is not a [`Topic`] (skipped).
@@ -157,6 +159,7 @@ impl Recording {
                 Topic::Parameters => push(&mut recording.parameters, topic, data)?,
                 Topic::Tcp => push(&mut recording.tcp, topic, data)?,
                 Topic::Contour => push(&mut recording.contour, topic, data)?,
+                Topic::Estimates => push(&mut recording.estimates, topic, data)?,
             }
         }
         // Metadata records sit between chunks; read them up to the damage.
@@ -193,6 +196,7 @@ impl Recording {
             Topic::Parameters => self.parameters.len(),
             Topic::Tcp => self.tcp.len(),
             Topic::Contour => self.contour.len(),
+            Topic::Estimates => self.estimates.len(),
         }
     }
 
