@@ -1243,7 +1243,7 @@ mod tests {
                 .unwrap()
         };
         assert_eq!(by(Gains::Default, 0.0).status, Status::Ok);
-        // The paper's gains leave the stroke within 0.19 s (README table).
+        // The paper's gains leave the stroke within 0.19 s (docs/simulator.md).
         let paper = by(Gains::Paper, 0.0);
         assert_eq!(paper.status, Status::Unstable, "{}", paper.reason);
         assert!(

@@ -55,8 +55,8 @@ pub struct ObserverConfig {
 }
 
 /// Default observer bandwidth (rad/s): chosen on the realistic plant
-/// (README, *Machine-tool accuracy*): above it the differentiated rate
-/// noise costs more than the faster rejection gains.
+/// (docs/accuracy.md, *Gains for the compensated loop*): above it the
+/// differentiated rate noise costs more than the faster rejection gains.
 pub const DEFAULT_OBSERVER_BANDWIDTH: Real = 150.0;
 
 /// Default clamp of the estimate: 300 N on z, 100 N·m on α and β (about a
