@@ -311,19 +311,19 @@ fn broken_links(file: &Path, text: &str) -> Vec<String> {
             broken.push(format!("{where_} (no such file: {})", target.display()));
             continue;
         }
-        if let Some(anchor) = anchor {
-            if target.extension().is_some_and(|ext| ext == "md") {
-                let target_text = if target == file {
-                    text.to_string()
-                } else {
-                    read(&target)
-                };
-                if !anchors(&target_text).contains(&anchor.to_lowercase()) {
-                    broken.push(format!(
-                        "{where_} (no heading #{anchor} in {})",
-                        relative(&target)
-                    ));
-                }
+        if let Some(anchor) = anchor
+            && target.extension().is_some_and(|ext| ext == "md")
+        {
+            let target_text = if target == file {
+                text.to_string()
+            } else {
+                read(&target)
+            };
+            if !anchors(&target_text).contains(&anchor.to_lowercase()) {
+                broken.push(format!(
+                    "{where_} (no heading #{anchor} in {})",
+                    relative(&target)
+                ));
             }
         }
     }
