@@ -61,6 +61,7 @@ use core::sync::atomic::{AtomicBool, Ordering};
 use iceoryx2::prelude::FileDescriptorBased;
 use pm_core::control::hybrid::{Fault, HybridConfig, HybridController, Status};
 use pm_core::inverse_kinematics::inverse_kinematics;
+use pm_core::regressor::STRUCTURED;
 use pm_core::trajectory::Reference;
 use pm_core::{JointVector, Params, Real, TaskVector};
 use pm_sim::scenario::static_forces;
@@ -911,6 +912,9 @@ impl<'a> Daemon<'a> {
             jitter_ns: timing.jitter_ns,
             compute_ns: timing.compute_ns,
             latency_ns: timing.latency_ns,
+            estimates: status
+                .and_then(|s| s.estimates)
+                .map_or([Real::NAN; STRUCTURED], Into::into),
         };
         let _ = send(&self.ports.cycle, frame);
     }

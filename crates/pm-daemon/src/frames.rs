@@ -29,6 +29,8 @@
 //!   [`ParameterUpdate::friction`], [`ParameterUpdate::friction_smoothing`],
 //!   [`ParameterUpdate::friction_measured_weight`]) appended after
 //!   `force_limit`.
+//! * `pm::CycleFrame::v2` (issue 20): [`CycleFrame::estimates`], the
+//!   adaptive law's θ̂, appended after `latency_ns`.
 //!
 //! ## Sign conventions
 //! Forces are along each limb's unit direction `s_i`, positive pushing the
@@ -37,6 +39,7 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 use pm_core::control::hybrid::{Measurement, VisionPose};
+use pm_core::regressor::STRUCTURED;
 use pm_core::trajectory::Reference;
 use pm_core::{JointVector, Mat3, Params, TaskVector};
 
@@ -481,8 +484,8 @@ pub struct Request {
 /// published every cycle for monitors (never read by the loop; a slow or
 /// absent reader loses frames, the loop never waits).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("pm::CycleFrame::v1")]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pm::CycleFrame::v2")]
 pub struct CycleFrame {
     /// [`WIRE_VERSION`].
     pub version: u32,
@@ -526,6 +529,11 @@ pub struct CycleFrame {
     pub compute_ns: u64,
     /// Feedback-to-command latency of this cycle (ns).
     pub latency_ns: u64,
+    /// The adaptive law's estimates θ̂ after this cycle's update, in
+    /// `pm_core::regressor::structured_index`'s layout (the platform's mass
+    /// and inertia, the lower and the upper sublimb, per-limb friction);
+    /// NaN with another position law or in a cycle without a control step.
+    pub estimates: [f64; STRUCTURED],
 }
 
 /// Why a frame was rejected.

@@ -101,6 +101,8 @@ fn cycle_frames_number_every_cycle_and_match_the_commands() {
             );
         }
         assert!(f.latency_ns > 0 && f.compute_ns > 0, "{f:?}");
+        // The BP-network PID has no estimates.
+        assert!(f.estimates.iter().all(|v| v.is_nan()), "{f:?}");
     }
     assert!(
         stepped >= running.len() - 20,
@@ -114,6 +116,57 @@ fn cycle_frames_number_every_cycle_and_match_the_commands() {
     );
     let last = statuses.last().expect("statuses");
     assert!(last.cycles >= frames.last().unwrap().sequence, "{last:?}");
+}
+
+/// The adaptive law (`[controller] kind = "adaptive"`): its estimates θ̂
+/// in every stepped cycle frame, NaN in a cycle without a step, and the
+/// same values on the recording's `/estimates` at the same time; the
+/// estimates move (the law adapts in the daemon).
+#[test]
+fn adaptive_estimates_reach_the_cycle_frames_and_the_recording() {
+    let (dir, cfg) = dir_with_config(&format!("{BASE}[controller]\nkind = \"adaptive\"\n"));
+    let names = unique("estimates");
+    let (node, _) = create_node("test-monitor", Some(&names.domain)).unwrap();
+    let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
+    let out = dir.path().join("run.mcap");
+    let mut daemon = daemon(&cfg, &names, &out, &["--duration", "1.0"]);
+    let mut frames: Vec<CycleFrame> = Vec::new();
+    let until = Instant::now() + WAIT;
+    while daemon
+        .wait_exit_timeout(Duration::from_millis(10))
+        .is_none()
+    {
+        assert!(Instant::now() < until, "the run did not end");
+        drain_all(&monitor.cycle, &mut frames);
+    }
+    drain_all(&monitor.cycle, &mut frames);
+    assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
+    let recording = Recording::read(&out).expect("recording");
+    let recorded: BTreeMap<u64, [f64; 34]> = recording
+        .estimates
+        .iter()
+        .map(|e| ((e.t * 1e6).round() as u64, e.theta().into()))
+        .collect();
+    assert!(recorded.len() >= 150, "{} /estimates", recorded.len());
+    let (mut stepped, mut matched) = (0, 0);
+    for f in &frames {
+        if f.feedback_sequence == 0 || f.state != State::Running as u32 {
+            continue;
+        }
+        assert!(f.estimates.iter().all(|v| v.is_finite()), "{f:?}");
+        stepped += 1;
+        if let Some(r) = recorded.get(&((f.t * 1e6).round() as u64)) {
+            assert_eq!(r, &f.estimates, "t = {}", f.t);
+            matched += 1;
+        }
+    }
+    assert!(
+        stepped >= 150 && matched >= 100,
+        "{stepped} stepped, {matched} matched"
+    );
+    let (first, last) = (&recording.estimates[0], recording.estimates.last().unwrap());
+    let moved = (first.theta() - last.theta()).amax();
+    assert!(moved > 1e-6, "the estimates did not move: {moved}");
 }
 
 /// A parameter update of `groups` with the frame's other values zero.

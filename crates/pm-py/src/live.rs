@@ -747,6 +747,7 @@ fn cycle_columns<'py>(py: Python<'py>, f: &[CycleFrame]) -> PyResult<Bound<'py, 
     d.set_item("jitter_ns", column(py, f, |c| c.jitter_ns))?;
     d.set_item("compute_ns", column(py, f, |c| c.compute_ns))?;
     d.set_item("latency_ns", column(py, f, |c| c.latency_ns))?;
+    d.set_item("estimates", matrix(py, f, |c| c.estimates)?)?;
     Ok(d)
 }
 
@@ -1104,7 +1105,9 @@ impl PyLive {
     /// ``reference_position``, ``reference_velocity``,
     /// ``reference_acceleration``, ``task`` (n, 3), ``jitter_ns`` (signed),
     /// ``compute_ns``, ``latency_ns`` (a watchdog wake-up without feedback
-    /// has ``feedback_sequence`` 0 and NaN measurements). ``"feedback"`` (DriveFeedback):
+    /// has ``feedback_sequence`` 0 and NaN measurements), ``estimates``
+    /// (n, 34: the adaptive law's θ̂ in ``pmech.structured_parameters``'
+    /// layout, NaN with another law). ``"feedback"`` (DriveFeedback):
     /// ``sequence``, ``timestamp_ns``, ``period_ns``, ``command_sequence``,
     /// ``commands_missed``, ``commands_rejected``, ``lengths``, ``rates``,
     /// ``force``, ``status`` (n, 4). ``"command"`` (DriveCommand):
