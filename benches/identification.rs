@@ -17,7 +17,7 @@ use pm_sim::identification::{
     structured_map, structured_names,
 };
 use pm_sim::recording::Recording;
-use pm_sim::scenario::Preset;
+use pm_sim::scenario::{ControllerKind, Preset};
 use std::hint::black_box;
 use std::path::PathBuf;
 
@@ -31,7 +31,14 @@ fn target_dir() -> PathBuf {
 /// The 60 s ideal excitation run, recorded and read back.
 fn recording() -> Recording {
     let (excitation, _) = design(&Params::paper(), 1, 8).expect("excitation");
-    let scenario = excitation_scenario(Preset::Ideal, Params::paper(), 1, 60.0).expect("scenario");
+    let scenario = excitation_scenario(
+        ControllerKind::BpNetwork,
+        Preset::Ideal,
+        Params::paper(),
+        1,
+        60.0,
+    )
+    .expect("scenario");
     let path = std::env::temp_dir().join(format!("pm-bench-ident-{}.mcap", std::process::id()));
     record_excitation(&excitation, &scenario, &path).expect("run");
     let r = Recording::read(&path).expect("read");

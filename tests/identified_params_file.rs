@@ -18,7 +18,7 @@ use pm_sim::integrators::FixedStep;
 use pm_sim::params_file::ParamsFile;
 use pm_sim::plant::Integration;
 use pm_sim::recording::Recording;
-use pm_sim::scenario::{Preset, payload_params};
+use pm_sim::scenario::{ControllerKind, Preset, payload_params};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -28,7 +28,9 @@ fn identified_params_file_reproduces_the_true_dynamics() {
     let dir = tempfile::tempdir().expect("tempdir");
     let mcap = dir.path().join("excite.mcap");
     let (excitation, _) = design(&Params::paper(), 1, 8).expect("excitation");
-    let mut scenario = excitation_scenario(Preset::Ideal, truth, 1, 10.0).expect("scenario");
+    let mut scenario =
+        excitation_scenario(ControllerKind::BpNetwork, Preset::Ideal, truth, 1, 10.0)
+            .expect("scenario");
     scenario.plant.integration = Integration::Fixed {
         method: FixedStep::DormandPrince5,
         substeps: core::num::NonZeroUsize::new(4).expect("4"),

@@ -22,7 +22,7 @@ use pm_sim::excitation::{design, excitation_scenario, record_excitation};
 use pm_sim::identification::{DataOptions, identify};
 use pm_sim::params_file::ParamsFile;
 use pm_sim::recording::Recording;
-use pm_sim::scenario::{Preset, run};
+use pm_sim::scenario::{ControllerKind, Preset, run};
 use pm_sim::sweep::{Controller, PresetName, RunParams};
 
 /// `pm-sim excite --preset realistic --duration 20` then `pm-sim identify
@@ -31,8 +31,14 @@ use pm_sim::sweep::{Controller, PresetName, RunParams};
 fn identified_params(dir: &std::path::Path) -> String {
     let mcap = dir.join("excite.mcap");
     let (excitation, _) = design(&Params::paper(), 1, 8).expect("excitation");
-    let scenario =
-        excitation_scenario(Preset::Realistic, Params::paper(), 1, 20.0).expect("scenario");
+    let scenario = excitation_scenario(
+        ControllerKind::BpNetwork,
+        Preset::Realistic,
+        Params::paper(),
+        1,
+        20.0,
+    )
+    .expect("scenario");
     let (result, _) = record_excitation(&excitation, &scenario, &mcap).expect("run");
     assert!(result.stopped.is_none(), "{:?}", result.stopped);
     let recording = Recording::read(&mcap).expect("read back");

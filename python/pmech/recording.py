@@ -8,7 +8,11 @@ names of pm-sim's ``recording::messages``: ``z, alpha, beta, z_d, ...``,
 (``--trajectory circle|cone``) also on ``/contour`` (``phase_d, phase,
 contour, deviation``), on ``/controller`` the compensations' terms
 (``friction_f1 .. friction_f4``, ``drive_lead_f1 .. drive_lead_f4``,
-``disturbance_z, disturbance_alpha, disturbance_beta``) and, once finished,
+``disturbance_z, disturbance_alpha, disturbance_beta``), for a run of the
+adaptive law on ``/estimates`` its estimates theta (nested objects
+``platform.m``, ``platform.inertia.ixx``, ..., ``limb4.offset``, whose
+leaves in document order are theta's 34 entries, the layout of
+``pmech.structured_parameters``) and, once finished,
 a ``metrics`` metadata record
 ``{"json": <the metrics JSON>}``.
 ``read_mcap`` returns the arrays under the names of ``SimulationResult``.
@@ -32,6 +36,8 @@ __all__ = ["Recording", "read_mcap"]
 _TOPICS = ("/task", "/joints", "/forces")
 _TOOL_TOPICS = ("/tcp", "/contour")
 _CONTROLLER = "/controller"
+_ESTIMATES = "/estimates"
+_STRUCTURED = 34
 _LIMBS = range(1, 5)
 _AXES = ("z", "alpha", "beta")
 
@@ -68,6 +74,9 @@ class Recording:
         phase: phase of the path point nearest the tip (rad), (N,), or None.
         contour: contour error (m), (N,), or None.
         deviation: its signed outward-normal component (m), (N,), or None.
+        estimates: the adaptive law's estimates theta after each sample's
+            update, (N, 34) in ``pmech.structured_parameters``' layout; None
+            for a run of another law.
     """
 
     t: NDArray[np.float64]
@@ -91,11 +100,38 @@ class Recording:
     phase: NDArray[np.float64] | None
     contour: NDArray[np.float64] | None
     deviation: NDArray[np.float64] | None
+    estimates: NDArray[np.float64] | None = None
+
+
+def _leaves(value: Any) -> list[Any]:
+    """The leaves of a JSON value in document order."""
+    if isinstance(value, dict):
+        return [leaf for v in value.values() for leaf in _leaves(v)]
+    return [value]
+
+
+def _estimates(rows: list[dict[str, Any]], n: int) -> NDArray[np.float64] | None:
+    """theta (n, 34) of the first n ``/estimates`` messages, or None without them.
+
+    Raises:
+        ValueError: a message is not an object of 34 numbers besides ``t``.
+    """
+    if not rows:
+        return None
+    out = np.full((n, _STRUCTURED), np.nan)
+    for k, row in enumerate(rows[:n]):
+        if not isinstance(row, dict):
+            raise ValueError("not a pm-sim recording: an /estimates message is not an object")
+        leaves = _leaves({key: v for key, v in row.items() if key != "t"})
+        if len(leaves) != _STRUCTURED or not all(v is None or isinstance(v, (int, float)) for v in leaves):
+            raise ValueError(f"not a pm-sim recording: an /estimates message holds {len(leaves)} values, not {_STRUCTURED} numbers")
+        out[k] = [np.nan if v is None else v for v in leaves]
+    return out
 
 
 def _collect(reader: Any, messages: dict[str, list[dict[str, Any]]], metrics: list[dict[str, Any]]) -> None:
     """Appends every message of the run's topics and /controller, and the metrics record, in file order."""
-    for _schema, channel, message in reader.iter_messages(topics=[*_TOPICS, *_TOOL_TOPICS, _CONTROLLER], log_time_order=False):
+    for _schema, channel, message in reader.iter_messages(topics=[*_TOPICS, *_TOOL_TOPICS, _CONTROLLER, _ESTIMATES], log_time_order=False):
         messages[channel.topic].append(json.loads(message.data))
     for record in reader.iter_metadata():
         if record.name == "metrics" and "json" in record.metadata:
@@ -105,12 +141,12 @@ def _collect(reader: Any, messages: dict[str, list[dict[str, Any]]], metrics: li
 def _read(stream: BinaryIO) -> tuple[dict[str, list[dict[str, Any]]], dict[str, Any] | None]:
     from mcap.reader import NonSeekingReader, make_reader
 
-    messages: dict[str, list[dict[str, Any]]] = {topic: [] for topic in (*_TOPICS, *_TOOL_TOPICS, _CONTROLLER)}
+    messages: dict[str, list[dict[str, Any]]] = {topic: [] for topic in (*_TOPICS, *_TOOL_TOPICS, _CONTROLLER, _ESTIMATES)}
     metrics: list[dict[str, Any]] = []
     try:
         _collect(make_reader(stream), messages, metrics)
     except Exception:  # noqa: BLE001 - a truncated file has no summary: read it front to back
-        messages = {topic: [] for topic in (*_TOPICS, *_TOOL_TOPICS, _CONTROLLER)}
+        messages = {topic: [] for topic in (*_TOPICS, *_TOOL_TOPICS, _CONTROLLER, _ESTIMATES)}
         metrics = []
         stream.seek(0)
         try:
@@ -199,4 +235,5 @@ def read_mcap(path: str | os.PathLike[str]) -> Recording:
         disturbance=_optional_column(controller, n, [f"disturbance_{a}" for a in _AXES]),
         metrics=metrics,
         stopped=None,
+        estimates=_estimates(messages[_ESTIMATES], n),
     )

@@ -207,3 +207,29 @@ def test_the_gil_is_released_during_a_run():
         done.wait(1e-4)
     worker.join()
     assert ticks > 50  # a 5 s run takes ~0.1 s; one tick is ~0.1 ms
+
+
+def test_adaptive_estimates_are_recorded(tmp_path: Path) -> None:
+    """``/estimates`` of ``pm-sim paper --controller adaptive``, read back by read_mcap,
+    are the estimates of the same run stepped from Python (Plant + HybridController),
+    sample by sample; a run of another law records none."""
+    path = tmp_path / "adaptive.mcap"
+    pm_sim("paper", "--controller", "adaptive", "--payload", "1.5", "--duration", "0.3", "--out", str(path))
+    recording = pmech.read_mcap(path)
+    assert recording.estimates is not None and recording.estimates.shape == (300, 34)
+    params = pmech.Params.paper()
+    plant = pmech.Plant("ideal", payload=1.5)
+    controller = pmech.HybridController(pmech.HybridConfig.adaptive(params))
+    m = plant.reset()
+    expected = []
+    for k in range(300):
+        r = pmech.paper_trajectory(k * 1e-3)
+        c = controller.step(m.lengths, m.rates, m.force, r.position, r.velocity, r.acceleration, vision=m.vision)
+        expected.append(c.status.estimates)
+        m = plant.step(c.forces)
+    np.testing.assert_array_equal(recording.estimates, np.array(expected))
+    # The payload moves them (the comparison is not of constants).
+    assert abs(recording.estimates[-1, 0] - recording.estimates[0, 0]) > 0.1
+    plain = tmp_path / "bpnn.mcap"
+    pm_sim("paper", "--duration", "0.1", "--out", str(plain))
+    assert pmech.read_mcap(plain).estimates is None

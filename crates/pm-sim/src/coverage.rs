@@ -18,7 +18,7 @@ use crate::identification::{
 };
 use crate::plant::SensorConfig;
 use crate::recording::Recording;
-use crate::scenario::{Preset, plant_preset};
+use crate::scenario::{ControllerKind, Preset, plant_preset};
 use pm_core::friction::LimbFriction;
 use pm_core::{Params, Real};
 use rand::SeedableRng;
@@ -186,8 +186,14 @@ pub fn run_seed(
     let fail = |what: String| CoverageError::Run { seed, what };
     let plant =
         crate::scenario::payload_params(options.payload).map_err(|e| fail(e.to_string()))?;
-    let scenario = excitation_scenario(options.preset, plant, seed, options.duration)
-        .map_err(|e| fail(e.to_string()))?;
+    let scenario = excitation_scenario(
+        ControllerKind::BpNetwork,
+        options.preset,
+        plant,
+        seed,
+        options.duration,
+    )
+    .map_err(|e| fail(e.to_string()))?;
     let path = std::env::temp_dir().join(format!(
         "pm-coverage-{}-{seed}-{}.mcap",
         std::process::id(),

@@ -153,9 +153,11 @@ pub fn design(params: &Params, seed: u64, candidates: u64) -> Option<(Excitation
         .min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
-/// The identification run: the proposed controller (default gains,
-/// `WrenchConsistent`, no compensation) on `preset` with plant parameters
-/// `plant`, tracking `excitation` for `duration` s; run it with
+/// The identification run: controller `kind` (the proposed controller,
+/// `ControllerKind::BpNetwork`, for identification; the adaptive law to
+/// watch its estimates converge) with default gains, `WrenchConsistent`,
+/// no compensation, on `preset` with plant parameters `plant`, tracking
+/// `excitation` for `duration` s; run it with
 /// [`crate::scenario::run_with_reference`] and `excitation.reference`.
 ///
 /// Without compensation because the identification is what gives the
@@ -168,13 +170,14 @@ pub fn design(params: &Params, seed: u64, candidates: u64) -> Option<(Excitation
 /// # Errors
 /// As [`paper_scenario`].
 pub fn excitation_scenario(
+    kind: ControllerKind,
     preset: Preset,
     plant: Params,
     seed: u64,
     duration: Real,
 ) -> Result<Scenario, SimError> {
     let mut s = paper_scenario(
-        ControllerKind::BpNetwork,
+        kind,
         HybridMode::WrenchConsistent,
         preset,
         GainSet::Default,

@@ -479,6 +479,15 @@ struct ExciteArgs {
     /// Random candidates the excitation is chosen from.
     #[arg(long, default_value_t = 8)]
     candidates: u64,
+    /// The controller: `bpnn` for identification (the proposed controller),
+    /// `adaptive` to record its estimates (`/estimates`) along the
+    /// excitation.
+    #[arg(long, value_enum, default_value_t = Controller::Bpnn)]
+    controller: Controller,
+    /// The adaptive law's rate γ instead of the default 4 (its adaptation
+    /// gain scaled by γ / 4; γ = 1 is the better estimator).
+    #[arg(long)]
+    adaptation_rate: Option<f64>,
     /// The plant's fixed-step method instead of the preset's (e.g. `dp5`
     /// for a reference recording whose local integration error is below
     /// identification's 1e-6).
@@ -499,13 +508,30 @@ fn excite(args: &ExciteArgs) -> Result<(), String> {
     };
     let (excitation, condition) = pm_sim::excitation::design(&Params::paper(), 1, args.candidates)
         .ok_or("no feasible excitation candidate")?;
+    let kind = match args.controller {
+        Controller::Bpnn => ControllerKind::BpNetwork,
+        Controller::Pid => ControllerKind::Pid,
+        Controller::Adaptive => ControllerKind::Adaptive,
+    };
     let mut scenario = pm_sim::excitation::excitation_scenario(
+        kind,
         preset,
         plant_params(args.payload)?,
         args.seed,
         args.duration,
     )
     .map_err(|e| e.to_string())?;
+    if let Some(rate) = args.adaptation_rate {
+        use pm_core::control::adaptive::DEFAULT_ADAPTATION_RATE;
+        use pm_core::control::hybrid::PositionLaw;
+        let PositionLaw::Adaptive(a) = &mut scenario.controller.position else {
+            return Err("--adaptation-rate needs --controller adaptive".into());
+        };
+        if !(rate.is_finite() && rate > 0.0) {
+            return Err(format!("--adaptation-rate {rate}: must be positive"));
+        }
+        a.gain *= rate / DEFAULT_ADAPTATION_RATE;
+    }
     if let Some(method) = args.integrator {
         use pm_sim::integrators::FixedStep;
         scenario.plant.integration = pm_sim::plant::Integration::Fixed {

@@ -8,7 +8,7 @@ use pm_sim::identification::{
 use pm_sim::integrators::FixedStep;
 use pm_sim::plant::Integration;
 use pm_sim::recording::Recording;
-use pm_sim::scenario::Preset;
+use pm_sim::scenario::{ControllerKind, Preset};
 
 /// Runs the designed excitation on `preset` with plant parameters `plant`,
 /// records it to an MCAP file and reads it back.
@@ -25,7 +25,9 @@ fn recorded_run_with(
     integration: Option<Integration>,
 ) -> Recording {
     let (excitation, _) = design(&Params::paper(), 1, 8).expect("excitation");
-    let mut scenario = excitation_scenario(preset, plant, seed, duration).expect("scenario");
+    let mut scenario =
+        excitation_scenario(ControllerKind::BpNetwork, preset, plant, seed, duration)
+            .expect("scenario");
     if let Some(i) = integration {
         scenario.plant.integration = i;
     }
