@@ -5,6 +5,8 @@ the circularity plot of the machine-tool tests.
                             [--mcap BPNN.mcap --mcap-pid PID.mcap]
                             [--capability MAP.csv]
     python -m pmech.figures --out DIR --polar CCW.csv --polar CW.mcap
+    python -m pmech.figures --out DIR --estimates RUN.mcap [--estimates ...]
+                            [--payload 1.5]
 
 Figures 6-14 come from the proposed controller's run, Figs 15-17 compare
 it with the conventional PID; the runs are simulated afresh
@@ -15,13 +17,19 @@ of ``pm-sim paper --out``). ``--capability`` draws the heat maps of
 machine-tool test run given (``pm-sim paper --trajectory circle|cone``'s
 ``--polar-csv`` or ``--out`` recording) against the phase φ of the
 reference path, magnified around the reference circle, the runs overlaid
-(both directions of a circle, say).
+(both directions of a circle, say). ``--estimates`` draws only
+``adaptive_convergence.png``: for each recording of the adaptive law on the
+ideal plant (``pm-sim excite --controller adaptive --payload P --out``),
+the relative error of every identifiable base parameter whose truth is not
+zero (the paper's model with the platform's mass and inertia × ``--payload``,
+no friction) against time.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -237,6 +245,57 @@ def circularity_figure(runs: list[PolarRun], out: Path, name: str = "circularity
     return _save(fig, out, name)
 
 
+def payload_truth(payload: float) -> NDArray[np.float64]:
+    """theta (34,) of the paper's model with the platform's mass and inertia
+    times ``payload``, no friction: the ideal plant of ``--payload``."""
+    import pmech
+
+    values = pmech.Params.paper().values()
+    values["platform_mass"] *= payload
+    values["platform_inertia"] = np.asarray(values["platform_inertia"]) * payload
+    return np.asarray(pmech.structured_parameters(pmech.Params(**values)))
+
+
+def convergence_figure(
+    runs: list[tuple[str, NDArray[np.float64], NDArray[np.float64]]],
+    truth: NDArray[np.float64],
+    out: Path,
+    name: str = "adaptive_convergence.png",
+    every: int = 100,
+) -> Path:
+    """One panel per run ``(label, t (N,), estimates (N, 34))``: the relative
+    error of each base parameter with a nonzero truth, every ``every``-th
+    sample, on a log scale, with the 5 % line."""
+    import pmech
+
+    plt = _pyplot()
+    out.mkdir(parents=True, exist_ok=True)
+    base = pmech.base_parameters()
+    true_base = np.asarray(base.values(truth))
+    shown = [i for i in range(len(true_base)) if abs(true_base[i]) > 1e-9]
+    # "4.000000 upper.m" as "4 upper.m", "1.000000 x" as "x".
+    names = [re.sub(r"([+-] )1 ", r"\1", re.sub(r"(\d+)\.0+\b", r"\1", n)) for n in base.names]
+    fig, axes = plt.subplots(1, len(runs), figsize=(5.5 * len(runs), 5.2), sharey=True, squeeze=False)
+    for ax, (label, t, estimates) in zip(axes[0], runs, strict=True):
+        rows = range(0, len(t), every)
+        values = np.array([base.values(estimates[k]) for k in rows])
+        for i in shown:
+            error = np.abs(values[:, i] - true_base[i]) / abs(true_base[i])
+            ax.semilogy(t[list(rows)], np.maximum(error, 1e-6), label=names[i], lw=1.2)
+        ax.axhline(0.05, color="k", ls="--", lw=0.8)
+        ax.set_title(label, fontsize=10)
+        ax.set_xlabel("t (s)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].set_ylabel("|estimate - truth| / |truth|")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=2, frameon=False)
+    fig.tight_layout(rect=(0, 0.2, 1, 1))
+    path = out / name
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line (module docs)."""
     parser = argparse.ArgumentParser(prog="python -m pmech.figures", description=__doc__.split("\n\n")[0])
@@ -252,7 +311,26 @@ def main(argv: list[str] | None = None) -> int:
         action="append",
         help="a machine-tool test's --polar-csv or --out recording (repeatable): draw only the circularity plot",
     )
+    parser.add_argument(
+        "--estimates",
+        type=Path,
+        action="append",
+        help="a recording of the adaptive law (pm-sim excite --controller adaptive --out; repeatable): "
+        "draw only its convergence figure",
+    )
+    parser.add_argument("--payload", type=float, default=1.5, help="the plant's payload factor of --estimates runs")
     args = parser.parse_args(argv)
+    if args.estimates:
+        import pmech
+
+        runs = []
+        for path in args.estimates:
+            recording = pmech.read_mcap(str(path))
+            if recording.estimates is None:
+                parser.error(f"{path}: no /estimates (not a run of the adaptive law)")
+            runs.append((path.stem, recording.t, recording.estimates))
+        print(convergence_figure(runs, payload_truth(args.payload), args.out))
+        return 0
     if args.polar:
         print(circularity_figure([read_polar(p) for p in args.polar], args.out))
         return 0

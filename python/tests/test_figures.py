@@ -48,3 +48,37 @@ def test_figures_accept_recordings_or_simulations(tmp_path: Path):
 
     written = figures.paper_figures(Run(), Run(), tmp_path)
     assert len(written) == 12 and all(p.exists() for p in written)
+
+
+def test_convergence_figure_of_the_adaptive_law(tmp_path: Path):
+    """--estimates draws the convergence of the base parameters from a recording of
+    the adaptive law; the truth is the payload's (its start error is the payload's)."""
+    import pmech
+
+    truth = figures.payload_truth(1.5)
+    paper = np.asarray(pmech.structured_parameters(pmech.Params.paper()))
+    assert truth[0] == 1.5 * paper[0] and np.array_equal(truth[14:], paper[14:])
+    root = Path(__file__).resolve().parents[2]
+    run = tmp_path / "adaptive.mcap"
+    subprocess.run(
+        ["cargo", "run", "--release", "--quiet", "-p", "pm-sim", "--", "excite", "--controller", "adaptive"]
+        + ["--payload", "1.5", "--duration", "0.5", "--out", str(run)],
+        cwd=root,
+        check=True,
+        capture_output=True,
+    )
+    out = tmp_path / "figs"
+    command = [sys.executable, "-m", "pmech.figures", "--out", str(out), "--estimates", str(run)]
+    result = subprocess.run(command, capture_output=True, text=True, check=False)
+    assert result.returncode == 0, result.stderr
+    assert (out / "adaptive_convergence.png").stat().st_size > 5000
+    # A recording of another law has no estimates: refused, named.
+    plain = tmp_path / "bpnn.mcap"
+    subprocess.run(
+        ["cargo", "run", "--release", "--quiet", "-p", "pm-sim", "--", "excite", "--duration", "0.2", "--out", str(plain)],
+        cwd=root,
+        check=True,
+        capture_output=True,
+    )
+    refused = subprocess.run([*command[:-1], str(plain)], capture_output=True, text=True, check=False)
+    assert refused.returncode != 0 and "no /estimates" in refused.stderr
