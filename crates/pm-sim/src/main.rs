@@ -281,6 +281,10 @@ struct PaperArgs {
     /// When the payload step happens (s).
     #[arg(long, default_value_t = pm_sim::sweep::DEFAULT_PAYLOAD_STEP_TIME)]
     payload_step_time: f64,
+    /// The BP networks' learning rate η instead of the paper's 0.01
+    /// (`--controller bpnn`; 0 freezes the networks).
+    #[arg(long)]
+    learning_rate: Option<f64>,
     /// Write the metrics as JSON to this file.
     #[arg(long)]
     metrics_json: Option<PathBuf>,
@@ -382,6 +386,12 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
         ..sweep::RunParams::default()
     };
     let mut scenario = run_params.scenario().map_err(|e| e.to_string())?;
+    if let Some(eta) = args.learning_rate {
+        let PositionLaw::BpNetwork(networks) = &mut scenario.controller.position else {
+            return Err("--learning-rate needs --controller bpnn".into());
+        };
+        networks.iter_mut().for_each(|n| n.learning_rate = eta);
+    }
     scenario.tool = args.test.tool()?;
     let test = args.test.test(args.trajectory, &scenario.plant.params)?;
     scenario.duration = args.test.duration(

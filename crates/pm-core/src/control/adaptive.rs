@@ -42,58 +42,44 @@
 //! ([`DEFAULT_ADAPTATION_RATE`]) sets how
 //! fast the dominant, well-excited parameters adapt and the weakly
 //! excited ones adapt in proportion to the force they make.
-//!
-//! A body's six inertia entries adapt in the coordinates of its
-//! second-moment matrix `Σ = ½ tr(I) 1 − I` (the projection's
-//! coordinates, below): their slots of [`AdaptiveConfig::gain`] are the
-//! diagonal gain on `(Σ_xx, Σ_xy, Σ_xz, Σ_yy, Σ_yz, Σ_zz)`, the update is
-//! `dΣ/dt = Γ_Σ Y_Σᵀ s` with `Y_Σ` the regressor's columns in those
-//! coordinates (`I = tr(Σ) 1 − Σ` is linear), and the design makes `Γ_Σ`
-//! isotropic in the Frobenius norm, `g_b (1, ½, ½, 1, ½, 1)` (an
-//! off-diagonal entry counts twice in `‖Σ‖_F`), with
-//! `g_b = γ · INERTIA_RATE_FACTOR · s_b²`, `s_b` the body's start
-//! `tr Σ` (at least [`ParameterScale::inertia`]). Then the eigenvalue
-//! clipping of the projection is the exact nearest point in the
-//! Lyapunov function's metric `Γ⁻¹`, which a projection needs to never
-//! increase the parameter error. A diagonal gain on the entries of `I`
-//! (this law's first version) made the clipping an oblique projection:
-//! with the limbs' slender sublimbs, whose true `Σ` has two eigenvalues
-//! of 10⁻⁵–3·10⁻⁴ kg·m² against 0.08, on the boundary of the set, it
-//! biased the limbs' spin inertia by 8 % along the identification's
-//! excitation (module tests, `tests/adaptive_convergence.rs`).
 //! [`DEFAULT_ADAPTATION_RATE`] puts the platform's mass (its weight,
 //! 125 N, on z) near 20 /s. The inertias make torque only through the
 //! angular accelerations (about 1 rad/s² on eq 44, where the masses carry
 //! `g`), so at the same γ they would adapt at ~10⁻³ /s, i.e. not at all
-//! within a run; the platform's inertia gain carries
+//! within a run; the platform's inertia gains carry
 //! [`INERTIA_RATE_FACTOR`] = 10³. The sublimbs' do not: what changes in
 //! service (a tool, a fixture, a spindle) sits on the platform, the limbs
-//! come identified from the params file, and adapting them as fast lets
-//! them soak up the platform's change along directions their projection
-//! then fights (the limbs' spin inertia ends 29–46 % off along the
-//! excitation, against 0.1 % with factor 1).
+//! come identified from the params file, and adapted as fast they soak up
+//! the platform's change along combinations the projection then clips
+//! (their slender bodies' `Σ` has two eigenvalues of 10⁻⁵–3·10⁻⁴ kg·m²
+//! against 0.08, on the boundary of the physical set): along the
+//! identification's excitation the limbs' spin inertia then ends 8–46 %
+//! off, against 0.1 % at factor 1 (`tests/adaptive_convergence.rs`).
 //! Measured on the ideal plant with a +50 % payload (worst-limb joint RMS
-//! over [3, 5] s, `tests/adaptive_law.rs`): 1.77·10⁻⁶ m, the same law
-//! started from the true model 1.64·10⁻⁶ m; with the sublimbs' factor
-//! 10³ too, 1.01·10⁻⁶ and 9.0·10⁻⁷ m (tracking gains what estimation
-//! loses). In the first version (diagonal gains on `I`'s entries, all
-//! bodies ×10³) the platform factor gave 1: 1.4·10⁻⁶ m, 10²: 9.8·10⁻⁷,
-//! 10³: 6.3·10⁻⁷, 10⁴: 8.4·10⁻⁷, and γ was not the lever: 0.25–4 gave
-//! 1.4–1.6·10⁻⁶ m, 16 gave 4.9·10⁻⁶ and 64 7.2·10⁻⁵ (the mass then adapts
-//! faster than the 80 rad/s loop).
+//! over [3, 5] s, `tests/adaptive_law.rs`): 6.3·10⁻⁷ m, the same law
+//! started from the true model 5.9·10⁻⁷ m. With every body's inertia at
+//! the platform's factor f (the first version): f = 1: 1.4·10⁻⁶ m, 10²:
+//! 9.8·10⁻⁷, 10³: 6.3·10⁻⁷, 10⁴: 8.4·10⁻⁷. γ itself is not the lever:
+//! 0.25–4 give 1.4–1.6·10⁻⁶ m, 16 gives 4.9·10⁻⁶ and 64 7.2·10⁻⁵ (the
+//! mass then adapts faster than the 80 rad/s loop).
+//!
+//! Tried and rejected: adapting each body's inertia in the coordinates of
+//! `Σ` with a Frobenius-isotropic gain, which makes the eigenvalue
+//! clipping below the exact nearest point in the Lyapunov metric `Γ⁻¹`:
+//! the products of inertia then adapt ~10³ times faster than here and
+//! follow the sampled-data residual; 1.8·10⁻⁶ m on the bar above (from the
+//! true model 1.6·10⁻⁶ m) and base parameters at best 3.4 % off along the
+//! excitation, against 1.1 % here.
 //!
 //! As an estimator, a slower adaptation is better: along the
 //! identification's excitation with a +50 % payload (ideal plant,
 //! `tests/adaptive_convergence.rs`), γ = 1 brings every identifiable base
-//! parameter within 3.4 % of the truth in 150 s; the default γ = 4
-//! leaves platform.ixx's combination 6.3 % off after 600 s (the
-//! estimates then follow the sampled-data residual).
+//! parameter with a nonzero truth within 1.2 % of it in 150 s.
 //!
 //! ## The projection (after every update)
 //! 1. a box `θ_min ≤ θ̂ ≤ θ_max` ([`AdaptiveConfig::lower`],
 //!    [`AdaptiveConfig::upper`]; by default the start ± [`DEFAULT_RANGE`]
-//!    scales, and unbounded (±∞) for the inertia entries, which step 3
-//!    bounds), which bounds the estimates whatever the noise;
+//!    scales), which bounds the estimates whatever the noise;
 //! 2. masses at least [`MASS_FLOOR`] of their start value, viscous and
 //!    Coulomb friction non-negative (offsets are free), the upper
 //!    sublimb's centre of mass on the limb within
@@ -104,25 +90,21 @@
 //! 3. each body's pseudo-inertia `J = [[Σ, h], [hᵀ, m]] ⪰ 0`
 //!    (`Σ = ½ tr(I_O) 1 − I_O`, `h = m c`; Wensing, Kim & Slotine 2017) —
 //!    physically consistent inertia: with `m > 0` that is
-//!    `Σ_c = Σ − h hᵀ / m ⪰ 0` (the second moments about the centre of
-//!    mass), kept in `{Σ_c ⪰ INERTIA_FLOOR · 1, tr Σ_c ≤ T_b}` with
-//!    `T_b` = [`AdaptiveConfig::inertia_bound`] (by default
-//!    `(1 + DEFAULT_RANGE) s_b`): the nearest point in the Frobenius norm,
-//!    by projecting `Σ_c`'s eigenvalues onto `{λ ≥ floor, Σ λ ≤ T_b}`
-//!    (exact for a set that only constrains the eigenvalues). The
-//!    platform: `h = 0`; the upper sublimb: `h = (0, 0, m_2 c_z)`, mass
-//!    and first moment kept; the lower sublimb, whose mass never enters:
-//!    `Σ` itself, which is what a mass large enough needs. The
-//!    eigen-decomposition runs only for a body outside its set.
+//!    `Σ − h hᵀ / m ⪰ 0`, enforced by clipping that matrix's eigenvalues at
+//!    [`INERTIA_FLOOR`] (the platform: `h = 0`; the upper sublimb:
+//!    `h = (0, 0, m_2 c_z)`, mass and first moment kept; the lower
+//!    sublimb, whose mass never enters: `Σ ⪰ 0`, which is what a mass
+//!    large enough needs). The eigen-decomposition runs only for a body
+//!    whose Cholesky test fails.
 //!
-//! Steps 1–2 act on the other coordinates than step 3 (with the default
-//! unbounded inertia box), so for the platform and the lower sublimb the
-//! whole projection is the exact nearest point in the `Γ⁻¹` metric; the
-//! upper sublimb's step 3 keeps the mass and first moment that step 2
-//! left, nearest for those. A finite inertia box, if configured, applies
-//! first, and step 3 may then move an entry beyond it: never beyond
-//! `tr Σ_c ≤ T_b`, i.e. every `|I_c,jk| ≤ 2 T_b`. Masses, first moments
-//! and friction always end inside their boxes.
+//! The steps run in this order and once (not an exact projection onto the
+//! intersection): physical consistency comes last because it is the
+//! constraint that matters, so an inertia entry may end beyond its box —
+//! bounded: with `M` the largest bound of the body's six boxed entries,
+//! `|Σ| ≤ 4.5 M`, each clipped eigenvalue moves by at most that, and an
+//! entry of `I = tr(Σ) 1 − Σ` by at most four times it, so `|I_jk| ≤ 18 M`
+//! (plus `m_2 · reach²` for the upper sublimb's axial term). Masses, first
+//! moments and friction always end inside their boxes.
 //!
 //! ## Freeze and reset
 //! [`AdaptiveLaw::set_frozen`] stops the update (the estimates keep
@@ -136,23 +118,21 @@ use crate::regressor::{
     STRUCTURED, STRUCTURED_FRICTION_OFFSET, StructuredRegressor, StructuredVector,
     structured_parameters,
 };
-use crate::{LIMBS, Mat3, Params, Real, TaskVector, Vec3};
+use crate::{LIMBS, Mat3, Params, Real, TaskVector};
 
 /// Default adaptation rate γ (module docs, *The gain design*).
 pub const DEFAULT_ADAPTATION_RATE: Real = 4.0;
 /// Factor on the adaptation gain of the inertia entries (module docs, *The
 /// gain design*).
 pub const INERTIA_RATE_FACTOR: Real = 1e3;
-/// First θ entry of each body's six inertia entries `(xx, xy, xz, yy, yz,
-/// zz)`: the platform, the lower and the upper sublimb.
-const INERTIA_AT: [usize; 3] = [1, 8, 16];
-/// Whether slot `k` of a body's six is on the diagonal.
-const DIAGONAL: [bool; 6] = [true, false, false, true, false, true];
+/// θ's inertia entries: the platform's, the lower and the upper sublimb's
+/// six each.
+const INERTIA_ENTRIES: [core::ops::Range<usize>; 3] = [1..7, 8..14, 16..22];
 /// Default half-width of the box around the start values, in scales.
 pub const DEFAULT_RANGE: Real = 5.0;
 /// Smallest mass, as a fraction of the start value.
 pub const MASS_FLOOR: Real = 0.01;
-/// Smallest eigenvalue of a body's `Σ_c = Σ − h hᵀ/m` (kg·m²).
+/// Smallest eigenvalue of a body's `Σ − h hᵀ/m` (kg·m²).
 pub const INERTIA_FLOOR: Real = 1e-9;
 
 /// Floors of the parameter scales `σ_j` by kind (module docs): a start
@@ -208,20 +188,14 @@ pub struct AdaptiveConfig {
     pub damping: TaskVector,
     /// `Λ` per task coordinate (1/s; > 0).
     pub lambda: TaskVector,
-    /// Diagonal of the adaptation gain `Γ` (≥ 0; 0 keeps an entry fixed);
-    /// a body's six inertia slots are its gain on the entries of `Σ`
-    /// (module docs, *The gain design*).
+    /// Diagonal of the adaptation gain `Γ` (≥ 0; 0 keeps an entry fixed).
     pub gain: StructuredVector,
     /// Start values θ̂(0): the controller's own model and friction table.
     pub initial: StructuredVector,
-    /// Box of the projection, lower end (not NaN; −∞ for unbounded).
+    /// Box of the projection, lower end.
     pub lower: StructuredVector,
-    /// Box of the projection, upper end (not NaN; +∞ for unbounded).
+    /// Box of the projection, upper end.
     pub upper: StructuredVector,
-    /// Largest `tr Σ_c` per body, the platform, the lower and the upper
-    /// sublimb (kg·m²; at least `3 ·` [`INERTIA_FLOOR`]): the bound of the
-    /// inertias (module docs, *The projection*).
-    pub inertia_bound: [Real; 3],
     /// Coulomb smoothing `v_s` of the regressor and the feed-forward (m/s).
     pub smoothing_velocity: Real,
     /// Weight of the measured rate in the friction feed-forward
@@ -258,30 +232,17 @@ impl AdaptiveConfig {
         let initial = structured_parameters(params, friction);
         let scales = ParameterScale::DEFAULT.scales(&initial);
         let mut gain = scales.component_mul(&scales) * DEFAULT_ADAPTATION_RATE;
-        let mut lower = initial - scales * DEFAULT_RANGE;
-        let mut upper = initial + scales * DEFAULT_RANGE;
-        let mut inertia_bound = [0.0; 3];
-        for (b, at) in INERTIA_AT.into_iter().enumerate() {
-            let trace = second_moments(&initial, at, upper_axial(&initial, at)).trace();
-            let s = trace.max(ParameterScale::DEFAULT.inertia);
-            // The platform carries what changes in service (module docs).
-            let factor = if b == 0 { INERTIA_RATE_FACTOR } else { 1.0 };
-            let g = DEFAULT_ADAPTATION_RATE * factor * s * s;
-            for (k, diagonal) in DIAGONAL.into_iter().enumerate() {
-                gain[at + k] = if diagonal { g } else { 0.5 * g };
-                lower[at + k] = Real::NEG_INFINITY;
-                upper[at + k] = Real::INFINITY;
-            }
-            inertia_bound[b] = (1.0 + DEFAULT_RANGE) * s;
+        // The platform carries what changes in service (module docs).
+        for j in INERTIA_ENTRIES[0].clone() {
+            gain[j] *= INERTIA_RATE_FACTOR;
         }
         Ok(Self {
             damping: TaskVector::from_fn(|j, _| 3.0 * omega * m[(j, j)]),
             lambda: TaskVector::repeat(omega),
             gain,
             initial,
-            lower,
-            upper,
-            inertia_bound,
+            lower: initial - scales * DEFAULT_RANGE,
+            upper: initial + scales * DEFAULT_RANGE,
             smoothing_velocity: DEFAULT_SMOOTHING_VELOCITY,
             measured_weight: 0.0,
             com_reach: params.values().stroke_min,
@@ -317,15 +278,8 @@ impl AdaptiveConfig {
             && self.lambda.iter().all(|l| l.is_finite() && *l > 0.0)
             && self.gain.iter().all(|g| g.is_finite() && *g >= 0.0)
             && finite(self.initial.as_slice())
-            && !self
-                .lower
-                .iter()
-                .chain(self.upper.iter())
-                .any(|v| v.is_nan())
-            && self
-                .inertia_bound
-                .iter()
-                .all(|b| b.is_finite() && *b >= 3.0 * INERTIA_FLOOR)
+            && finite(self.lower.as_slice())
+            && finite(self.upper.as_slice())
             && (0..STRUCTURED)
                 .all(|j| self.lower[j] <= self.initial[j] && self.initial[j] <= self.upper[j])
             && self.initial[0] > 0.0
@@ -458,19 +412,7 @@ impl AdaptiveLaw {
         if self.frozen {
             return Ok(());
         }
-        let gradient = y.transpose() * s;
-        let mut step = self.config.gain.component_mul(&gradient) * ts;
-        for at in INERTIA_AT {
-            // In Σ's coordinates (module docs): Y_Σᵀ s = Bᵀ Yᵀ s for
-            // I = B Σ, the step there, and back through B.
-            let r = |k: usize| gradient[at + k];
-            let r_sigma = [r(3) + r(5), -r(1), -r(2), r(0) + r(5), -r(4), r(0) + r(3)];
-            let d: [Real; 6] = core::array::from_fn(|k| self.config.gain[at + k] * r_sigma[k] * ts);
-            let d_inertia = [d[3] + d[5], -d[1], -d[2], d[0] + d[5], -d[4], d[0] + d[3]];
-            for (k, v) in d_inertia.into_iter().enumerate() {
-                step[at + k] = v;
-            }
-        }
+        let step = self.config.gain.component_mul(&(y.transpose() * s)) * ts;
         let next = self.project(self.estimates + step);
         if !next.iter().all(|v| v.is_finite()) {
             return Err(ControlError::NonFiniteResult);
@@ -493,11 +435,11 @@ impl AdaptiveLaw {
             t[f] = t[f].max(0.0);
             t[f + 1] = t[f + 1].max(0.0);
         }
-        // Platform (h = 0), lower sublimb (Σ), upper (Schur complement).
-        for (b, at) in INERTIA_AT.into_iter().enumerate() {
-            let axial = upper_axial(&t, at);
-            consistent_inertia(&mut t, at, axial, c.inertia_bound[b]);
-        }
+        // Platform (h = 0), lower sublimb (Σ ⪰ 0), upper (Schur complement).
+        consistent_inertia(&mut t, 1, 0.0);
+        consistent_inertia(&mut t, 8, 0.0);
+        let axial = t[15] * t[15] / t[14];
+        consistent_inertia(&mut t, 16, axial);
         t
     }
 }
@@ -508,67 +450,20 @@ fn inertia(t: &StructuredVector, at: usize) -> Mat3 {
     Mat3::new(p(0), p(1), p(2), p(1), p(3), p(4), p(2), p(4), p(5))
 }
 
-/// The `h hᵀ / m` of the body at `at`: `(m_2 c_z)² / m_2` on z for the
-/// upper sublimb, 0 for the others.
-fn upper_axial(t: &StructuredVector, at: usize) -> Real {
-    if at == INERTIA_AT[2] {
-        t[15] * t[15] / t[14]
-    } else {
-        0.0
-    }
-}
-
-/// `Σ_c = ½ tr(I) 1 − I − a e_z e_zᵀ` of the inertia at θ's entries
-/// `at..at + 6`.
-fn second_moments(t: &StructuredVector, at: usize, axial: Real) -> Mat3 {
+/// Makes the inertia at θ's entries `at..at + 6` consistent: `Σ − a e_z e_zᵀ
+/// ⪰ INERTIA_FLOOR` with `Σ = ½ tr(I) 1 − I` (module docs), by clipping
+/// that matrix's eigenvalues if its Cholesky test fails.
+fn consistent_inertia(t: &mut StructuredVector, at: usize, axial: Real) {
     let i = inertia(t, at);
     let mut sigma = Mat3::identity() * (0.5 * i.trace()) - i;
     sigma[(2, 2)] -= axial;
-    sigma
-}
-
-/// The nearest point (Euclidean) of `l` in `{λ ≥ INERTIA_FLOOR, Σ λ ≤
-/// bound}` (`bound ≥ 3 · INERTIA_FLOOR`): clipped at the floor, then, if
-/// the sum is too large, every entry above the floor lowered by one
-/// amount τ (the projection onto a capped simplex).
-fn project_eigenvalues(l: [Real; 3], bound: Real) -> [Real; 3] {
-    let clipped = l.map(|v| v.max(INERTIA_FLOOR));
-    if clipped.iter().sum::<Real>() <= bound {
-        return clipped;
-    }
-    let mut sorted = l;
-    sorted.sort_unstable_by(|a, b| b.total_cmp(a));
-    // The k largest stay above the floor: τ from Σ_{i<k} (λ_i − τ) +
-    // (3 − k) floor = bound, valid if the k-th stays above and the next
-    // falls below.
-    let mut tau = 0.0;
-    let mut head = 0.0;
-    for k in 1..=3 {
-        head += sorted[k - 1];
-        tau = (head + (3 - k) as Real * INERTIA_FLOOR - bound) / k as Real;
-        if k == 3 || sorted[k] - tau <= INERTIA_FLOOR {
-            break;
-        }
-    }
-    l.map(|v| (v - tau).max(INERTIA_FLOOR))
-}
-
-/// Makes the inertia at θ's entries `at..at + 6` consistent (module docs,
-/// step 3): `Σ_c = Σ − a e_z e_zᵀ` with `Σ = ½ tr(I) 1 − I` moved to the
-/// nearest matrix with eigenvalues at least [`INERTIA_FLOOR`] and trace at
-/// most `bound`, if it is not there already.
-fn consistent_inertia(t: &mut StructuredVector, at: usize, axial: Real, bound: Real) {
-    let sigma = second_moments(t, at, axial);
     let shifted = sigma - Mat3::identity() * INERTIA_FLOOR;
-    if sigma.trace() <= bound && shifted.cholesky().is_some() {
+    if shifted.cholesky().is_some() {
         return;
     }
     let eig = sigma.symmetric_eigen();
-    let l = eig.eigenvalues;
-    let projected = project_eigenvalues([l[0], l[1], l[2]], bound);
-    let mut sigma = eig.eigenvectors
-        * Mat3::from_diagonal(&Vec3::from(projected))
-        * eig.eigenvectors.transpose();
+    let clipped = eig.eigenvalues.map(|l| l.max(INERTIA_FLOOR));
+    let mut sigma = eig.eigenvectors * Mat3::from_diagonal(&clipped) * eig.eigenvectors.transpose();
     sigma[(2, 2)] += axial;
     // I = tr(Σ) 1 − Σ inverts Σ = ½ tr(I) 1 − I.
     let i = Mat3::identity() * sigma.trace() - sigma;
@@ -628,20 +523,27 @@ mod tests {
         for i in 0..LIMBS {
             assert!(t[F + 3 * i] >= 0.0 && t[F + 3 * i + 1] >= 0.0);
         }
-        // Masses, first moments and friction inside their boxes; each
-        // body's second moments about its centre of mass within their
-        // trace bound (so every |I_c,jk| ≤ 2 T_b, module docs).
+        // Masses, first moments and friction inside their boxes; inertia
+        // entries within the bound of the module docs: 18 M (+ the upper
+        // sublimb's axial term m_2 reach²), M the body's largest box bound.
         let c = l.config();
         let mut inertia_checked = 0;
-        for (b, at) in INERTIA_AT.into_iter().enumerate() {
-            let sigma_c = second_moments(&t, at, upper_axial(&t, at));
-            assert!(sigma_c.trace() <= c.inertia_bound[b] * (1.0 + 1e-12));
-            let i_c = Mat3::identity() * sigma_c.trace() - sigma_c;
-            assert!(i_c.amax() <= 2.0 * c.inertia_bound[b] * (1.0 + 1e-12));
-            inertia_checked += 1;
+        for range in INERTIA_ENTRIES {
+            let m = range
+                .clone()
+                .map(|j| c.lower[j].abs().max(c.upper[j].abs()))
+                .fold(0.0, Real::max);
+            let axial = if range.start == 16 {
+                t[14] * c.com_reach * c.com_reach
+            } else {
+                0.0
+            };
+            for j in range {
+                inertia_checked += 1;
+                assert!(t[j].abs() <= 18.0 * m + axial + 1e-9, "θ[{j}] = {}", t[j]);
+            }
         }
-        for j in (0..STRUCTURED).filter(|j| !INERTIA_AT.iter().any(|&at| (at..at + 6).contains(j)))
-        {
+        for j in (0..STRUCTURED).filter(|j| !INERTIA_ENTRIES.iter().any(|r| r.contains(j))) {
             let (lo, hi) = (c.lower[j], c.upper[j]);
             assert!(
                 lo - 1e-12 <= t[j] && t[j] <= hi + 1e-12,
@@ -649,7 +551,7 @@ mod tests {
                 t[j]
             );
         }
-        assert_eq!(inertia_checked, 3);
+        assert_eq!(inertia_checked, 18);
         assert!(-t[14] * l.config().com_reach <= t[15] && t[15] <= 0.0);
         let tol = -1e-12;
         assert!(pseudo_inertia_min_eigenvalue(t[0], [0.0; 3], &inertia(&t, 1)) >= tol);
@@ -674,28 +576,9 @@ mod tests {
         assert_eq!(l.estimates(), &l.config().initial);
         l.set_frozen(false);
         l.update(&y, &s, 1e-3).unwrap();
-        // dθ = ts G Yᵀ s, for a small step that stays consistent, with G
-        // built here as a matrix: Γ's diagonal, and for each body's
-        // inertia B Γ_Σ Bᵀ, B the matrix of I = tr(Σ) 1 − Σ.
-        let g = &l.config().gain;
-        let mut big = nalgebra::SMatrix::<Real, STRUCTURED, STRUCTURED>::from_diagonal(g);
-        // B's columns: Σ_xx adds to I_yy, I_zz; Σ_xy gives −I_xy; ...
-        let b = nalgebra::SMatrix::<Real, 6, 6>::from_row_slice(&[
-            0., 0., 0., 1., 0., 1., //
-            0., -1., 0., 0., 0., 0., //
-            0., 0., -1., 0., 0., 0., //
-            1., 0., 0., 0., 0., 1., //
-            0., 0., 0., 0., -1., 0., //
-            1., 0., 0., 1., 0., 0., //
-        ]);
-        for at in INERTIA_AT {
-            let gamma = nalgebra::SMatrix::<Real, 6, 6>::from_diagonal(&g.fixed_rows::<6>(at));
-            big.fixed_view_mut::<6, 6>(at, at)
-                .copy_from(&(b * gamma * b.transpose()));
-        }
-        let expected = l.config().initial + big * (y.transpose() * s) * 1e-3;
+        // dθ = ts Γ Yᵀ s, for a small step that stays consistent.
+        let expected = l.config().initial + l.config().gain * (1e-3 * 1e-3);
         assert!((l.estimates() - expected).amax() < 1e-15);
-        assert!((l.estimates() - l.config().initial).amax() > 1e-9);
         l.reset();
         assert_eq!(l.estimates(), &l.config().initial);
     }
@@ -717,113 +600,5 @@ mod tests {
         let mut c = *l.config();
         c.initial[3] = c.upper[3] + 1.0;
         assert!(AdaptiveLaw::new(c).is_err());
-    }
-
-    /// Second moments `Σ` (6 slots of a body) of a random symmetric
-    /// matrix with eigenvalues in `range`.
-    fn random_sigma(rng: &mut crate::control::rng::SplitMix64, range: (Real, Real)) -> Mat3 {
-        let a = Mat3::from_fn(|_, _| rng.next_symmetric(1.0));
-        let q = a.qr().q();
-        let l = Vec3::from_fn(|_, _| range.0 + (range.1 - range.0) * rng.next_unit());
-        q * Mat3::from_diagonal(&l) * q.transpose()
-    }
-
-    /// The θ of `base` with the platform's inertia from `sigma`.
-    fn with_platform_sigma(base: &StructuredVector, sigma: &Mat3) -> StructuredVector {
-        let i = Mat3::identity() * sigma.trace() - sigma;
-        let mut t = *base;
-        for (k, (r, c)) in [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
-            .into_iter()
-            .enumerate()
-        {
-            t[1 + k] = i[(r, c)];
-        }
-        t
-    }
-
-    /// `‖a − b‖²` in the metric `Γ⁻¹` on the platform's inertia block
-    /// (Σ coordinates, `Γ_Σ` diagonal).
-    fn platform_distance(
-        gain: &StructuredVector,
-        a: &StructuredVector,
-        b: &StructuredVector,
-    ) -> Real {
-        let sa = second_moments(a, 1, 0.0);
-        let sb = second_moments(b, 1, 0.0);
-        let d = sa - sb;
-        [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
-            .into_iter()
-            .enumerate()
-            .map(|(k, (r, c))| d[(r, c)] * d[(r, c)] / gain[1 + k])
-            .sum()
-    }
-
-    #[test]
-    fn the_inertia_projection_is_the_nearest_point_in_the_lyapunov_metric() {
-        // Independent of how the projection is computed: its optimality
-        // condition ⟨x − P x, y − P x⟩_{Γ⁻¹} ≤ 0 for every y of the set, and
-        // hence ‖P x − y‖ ≤ ‖x − y‖ (the parameter error never grows), on
-        // random infeasible x and random feasible y.
-        let l = law();
-        let c = *l.config();
-        let gain = c.gain;
-        let bound = c.inertia_bound[0];
-        let mut rng = crate::control::rng::SplitMix64::new(7);
-        let (mut outside, mut checked) = (0, 0);
-        for _ in 0..300 {
-            let x = with_platform_sigma(
-                &c.initial,
-                &random_sigma(&mut rng, (-0.5 * bound, 0.7 * bound)),
-            );
-            let p = l.project(x);
-            let sp = second_moments(&p, 1, 0.0);
-            let eig = sp.symmetric_eigen().eigenvalues;
-            assert!(eig.min() >= INERTIA_FLOOR - 1e-14, "{eig}");
-            assert!(
-                sp.trace() <= bound * (1.0 + 1e-12),
-                "{} > {bound}",
-                sp.trace()
-            );
-            if platform_distance(&gain, &x, &p) > 1e-18 {
-                outside += 1;
-            }
-            for _ in 0..20 {
-                let mut sy = random_sigma(&mut rng, (INERTIA_FLOOR, bound / 3.0));
-                sy *= (bound / sy.trace()).min(1.0);
-                let y = with_platform_sigma(&c.initial, &sy);
-                let d_xp = second_moments(&x, 1, 0.0) - sp;
-                let d_yp = sy - sp;
-                let inner: Real = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
-                    .into_iter()
-                    .enumerate()
-                    .map(|(k, (r, cc))| d_xp[(r, cc)] * d_yp[(r, cc)] / gain[1 + k])
-                    .sum();
-                assert!(inner <= 1e-12 * platform_distance(&gain, &x, &y), "{inner}");
-                assert!(
-                    platform_distance(&gain, &p, &y)
-                        <= platform_distance(&gain, &x, &y) * (1.0 + 1e-12)
-                );
-                checked += 1;
-            }
-        }
-        // Both kinds of infeasibility occurred (negative eigenvalues, too
-        // large a trace), and the checks ran.
-        assert!(outside >= 200, "{outside}");
-        assert_eq!(checked, 6000);
-    }
-
-    #[test]
-    fn the_eigenvalue_projection_meets_the_floor_and_the_cap() {
-        // Closed-form cases of the capped simplex.
-        let f = INERTIA_FLOOR;
-        assert_eq!(project_eigenvalues([1.0, 2.0, 3.0], 10.0), [1.0, 2.0, 3.0]);
-        assert_eq!(project_eigenvalues([-1.0, 2.0, 3.0], 10.0), [f, 2.0, 3.0]);
-        // Sum 6 to 3: all lowered by 1.
-        let p = project_eigenvalues([1.5, 1.0, 3.5], 3.0);
-        assert!((p[0] - 0.5).abs() < 1e-9 && p[1] == f && (p[2] - 2.5).abs() < 1e-9);
-        assert!((p.iter().sum::<Real>() - 3.0).abs() < 1e-12);
-        // One dominant: only it moves, the others at the floor.
-        let p = project_eigenvalues([10.0, -1.0, -2.0], 4.0);
-        assert!((p[0] - (4.0 - 2.0 * f)).abs() < 1e-12 && p[1] == f && p[2] == f);
     }
 }
