@@ -89,6 +89,7 @@
 //! lock_memory = false       # mlockall
 //! # cpu = 1                 # pin the loop thread
 //! # fifo_priority = 80      # SCHED_FIFO priority, 1–99
+//! wait = "event"            # or "spin": busy-poll the feedback (a core of its own)
 //! ```
 //!
 //! ## The controller's compensations
@@ -722,6 +723,24 @@ pub struct Realtime {
     pub cpu: Option<usize>,
     /// `SCHED_FIFO` priority of the loop thread (1–99).
     pub fifo_priority: Option<i32>,
+    /// How the loop waits for the drives' feedback.
+    pub wait: Wait,
+}
+
+/// How the loop waits for the drives' feedback frame (`[realtime] wait`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Wait {
+    /// Sleep on the feedback service's event (the listener's socket)
+    /// until the frame or the deadline: no CPU spent waiting, the kernel's
+    /// wake-up latency on every cycle.
+    #[default]
+    Event,
+    /// Busy-poll the feedback subscriber until the frame or the deadline:
+    /// no wake-up latency, a whole CPU spent. For a core of its own
+    /// (`cpu`, isolated from the scheduler with `isolcpus`/`nohz_full`);
+    /// on a shared core it starves everything else of that core.
+    Spin,
 }
 
 /// The whole configuration.
@@ -1271,6 +1290,18 @@ mod tests {
 
     /// The compensation keys: defaults of the preset, the params file's
     /// friction table, each value checked with an error naming its key.
+    #[test]
+    fn the_wait_is_the_event_or_a_spin() {
+        let parse = |toml: &str| Config::from_toml(toml, Path::new("x.toml"));
+        assert_eq!(parse("").unwrap().realtime.wait, Wait::Event);
+        let spin = parse("[realtime]\nwait = \"spin\"\n").unwrap();
+        assert_eq!(spin.realtime.wait, Wait::Spin);
+        let err = parse("[realtime]\nwait = \"sleep\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("sleep") && err.contains("spin"), "{err}");
+    }
+
     #[test]
     fn the_adaptive_kind_starts_from_the_params_file() {
         use pm_core::control::hybrid::PositionLaw;

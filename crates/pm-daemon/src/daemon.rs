@@ -43,7 +43,7 @@
 
 use crate::alloc_count::thread_allocations;
 use crate::clock::{monotonic_ns, wait_readable};
-use crate::config::{Config, SafeCommand, Start, TrajectorySource};
+use crate::config::{Config, SafeCommand, Start, TrajectorySource, Wait};
 use crate::frames::{
     CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, DriveMode, ENABLE_ALL, FrameError,
     ParameterUpdate, ReferenceInput, Rejection, RejectionReason, Request, STATUS_BRAKED,
@@ -332,7 +332,11 @@ impl<'a> Daemon<'a> {
 
     /// Drain first, then wait: a frame published between the last drain
     /// and the wait has already notified the listener, so nothing is lost.
+    /// With `[realtime] wait = "spin"` the wait is a busy poll of the
+    /// subscriber; the listener's notifications are then drained after the
+    /// cycle's command is out ([`Self::drain_notifications`]).
     fn wait_frame(&mut self, deadline_ns: u64) -> Result<Option<Arrival>, ()> {
+        let spin = self.config.realtime.wait == Wait::Spin;
         loop {
             let wake_ns = monotonic_ns();
             let (frame, rejected) = self.receive_frames(wake_ns)?;
@@ -346,7 +350,9 @@ impl<'a> Daemon<'a> {
             if monotonic_ns() >= deadline_ns {
                 return Ok(None);
             }
-            if wait_readable(self.listener_fd, deadline_ns) {
+            if spin {
+                core::hint::spin_loop();
+            } else if wait_readable(self.listener_fd, deadline_ns) {
                 self.ports
                     .feedback_listener
                     .try_wait_all(|_| {})
@@ -859,6 +865,7 @@ impl<'a> Daemon<'a> {
             &reference,
             &timing,
         );
+        self.drain_notifications();
         let rejected = rejected.or(self.cycle_rejected);
         let mut record = self.record(t, feedback, rejected, command, status, timing);
         record.reference = reference;
@@ -866,6 +873,16 @@ impl<'a> Daemon<'a> {
         let events = core::mem::take(&mut self.cycle_events);
         let always = !running || rejected.is_some() || events;
         self.send_record(&record, always || self.cycle.is_multiple_of(every));
+    }
+
+    /// Empties the feedback listener's socket when the loop spins (it never
+    /// reads it then, and a full socket would make the drives' notify
+    /// fail), outside the timed part; nothing with the event wait, which
+    /// reads it.
+    fn drain_notifications(&self) {
+        if self.config.realtime.wait == Wait::Spin {
+            let _ = self.ports.feedback_listener.try_wait_all(|_| {});
+        }
     }
 
     /// Publishes this cycle's [`CycleFrame`] for monitors, after the

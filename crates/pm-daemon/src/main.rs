@@ -19,7 +19,7 @@ use core::time::Duration;
 use pm_core::TaskVector;
 use pm_core::control::hybrid::HybridConfig;
 use pm_daemon::alloc_count::CountingAllocator;
-use pm_daemon::config::{Config, ConfigError, DriveSource, PresetName};
+use pm_daemon::config::{Config, ConfigError, DriveSource, PresetName, Wait};
 use pm_daemon::daemon::{Daemon, Outcome};
 use pm_daemon::emulator::{
     EmulatorConfig, FaultKind, FaultPlan, FaultSpec, InjectKind, run_emulator,
@@ -374,6 +374,14 @@ fn metadata(c: &Config, controller: &HybridConfig, o: &Outcome) -> BTreeMap<Stri
         m.insert(k.to_owned(), v);
     };
     put("compensate", compensations_in(controller).name());
+    put(
+        "wait",
+        match c.realtime.wait {
+            Wait::Event => "event",
+            Wait::Spin => "spin",
+        }
+        .into(),
+    );
     put(
         "drive_time_constant_s",
         controller.drive.time_constant.to_string(),

@@ -49,7 +49,11 @@ struct Run {
 }
 
 fn run_daemon(name: &str, extra: &str) -> Run {
-    let (dir, config) = dir_with_config(&format!("{CONFIG}{extra}"));
+    run_config(name, &format!("{CONFIG}{extra}"))
+}
+
+fn run_config(name: &str, text: &str) -> Run {
+    let (dir, config) = dir_with_config(text);
     let names = unique(name);
     let out = dir.path().join("run.mcap");
     let duration = DURATION.to_string();
@@ -139,6 +143,23 @@ fn lockstep_run_across_processes_equals_the_simulator() {
     let sim = simulator();
     let (running, rms) = joint_errors(&run.recording);
     assert_equal_samples(&running, &sim);
+    assert_recorded_metrics(&run.recording, &rms);
+}
+
+/// `[realtime] wait = "spin"`: the busy-polling loop, in lock-step, is the
+/// simulator's run sample by sample, allocation-free, and says how it
+/// waited.
+#[test]
+fn the_spinning_loop_equals_the_simulator() {
+    let text = format!("{CONFIG}lockstep = true\n").replacen(
+        "[realtime]\n",
+        "[realtime]\nwait = \"spin\"\n",
+        1,
+    );
+    let run = run_config("e2e-spin", &text);
+    assert_eq!(run.meta["wait"], "spin");
+    let (running, rms) = joint_errors(&run.recording);
+    assert_equal_samples(&running, &simulator());
     assert_recorded_metrics(&run.recording, &rms);
 }
 
