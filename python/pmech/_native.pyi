@@ -84,6 +84,7 @@ __all__ = [
     "ReferenceRejected",
     "ParameterRejected",
     "RequestRejected",
+    "wire_layouts",
     "BaseParameters",
     "Identification",
     "IdentificationError",
@@ -826,6 +827,8 @@ class RequestRejected(LiveError):
     t: float | None
 
 _Columns: TypeAlias = dict[str, NDArray[Any]]
+
+def wire_layouts() -> list[dict[str, Any]]: ...
 
 @final
 class LiveFrames:

@@ -536,6 +536,118 @@ pub struct CycleFrame {
     pub estimates: [f64; STRUCTURED],
 }
 
+/// A frame's layout as a client in another language mirrors it (issue
+/// 22: a `ctypes.Structure`, a C struct): iceoryx2's type name, which a
+/// client must give for the service to open, the size and alignment, and
+/// every field's byte offset (nested frames, such as a
+/// [`DaemonStatus`]'s [`Rejection`]s, as one field).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WireLayout {
+    /// The Rust type's name, e.g. `CycleFrame`.
+    pub name: &'static str,
+    /// iceoryx2's payload type name, e.g. `pm::CycleFrame::v2`.
+    pub type_name: &'static str,
+    /// `size_of` (bytes).
+    pub size: usize,
+    /// `align_of` (bytes).
+    pub alignment: usize,
+    /// `(field, offset_of)` in declaration order.
+    pub fields: &'static [(&'static str, usize)],
+}
+
+macro_rules! wire_layout {
+    ($ty:ident { $($field:ident),* $(,)? }) => {
+        WireLayout {
+            name: stringify!($ty),
+            // SAFETY: reading the name the derive gave; the layout is the
+            // `#[repr(C)]` struct's, which this table describes.
+            type_name: unsafe { <$ty as ZeroCopySend>::type_name() },
+            size: core::mem::size_of::<$ty>(),
+            alignment: core::mem::align_of::<$ty>(),
+            fields: &[$((stringify!($field), core::mem::offset_of!($ty, $field))),*],
+        }
+    };
+}
+
+/// The layouts of the frames a monitor or steering client reads or
+/// writes (docs/clients.md mirrors them; `pmech._native.wire_layouts`
+/// returns this table for the test that checks the mirrors).
+#[must_use]
+#[expect(
+    unsafe_code,
+    reason = "ZeroCopySend::type_name is unsafe only to implement by hand; here it reads the derive's name"
+)]
+pub fn wire_layouts() -> [WireLayout; 4] {
+    [
+        wire_layout!(CycleFrame {
+            version,
+            state,
+            sequence,
+            timestamp_ns,
+            t,
+            feedback_sequence,
+            command_sequence,
+            parameter_sequence,
+            lengths,
+            rates,
+            measured_force,
+            command_force,
+            reference_lengths,
+            reference_position,
+            reference_velocity,
+            reference_acceleration,
+            task,
+            jitter_ns,
+            compute_ns,
+            latency_ns,
+            estimates,
+        }),
+        wire_layout!(DaemonStatus {
+            version,
+            state,
+            sequence,
+            timestamp_ns,
+            reason,
+            reserved,
+            cycles,
+            feedback_sequence,
+            overruns,
+            skipped_frames,
+            rejected,
+            dropped_records,
+            loop_allocations,
+            jitter_ns,
+            compute_ns,
+            latency_ns,
+            reference_accepted,
+            reference_rejected,
+            reference_rejection,
+            parameter_sequence,
+            parameter_cycle,
+            parameter_rejected,
+            parameter_rejection,
+            request_sequence,
+            request_rejection,
+        }),
+        wire_layout!(Rejection {
+            sequence,
+            reason,
+            index,
+            value,
+            limit,
+        }),
+        wire_layout!(DriveCommand {
+            version,
+            enable,
+            sequence,
+            reply_to,
+            timestamp_ns,
+            force,
+            mode,
+        }),
+    ]
+}
+
 /// Why a frame was rejected.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[non_exhaustive]

@@ -1836,8 +1836,31 @@ impl PyLiveFrames {
 }
 
 /// Adds ``Live``, ``LiveFrames`` and the live exceptions.
+/// The daemon's wire frames as a client in another language mirrors them
+/// (pm_daemon::frames::wire_layouts): one dict per frame with ``name``
+/// (``"CycleFrame"``), ``type_name`` (iceoryx2's, ``"pm::CycleFrame::v2"``),
+/// ``size``, ``alignment`` (bytes) and ``fields``, a list of ``(name,
+/// offset)`` in declaration order. docs/clients.md's ctypes mirrors are
+/// tested against it.
+#[pyfunction]
+fn wire_layouts(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
+    pm_daemon::frames::wire_layouts()
+        .iter()
+        .map(|l| {
+            let d = PyDict::new(py);
+            d.set_item("name", l.name)?;
+            d.set_item("type_name", l.type_name)?;
+            d.set_item("size", l.size)?;
+            d.set_item("alignment", l.alignment)?;
+            d.set_item("fields", l.fields.to_vec())?;
+            Ok(d)
+        })
+        .collect()
+}
+
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
+    m.add_function(wrap_pyfunction!(wire_layouts, m)?)?;
     m.add_class::<PyLive>()?;
     m.add_class::<PyLiveFrames>()?;
     m.add("LiveError", py.get_type::<LiveError>())?;
