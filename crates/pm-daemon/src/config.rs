@@ -52,6 +52,7 @@
 //! max_acceleration = [0.16, 4.2, 4.2]  # |Ẍ_d| per coordinate (m/s², rad/s², rad/s²)
 //! stroke_margin_m = 0.01               # IK(X_d) must stay this far inside the stroke (m)
 //! continuity_tolerance = [1e-4, 1e-3, 1e-3]  # allowed step beyond max_velocity·Δt (m, rad, rad)
+//! # max_age_ms = 20                    # refuse a sample stamped longer ago than this (`stale`; default: no limit)
 //!
 //! [reference.test]          # the machine-tool tests (SPEC §7, pm_sim::machine_test); errors quote SI values
 //! direction = "ccw"         # "ccw" or "cw" (the circle seen from +x, the cone from +z)
@@ -461,6 +462,11 @@ pub struct ReferenceConfig {
     /// Step of `X_d` from the last accepted sample allowed beyond
     /// `max_velocity · Δt` (m, rad, rad).
     pub continuity_tolerance: [Real; 3],
+    /// The reference's time-to-live: a sample whose `timestamp_ns` is
+    /// more than this before (or after) the cycle's clock is refused as
+    /// `stale` (ms; `None`: no limit). The planner and the daemon share
+    /// the host's `CLOCK_MONOTONIC`.
+    pub max_age_ms: Option<Real>,
     /// `[reference.test]`: the settings of the circle and the cone.
     pub test: TestConfig,
 }
@@ -601,6 +607,7 @@ impl Default for ReferenceConfig {
             max_acceleration: [0.16, 4.2, 4.2],
             stroke_margin_m: 0.01,
             continuity_tolerance: [1e-4, 1e-3, 1e-3],
+            max_age_ms: None,
             test: TestConfig::default(),
         }
     }
@@ -1075,6 +1082,15 @@ impl Config {
                 "must be finite, at least 0 and below 0.1 m",
             ));
         }
+        if let Some(age) = r.max_age_ms
+            && !(age.is_finite() && age > 0.0)
+        {
+            return Err(invalid(
+                "reference.max_age_ms",
+                &age,
+                "must be finite and positive",
+            ));
+        }
         Ok(())
     }
 }
@@ -1290,6 +1306,23 @@ mod tests {
 
     /// The compensation keys: defaults of the preset, the params file's
     /// friction table, each value checked with an error naming its key.
+    #[test]
+    fn the_reference_time_to_live_is_positive() {
+        let check = |age: &str| {
+            Config::from_toml(
+                &format!("[reference]\nmax_age_ms = {age}\n"),
+                Path::new("x.toml"),
+            )
+            .unwrap()
+            .validate()
+        };
+        assert!(check("20.0").is_ok());
+        for bad in ["0.0", "-5.0", "nan"] {
+            let err = check(bad).unwrap_err().to_string();
+            assert!(err.contains("reference.max_age_ms"), "{bad}: {err}");
+        }
+    }
+
     #[test]
     fn the_wait_is_the_event_or_a_spin() {
         let parse = |toml: &str| Config::from_toml(toml, Path::new("x.toml"));

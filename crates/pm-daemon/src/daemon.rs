@@ -54,8 +54,8 @@ use crate::services::{DaemonPorts, drain, send};
 use crate::state::{State, StateMachine, StopReason};
 use crate::stats::LoopStats;
 use crate::steering::{
-    ReferenceInEffect, RequestAction, check_reference, decide_request, parameter_tuning,
-    parameters_in_effect, rejection, retune_rejection,
+    ReferenceInEffect, RequestAction, check_reference, check_reference_age, decide_request,
+    parameter_tuning, parameters_in_effect, rejection, retune_rejection,
 };
 use core::sync::atomic::{AtomicBool, Ordering};
 use iceoryx2::prelude::FileDescriptorBased;
@@ -505,12 +505,10 @@ impl<'a> Daemon<'a> {
                     return;
                 }
             };
-            match check_reference(
-                &input,
-                &self.reference,
-                &self.params,
-                &self.config.reference,
-            ) {
+            let limits = &self.config.reference;
+            match check_reference_age(&input, monotonic_ns(), limits)
+                .and_then(|()| check_reference(&input, &self.reference, &self.params, limits))
+            {
                 Ok(r) => {
                     self.reference.accepted(&input, r);
                     self.reference_accepted += 1;

@@ -288,11 +288,15 @@ pub enum RejectionReason {
     /// The request does not apply in the daemon's current state (enable
     /// while running, clear while no fault, ...).
     WrongState = 11,
+    /// A reference sample stamped longer ago (or later) than
+    /// `[reference] max_age_ms` against the cycle's clock; value is its
+    /// age (ms, negative: from the future), limit the configured age.
+    Stale = 12,
 }
 
 impl RejectionReason {
     /// Every reason, in wire order.
-    pub const ALL: [Self; 11] = [
+    pub const ALL: [Self; 12] = [
         Self::Version,
         Self::Sequence,
         Self::NotFinite,
@@ -304,6 +308,7 @@ impl RejectionReason {
         Self::InvalidParameter,
         Self::NotAllowed,
         Self::WrongState,
+        Self::Stale,
     ];
 
     /// The reason with this wire value.
@@ -327,6 +332,7 @@ impl RejectionReason {
             Self::InvalidParameter => "invalid-parameter",
             Self::NotAllowed => "not-allowed",
             Self::WrongState => "wrong-state",
+            Self::Stale => "stale",
         }
     }
 }

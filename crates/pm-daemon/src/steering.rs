@@ -128,6 +128,35 @@ impl ReferenceInEffect {
     }
 }
 
+/// Checks a reference sample's age at `now_ns` (the cycle's
+/// `CLOCK_MONOTONIC`) against `limits.max_age_ms`, before
+/// [`check_reference`]: a sample a stalled planner sent long ago must not
+/// move the machine now.
+///
+/// # Errors
+/// [`RejectionReason::Stale`] with the age (ms; negative for a time stamp
+/// after `now_ns`) and the limit.
+pub fn check_reference_age(
+    input: &ReferenceInput,
+    now_ns: u64,
+    limits: &ReferenceConfig,
+) -> Result<(), Rejection> {
+    let Some(max_ms) = limits.max_age_ms else {
+        return Ok(());
+    };
+    let age_ms = (i128::from(now_ns) - i128::from(input.timestamp_ns)) as Real * 1e-6;
+    if age_ms.abs() > max_ms {
+        return Err(rejection(
+            input.sequence,
+            RejectionReason::Stale,
+            0,
+            age_ms,
+            max_ms,
+        ));
+    }
+    Ok(())
+}
+
 /// Checks one reference sample against `limits` (module docs).
 ///
 /// # Errors
@@ -541,6 +570,34 @@ mod tests {
         let e = check(&i).unwrap_err();
         assert_eq!(e.reason, RejectionReason::Discontinuous as u32);
         assert!((e.value - 5e-3).abs() < 1e-12 && e.limit == 1e-4, "{e:?}");
+    }
+
+    /// The time-to-live: off by default (a sample 86 s old passes);
+    /// with 20 ms, a sample 20 ms old passes, 20.001 ms old or 25 ms in
+    /// the future is `stale` with its age and the limit.
+    #[test]
+    fn a_reference_older_than_its_time_to_live_is_stale() {
+        let now: u64 = 100_000_000_000;
+        let at = |stamp: u64| ReferenceInput::new(1, stamp, &paper_trajectory(0.0));
+        let off = ReferenceConfig::default();
+        assert!(check_reference_age(&at(now - 86_400_000_000_000 / 1000), now, &off).is_ok());
+        let limits = ReferenceConfig {
+            max_age_ms: Some(20.0),
+            ..ReferenceConfig::default()
+        };
+        assert!(check_reference_age(&at(now - 20_000_000), now, &limits).is_ok());
+        assert!(check_reference_age(&at(now), now, &limits).is_ok());
+        let old = check_reference_age(&at(now - 20_001_000), now, &limits).unwrap_err();
+        assert_eq!(old.reason, RejectionReason::Stale as u32);
+        assert!(
+            (old.value - 20.001).abs() < 1e-9 && old.limit == 20.0,
+            "{old:?}"
+        );
+        let future = check_reference_age(&at(now + 25_000_000), now, &limits).unwrap_err();
+        assert_eq!(future.reason, RejectionReason::Stale as u32);
+        assert!((future.value + 25.0).abs() < 1e-9, "{future:?}");
+        assert_eq!(RejectionReason::from_wire(12), Some(RejectionReason::Stale));
+        assert_eq!(RejectionReason::Stale.name(), "stale");
     }
 
     /// Lowering the platform from the start height, the check refuses

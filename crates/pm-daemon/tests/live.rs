@@ -175,8 +175,8 @@ fn update(sequence: u64, groups: u32) -> ParameterUpdate {
 }
 
 /// The steering services against a running daemon (BP-network PID,
-/// external reference, 200 Hz): a streamed smooth lift is followed; seven bad
-/// samples are each refused with their reason and index, seen in the
+/// external reference, 200 Hz, a 50 ms time-to-live): a streamed smooth lift
+/// is followed; eight bad samples are each refused with their reason and index, seen in the
 /// status and in the recording; a PID gain change is applied at a cycle
 /// boundary: new amplification and force law (status, cycle frames and
 /// `/parameters` agree on the cycle)
@@ -184,7 +184,7 @@ fn update(sequence: u64, groups: u32) -> ParameterUpdate {
 #[test]
 fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
     let (dir, cfg) = dir_with_config(&format!(
-        "{BASE}[drives]\nsource = \"external\"\n[reference]\nsource = \"external\"\n"
+        "{BASE}[drives]\nsource = \"external\"\n[reference]\nsource = \"external\"\nmax_age_ms = 50.0\n"
     ));
     let names = unique("steer");
     let (node, _) = create_node("test-steering", Some(&names.domain)).unwrap();
@@ -240,7 +240,7 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
         let mut frame = ReferenceInput::new(sequence, now, &lift(0.005, 0.5, t));
         let slot = ((t - 0.6) / 0.08).floor();
         let mut burst = None;
-        if (0.0..8.0).contains(&slot) && slot as usize == bad_sent {
+        if (0.0..9.0).contains(&slot) && slot as usize == bad_sent {
             bad_sent += 1;
             let (reason, index) = match slot as usize {
                 0 => {
@@ -270,6 +270,11 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
                 6 => {
                     frame.sequence = last_good;
                     (RejectionReason::Sequence, Some(0))
+                }
+                7 => {
+                    // Stamped 1 s ago: a stalled planner's sample.
+                    frame.timestamp_ns = now - 1_000_000_000;
+                    (RejectionReason::Stale, Some(0))
                 }
                 _ => {
                     // A burst: a jump, and at once a sample of the wrong version.
@@ -318,7 +323,7 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
     drain_all(&monitor.cycle, &mut frames);
     drain_all(&monitor.status, &mut statuses);
     assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
-    assert_eq!((bad_sent, updates_sent), (8, 3), "the run ended early");
+    assert_eq!((bad_sent, updates_sent), (9, 3), "the run ended early");
 
     // A cycle without a control step reports the reference in effect, not the pose.
     let wake_ups: Vec<usize> = (1..frames.len())
@@ -356,7 +361,7 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
         }
     }
     let last = statuses.last().unwrap();
-    assert_eq!(last.reference_rejected, 9, "{last:?}");
+    assert_eq!(last.reference_rejected, 10, "{last:?}");
     assert!(last.reference_accepted > 300, "{last:?}");
 
     // The gain change: status, cycle frames and recording agree.
