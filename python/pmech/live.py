@@ -97,12 +97,14 @@ def _draw(axes: Any, frames: dict[str, np.ndarray]) -> None:
     t = frames["t"]
     error_um = (frames["reference_lengths"] - frames["lengths"]) * 1e6
     ax_err, ax_force, ax_jitter = axes
+    # A cycle without a command (commanded 0, zero forces) is a gap, not a drop to 0.
+    command = np.where(frames["commanded"][:, None] == 1, frames["command_force"], np.nan)
     for ax in axes:
         ax.clear()
         ax.grid(True)
     for i in range(4):
         ax_err.plot(t, error_um[:, i], label=f"d{i + 1}")
-        line = ax_force.plot(t, frames["command_force"][:, i], label=f"Γ{i + 1}")[0]
+        line = ax_force.plot(t, command[:, i], label=f"Γ{i + 1}")[0]
         ax_force.plot(t, frames["measured_force"][:, i], "--", color=line.get_color(), linewidth=0.8)
     ax_err.set(ylabel="d_d − d (µm)", title="joint errors")
     ax_err.legend(loc="upper left", ncol=4, fontsize="small")

@@ -55,7 +55,7 @@ def test_the_documented_mirrors_match_the_rust_frames() -> None:
     swapped = type("Swapped", (ctypes.Structure,), {"_fields_": [fields[1], fields[0], *fields[2:]]})
     swapped.type_name = staticmethod(ns["CycleFrame"].type_name)
     assert any("fields" in d for d in differences(swapped, cycle))
-    short = type("Short", (ctypes.Structure,), {"_fields_": fields[:-1]})
+    short = type("Short", (ctypes.Structure,), {"_fields_": [f for f in fields if f[0] != "estimates"]})
     short.type_name = staticmethod(lambda: "pm::CycleFrame::v1")
     found = differences(short, cycle)
     assert any("size" in d for d in found) and any("type name" in d for d in found)

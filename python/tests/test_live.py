@@ -292,10 +292,11 @@ def test_gain_change_takes_effect_at_one_cycle(start) -> None:
         assert np.all(frames["parameter_sequence"][:k] != seq)
         assert np.all(frames["parameter_sequence"][k:] == seq)
         # Bumpless: the command's step at the switch is no larger than its usual step. A
-        # watchdog wake-up without feedback (a loaded machine) has no command (NaN): steps
-        # are taken between commanded cycles, per cycle.
+        # watchdog wake-up without feedback (a loaded machine) has no command (commanded 0,
+        # zero forces): steps are taken between commanded cycles, per cycle.
         cmd = frames["command_force"]
-        commanded = np.flatnonzero(np.isfinite(cmd).all(axis=1))
+        commanded = np.flatnonzero(frames["commanded"] == 1)
+        assert np.array_equal(cmd[frames["commanded"] == 0], np.zeros_like(cmd[frames["commanded"] == 0]))
         assert commanded.size and commanded[-1] >= k and k in commanded
         before = commanded[commanded < k][-21:]  # the 21 commanded cycles before the switch
         steps = np.abs(np.diff(cmd[before], axis=0)).max(axis=1) / np.diff(before)
@@ -328,7 +329,7 @@ def test_friction_update_at_rest_adds_the_offsets(start) -> None:
         time.sleep(0.1)
         frames = conn.latest()
         cmd = frames["command_force"]
-        commanded = np.flatnonzero(np.isfinite(cmd).all(axis=1))
+        commanded = np.flatnonzero(frames["commanded"] == 1)
         k = np.flatnonzero(frames["sequence"] == cycle)[0]
         before, at, after = commanded[commanded < k][-1], k, commanded[commanded > k][0]
         assert k in commanded

@@ -158,6 +158,10 @@ pub struct Daemon<'a> {
     reference_accepted: u64,
     reference_rejected: u64,
     reference_rejection: Rejection,
+    /// Reference samples lost to the buffer's overflow (sequence gaps).
+    reference_lost: u64,
+    /// The highest reference sequence received.
+    reference_highest: Option<u64>,
     /// Whether this cycle queued a steering event.
     cycle_events: bool,
     /// Publish the status at the end of this cycle (a refusal happened).
@@ -246,6 +250,8 @@ impl<'a> Daemon<'a> {
             reference: ReferenceInEffect::hold(start),
             reference_accepted: 0,
             reference_rejected: 0,
+            reference_lost: 0,
+            reference_highest: None,
             reference_rejection: Rejection::default(),
             cycle_events: false,
             status_now: false,
@@ -505,6 +511,17 @@ impl<'a> Daemon<'a> {
                     return;
                 }
             };
+            // Gaps in the numbering: samples the buffer's overflow dropped
+            // (a sequence that goes back is refused below, not a gap).
+            if let Some(highest) = self.reference_highest
+                && input.sequence > highest + 1
+            {
+                self.reference_lost += input.sequence - highest - 1;
+            }
+            self.reference_highest = Some(
+                self.reference_highest
+                    .map_or(input.sequence, |h| h.max(input.sequence)),
+            );
             let limits = &self.config.reference;
             match check_reference_age(&input, monotonic_ns(), limits)
                 .and_then(|()| check_reference(&input, &self.reference, &self.params, limits))
@@ -918,7 +935,7 @@ impl<'a> Daemon<'a> {
             lengths: feedback.map_or(nan, |f| f.length),
             rates: feedback.map_or(nan, |f| f.rate),
             measured_force: feedback.map_or(nan, |f| f.force),
-            command_force: command.map_or(nan, |c| c.force),
+            command_force: command.map_or([0.0; 4], |c| c.force),
             reference_lengths,
             reference_position: reference.position.into(),
             reference_velocity: reference.velocity.into(),
@@ -930,6 +947,8 @@ impl<'a> Daemon<'a> {
             estimates: status
                 .and_then(|s| s.estimates)
                 .map_or([Real::NAN; STRUCTURED], Into::into),
+            commanded: u32::from(command.is_some()),
+            reserved: 0,
         };
         let _ = send(&self.ports.cycle, frame);
     }
@@ -1001,6 +1020,7 @@ impl<'a> Daemon<'a> {
             parameter_rejection: self.parameter_rejection,
             request_sequence: self.request_sequence,
             request_rejection: self.request_rejection,
+            reference_lost: self.reference_lost,
         }
     }
 

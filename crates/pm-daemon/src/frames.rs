@@ -31,6 +31,11 @@
 //!   `force_limit`.
 //! * `pm::CycleFrame::v2` (issue 20): [`CycleFrame::estimates`], the
 //!   adaptive law's θ̂, appended after `latency_ns`.
+//! * `pm::CycleFrame::v3` (issue 22): [`CycleFrame::commanded`] and a
+//!   reserved word appended; a cycle without a command has
+//!   `commanded = 0` and zero `command_force` (NaN before).
+//! * `pm::DaemonStatus::v3` (issue 22): [`DaemonStatus::reference_lost`]
+//!   appended after `request_rejection`.
 //!
 //! ## Sign conventions
 //! Forces are along each limb's unit direction `s_i`, positive pushing the
@@ -198,7 +203,7 @@ pub struct ReferenceInput {
 /// at about 10 Hz and once more on exit.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("pm::DaemonStatus::v2")]
+#[type_name("pm::DaemonStatus::v3")]
 pub struct DaemonStatus {
     /// [`WIRE_VERSION`].
     pub version: u32,
@@ -253,6 +258,10 @@ pub struct DaemonStatus {
     /// The latest refused request (its `sequence` equals
     /// `request_sequence` when that request was refused).
     pub request_rejection: Rejection,
+    /// Reference samples lost before the daemon read them (the service's
+    /// buffer overflowed, dropping the oldest): counted from the gaps in
+    /// the samples' sequence numbers, which a planner counts up by one.
+    pub reference_lost: u64,
 }
 
 /// Why the daemon refused a reference sample, a parameter update or a
@@ -491,7 +500,7 @@ pub struct Request {
 /// absent reader loses frames, the loop never waits).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("pm::CycleFrame::v2")]
+#[type_name("pm::CycleFrame::v3")]
 pub struct CycleFrame {
     /// [`WIRE_VERSION`].
     pub version: u32,
@@ -515,7 +524,8 @@ pub struct CycleFrame {
     pub rates: [f64; 4],
     /// Measured forces (N).
     pub measured_force: [f64; 4],
-    /// Commanded forces `Γ_i` (N).
+    /// Commanded forces `Γ_i` (N); zero in a cycle without a command
+    /// ([`Self::commanded`] 0).
     pub command_force: [f64; 4],
     /// Reference lengths `d_d,i` (m): the inverse kinematics of `X_d`.
     pub reference_lengths: [f64; 4],
@@ -540,6 +550,11 @@ pub struct CycleFrame {
     /// and inertia, the lower and the upper sublimb, per-limb friction);
     /// NaN with another position law or in a cycle without a control step.
     pub estimates: [f64; STRUCTURED],
+    /// 1 if the daemon sent a command this cycle, 0 if not (a watchdog
+    /// wake-up without feedback, the hand-shake, a stop).
+    pub commanded: u32,
+    /// Zero.
+    pub reserved: u32,
 }
 
 /// A frame's layout as a client in another language mirrors it (issue
@@ -607,6 +622,8 @@ pub fn wire_layouts() -> [WireLayout; 4] {
             compute_ns,
             latency_ns,
             estimates,
+            commanded,
+            reserved,
         }),
         wire_layout!(DaemonStatus {
             version,
@@ -634,6 +651,7 @@ pub fn wire_layouts() -> [WireLayout; 4] {
             parameter_rejection,
             request_sequence,
             request_rejection,
+            reference_lost,
         }),
         wire_layout!(Rejection {
             sequence,

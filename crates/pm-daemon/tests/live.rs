@@ -80,6 +80,11 @@ fn cycle_frames_number_every_cycle_and_match_the_commands() {
     assert!(running.len() >= 190, "{} running frames", running.len());
     let (mut matched, mut stepped) = (0, 0);
     for f in &running {
+        // A cycle without a command says so, with zero forces.
+        assert_eq!(f.commanded == 1, f.command_sequence != 0, "{f:?}");
+        if f.commanded == 0 {
+            assert_eq!(f.command_force, [0.0; 4]);
+        }
         if let Some(c) = by_sequence.get(&f.command_sequence) {
             assert_eq!(c.force, f.command_force, "cycle {}", f.sequence);
             assert_eq!(c.reply_to, f.feedback_sequence);
@@ -228,6 +233,7 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
     let mut follow_ups: Vec<u64> = Vec::new();
     let (mut frames, mut statuses) = (Vec::new(), Vec::new());
     let (mut sequence, mut last_good, mut bad_sent, mut updates_sent) = (0, 0, 0, 0);
+    let mut skipped = false;
     let t0 = monotonic_ns();
     let until = Instant::now() + WAIT;
     while daemon.wait_exit_timeout(Duration::from_millis(5)).is_none() {
@@ -237,6 +243,11 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
         let now = monotonic_ns();
         let t = (now - t0) as f64 * 1e-9;
         sequence += 1;
+        // Once, two numbers skipped: two samples the daemon counts as lost.
+        if t >= 1.4 && !skipped {
+            skipped = true;
+            sequence += 2;
+        }
         let mut frame = ReferenceInput::new(sequence, now, &lift(0.005, 0.5, t));
         let slot = ((t - 0.6) / 0.08).floor();
         let mut burst = None;
@@ -362,6 +373,8 @@ fn references_are_checked_and_parameters_change_at_a_cycle_boundary() {
     }
     let last = statuses.last().unwrap();
     assert_eq!(last.reference_rejected, 10, "{last:?}");
+    // The two skipped, and the number the `Sequence` sample replaced by an old one.
+    assert_eq!(last.reference_lost, 3, "{last:?}");
     assert!(last.reference_accepted > 300, "{last:?}");
 
     // The gain change: status, cycle frames and recording agree.

@@ -641,6 +641,7 @@ fn status_dict<'py>(py: Python<'py>, s: &DaemonStatus) -> PyResult<Bound<'py, Py
     d.set_item("latency_ns", PyTuple::new(py, s.latency_ns)?)?;
     d.set_item("reference_accepted", s.reference_accepted)?;
     d.set_item("reference_rejected", s.reference_rejected)?;
+    d.set_item("reference_lost", s.reference_lost)?;
     d.set_item(
         "reference_rejection",
         rejection_dict(py, &s.reference_rejection)?,
@@ -748,6 +749,7 @@ fn cycle_columns<'py>(py: Python<'py>, f: &[CycleFrame]) -> PyResult<Bound<'py, 
     d.set_item("compute_ns", column(py, f, |c| c.compute_ns))?;
     d.set_item("latency_ns", column(py, f, |c| c.latency_ns))?;
     d.set_item("estimates", matrix(py, f, |c| c.estimates)?)?;
+    d.set_item("commanded", column(py, f, |c| c.commanded))?;
     Ok(d)
 }
 
@@ -1107,7 +1109,9 @@ impl PyLive {
     /// ``compute_ns``, ``latency_ns`` (a watchdog wake-up without feedback
     /// has ``feedback_sequence`` 0 and NaN measurements), ``estimates``
     /// (n, 34: the adaptive law's θ̂ in ``pmech.structured_parameters``'
-    /// layout, NaN with another law). ``"feedback"`` (DriveFeedback):
+    /// layout, NaN with another law), ``commanded`` (1 if the cycle sent a
+    /// command; 0: a wake-up without feedback, whose ``command_force`` is
+    /// zero). ``"feedback"`` (DriveFeedback):
     /// ``sequence``, ``timestamp_ns``, ``period_ns``, ``command_sequence``,
     /// ``commands_missed``, ``commands_rejected``, ``lengths``, ``rates``,
     /// ``force``, ``status`` (n, 4). ``"command"`` (DriveCommand):
@@ -1167,7 +1171,8 @@ impl PyLive {
     /// The daemon's latest status as a dict: ``state`` and ``reason``
     /// (names), ``cycles``, ``overruns``, ``jitter_ns`` / ``compute_ns`` /
     /// ``latency_ns`` (p50, p99, max), ``rejected`` (per counter name),
-    /// ``reference_accepted`` / ``reference_rejected``, the latched
+    /// ``reference_accepted`` / ``reference_rejected`` / ``reference_lost``
+    /// (samples the buffer dropped, from sequence gaps), the latched
     /// rejections ``reference_rejection``, ``parameter_rejection``,
     /// ``request_rejection`` (dicts: ``sequence``, ``reason`` — the
     /// daemon's RejectionReason name or None —, ``index``, ``value``,
