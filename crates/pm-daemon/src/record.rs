@@ -9,7 +9,9 @@
 //! for the scenario's tool), `/joints` (measured lengths and rates against `IK(X_d)`), `/forces`
 //! (commanded Γ, desired τ_d, the drives' reported forces), `/controller`
 //! (state machine state, BP-network gains, the compensations' terms), `/loop` (period, jitter,
-//! compute, latency, overruns) and `/tf`; and, in the cycle they happen,
+//! compute, latency, overruns) and `/tf`; every 20 ms of trajectory time
+//! (pm-sim's `SCENE_PERIOD_NS`), `/scene` (the mechanism of the
+//! controller's parameters at that estimate); and, in the cycle they happen,
 //! `/reference_rejections` (a refused reference sample) and `/parameters`
 //! (a parameter update applied or refused). A cycle without feedback (a
 //! watchdog wake-up) records `/forces`, `/controller` and `/loop` only;
@@ -41,8 +43,8 @@ use pm_sim::console::Console;
 use pm_sim::metrics::{Metrics, MetricsAccumulator};
 use pm_sim::recording::{
     ControllerSample, EstimatesSample, FileSummary, ForceSample, FrameTransform, JointSample,
-    LoopSample, ParameterSample, Recorder, RecordingError, ReferenceRejectionSample, TaskSample,
-    TcpSample, Time,
+    LoopSample, ParameterSample, Recorder, RecordingError, ReferenceRejectionSample, SceneUpdate,
+    TaskSample, TcpSample, Time, Topic,
 };
 use pm_sim::scenario::{Sample, Scenario};
 use std::collections::BTreeMap;
@@ -604,6 +606,17 @@ fn write(rec: &mut Recorder, r: &Record, scenario: &Scenario) -> Result<(), Reco
             ns,
             &FrameTransform::platform_in_base(Time::from_nanos(ns), &p),
         )?;
+    }
+    if let Some(s) = &r.status
+        && rec.is_due(Topic::Scene, ns)
+        && let Ok(scene) = SceneUpdate::mechanism(
+            Time::from_nanos(ns),
+            &scenario.controller.params,
+            &scenario.tool,
+            &s.task,
+        )
+    {
+        rec.write(ns, &scene)?;
     }
     Ok(())
 }

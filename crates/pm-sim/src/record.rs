@@ -6,16 +6,20 @@
 //! transmitted to limbs 1–3 with limb 4's load-cell reading), `/controller`
 //! (the BP-network gains, the compensations' terms), `/tf` (the platform
 //! pose) and `/tcp` (the tool tip of the scenario's tool against the
-//! reference's); for a machine-tool test, `/contour`
+//! reference's); every [`SCENE_PERIOD_NS`](crate::recording::SCENE_PERIOD_NS)
+//! of simulation time (every 20th sample at 1 kHz), `/scene` (the plant's
+//! mechanism at the true pose, [`SceneUpdate::mechanism`]); for a
+//! machine-tool test, `/contour`
 //! ([`RunRecorder::record_contour`]); at the end a
 //! `metrics` metadata record holding the metrics JSON.
 
 use crate::metrics::{ContourPoint, Metrics};
 use crate::recording::{
     ContourSample, ControllerSample, EstimatesSample, FileSummary, ForceSample, FrameTransform,
-    JointSample, Recorder, RecordingError, TaskSample, TcpSample, Time,
+    JointSample, Recorder, RecordingError, SceneUpdate, TaskSample, TcpSample, Time, Topic,
 };
 use crate::scenario::{Sample, Scenario};
+use pm_core::Params;
 use pm_core::pose::pose;
 use pm_core::tool::Tool;
 use std::io::Write;
@@ -27,6 +31,8 @@ pub struct RunRecorder {
     controller: String,
     mode: String,
     tool: Tool,
+    /// The plant's geometry, drawn in `/scene` (the true pose's).
+    params: Params,
     error: Option<RecordingError>,
 }
 
@@ -41,6 +47,7 @@ impl RunRecorder {
             controller: scenario.labels.controller.into(),
             mode: scenario.labels.mode.into(),
             tool: scenario.tool,
+            params: scenario.plant.params,
             error: None,
         })
     }
@@ -92,6 +99,12 @@ impl RunRecorder {
             ns,
             &TcpSample::new(s.t, &self.tool, &s.task, &s.reference.position),
         )?;
+        if r.is_due(Topic::Scene, ns)
+            && let Ok(scene) =
+                SceneUpdate::mechanism(Time::from_nanos(ns), &self.params, &self.tool, &s.task)
+        {
+            r.write(ns, &scene)?;
+        }
         Ok(())
     }
 

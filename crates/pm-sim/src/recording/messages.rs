@@ -3,7 +3,11 @@
 //! writer and the reader cannot disagree.
 //!
 //! All scalar fields are named (no arrays: Foxglove's plot panel draws arrays
-//! poorly), SI units, frames as in SPEC §1–2.
+//! poorly), SI units, frames as in SPEC §1–2. The one exception is `/scene`
+//! ([`SceneUpdate`](super::SceneUpdate), Foxglove's well-known
+//! `foxglove.SceneUpdate`), whose lists of entities, primitives and points
+//! are arrays by Foxglove's definition: it is for the 3D panel, not for
+//! plots.
 //!
 //! ## Non-finite values
 //! JSON has no NaN or infinity. A non-finite `f64` (a diverged run, a NaN in a
@@ -16,6 +20,8 @@ use pm_core::control::hybrid::Status;
 use pm_core::regressor::{STRUCTURED_FRICTION_OFFSET, StructuredVector};
 use pm_core::tool::{Tool, ToolTracking, tool_tracking};
 use pm_core::{JointVector, TaskVector, Vec3, pose::Pose};
+
+use super::SceneUpdate;
 use schemars::{JsonSchema, generate::SchemaSettings};
 use serde::{Deserialize, Deserializer, Serialize, de::DeserializeOwned};
 
@@ -23,6 +29,10 @@ use serde::{Deserialize, Deserializer, Serialize, de::DeserializeOwned};
 pub const BASE_FRAME: &str = "base";
 /// Name of the moving platform's frame `A-uvw` in [`FrameTransform`]s (SPEC §1).
 pub const PLATFORM_FRAME: &str = "platform";
+/// Period of `/scene` (ns): 20 ms, 50 Hz, one scene every 20th sample at
+/// the paper's 1 ms. The 3D panel needs no more, and a scene message is
+/// about 40 times a `/task` message.
+pub const SCENE_PERIOD_NS: u64 = 20_000_000;
 
 /// The channels of a recording, one per message type.
 ///
@@ -39,6 +49,7 @@ pub const PLATFORM_FRAME: &str = "platform";
 /// | `/tcp` | `pm.Tcp` | [`TcpSample`] |
 /// | `/contour` | `pm.Contour` | [`ContourSample`] |
 /// | `/estimates` | `pm.Estimates` | [`EstimatesSample`] |
+/// | `/scene` | `foxglove.SceneUpdate` | [`SceneUpdate`] |
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {
     /// Task-space pose, reference and error.
@@ -63,11 +74,14 @@ pub enum Topic {
     Contour,
     /// The adaptive law's parameter estimates θ̂ (issue 20).
     Estimates,
+    /// The mechanism drawn for Foxglove's 3D panel (issue 24), every
+    /// [`SCENE_PERIOD_NS`].
+    Scene,
 }
 
 impl Topic {
     /// Number of topics.
-    pub const COUNT: usize = 11;
+    pub const COUNT: usize = 12;
     /// Every topic, in channel-registration order.
     pub const ALL: [Self; Self::COUNT] = [
         Self::Task,
@@ -81,6 +95,7 @@ impl Topic {
         Self::Tcp,
         Self::Contour,
         Self::Estimates,
+        Self::Scene,
     ];
 
     /// The MCAP channel topic, e.g. `"/task"`.
@@ -98,11 +113,13 @@ impl Topic {
             Self::Tcp => "/tcp",
             Self::Contour => "/contour",
             Self::Estimates => "/estimates",
+            Self::Scene => "/scene",
         }
     }
 
     /// The MCAP schema name, e.g. `"pm.Task"`; Foxglove recognises
-    /// `"foxglove.FrameTransform"` by this name.
+    /// `"foxglove.FrameTransform"` and `"foxglove.SceneUpdate"` by this
+    /// name.
     #[must_use]
     pub const fn schema_name(self) -> &'static str {
         match self {
@@ -117,6 +134,7 @@ impl Topic {
             Self::Tcp => "pm.Tcp",
             Self::Contour => "pm.Contour",
             Self::Estimates => "pm.Estimates",
+            Self::Scene => "foxglove.SceneUpdate",
         }
     }
 
@@ -141,6 +159,18 @@ impl Topic {
             Self::Tcp => json_schema::<TcpSample>(),
             Self::Contour => json_schema::<ContourSample>(),
             Self::Estimates => json_schema::<EstimatesSample>(),
+            Self::Scene => json_schema::<SceneUpdate>(),
+        }
+    }
+
+    /// The least log time (ns) between two messages the writers put on
+    /// this topic ([`Recorder::is_due`](super::Recorder::is_due)):
+    /// [`SCENE_PERIOD_NS`] for `/scene`, 0 (every sample) for the others.
+    #[must_use]
+    pub const fn period_ns(self) -> u64 {
+        match self {
+            Self::Scene => SCENE_PERIOD_NS,
+            _ => 0,
         }
     }
 
@@ -172,7 +202,7 @@ pub fn json_schema<M: Message>() -> serde_json::Value {
 
 /// How one field is read back from JSON: like `Deserialize`, except that an
 /// `f64` also accepts `null` (a non-finite value, see the module docs).
-trait ReadField: Sized {
+pub(crate) trait ReadField: Sized {
     fn read<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error>;
 }
 
@@ -191,10 +221,19 @@ macro_rules! read_field_as_deserialize {
         }
     )*};
 }
-read_field_as_deserialize!(u32, u64, i64, String);
+read_field_as_deserialize!(u32, i32, u64, i64, bool, String);
+
+/// An array (of `/scene`'s entities, primitives, points) reads its elements
+/// as they deserialize, which for message structs is field by field with
+/// [`ReadField`].
+impl<T: DeserializeOwned> ReadField for Vec<T> {
+    fn read<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        <Self as Deserialize>::deserialize(deserializer)
+    }
+}
 
 /// The `deserialize_with` of every message field.
-fn read_field<'de, D: Deserializer<'de>, T: ReadField>(deserializer: D) -> Result<T, D::Error> {
+pub(crate) fn read_field<'de, D: Deserializer<'de>, T: ReadField>(deserializer: D) -> Result<T, D::Error> {
     T::read(deserializer)
 }
 
@@ -224,6 +263,7 @@ macro_rules! json_struct {
         }
     };
 }
+pub(crate) use json_struct;
 
 json_struct! {
     /// `/task` (`pm.Task`): task coordinates `X = [z, α, β]` (SPEC §1), their

@@ -19,6 +19,8 @@
 //! | `/parameters` | `pm.Parameters` | [`ParameterSample`] | `t`, `cycle`, `sequence`, `outcome`, `groups`, every tunable value, the friction table in effect (pm-daemon only) |
 //! | `/tcp` | `pm.Tcp` | [`TcpSample`] | `t`, `x`, `y`, `z`, `x_d`, `y_d`, `z_d` (tool tip, B frame), `tip_error`, `axis_error` |
 //! | `/contour` | `pm.Contour` | [`ContourSample`] | `t`, `phase_d`, `phase`, `contour`, `deviation` (pm-sim machine-tool tests only) |
+//! | `/estimates` | `pm.Estimates` | [`EstimatesSample`] | `t`, the adaptive law's θ̂ by structured parameter name (runs of that law only) |
+//! | `/scene` | `foxglove.SceneUpdate` | [`SceneUpdate`] | base, platform, tool and limbs for the 3D panel ([`mechanism`]), every [`SCENE_PERIOD_NS`] (50 Hz) |
 //!
 //! * Every message carries its time: `t` (s since the start of the run) or,
 //!   for `/tf`, Foxglove's `timestamp {sec, nsec}`. The MCAP log time of a
@@ -26,10 +28,15 @@
 //!   daemon's clock there).
 //! * Fields are named scalars, never arrays (Foxglove's plot panel draws
 //!   arrays poorly); units are SI and documented on each field, and appear as
-//!   the schema's `description`s.
-//! * `/tf` uses Foxglove's well-known `foxglove.FrameTransform` schema name
-//!   and layout, so a 3D panel shows the platform frame moving in the base
-//!   frame.
+//!   the schema's `description`s. The exception is `/scene`, whose lists of
+//!   entities and primitives are arrays by Foxglove's definition.
+//! * `/tf` and `/scene` use Foxglove's well-known `foxglove.FrameTransform`
+//!   and `foxglove.SceneUpdate` schema names and layouts, so a 3D panel
+//!   shows the platform frame moving in the base frame, and the mechanism
+//!   drawn in them ([`mechanism`]).
+//! * `/scene` is decimated ([`Topic::period_ns`], [`Recorder::is_due`]):
+//!   both writers record it once per [`SCENE_PERIOD_NS`] of log time (20 ms,
+//!   every 20th sample at 1 kHz), every other channel once per sample.
 //! * Run-level facts (parameters, final metrics) go into MCAP metadata
 //!   records ([`Recorder::write_metadata`]).
 //! * Non-finite numbers are recorded as JSON `null` and read back as NaN (see
@@ -40,15 +47,19 @@
 //! [`Recording::salvage`] reads what a killed writer left.
 
 mod error;
+pub mod mechanism;
 pub mod messages;
 mod reader;
 mod recorder;
+pub mod scene;
 
 pub use error::RecordingError;
 pub use messages::{
     BASE_FRAME, ContourSample, ControllerSample, EstimatesSample, ForceSample, FrameTransform,
     JointSample, LoopSample, Message, PLATFORM_FRAME, ParameterSample, Quaternion,
-    ReferenceRejectionSample, TaskSample, TcpSample, Time, Topic, Vector3, json_schema,
+    ReferenceRejectionSample, SCENE_PERIOD_NS, TaskSample, TcpSample, Time, Topic, Vector3,
+    json_schema,
 };
+pub use scene::SceneUpdate;
 pub use reader::{MetadataRecord, Recording, Salvaged};
 pub use recorder::{Compression, FileSummary, Recorder, RecorderOptions};

@@ -13,6 +13,7 @@ use super::messages::{
     ContourSample, ControllerSample, EstimatesSample, ForceSample, FrameTransform, JointSample,
     LoopSample, ParameterSample, ReferenceRejectionSample, TaskSample, TcpSample, Topic,
 };
+use super::scene::SceneUpdate;
 use super::recorder::{MESSAGE_ENCODING, SCHEMA_ENCODING};
 
 /// One MCAP metadata record.
@@ -49,6 +50,8 @@ pub struct Recording {
     pub contour: Vec<ContourSample>,
     /// `/estimates` messages (a run of the adaptive law).
     pub estimates: Vec<EstimatesSample>,
+    /// `/scene` messages (decimated, [`Topic::period_ns`]).
+    pub scene: Vec<SceneUpdate>,
     /// Metadata records, in file order.
     pub metadata: Vec<MetadataRecord>,
     /// Message counts of channels whose topic is not a [`Topic`] (skipped).
@@ -160,6 +163,7 @@ impl Recording {
                 Topic::Tcp => push(&mut recording.tcp, topic, data)?,
                 Topic::Contour => push(&mut recording.contour, topic, data)?,
                 Topic::Estimates => push(&mut recording.estimates, topic, data)?,
+                Topic::Scene => push(&mut recording.scene, topic, data)?,
             }
         }
         // Metadata records sit between chunks; read them up to the damage.
@@ -197,6 +201,7 @@ impl Recording {
             Topic::Tcp => self.tcp.len(),
             Topic::Contour => self.contour.len(),
             Topic::Estimates => self.estimates.len(),
+            Topic::Scene => self.scene.len(),
         }
     }
 

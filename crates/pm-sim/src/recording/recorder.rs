@@ -95,6 +95,8 @@ pub struct Recorder {
     path: PathBuf,
     channels: [u16; Topic::COUNT],
     sequences: [u32; Topic::COUNT],
+    /// Log time of the last message per topic (for [`Recorder::is_due`]).
+    last_log_time_ns: [Option<u64>; Topic::COUNT],
     buffer: Vec<u8>,
     flush_interval_ns: u64,
     next_flush_ns: Option<u64>,
@@ -164,6 +166,7 @@ impl Recorder {
             path,
             channels,
             sequences: [0; Topic::COUNT],
+            last_log_time_ns: [None; Topic::COUNT],
             buffer: Vec::with_capacity(1024),
             flush_interval_ns: options.flush_interval_ns,
             next_flush_ns: None,
@@ -206,6 +209,7 @@ impl Recorder {
             publish_time: log_time_ns,
         };
         self.sequences[i] = self.sequences[i].wrapping_add(1);
+        self.last_log_time_ns[i] = Some(log_time_ns);
         self.writer.write_to_known_channel(&header, &self.buffer)?;
         match self.next_flush_ns {
             Some(next) if log_time_ns < next => {}
@@ -219,6 +223,25 @@ impl Recorder {
             }
         }
         Ok(())
+    }
+
+    /// Whether a message on `topic` at log time `log_time_ns` keeps the
+    /// topic's rate ([`Topic::period_ns`]): always for a topic without a
+    /// period and for a topic's first message; otherwise when
+    /// `log_time_ns` falls in another period (`log_time_ns / period`) than
+    /// the last message written on it. Aligned to the periods of log time
+    /// rather than to the last message, so a writer that records a sample
+    /// every 1 ms writes `/scene` exactly every 20th sample, and one whose
+    /// samples come irregularly (a daemon dropping records) still averages
+    /// one per period. Writers check it; [`Recorder::write`] writes
+    /// whatever it is given.
+    #[must_use]
+    pub fn is_due(&self, topic: Topic, log_time_ns: u64) -> bool {
+        let period = topic.period_ns();
+        match self.last_log_time_ns[topic.index()] {
+            Some(last) if period > 0 => last / period != log_time_ns / period,
+            _ => true,
+        }
     }
 
     /// Writes an MCAP metadata record `name` with string entries (e.g. the
