@@ -13,10 +13,13 @@ EXPECT.json:
   metadata     {name: {key: value}} (complete files)
   check_pose   compare /tf with /task by SPEC section 1 (same count), and
                /tcp with /task by SPEC section 7 (tool length tool_length)
+  published    {topic: path}: a published JSON Schema (Foxglove's, vendored in
+               tests/foxglove/) that every message of the topic must also
+               satisfy, beside the schema its channel registers
 
 Prints a JSON report: counts per topic, messages validated against their
-channel's JSON Schema, fields that were null, and the error that ended a
-truncated file. Exits non-zero on the first failed check.
+channel's JSON Schema and against a published schema, fields that were null,
+and the error that ended a truncated file. Exits non-zero on the first failed check.
 """
 
 import json
@@ -28,8 +31,10 @@ from mcap.reader import NonSeekingReader, make_reader
 
 # The field types Foxglove's JSON Schema parser accepts for plain fields
 # (@foxglove/mcap-support parseJsonSchema): anything else, a missing "type"
-# (e.g. a "$ref") or a list of types, makes it reject the channel.
-FOXGLOVE_TYPES = {"boolean", "string", "number", "integer", "object"}
+# (e.g. a "$ref") or a list of types, makes it reject the channel. An array's
+# items are one of the scalar types or an object (no arrays of arrays).
+SCALAR_TYPES = {"boolean", "string", "number", "integer"}
+FOXGLOVE_TYPES = SCALAR_TYPES | {"object", "array"}
 
 
 def check_foxglove_schema(schema, where):
@@ -41,6 +46,13 @@ def check_foxglove_schema(schema, where):
         assert "description" in field, f"{path}: no description (units)"
         if kind == "object":
             check_foxglove_schema(field, path)
+        elif kind == "array":
+            items = field.get("items")
+            assert isinstance(items, dict), f"{path}: items {items!r}"
+            if items.get("type") == "object":
+                check_foxglove_schema(items, f"{path}[]")
+            else:
+                assert items.get("type") in SCALAR_TYPES, f"{path}[]: type {items.get('type')!r}"
     assert sorted(schema["required"]) == sorted(schema["properties"]), f"{where}: optional fields"
 
 
@@ -52,6 +64,8 @@ def nulls_to_zero(value, counter):
         return 0.0
     if isinstance(value, dict):
         return {k: nulls_to_zero(v, counter) for k, v in value.items()}
+    if isinstance(value, list):
+        return [nulls_to_zero(v, counter) for v in value]
     return value
 
 
@@ -103,9 +117,15 @@ def main():
     with open(expect_path, encoding="utf-8") as f:
         expect = json.load(f)
     topics = expect["topics"]
-    report = {"counts": {}, "validated": 0, "nulls": 0, "error": None}
+    report = {"counts": {}, "validated": 0, "published_validated": 0, "nulls": 0, "error": None}
     seen = {topic: [] for topic in topics}
     validators = {}
+    published = {}
+    for topic, schema_path in expect.get("published", {}).items():
+        with open(schema_path, encoding="utf-8") as f:
+            schema_json = json.load(f)
+        jsonschema.Draft7Validator.check_schema(schema_json)
+        published[topic] = jsonschema.Draft7Validator(schema_json)
 
     with open(path, "rb") as f:
         if expect["complete"]:
@@ -147,6 +167,9 @@ def main():
                 counter = [0]
                 validators[channel.topic].validate(nulls_to_zero(data, counter))
                 report["validated"] += 1
+                if channel.topic in published:
+                    published[channel.topic].validate(data)
+                    report["published_validated"] += 1
                 report["nulls"] += counter[0]
                 seen[channel.topic].append((message.log_time, message.sequence, data))
         except Exception as e:  # noqa: BLE001

@@ -1,6 +1,7 @@
 //! MCAP recording: Rust write → Rust read, the same file through the
 //! independent Python `mcap` package (tests/read_mcap.py, with JSON Schema
-//! validation), files cut short by a killed writer or by truncation, and the
+//! validation, and `/scene` against Foxglove's published SceneUpdate
+//! schema), files cut short by a killed writer or by truncation, and the
 //! schemas against Foxglove's rules and its well-known FrameTransform.
 
 mod common;
@@ -17,8 +18,8 @@ use pm_core::tool::Tool;
 use pm_core::{JointVector, Params, TaskVector};
 use pm_sim::recording::{
     ContourSample, ControllerSample, EstimatesSample, ForceSample, FrameTransform, JointSample,
-    LoopSample, Message, Recorder, RecorderOptions, Recording, RecordingError, TaskSample,
-    TcpSample, Time, Topic, json_schema,
+    LoopSample, Message, Recorder, RecorderOptions, Recording, RecordingError, SceneUpdate,
+    TaskSample, TcpSample, Time, Topic, json_schema,
 };
 use serde_json::{Value, json};
 
@@ -34,6 +35,7 @@ struct Written {
     tcp: Vec<(u64, TcpSample)>,
     contour: Vec<(u64, ContourSample)>,
     estimates: Vec<(u64, EstimatesSample)>,
+    scene: Vec<(u64, SceneUpdate)>,
 }
 
 impl Written {
@@ -55,7 +57,11 @@ struct Step {
     tcp: TcpSample,
     contour: ContourSample,
     estimates: EstimatesSample,
+    scene: SceneUpdate,
 }
+
+/// Steps per `/scene` message: its period over the 1 ms step.
+const SCENE_STEPS: u64 = pm_sim::recording::SCENE_PERIOD_NS / 1_000_000;
 
 fn step(params: &Params, k: u64) -> Step {
     let t = k as f64 * 1e-3;
@@ -124,11 +130,13 @@ fn step(params: &Params, k: u64) -> Step {
             t,
             &pm_core::regressor::StructuredVector::from_fn(|j, _| (j + 1) as f64 * (1.0 + 0.1 * s)),
         ),
+        scene: SceneUpdate::mechanism(Time::from_nanos(log_time), params, &Tool::default(), &x)
+            .expect("reachable pose"),
     }
 }
 
 /// Steps `range` of [`step`], per channel (`/controller` and `/estimates`
-/// every 10th step).
+/// every 10th step, `/scene` every [`SCENE_STEPS`]th).
 fn generate(range: core::ops::Range<u64>) -> Written {
     let params = Params::paper();
     let mut written = Written::default();
@@ -138,6 +146,9 @@ fn generate(range: core::ops::Range<u64>) -> Written {
         if k % 10 == 0 {
             written.controller.push((t, s.controller));
             written.estimates.push((t, s.estimates));
+        }
+        if k % SCENE_STEPS == 0 {
+            written.scene.push((t, s.scene));
         }
         written.task.push((t, s.task));
         written.joints.push((t, s.joints));
@@ -151,7 +162,9 @@ fn generate(range: core::ops::Range<u64>) -> Written {
 }
 
 /// Writes the steps of `written` (generated from step 0) through `recorder`
-/// in time order, calling `after_step` with the step number after each.
+/// in time order, calling `after_step` with the step number after each;
+/// `/scene` when [`Recorder::is_due`] says so, which must be every
+/// [`SCENE_STEPS`]th step.
 fn write_steps(
     recorder: &mut Recorder,
     written: &Written,
@@ -174,6 +187,12 @@ fn write_steps(
         recorder.write(*t, &written.tf[k].1).expect("write");
         recorder.write(*t, &written.tcp[k].1).expect("write");
         recorder.write(*t, &written.contour[k].1).expect("write");
+        let due = recorder.is_due(Topic::Scene, *t);
+        assert_eq!(due, k as u64 % SCENE_STEPS == 0, "step {k}");
+        if due {
+            let scene = &written.scene[k / SCENE_STEPS as usize].1;
+            recorder.write(*t, scene).expect("write");
+        }
         after_step(recorder, k);
     }
 }
@@ -198,6 +217,7 @@ fn assert_recording_equals(recording: &Recording, written: &Written) {
     assert_eq!(recording.tcp, Written::messages(&written.tcp));
     assert_eq!(recording.contour, Written::messages(&written.contour));
     assert_eq!(recording.estimates, Written::messages(&written.estimates));
+    assert_eq!(recording.scene, Written::messages(&written.scene));
 }
 
 #[test]
@@ -229,7 +249,8 @@ fn rust_round_trip_keeps_every_value() {
             "{topic:?}"
         );
     }
-    assert_eq!(summary.messages, 2000 * 7 + 2 * 200);
+    assert_eq!(recording.scene.len(), 100);
+    assert_eq!(summary.messages, 2000 * 7 + 2 * 200 + 100);
     assert!(summary.chunks > 3, "{summary:?}");
     assert_eq!(summary.metadata, 1);
 }
@@ -288,6 +309,7 @@ fn read_with_python(
             &written.estimates,
             counts(Topic::Estimates, written.estimates.len()),
         ),
+        topic_expectation(&written.scene, counts(Topic::Scene, written.scene.len())),
     ]
     .into_iter()
     .collect();
@@ -297,6 +319,7 @@ fn read_with_python(
         "metadata": expect.metadata,
         "check_pose": expect.check_pose,
         "tool_length": Tool::default().length(),
+        "published": {"/scene": foxglove_scene_schema()},
     });
     let expect_path = file.with_extension("expect.json");
     std::fs::write(&expect_path, serde_json::to_vec(&expect).expect("json")).expect("write");
@@ -316,6 +339,11 @@ fn read_with_python(
     let report: Value = serde_json::from_slice(&out.stdout).expect("report");
     println!("python report: {report}");
     report
+}
+
+/// Foxglove's published SceneUpdate JSON Schema, vendored (MIT).
+fn foxglove_scene_schema() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/foxglove/SceneUpdate.json")
 }
 
 /// Expectations for a file cut short.
@@ -342,7 +370,8 @@ fn python_mcap_reads_and_validates_the_file() {
         check_pose: true,
     };
     let report = read_with_python(&path, &written, |_, n| n, &expect);
-    assert_eq!(report["validated"], json!(1500 * 7 + 2 * 150));
+    assert_eq!(report["validated"], json!(1500 * 7 + 2 * 150 + 75));
+    assert_eq!(report["published_validated"], json!(75));
     assert_eq!(report["nulls"], json!(0));
     assert_eq!(report["counts"]["/controller"], json!(150));
 }
@@ -483,6 +512,7 @@ fn killed_writer_leaves_a_file_readable_to_its_last_chunk() {
         &generate(0..350),
         |topic, _| match topic {
             Topic::Controller | Topic::Estimates => 30,
+            Topic::Scene => 15,
             _ => 300,
         },
         &TRUNCATED,
@@ -543,6 +573,10 @@ fn truncated_copies_yield_every_complete_chunk() {
         );
         assert_eq!(salvaged.recording.controller.len(), steps.div_ceil(10));
         assert_eq!(salvaged.recording.estimates.len(), steps.div_ceil(10));
+        assert_eq!(
+            salvaged.recording.scene.len(),
+            steps.div_ceil(SCENE_STEPS as usize)
+        );
     }
 
     // The same for Python at a cut in the middle of the sixth data chunk.
@@ -553,12 +587,10 @@ fn truncated_copies_yield_every_complete_chunk() {
     let report = read_with_python(
         &truncated,
         &written,
-        |topic, _| {
-            if matches!(topic, Topic::Controller | Topic::Estimates) {
-                steps / 10
-            } else {
-                steps
-            }
+        |topic, _| match topic {
+            Topic::Controller | Topic::Estimates => steps / 10,
+            Topic::Scene => steps / SCENE_STEPS as usize,
+            _ => steps,
         },
         &TRUNCATED,
     );
