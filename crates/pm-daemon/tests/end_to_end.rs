@@ -27,7 +27,7 @@ use common::{daemon, daemon_metadata, daemon_with_pipes, dir_with_config, unique
 use pm_core::Params;
 use pm_core::control::hybrid::HybridMode;
 use pm_sim::metrics::Metrics;
-use pm_sim::recording::Recording;
+use pm_sim::recording::{Recording, SCENE_PERIOD_NS, Time};
 use pm_sim::scenario::{ControllerKind, GainSet, Preset, paper_scenario, run};
 
 const DURATION: f64 = 2.0;
@@ -132,6 +132,42 @@ fn assert_recorded_metrics(recording: &Recording, rms: &[f64; 4]) {
     }
 }
 
+/// `/scene` comes once per [`SCENE_PERIOD_NS`] of trajectory time (the
+/// first controller step of each 20 ms), stamped with its cycle's time, and
+/// draws the limbs of the controller's pose estimate: as long as the
+/// measured lengths of that cycle, to forward kinematics' convergence.
+fn assert_scene(recording: &Recording) {
+    let slots: std::collections::BTreeSet<u64> = recording
+        .task
+        .iter()
+        .map(|s| Time::from_secs_f64(s.t).as_nanos() / SCENE_PERIOD_NS)
+        .collect();
+    assert_eq!(recording.scene.len(), slots.len());
+    let mut worst: f64 = 0.0;
+    for scene in &recording.scene {
+        let stamp = &scene.entities[0].timestamp;
+        let joints = recording
+            .joints
+            .iter()
+            .find(|j| Time::from_secs_f64(j.t) == *stamp)
+            .expect("the scene's cycle has /joints");
+        let limbs = scene.entities.iter().filter(|e| e.id.starts_with("limb"));
+        for (limb, d) in limbs.zip([joints.d1, joints.d2, joints.d3, joints.d4]) {
+            let [b, a] = [&limb.lines[0].points[0], &limb.lines[0].points[1]];
+            let drawn = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2) + (a.z - b.z).powi(2)).sqrt();
+            worst = worst.max((drawn - d).abs());
+        }
+    }
+    println!(
+        "/scene: {} scenes, drawn limbs within {worst:.1e} m of /joints",
+        recording.scene.len()
+    );
+    assert!(
+        worst < 1e-9,
+        "drawn limbs {worst} m from the measured lengths"
+    );
+}
+
 #[test]
 fn lockstep_run_across_processes_equals_the_simulator() {
     let run = run_daemon("e2e-lockstep", "lockstep = true\n");
@@ -140,6 +176,7 @@ fn lockstep_run_across_processes_equals_the_simulator() {
     let (running, rms) = joint_errors(&run.recording);
     assert_equal_samples(&running, &sim);
     assert_recorded_metrics(&run.recording, &rms);
+    assert_scene(&run.recording);
 }
 
 #[test]

@@ -147,7 +147,7 @@ fn generate(range: core::ops::Range<u64>) -> Written {
             written.controller.push((t, s.controller));
             written.estimates.push((t, s.estimates));
         }
-        if k % SCENE_STEPS == 0 {
+        if k.is_multiple_of(SCENE_STEPS) {
             written.scene.push((t, s.scene));
         }
         written.task.push((t, s.task));
@@ -188,7 +188,7 @@ fn write_steps(
         recorder.write(*t, &written.tcp[k].1).expect("write");
         recorder.write(*t, &written.contour[k].1).expect("write");
         let due = recorder.is_due(Topic::Scene, *t);
-        assert_eq!(due, k as u64 % SCENE_STEPS == 0, "step {k}");
+        assert_eq!(due, (k as u64).is_multiple_of(SCENE_STEPS), "step {k}");
         if due {
             let scene = &written.scene[k / SCENE_STEPS as usize].1;
             recorder.write(*t, scene).expect("write");

@@ -102,13 +102,11 @@ impl SceneUpdate {
             ..entity("platform", PLATFORM_FRAME, false)
         };
         let mut entities = Vec::with_capacity(3 + LIMBS);
-        for i in 0..LIMBS {
-            let b = &params.base_points()[i];
-            base.spheres.push(joint(b, LIMB_COLORS[i]));
-            base.texts.push(label(b, i));
-            platform
-                .spheres
-                .push(joint(&params.platform_points()[i], LIMB_COLORS[i]));
+        let joints = params.base_points().iter().zip(params.platform_points());
+        for (i, ((b, a), colour)) in joints.zip(LIMB_COLORS).enumerate() {
+            base.spheres.push(joint(b, colour));
+            base.texts.push(label(b, i + 1, colour));
+            platform.spheres.push(joint(a, colour));
         }
         entities.push(base);
         entities.push(platform);
@@ -117,7 +115,7 @@ impl SceneUpdate {
             arrows: vec![tool_arrow(tool)],
             ..entity("tool", PLATFORM_FRAME, false)
         });
-        for i in 0..LIMBS {
+        for (i, (colour, kind)) in LIMB_COLORS.into_iter().zip(LIMB_KINDS).enumerate() {
             let (b, a) = joint_points(&limbs, i);
             entities.push(SceneEntity {
                 metadata: vec![
@@ -127,7 +125,7 @@ impl SceneUpdate {
                     },
                     KeyValuePair {
                         key: "joints".into(),
-                        value: LIMB_KINDS[i].into(),
+                        value: kind.into(),
                     },
                 ],
                 lines: vec![LinePrimitive {
@@ -136,7 +134,7 @@ impl SceneUpdate {
                     thickness: LIMB_THICKNESS,
                     scale_invariant: false,
                     points: vec![point(&b), point(&a)],
-                    color: rgb(LIMB_COLORS[i]),
+                    color: rgb(colour),
                     colors: Vec::new(),
                     indices: Vec::new(),
                 }],
@@ -234,16 +232,16 @@ fn joint(centre: &Vec3, color: u32) -> SpherePrimitive {
     }
 }
 
-/// Limb `i`'s number beside its base joint `b`, outwards.
-fn label(b: &Vec3, i: usize) -> TextPrimitive {
+/// Limb `number`'s label beside its base joint `b`, outwards.
+fn label(b: &Vec3, number: usize, color: u32) -> TextPrimitive {
     let outwards = b.try_normalize(0.0).unwrap_or_else(Vec3::zeros);
     TextPrimitive {
         pose: at(&(b + outwards * LABEL_OFFSET)),
         billboard: true,
         font_size: LABEL_SIZE,
         scale_invariant: true,
-        color: rgb(LIMB_COLORS[i]),
-        text: (i + 1).to_string(),
+        color: rgb(color),
+        text: number.to_string(),
     }
 }
 

@@ -4,7 +4,7 @@
 //!
 //! All scalar fields are named (no arrays: Foxglove's plot panel draws arrays
 //! poorly), SI units, frames as in SPEC §1–2. The one exception is `/scene`
-//! ([`SceneUpdate`](super::SceneUpdate), Foxglove's well-known
+//! ([`SceneUpdate`], Foxglove's well-known
 //! `foxglove.SceneUpdate`), whose lists of entities, primitives and points
 //! are arrays by Foxglove's definition: it is for the 3D panel, not for
 //! plots.
@@ -30,8 +30,9 @@ pub const BASE_FRAME: &str = "base";
 /// Name of the moving platform's frame `A-uvw` in [`FrameTransform`]s (SPEC §1).
 pub const PLATFORM_FRAME: &str = "platform";
 /// Period of `/scene` (ns): 20 ms, 50 Hz, one scene every 20th sample at
-/// the paper's 1 ms. The 3D panel needs no more, and a scene message is
-/// about 40 times a `/task` message.
+/// the paper's 1 ms. The 3D panel needs no more, and a scene message
+/// (about 7 kB of JSON) is 20 times a `/task` message: at 50 Hz it adds
+/// 2.5 % to a recording (1.1 MB per minute, docs/foxglove.md).
 pub const SCENE_PERIOD_NS: u64 = 20_000_000;
 
 /// The channels of a recording, one per message type.
@@ -233,7 +234,9 @@ impl<T: DeserializeOwned> ReadField for Vec<T> {
 }
 
 /// The `deserialize_with` of every message field.
-pub(crate) fn read_field<'de, D: Deserializer<'de>, T: ReadField>(deserializer: D) -> Result<T, D::Error> {
+pub(crate) fn read_field<'de, D: Deserializer<'de>, T: ReadField>(
+    deserializer: D,
+) -> Result<T, D::Error> {
     T::read(deserializer)
 }
 

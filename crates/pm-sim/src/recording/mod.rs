@@ -60,6 +60,6 @@ pub use messages::{
     ReferenceRejectionSample, SCENE_PERIOD_NS, TaskSample, TcpSample, Time, Topic, Vector3,
     json_schema,
 };
-pub use scene::SceneUpdate;
 pub use reader::{MetadataRecord, Recording, Salvaged};
 pub use recorder::{Compression, FileSummary, Recorder, RecorderOptions};
+pub use scene::SceneUpdate;

@@ -13,8 +13,8 @@ use super::messages::{
     ContourSample, ControllerSample, EstimatesSample, ForceSample, FrameTransform, JointSample,
     LoopSample, ParameterSample, ReferenceRejectionSample, TaskSample, TcpSample, Topic,
 };
-use super::scene::SceneUpdate;
 use super::recorder::{MESSAGE_ENCODING, SCHEMA_ENCODING};
+use super::scene::SceneUpdate;
 
 /// One MCAP metadata record.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]

@@ -7,7 +7,7 @@
 //! Unlike the other channels these messages hold arrays (of entities, of
 //! primitives, of points): that is Foxglove's definition, and the 3D panel
 //! reads them, not the plot panel. What the recordings draw with them is
-//! [`SceneUpdate::mechanism`](super::mechanism).
+//! [`SceneUpdate::mechanism`] (module [`mechanism`](super::mechanism)).
 //!
 //! Two spellings differ from Rust's: the field `type` of
 //! [`LinePrimitive`] and [`SceneEntityDeletion`] is `r#type` here, and
@@ -16,7 +16,9 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Deserializer, Serialize};
 
-use super::messages::{Message, Quaternion, ReadField, Time, Topic, Vector3, json_struct, read_field};
+use super::messages::{
+    Message, Quaternion, ReadField, Time, Topic, Vector3, json_struct, read_field,
+};
 
 json_struct! {
     /// `/scene` (`foxglove.SceneUpdate`, Foxglove's well-known schema): an
