@@ -29,6 +29,12 @@
 //! metrics, stops the child and exits 0. The configuration is in
 //! [`config`]; iceoryx2 is pinned to 0.9 because 0.10 allocates on every
 //! publish.
+//!
+//! `pm-daemon monitor --foxglove 127.0.0.1:8765` (module `live_view`, in the
+//! default cargo feature `foxglove`) is a separate monitor process that
+//! serves the daemon's cycle frames to Foxglove over WebSocket with the
+//! recording's topics and schemas; the daemon's own process opens no
+//! network socket.
 #![deny(missing_docs)]
 
 pub mod alloc_count;
@@ -37,6 +43,8 @@ pub mod config;
 pub mod daemon;
 pub mod emulator;
 pub mod frames;
+#[cfg(feature = "foxglove")]
+pub mod live_view;
 pub mod process;
 pub mod realtime;
 pub mod record;

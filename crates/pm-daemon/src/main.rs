@@ -6,12 +6,14 @@
 //! cargo run --release -p pm-daemon -- --rate 10000 --duration 2 --out run.mcap
 //! cargo run --release -p pm-daemon -- --config daemon.toml --drives external
 //! cargo run --release -p pm-daemon -- emulator --prefix lab    # drives for an external daemon
+//! cargo run --release -p pm-daemon -- monitor --foxglove 127.0.0.1:8765 --prefix lab  # live view
 //! ```
 //!
 //! Exit codes: 0 the run completed (or was stopped by SIGINT/SIGTERM);
 //! 2 bad configuration or arguments; 3 safe stop (watchdog, rejected frames,
 //! drives stopped); 4 fault; 5 start-up failure (services, a daemon already
-//! running under the prefix, no drives, recording file).
+//! running under the prefix, no drives, recording file; for `monitor`: the
+//! WebSocket server, the services, no daemon within `--wait`).
 
 use clap::{Args, Parser, Subcommand};
 use core::sync::atomic::{AtomicBool, Ordering};
@@ -64,6 +66,34 @@ struct Cli {
 enum Sub {
     /// Play the four drives with the pm-sim plant in real time.
     Emulator(EmulatorArgs),
+    /// Serve a running daemon's services live to Foxglove (WebSocket), as a
+    /// separate monitor process.
+    #[cfg(feature = "foxglove")]
+    Monitor(MonitorArgs),
+}
+
+#[cfg(feature = "foxglove")]
+#[derive(Args)]
+struct MonitorArgs {
+    /// Address of the Foxglove WebSocket server (`host:port`; loopback by
+    /// default, e.g. 0.0.0.0:8765 opens it to the network; port 0: any free one).
+    #[arg(long, value_name = "HOST:PORT", default_value = "127.0.0.1:8765")]
+    foxglove: std::net::SocketAddr,
+    /// Service prefix of the daemon.
+    #[arg(long, default_value = "default")]
+    prefix: String,
+    /// iceoryx2 domain of the daemon.
+    #[arg(long)]
+    domain: Option<String>,
+    /// The daemon's TOML configuration, for its `[tool]` (the tip /tcp follows).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Cycles sent per second of trajectory time (Hz); every cycle is read.
+    #[arg(long, default_value_t = pm_daemon::live_view::DEFAULT_SEND_RATE_HZ)]
+    send_rate: f64,
+    /// How long to wait for the daemon to appear (s).
+    #[arg(long, default_value_t = 60.0)]
+    wait: f64,
 }
 
 #[derive(Args)]
@@ -250,6 +280,79 @@ fn emulator(args: &EmulatorArgs) -> ExitCode {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
             say_err!("pm-daemon emulator: {e}");
+            ExitCode::from(EXIT_STARTUP)
+        }
+    }
+}
+
+#[cfg(feature = "foxglove")]
+fn monitor(args: &MonitorArgs) -> ExitCode {
+    use pm_daemon::live_view::{MonitorConfig, MonitorEnd, run_monitor};
+    if !pm_daemon::config::valid_prefix(&args.prefix) {
+        say_err!(
+            "pm-daemon monitor: --prefix {:?} is not a valid prefix",
+            args.prefix
+        );
+        return ExitCode::from(EXIT_CONFIG);
+    }
+    if let Some(d) = &args.domain
+        && !(pm_daemon::config::valid_prefix(d) && d.len() <= 32)
+    {
+        say_err!("pm-daemon monitor: --domain {d:?} is not a valid domain");
+        return ExitCode::from(EXIT_CONFIG);
+    }
+    if !(args.send_rate.is_finite() && args.send_rate > 0.0) {
+        say_err!(
+            "pm-daemon monitor: --send-rate {} must be a positive rate (Hz)",
+            args.send_rate
+        );
+        return ExitCode::from(EXIT_CONFIG);
+    }
+    let tool = match args
+        .config
+        .as_ref()
+        .map_or_else(|| Ok(Config::default()), |p| Config::load(p))
+        .and_then(|c| c.tool())
+    {
+        Ok(t) => t,
+        Err(e) => {
+            say_err!("pm-daemon monitor: {e}");
+            return ExitCode::from(EXIT_CONFIG);
+        }
+    };
+    let config = MonitorConfig {
+        prefix: args.prefix.clone(),
+        domain: args.domain.clone(),
+        host: args.foxglove.ip().to_string(),
+        port: args.foxglove.port(),
+        send_rate_hz: args.send_rate,
+        tool,
+        wait_s: args.wait,
+    };
+    let stop = install_signal_handler();
+    let listening = |port: u16| {
+        say!(
+            "pm-daemon monitor: serving pm/{}/ to Foxglove on ws://{}:{port} at {} Hz",
+            config.prefix,
+            args.foxglove.ip(),
+            config.send_rate_hz
+        );
+    };
+    match run_monitor(&config, &stop, listening) {
+        Ok(o) => {
+            let why = match o.end {
+                MonitorEnd::DaemonEnded => "the daemon ended",
+                _ => "stopped",
+            };
+            say!(
+                "pm-daemon monitor: {why}; {} cycle frames read, {} sent",
+                o.frames,
+                o.sent
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            say_err!("pm-daemon monitor: {e}");
             ExitCode::from(EXIT_STARTUP)
         }
     }
@@ -572,6 +675,8 @@ fn main() -> ExitCode {
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     match &cli.command {
         Some(Sub::Emulator(args)) => emulator(args),
+        #[cfg(feature = "foxglove")]
+        Some(Sub::Monitor(args)) => monitor(args),
         None => daemon(&cli.run),
     }
 }

@@ -391,6 +391,12 @@ pub struct MonitorPorts {
     pub status: Sub<DaemonStatus>,
     /// The daemon's cycle frames.
     pub cycle: Sub<CycleFrame>,
+    /// The cycle service, to see whether its publisher (the daemon) is there.
+    cycle_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        Ipc,
+        CycleFrame,
+        (),
+    >,
 }
 
 impl MonitorPorts {
@@ -408,7 +414,20 @@ impl MonitorPorts {
             command: subscriber(&command, prefix, "command")?,
             status: subscriber(&status, prefix, "status")?,
             cycle: subscriber(&cycle, prefix, "cycle")?,
+            cycle_service: cycle,
         })
+    }
+
+    /// Whether a daemon publishes `pm/<prefix>/cycle` now (the service's
+    /// publisher count, read from shared memory: it connects nothing). A
+    /// daemon killed with `kill -9` still counts until a node's creation
+    /// removes its resources ([`create_node`]).
+    #[must_use]
+    pub fn daemon_publishing(&self) -> bool {
+        self.cycle_service
+            .dynamic_config()
+            .number_of_publishers()
+            > 0
     }
 }
 

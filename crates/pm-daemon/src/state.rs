@@ -84,6 +84,20 @@ impl State {
     pub const fn stopped(self) -> bool {
         matches!(self, Self::SafeStop | Self::Fault)
     }
+
+    /// The state of a wire value (`state as u32`, as in
+    /// [`crate::frames::DaemonStatus::state`]); `None` for an unknown one.
+    #[must_use]
+    pub const fn from_wire(value: u32) -> Option<Self> {
+        match value {
+            0 => Some(Self::Init),
+            1 => Some(Self::Ready),
+            2 => Some(Self::Running),
+            3 => Some(Self::SafeStop),
+            4 => Some(Self::Fault),
+            _ => None,
+        }
+    }
 }
 
 impl fmt::Display for State {
@@ -236,6 +250,20 @@ impl StateMachine {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wire_values_read_back() {
+        for s in [
+            State::Init,
+            State::Ready,
+            State::Running,
+            State::SafeStop,
+            State::Fault,
+        ] {
+            assert_eq!(State::from_wire(s as u32), Some(s));
+        }
+        assert_eq!(State::from_wire(5), None);
+    }
 
     #[test]
     fn the_normal_path_and_latching() {

@@ -51,4 +51,6 @@ pub use messages::{
     ReferenceRejectionSample, TaskSample, TcpSample, Time, Topic, Vector3, json_schema,
 };
 pub use reader::{MetadataRecord, Recording, Salvaged};
-pub use recorder::{Compression, FileSummary, Recorder, RecorderOptions};
+pub use recorder::{
+    Compression, FileSummary, MESSAGE_ENCODING, Recorder, RecorderOptions, SCHEMA_ENCODING,
+};

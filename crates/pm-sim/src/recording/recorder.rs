@@ -10,10 +10,10 @@ use mcap::{WriteOptions, Writer};
 use super::error::RecordingError;
 use super::messages::{Message, Topic};
 
-/// MCAP message encoding of every channel.
-pub(crate) const MESSAGE_ENCODING: &str = "json";
-/// MCAP schema encoding of every channel.
-pub(crate) const SCHEMA_ENCODING: &str = "jsonschema";
+/// MCAP message encoding of every channel (and of pm-daemon's live view).
+pub const MESSAGE_ENCODING: &str = "json";
+/// MCAP schema encoding of every channel (and of pm-daemon's live view).
+pub const SCHEMA_ENCODING: &str = "jsonschema";
 
 /// Compression of the MCAP chunks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]

@@ -1,0 +1,94 @@
+"""A Foxglove WebSocket client for crates/pm-daemon/tests/foxglove_live.rs, written from
+the protocol's specification (foxglove/ws-protocol, as the Foxglove SDK's server speaks
+it), independent of the SDK.
+
+Usage: python foxglove_client.py ws://127.0.0.1:PORT N
+
+Connects requesting the SDK's subprotocol `foxglove.sdk.v1` (inline schemas), reads
+`serverInfo` and the `advertise` messages until /joints, /task and /forces are
+advertised, checks their encodings and schema names against the recording's, subscribes
+to /joints and decodes N binary `messageData` frames (opcode 0x01, u32 subscription id,
+u64 log time, little-endian, then the JSON payload): each is validated against the
+advertised JSON schema, its limb lengths lie within the stroke (0.45–1.05 m), and its
+times (log time and `t`) strictly increase. Prints a JSON report last; exits non-zero on
+the first failed check.
+"""
+
+import asyncio
+import json
+import struct
+import sys
+
+import jsonschema
+import websockets
+
+SUBPROTOCOL = "foxglove.sdk.v1"
+EXPECTED = {"/joints": "pm.Joints", "/task": "pm.Task", "/forces": "pm.Forces"}
+STROKE = (0.45, 1.05)
+TIMEOUT = 60.0
+
+
+def fail(why: str) -> None:
+    print(json.dumps({"error": why}))
+    sys.exit(1)
+
+
+async def run(url: str, count: int) -> dict:
+    async with websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None) as ws:
+        if ws.subprotocol != SUBPROTOCOL:
+            fail(f"negotiated {ws.subprotocol!r}")
+        info = json.loads(await asyncio.wait_for(ws.recv(), TIMEOUT))
+        if info.get("op") != "serverInfo":
+            fail(f"first message {info!r}")
+        channels: dict[str, dict] = {}
+        while not all(t in channels for t in EXPECTED):
+            msg = await asyncio.wait_for(ws.recv(), TIMEOUT)
+            if isinstance(msg, str):
+                m = json.loads(msg)
+                if m.get("op") == "advertise":
+                    for c in m["channels"]:
+                        channels[c["topic"]] = c
+        for topic, schema_name in EXPECTED.items():
+            c = channels[topic]
+            got = (c["encoding"], c["schemaEncoding"], c["schemaName"])
+            if got != ("json", "jsonschema", schema_name):
+                fail(f"{topic} advertised as {got}")
+        joints = channels["/joints"]
+        schema = json.loads(joints["schema"])
+        jsonschema.Draft7Validator.check_schema(schema)
+        validator = jsonschema.Draft7Validator(schema)
+        sub_id = 7
+        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": sub_id, "channelId": joints["id"]}]}))
+        received = []
+        while len(received) < count:
+            msg = await asyncio.wait_for(ws.recv(), TIMEOUT)
+            if isinstance(msg, str) or msg[0] != 0x01:
+                continue
+            sid, log_time = struct.unpack_from("<IQ", msg, 1)
+            if sid != sub_id:
+                fail(f"subscription id {sid}, expected {sub_id}")
+            data = json.loads(msg[13:])
+            validator.validate(data)
+            for i in range(1, 5):
+                d = data[f"d{i}"]
+                if not STROKE[0] <= d <= STROKE[1]:
+                    fail(f"d{i} = {d} m outside the stroke at t = {data['t']}")
+            received.append((log_time, data["t"]))
+        for (a, ta), (b, tb) in zip(received, received[1:]):
+            if not (b > a and tb > ta):
+                fail(f"times do not increase: {(a, ta)} then {(b, tb)}")
+        return {
+            "subprotocol": ws.subprotocol,
+            "advertised": sorted(channels),
+            "joints": len(received),
+            "t": [received[0][1], received[-1][1]],
+        }
+
+
+def main() -> None:
+    url, count = sys.argv[1], int(sys.argv[2])
+    print(json.dumps(asyncio.run(run(url, count))))
+
+
+if __name__ == "__main__":
+    main()
