@@ -434,7 +434,8 @@ fn serve(
             if frame.t + 1e-6 < next_t {
                 continue;
             }
-            if let Some(m) = cycle_messages(&frame, &config.tool, nominal_period_ns, status.overruns)
+            if let Some(m) =
+                cycle_messages(&frame, &config.tool, nominal_period_ns, status.overruns)
             {
                 channels.send(&m)?;
                 outcome.sent += 1;

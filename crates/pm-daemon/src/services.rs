@@ -392,11 +392,8 @@ pub struct MonitorPorts {
     /// The daemon's cycle frames.
     pub cycle: Sub<CycleFrame>,
     /// The cycle service, to see whether its publisher (the daemon) is there.
-    cycle_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-        Ipc,
-        CycleFrame,
-        (),
-    >,
+    cycle_service:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, CycleFrame, ()>,
 }
 
 impl MonitorPorts {
@@ -424,10 +421,7 @@ impl MonitorPorts {
     /// removes its resources ([`create_node`]).
     #[must_use]
     pub fn daemon_publishing(&self) -> bool {
-        self.cycle_service
-            .dynamic_config()
-            .number_of_publishers()
-            > 0
+        self.cycle_service.dynamic_config().number_of_publishers() > 0
     }
 }
 
