@@ -61,5 +61,7 @@ pub use messages::{
     json_schema,
 };
 pub use reader::{MetadataRecord, Recording, Salvaged};
-pub use recorder::{Compression, FileSummary, Recorder, RecorderOptions};
+pub use recorder::{
+    Compression, FileSummary, MESSAGE_ENCODING, Recorder, RecorderOptions, SCHEMA_ENCODING,
+};
 pub use scene::SceneUpdate;
