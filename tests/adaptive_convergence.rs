@@ -125,7 +125,7 @@ fn track(preset: PresetName, gain_factor: Real, duration: Real) -> Track {
             assert!(theta.iter().all(|v| v.is_finite()), "t = {}", s.t);
             assert!(physical(&theta), "t = {}: {theta:?}", s.t);
             physical_samples += 1;
-            if (s.t * 1e3).round() as u64 % 1000 == 0 {
+            if ((s.t * 1e3).round() as u64).is_multiple_of(1000) {
                 estimates.push((s.t, base.base_values(theta.as_slice())));
             }
         },
