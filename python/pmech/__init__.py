@@ -121,6 +121,7 @@ from pmech._native import (
     sweep_to_csv,
     task_force,
     task_from_rotation_height,
+    wire_layouts,
 )
 from pmech.calibration import Calibration, calibrate
 from pmech.identification import IdentificationResult, base_parameters, identify
@@ -218,4 +219,5 @@ __all__ = [
     "sweep_to_csv",
     "task_force",
     "task_from_rotation_height",
+    "wire_layouts",
 ]

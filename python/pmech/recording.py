@@ -100,7 +100,7 @@ class Recording:
     phase: NDArray[np.float64] | None
     contour: NDArray[np.float64] | None
     deviation: NDArray[np.float64] | None
-    estimates: NDArray[np.float64] | None = None
+    estimates: NDArray[np.float64] | None
 
 
 def _leaves(value: Any) -> list[Any]:

@@ -189,7 +189,7 @@ def test_identify_errors(tmp_path):
         measured_force=np.zeros(n), friction_feed_forward=np.zeros((n, 4)), drive_lead=np.zeros((n, 4)),
         disturbance=np.zeros((n, 3)), metrics=None, stopped=None, tip=np.zeros((n, 3)),
         tip_d=np.zeros((n, 3)), tip_error=np.zeros(n), axis_error=np.zeros(n), phase_d=None,
-        phase=None, contour=None, deviation=None,
+        phase=None, contour=None, deviation=None, estimates=None,
     )
     with pytest.raises(ValueError, match="no limb rates"):
         pmech.identify(empty, measured_rates=True)
