@@ -57,7 +57,7 @@ use pm_core::tool::Tool;
 use pm_core::{JointVector, Params, Real, TaskVector};
 use pm_sim::recording::{
     EstimatesSample, ForceSample, FrameTransform, JointSample, LoopSample, MESSAGE_ENCODING,
-    SCENE_PERIOD_NS, SCHEMA_ENCODING, SceneUpdate, TaskSample, TcpSample, Time, Topic,
+    SCHEMA_ENCODING, SceneUpdate, TaskSample, TcpSample, Time, Topic,
 };
 use serde::Serialize;
 use std::sync::Arc;
@@ -288,7 +288,7 @@ struct Channels {
     tf: Arc<RawChannel>,
     looped: Arc<RawChannel>,
     scene: Arc<RawChannel>,
-    /// The `SCENE_PERIOD_NS` slot of the last `/scene` sent.
+    /// The `Topic::Scene.period_ns()` slot of the last `/scene` sent.
     scene_slot: Option<u64>,
     estimates: Option<Arc<RawChannel>>,
     buffer: Vec<u8>,
@@ -338,10 +338,12 @@ impl Channels {
             Self::log(b, &self.tf, ns, s);
         }
         Self::log(b, &self.looped, ns, &m.looped);
+        // The recorder's rate (`Recorder::is_due`): one per period slot.
+        let slot = ns / Topic::Scene.period_ns();
         if let Some(s) = &m.scene
-            && self.scene_slot != Some(ns / SCENE_PERIOD_NS)
+            && self.scene_slot != Some(slot)
         {
-            self.scene_slot = Some(ns / SCENE_PERIOD_NS);
+            self.scene_slot = Some(slot);
             Self::log(b, &self.scene, ns, s);
         }
         if let Some(s) = &m.estimates {

@@ -39,6 +39,42 @@ fn drain_all<T: Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
     }
 }
 
+/// What a monitor read during a run.
+struct Monitored {
+    frames: Vec<CycleFrame>,
+    commands: Vec<DriveCommand>,
+    statuses: Vec<DaemonStatus>,
+}
+
+/// A 1 s run of the daemon with `cfg`, recorded to `out`, its cycle,
+/// command and status services read every 10 ms by a monitor in this
+/// process until the daemon exits (with code 0).
+fn monitored_run(cfg: &std::path::Path, names: &common::Names, out: &std::path::Path) -> Monitored {
+    let (node, _) = create_node("test-monitor", Some(&names.domain)).unwrap();
+    let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
+    let mut daemon = daemon(cfg, names, out, &["--duration", "1.0"]);
+    let mut m = Monitored {
+        frames: Vec::new(),
+        commands: Vec::new(),
+        statuses: Vec::new(),
+    };
+    let until = Instant::now() + WAIT;
+    loop {
+        let exited = daemon
+            .wait_exit_timeout(Duration::from_millis(10))
+            .is_some();
+        assert!(Instant::now() < until, "the run did not end");
+        drain_all(&monitor.cycle, &mut m.frames);
+        drain_all(&monitor.command, &mut m.commands);
+        drain_all(&monitor.status, &mut m.statuses);
+        if exited {
+            break;
+        }
+    }
+    assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
+    m
+}
+
 /// Every cycle frame of a run, read every 10 ms: sequences increase by one
 /// (the 256-frame buffer covers the reader's gaps), and each frame's
 /// command is the command the drives received (an independent
@@ -47,26 +83,12 @@ fn drain_all<T: Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
 fn cycle_frames_number_every_cycle_and_match_the_commands() {
     let (dir, cfg) = dir_with_config(&format!("{BASE}[recording]\nenabled = false\n"));
     let names = unique("cycle");
-    let (node, _) = create_node("test-monitor", Some(&names.domain)).unwrap();
-    let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
     let out = dir.path().join("run.mcap");
-    let mut daemon = daemon(&cfg, &names, &out, &["--duration", "1.0"]);
-    let mut frames: Vec<CycleFrame> = Vec::new();
-    let mut commands: Vec<DriveCommand> = Vec::new();
-    let mut statuses: Vec<DaemonStatus> = Vec::new();
-    let until = Instant::now() + WAIT;
-    while daemon
-        .wait_exit_timeout(Duration::from_millis(10))
-        .is_none()
-    {
-        assert!(Instant::now() < until, "the run did not end");
-        drain_all(&monitor.cycle, &mut frames);
-        drain_all(&monitor.command, &mut commands);
-        drain_all(&monitor.status, &mut statuses);
-    }
-    drain_all(&monitor.cycle, &mut frames);
-    drain_all(&monitor.command, &mut commands);
-    assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
+    let Monitored {
+        frames,
+        commands,
+        statuses,
+    } = monitored_run(&cfg, &names, &out);
     assert!(frames.len() >= 200, "{} frames", frames.len());
     for w in frames.windows(2) {
         assert_eq!(w[1].sequence, w[0].sequence + 1, "{:?}", (w[0], w[1]));
@@ -131,21 +153,8 @@ fn cycle_frames_number_every_cycle_and_match_the_commands() {
 fn adaptive_estimates_reach_the_cycle_frames_and_the_recording() {
     let (dir, cfg) = dir_with_config(&format!("{BASE}[controller]\nkind = \"adaptive\"\n"));
     let names = unique("estimates");
-    let (node, _) = create_node("test-monitor", Some(&names.domain)).unwrap();
-    let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
     let out = dir.path().join("run.mcap");
-    let mut daemon = daemon(&cfg, &names, &out, &["--duration", "1.0"]);
-    let mut frames: Vec<CycleFrame> = Vec::new();
-    let until = Instant::now() + WAIT;
-    while daemon
-        .wait_exit_timeout(Duration::from_millis(10))
-        .is_none()
-    {
-        assert!(Instant::now() < until, "the run did not end");
-        drain_all(&monitor.cycle, &mut frames);
-    }
-    drain_all(&monitor.cycle, &mut frames);
-    assert_eq!(daemon.exit_code(), 0, "{}", daemon.output());
+    let frames = monitored_run(&cfg, &names, &out).frames;
     let recording = Recording::read(&out).expect("recording");
     let recorded: BTreeMap<u64, [f64; 34]> = recording
         .estimates
