@@ -3,6 +3,9 @@
 # Usage: bash scripts/check.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# A full check builds everything once: incremental caches would only add
+# gigabytes of target/ (and a clean CI clone never reuses them).
+export CARGO_INCREMENTAL=0
 
 echo "== Python environment (.venv)"
 bash scripts/venv.sh
