@@ -98,7 +98,9 @@ def test_the_official_client_reads_a_live_daemon(daemon_exe: Path, tmp_path: Pat
                 subs = {
                     "cycle": _subscriber(node, daemon.prefix, "cycle", ns["CycleFrame"], 0, 256),
                     "status": _subscriber(node, daemon.prefix, "status", ns["DaemonStatus"], 1, 16),
-                    "command": _subscriber(node, daemon.prefix, "command", ns["DriveCommand"], 0, 16),
+                    "command": _subscriber(
+                        node, daemon.prefix, "monitor/command", ns["DriveCommand"], 0, 16
+                    ),
                 }
             except Exception:  # noqa: BLE001 - not created yet: the daemon is starting
                 time.sleep(0.05)
@@ -129,5 +131,7 @@ def test_the_official_client_reads_a_live_daemon(daemon_exe: Path, tmp_path: Pat
     for f in matched:
         c = by_sequence[f.command_sequence]
         assert list(c.force) == list(f.command_force) and c.reply_to == f.feedback_sequence
-    # The status counts the cycles.
+    # The status counts the cycles; connecting mid-run cost the loop nothing (the relay's ports).
     assert status and max(s.cycles for s in status) >= cycle[-1].sequence - 256
+    assert status[-1].loop_allocations == 0, status[-1].loop_allocations
+    assert status[-1].relay_dropped == 0 and status[-1].steering_dropped == 0

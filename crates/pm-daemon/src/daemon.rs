@@ -37,19 +37,21 @@
 //! [`crate::alloc_count`]) or does I/O besides the shared-memory ports and
 //! the listener's socket: printing is the recording thread's job. Start-up
 //! (configure) and the hand-shake may allocate: that is where iceoryx2
-//! connects the ports. A peer that connects in the middle of a run (a new
-//! status monitor, a reference planner) makes iceoryx2 allocate once, on
-//! the connection update of the next send or receive.
+//! connects the ports. The loop owns only the drive-facing ports; monitors
+//! and steering clients talk to the relay thread ([`crate::relay`]), which
+//! hands their samples to the loop through lock-free queues, so a client
+//! that connects or leaves in the middle of a run costs the loop nothing.
 
 use crate::alloc_count::thread_allocations;
 use crate::clock::{monotonic_ns, wait_readable};
 use crate::config::{Config, SafeCommand, Start, TrajectorySource, Wait};
 use crate::frames::{
     CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, DriveMode, ENABLE_ALL, FrameError,
-    ParameterUpdate, ReferenceInput, Rejection, RejectionReason, Request, STATUS_BRAKED,
-    STATUS_FAULT, WIRE_VERSION, check_age, check_sequence,
+    Rejection, RejectionReason, STATUS_BRAKED, STATUS_FAULT, WIRE_VERSION, check_age,
+    check_sequence,
 };
 use crate::record::{CycleTiming, Record, RecordSender, SteeringEvent};
+use crate::relay::{CycleOut, LoopLink};
 use crate::services::{DaemonPorts, drain, send};
 use crate::state::{State, StateMachine, StopReason};
 use crate::stats::LoopStats;
@@ -131,6 +133,7 @@ pub struct Daemon<'a> {
     ts: Real,
     steps: u64,
     ports: DaemonPorts,
+    link: LoopLink,
     listener_fd: i32,
     controller: HybridController,
     records: Option<RecordSender>,
@@ -198,8 +201,9 @@ impl core::fmt::Debug for Daemon<'_> {
 impl<'a> Daemon<'a> {
     /// Configure: the only place that allocates. `controller` must have
     /// `sample_time = 1 / rate`; `trajectory` is the reference source
-    /// ([`Config::trajectory`]); `records` is the recording queue (if any);
-    /// `stop` is set by the signal handler.
+    /// ([`Config::trajectory`]); `ports` are the drive-facing ports and
+    /// `link` the relay's queues ([`crate::relay::Relay::spawn`]); `records`
+    /// is the recording queue (if any); `stop` is set by the signal handler.
     ///
     /// # Errors
     /// The controller's configuration error.
@@ -208,6 +212,7 @@ impl<'a> Daemon<'a> {
         controller: HybridConfig,
         trajectory: TrajectorySource,
         ports: DaemonPorts,
+        link: LoopLink,
         records: Option<RecordSender>,
         stop: &'a AtomicBool,
     ) -> Result<Self, pm_core::control::ControlError> {
@@ -223,6 +228,7 @@ impl<'a> Daemon<'a> {
             ts,
             steps: (config.run.duration_s / ts).round() as u64,
             ports,
+            link,
             listener_fd,
             controller: HybridController::new(controller)?,
             records,
@@ -287,6 +293,9 @@ impl<'a> Daemon<'a> {
             let may_clear = self.config.remote.allow_clear_fault && !signalled;
             if state.stopped() && self.stopped_cycles >= LINGER_CYCLES && !may_clear {
                 break;
+            }
+            if !state.stopped() && self.link.failed() {
+                self.machine.stop(StopReason::Ipc);
             }
             if !state.stopped() && signalled {
                 if state == State::Running {
@@ -480,9 +489,17 @@ impl<'a> Daemon<'a> {
         }
     }
 
+    /// The reference of a step at `t`: the daemon's own trajectory's, or
+    /// the external stream's (received now). With its own trajectory the
+    /// loop discards what a planner sends, as it ignored the service
+    /// before the relay, so the relay's queue never fills with samples
+    /// nobody will read.
     fn reference_at(&mut self, t: Real) -> Reference {
         match self.trajectory.reference(t) {
-            Some(reference) => reference,
+            Some(reference) => {
+                while self.link.reference().is_some() {}
+                reference
+            }
             None => {
                 self.receive_references();
                 self.reference.reference
@@ -503,13 +520,8 @@ impl<'a> Daemon<'a> {
     fn receive_references(&mut self) {
         let mut refused = false;
         loop {
-            let input: ReferenceInput = match self.ports.reference.receive() {
-                Ok(Some(sample)) => *sample,
-                Ok(None) => return,
-                Err(_) => {
-                    self.machine.stop(StopReason::Ipc);
-                    return;
-                }
+            let Some(input) = self.link.reference() else {
+                return;
             };
             // Gaps in the numbering: samples the buffer's overflow dropped
             // (a sequence that goes back is refused below, not a gap).
@@ -551,13 +563,8 @@ impl<'a> Daemon<'a> {
     /// first step). Refused with `wrong-state` in SafeStop and Fault.
     fn receive_parameters(&mut self) {
         loop {
-            let update: ParameterUpdate = match self.ports.parameters.receive() {
-                Ok(Some(sample)) => *sample,
-                Ok(None) => return,
-                Err(_) => {
-                    self.machine.stop(StopReason::Ipc);
-                    return;
-                }
+            let Some(update) = self.link.parameters() else {
+                return;
             };
             let last = (self.parameter_sequence > 0).then_some(self.parameter_sequence);
             let state = self.machine.state();
@@ -602,13 +609,8 @@ impl<'a> Daemon<'a> {
     /// ([`crate::steering::decide_request`], the state machine's docs).
     fn receive_requests(&mut self, f: &DriveFeedback) {
         loop {
-            let request: Request = match self.ports.request.receive() {
-                Ok(Some(sample)) => *sample,
-                Ok(None) => return,
-                Err(_) => {
-                    self.machine.stop(StopReason::Ipc);
-                    return;
-                }
+            let Some(request) = self.link.request() else {
+                return;
             };
             let state = self.machine.state();
             let outcome = decide_request(
@@ -815,14 +817,15 @@ impl<'a> Daemon<'a> {
             .then(|| self.safe_command(reply_to))
     }
 
-    fn publish(&mut self, command: &DriveCommand) -> u64 {
+    /// Sends `command` to the drives, stamped with the time of sending;
+    /// returns it as sent.
+    fn publish(&mut self, command: &DriveCommand) -> DriveCommand {
         let mut c = *command;
-        let now = monotonic_ns();
-        c.timestamp_ns = now;
+        c.timestamp_ns = monotonic_ns();
         if send(&self.ports.command, c).is_err() {
             self.machine.stop(StopReason::Ipc);
         }
-        now
+        c
     }
 
     #[expect(
@@ -839,7 +842,8 @@ impl<'a> Daemon<'a> {
         wake_ns: u64,
         reference: Option<Reference>,
     ) {
-        let sent_ns = command.as_ref().map(|c| self.publish(c));
+        let sent = command.as_ref().map(|c| self.publish(c));
+        let sent_ns = sent.map(|c| c.timestamp_ns);
         let mut timing = CycleTiming::default();
         let running = status.is_some();
         if let (Some(f), Some(sent)) = (feedback, sent_ns) {
@@ -871,15 +875,7 @@ impl<'a> Daemon<'a> {
         }
         self.cycle += 1;
         let reference = reference.unwrap_or_else(|| self.reference_without_step());
-        self.publish_cycle(
-            t,
-            feedback,
-            command.as_ref(),
-            sent_ns,
-            status.as_ref(),
-            &reference,
-            &timing,
-        );
+        self.publish_cycle(t, feedback, sent, status.as_ref(), &reference, &timing);
         self.drain_notifications();
         let rejected = rejected.or(self.cycle_rejected);
         let mut record = self.record(t, feedback, rejected, command, status, timing);
@@ -900,20 +896,16 @@ impl<'a> Daemon<'a> {
         }
     }
 
-    /// Publishes this cycle's [`CycleFrame`] for monitors, after the
-    /// command went out (outside the timed part). A frame that cannot be
-    /// sent is lost; the loop never waits for a reader (the service's
-    /// overflow drops a slow reader's oldest frame).
-    #[expect(
-        clippy::too_many_arguments,
-        reason = "one cycle's facts, gathered in one place"
-    )]
+    /// Hands this cycle's [`CycleFrame`], with the feedback it used and
+    /// the command it sent (`command`, as sent), to the relay for monitors,
+    /// after the command went out (outside the timed part), and wakes the
+    /// relay. A frame that does not fit the relay's queue is dropped and
+    /// counted; the loop never waits for the relay or a reader.
     fn publish_cycle(
-        &self,
+        &mut self,
         t: Real,
         feedback: Option<&DriveFeedback>,
-        command: Option<&DriveCommand>,
-        sent_ns: Option<u64>,
+        command: Option<DriveCommand>,
         status: Option<&Status>,
         reference: &Reference,
         timing: &CycleTiming,
@@ -927,7 +919,7 @@ impl<'a> Daemon<'a> {
             // Counted from 1 (this cycle included), as the status's `cycles`
             // and the recording's `cycle`.
             sequence: self.cycle,
-            timestamp_ns: sent_ns.unwrap_or_else(monotonic_ns),
+            timestamp_ns: command.map_or_else(monotonic_ns, |c| c.timestamp_ns),
             t,
             feedback_sequence: feedback.map_or(0, |f| f.sequence),
             command_sequence: command.map_or(0, |c| c.sequence),
@@ -950,7 +942,12 @@ impl<'a> Daemon<'a> {
             commanded: u32::from(command.is_some()),
             reserved: 0,
         };
-        let _ = send(&self.ports.cycle, frame);
+        self.link.push_cycle(CycleOut {
+            frame,
+            feedback: feedback.copied(),
+            command,
+        });
+        self.link.wake();
     }
 
     fn record(
@@ -1021,6 +1018,8 @@ impl<'a> Daemon<'a> {
             request_sequence: self.request_sequence,
             request_rejection: self.request_rejection,
             reference_lost: self.reference_lost,
+            relay_dropped: self.link.dropped(),
+            steering_dropped: self.link.steering_dropped(),
         }
     }
 
@@ -1035,7 +1034,9 @@ impl<'a> Daemon<'a> {
     fn publish_status(&mut self) {
         self.status_sequence += 1;
         let status = self.status();
-        // A status that cannot be sent is lost; the loop goes on.
-        let _ = send(&self.ports.status, status);
+        // A status that does not fit the relay's queue is counted and lost;
+        // the loop goes on.
+        self.link.push_status(status);
+        self.link.wake();
     }
 }

@@ -36,6 +36,8 @@
 //!   `commanded = 0` and zero `command_force` (NaN before).
 //! * `pm::DaemonStatus::v3` (issue 22): [`DaemonStatus::reference_lost`]
 //!   appended after `request_rejection`.
+//! * `pm::DaemonStatus::v4` (issue 22, the relay): [`DaemonStatus::relay_dropped`]
+//!   and [`DaemonStatus::steering_dropped`] appended after `reference_lost`.
 //!
 //! ## Sign conventions
 //! Forces are along each limb's unit direction `s_i`, positive pushing the
@@ -203,7 +205,7 @@ pub struct ReferenceInput {
 /// at about 10 Hz and once more on exit.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("pm::DaemonStatus::v3")]
+#[type_name("pm::DaemonStatus::v4")]
 pub struct DaemonStatus {
     /// [`WIRE_VERSION`].
     pub version: u32,
@@ -262,6 +264,14 @@ pub struct DaemonStatus {
     /// buffer overflowed, dropping the oldest): counted from the gaps in
     /// the samples' sequence numbers, which a planner counts up by one.
     pub reference_lost: u64,
+    /// Cycle frames and statuses the loop could not hand to the relay
+    /// thread (its queue was full: the relay fell behind); the loop never
+    /// waits for it ([`crate::relay`]).
+    pub relay_dropped: u64,
+    /// Steering samples (references, parameter updates, requests) the
+    /// relay could not hand to the loop (its queue was full). A dropped
+    /// reference also shows as a gap in [`Self::reference_lost`].
+    pub steering_dropped: u64,
 }
 
 /// Why the daemon refused a reference sample, a parameter update or a
@@ -652,6 +662,8 @@ pub fn wire_layouts() -> [WireLayout; 4] {
             request_sequence,
             request_rejection,
             reference_lost,
+            relay_dropped,
+            steering_dropped,
         }),
         wire_layout!(Rejection {
             sequence,

@@ -12,14 +12,17 @@
 //!  │ loop thread  ── command ────────────────────▶ command subscriber            │
 //!  │  (wakes on   ◀─ feedback + event ──────────── plant (pm-sim), own clock,    │
 //!  │   feedback)  ◀─ pose ──────────────────────── brake watchdog                │
-//!  │  ◀─ reference (external planner, optional)  └───────────────────────────────┘
-//!  │  ── status ──▶ monitors                      │
-//!  │  ── bounded queue ──▶ recording thread ──▶ MCAP file
+//!  │   ▲ │ lock-free queues                       └───────────────────────────────┘
+//!  │   │ ▼                                        │
+//!  │ relay thread ── status, cycle, monitor/* ──▶ monitors (any number, any time)
+//!  │              ◀─ reference, parameters, request ── planner / steering client
+//!  │  loop ── bounded queue ──▶ recording thread ──▶ MCAP file
 //!  └──────────────────────────────┘
 //! ```
 //! Services live under `pm/<prefix>/` ([`services`]); frames and their
 //! checks are in [`frames`]. The drives own the cycle clock and the daemon
-//! wakes on their feedback ([`daemon`] explains why); the daemon's state
+//! wakes on their feedback ([`daemon`] explains why); the loop talks only
+//! to the drives, everything else goes through the [`relay`]; the state
 //! machine is in [`state`]; the emulator in [`emulator`].
 //!
 //! With no arguments, `cargo run --release -p pm-daemon` starts the
@@ -48,6 +51,7 @@ pub mod live_view;
 pub mod process;
 pub mod realtime;
 pub mod record;
+pub mod relay;
 pub mod services;
 pub mod state;
 pub mod stats;

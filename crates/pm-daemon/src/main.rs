@@ -30,6 +30,7 @@ use pm_daemon::frames::REJECTION_NAMES;
 use pm_daemon::process::ChildProcess;
 use pm_daemon::realtime::{RealtimeRequest, apply};
 use pm_daemon::record::{WriterConfig, spawn};
+use pm_daemon::relay::{Relay, RelaySummary};
 use pm_daemon::services::{DaemonPorts, create_node};
 use pm_daemon::state::{State, StopReason};
 use pm_sim::metrics::Metrics;
@@ -472,7 +473,12 @@ fn describe_controller(c: &HybridConfig) -> String {
     )
 }
 
-fn metadata(c: &Config, controller: &HybridConfig, o: &Outcome) -> BTreeMap<String, String> {
+fn metadata(
+    c: &Config,
+    controller: &HybridConfig,
+    o: &Outcome,
+    relayed: &RelaySummary,
+) -> BTreeMap<String, String> {
     let mut m = BTreeMap::new();
     let mut put = |k: &str, v: String| {
         m.insert(k.to_owned(), v);
@@ -509,6 +515,11 @@ fn metadata(c: &Config, controller: &HybridConfig, o: &Outcome) -> BTreeMap<Stri
     put("dropped_records", o.dropped_records.to_string());
     put("loop_allocations", o.loop_allocations.to_string());
     let st = &o.status;
+    put("relay_dropped", st.relay_dropped.to_string());
+    put("relay_cycles", relayed.cycles.to_string());
+    put("relay_statuses", relayed.statuses.to_string());
+    put("relay_steering", relayed.steering.to_string());
+    put("steering_dropped", relayed.steering_dropped.to_string());
     put("reference_accepted", st.reference_accepted.to_string());
     put("reference_rejected", st.reference_rejected.to_string());
     for (name, count) in REJECTION_NAMES.iter().zip(o.rejected) {
@@ -561,8 +572,13 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
         );
     }
     let ports = DaemonPorts::open(&node, prefix).map_err(|e| e.to_string())?;
+    // Before the loop's real-time settings: the relay keeps the default
+    // scheduler and every CPU.
+    let (relay, link) = Relay::spawn(prefix, config.services.domain.as_deref())
+        .map_err(|e| format!("relay: {e}"))?;
     say!(
-        "pm-daemon: services pm/{prefix}/{{command,feedback,pose,reference,status}}, rate {} Hz, duration {} s",
+        "pm-daemon: services pm/{prefix}/{{command,feedback,pose}} (loop), \
+         pm/{prefix}/{{status,cycle,monitor/*,reference,parameters,request}} (relay), rate {} Hz, duration {} s",
         config.run.rate_hz,
         config.run.duration_s
     );
@@ -602,13 +618,15 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
         scenario.controller,
         trajectory,
         ports,
+        link,
         Some(records),
         &stop,
     )
     .map_err(|e| format!("controller: {e}"))?;
     let (outcome, records) = daemon.run();
+    let relayed = relay.finish();
     if let Some(r) = records {
-        r.finish(metadata(config, &scenario.controller, &outcome));
+        r.finish(metadata(config, &scenario.controller, &outcome, &relayed));
     }
     let written = writer.join().map_err(|_| "the recording thread panicked")?;
     if let Some(c) = child {

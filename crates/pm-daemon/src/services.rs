@@ -6,15 +6,17 @@
 //!
 //! | service | pattern | payload | publisher | subscribers |
 //! |---|---|---|---|---|
-//! | `pm/<prefix>/feedback` | publish-subscribe | [`DriveFeedback`] | the drives (one) | daemon, monitors |
+//! | `pm/<prefix>/feedback` | publish-subscribe | [`DriveFeedback`] | the drives (one) | **exactly one**: the daemon's loop |
 //! | `pm/<prefix>/feedback` | event | — | the drives, after each frame | daemon's listener |
-//! | `pm/<prefix>/pose` | publish-subscribe | [`PoseFeedback`] | the vision sensor (one) | daemon |
-//! | `pm/<prefix>/command` | publish-subscribe | [`DriveCommand`] | **exactly one**: the daemon | drives |
-//! | `pm/<prefix>/reference` | publish-subscribe | [`ReferenceInput`] | one planner | daemon |
-//! | `pm/<prefix>/status` | publish-subscribe | [`DaemonStatus`] | the daemon (one), history 1 | monitors |
-//! | `pm/<prefix>/cycle` | publish-subscribe | [`CycleFrame`] | the daemon (one), every cycle | monitors (buffer [`CYCLE_BUFFER`]) |
-//! | `pm/<prefix>/parameters` | publish-subscribe | [`ParameterUpdate`] | one steering client | daemon |
-//! | `pm/<prefix>/request` | publish-subscribe | [`Request`] | one steering client | daemon |
+//! | `pm/<prefix>/pose` | publish-subscribe | [`PoseFeedback`] | the vision sensor (one) | **exactly one**: the daemon's loop |
+//! | `pm/<prefix>/command` | publish-subscribe | [`DriveCommand`] | **exactly one**: the daemon's loop | **exactly one**: the drives |
+//! | `pm/<prefix>/reference` | publish-subscribe | [`ReferenceInput`] | one planner | the daemon's relay |
+//! | `pm/<prefix>/parameters` | publish-subscribe | [`ParameterUpdate`] | one steering client | the daemon's relay |
+//! | `pm/<prefix>/request` | publish-subscribe | [`Request`] | one steering client | the daemon's relay |
+//! | `pm/<prefix>/status` | publish-subscribe | [`DaemonStatus`] | the daemon's relay (one), history 1 | monitors |
+//! | `pm/<prefix>/cycle` | publish-subscribe | [`CycleFrame`] | the daemon's relay (one), every cycle | monitors (buffer [`CYCLE_BUFFER`]) |
+//! | `pm/<prefix>/monitor/feedback` | publish-subscribe | [`DriveFeedback`] | the daemon's relay: each frame the loop used | monitors |
+//! | `pm/<prefix>/monitor/command` | publish-subscribe | [`DriveCommand`] | the daemon's relay: each command the loop sent, as sent | monitors |
 //!
 //! The command service admits one publisher (`max_publishers(1)`): while a
 //! daemon runs, a second daemon, or any other process, fails to create a
@@ -22,16 +24,19 @@
 //! (16 frames, overflow drops the oldest): a control loop wants the freshest
 //! frame, never a queue of old ones.
 //!
-//! **Connecting costs the loop allocations, once.** A port that connects to
-//! (or leaves) a running daemon makes iceoryx2 set up (or tear down) the
-//! connection inside the daemon's next `send`/`receive` on that service,
-//! and that allocates in the loop thread: measured at 1 kHz, a monitor
-//! ([`MonitorPorts`]) connecting mid-run and leaving cost 78 allocations,
-//! a monitor plus a steering client ([`SteeringPorts`]) 231; with every
-//! port connected before the loop runs, 0 (the soak, `stuck_console.rs`,
-//! `stalled_reader.rs`). Nothing allocates between such events, so a lab
-//! that wants a strictly allocation-free run connects its monitors and
-//! clients first.
+//! **The loop talks only to the drives** ([`DaemonPorts`]). The drive-facing
+//! services are point to point (`max_subscribers(1)`): a process that
+//! connects to a port makes iceoryx2 set up the connection inside the
+//! peer's next `send`/`receive`, which allocates (measured: 38 allocations
+//! in the loop for a monitor of `cycle` and `command`, 231 for a monitor and
+//! a steering client, before the relay). Everything monitors and steering
+//! clients talk to is owned by the daemon's relay thread
+//! ([`RelayPorts`], [`crate::relay`]), at normal priority, which exchanges
+//! frames with the loop through preallocated lock-free queues; a monitor
+//! that wants the drives' frames reads the relay's copies
+//! (`monitor/feedback`, `monitor/command`). A stray subscriber of a
+//! drive-facing service is refused by iceoryx2 (its service is full), so no
+//! client can make the loop allocate.
 //!
 //! Nodes are created with iceoryx2's signal handling off (the daemon and the
 //! emulator install their own SIGINT/SIGTERM handling). Resources of nodes
@@ -93,6 +98,16 @@ pub enum ServiceError {
         /// The prefix.
         prefix: String,
         /// The command service's name.
+        service: String,
+    },
+    /// A drive-facing service already has its one subscriber.
+    #[error(
+        "{service} is point to point (the daemon's loop and the drives) and already has \
+         its subscriber; monitors read the relay's copies pm/<prefix>/monitor/feedback \
+         and pm/<prefix>/monitor/command"
+    )]
+    DriveFacing {
+        /// The service's name.
         service: String,
     },
     /// The feedback service already has its one publisher.
@@ -191,6 +206,14 @@ pub fn create_node(
     ))
 }
 
+/// Subscribers of a drive-facing service (`feedback`, `pose`, `command`):
+/// the one peer of the point-to-point link (module docs).
+pub const DRIVE_SUBSCRIBERS: usize = 1;
+
+/// Opens (or creates) the publish-subscribe service `leaf` of `prefix`:
+/// one publisher, `history` samples kept for late subscribers, a buffer
+/// per subscriber, overflow dropping the oldest; drive-facing leaves admit
+/// [`DRIVE_SUBSCRIBERS`], every other [`MAX_SUBSCRIBERS`].
 macro_rules! pubsub {
     ($node:expr, $prefix:expr, $leaf:expr, $ty:ty, $history:expr) => {
         pubsub!($node, $prefix, $leaf, $ty, $history, SUBSCRIBER_BUFFER)
@@ -201,13 +224,24 @@ macro_rules! pubsub {
             .service_builder(&n)
             .publish_subscribe::<$ty>()
             .max_publishers(1)
-            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_subscribers(max_subscribers($leaf))
             .history_size($history)
             .subscriber_max_buffer_size($buffer)
             .enable_safe_overflow(true)
             .open_or_create()
             .map_err(|e| ipc_error(format!("service {}", service_name($prefix, $leaf)), e))?
     }};
+}
+
+/// Drive-facing services: point to point (module docs).
+const DRIVE_FACING: [&str; 3] = ["feedback", "pose", "command"];
+
+fn max_subscribers(leaf: &str) -> usize {
+    if DRIVE_FACING.contains(&leaf) {
+        DRIVE_SUBSCRIBERS
+    } else {
+        MAX_SUBSCRIBERS
+    }
 }
 
 fn publisher<T: core::fmt::Debug + ZeroCopySend>(
@@ -244,10 +278,17 @@ fn subscriber<T: core::fmt::Debug + ZeroCopySend>(
     prefix: &str,
     leaf: &str,
 ) -> Result<Sub<T>, ServiceError> {
-    factory
-        .subscriber_builder()
-        .create()
-        .map_err(|e| ipc_error(format!("subscriber of {}", service_name(prefix, leaf)), e))
+    factory.subscriber_builder().create().map_err(|e| {
+        let service = service_name(prefix, leaf);
+        match e {
+            iceoryx2::port::subscriber::SubscriberCreateError::ExceedsMaxSupportedSubscribers
+                if DRIVE_FACING.contains(&leaf) =>
+            {
+                ServiceError::DriveFacing { service }
+            }
+            e => ipc_error(format!("subscriber of {service}"), e),
+        }
+    })
 }
 
 fn feedback_event(
@@ -265,46 +306,34 @@ fn feedback_event(
         })
 }
 
-/// The daemon's ports. The command publisher is created first, so a second
-/// daemon fails before it touches anything else.
+/// The daemon loop's ports: the drives' only (module docs). The command
+/// publisher is created first, so a second daemon fails before it touches
+/// anything else.
 #[derive(Debug)]
 pub struct DaemonPorts {
     /// Commands to the drives (the one publisher).
     pub command: Pub<DriveCommand>,
-    /// Feedback from the drives.
+    /// Feedback from the drives (the one subscriber).
     pub feedback: Sub<DriveFeedback>,
     /// Wakes the daemon when a feedback frame was published.
     pub feedback_listener: Listener<Ipc>,
-    /// Vision pose.
+    /// Vision pose (the one subscriber).
     pub pose: Sub<PoseFeedback>,
-    /// External reference stream.
-    pub reference: Sub<ReferenceInput>,
-    /// The daemon's status.
-    pub status: Pub<DaemonStatus>,
-    /// One frame per cycle for monitors.
-    pub cycle: Pub<CycleFrame>,
-    /// Parameter updates from a steering client.
-    pub parameters: Sub<ParameterUpdate>,
-    /// Requests from a steering client.
-    pub request: Sub<Request>,
 }
 
 impl DaemonPorts {
-    /// Opens (or creates) the services of `prefix` and the daemon's ports.
+    /// Opens (or creates) the drive-facing services of `prefix` and the
+    /// loop's ports.
     ///
     /// # Errors
     /// [`ServiceError::AlreadyCommanded`] if another process holds the
-    /// command publisher; [`ServiceError`] otherwise.
+    /// command publisher; [`ServiceError::DriveFacing`] if another process
+    /// subscribes to the feedback or the pose; [`ServiceError`] otherwise.
     pub fn open(node: &Node<Ipc>, prefix: &str) -> Result<Self, ServiceError> {
         let command = pubsub!(node, prefix, "command", DriveCommand, 0);
         let command = publisher(&command, prefix, "command")?;
         let feedback = pubsub!(node, prefix, "feedback", DriveFeedback, 0);
         let pose = pubsub!(node, prefix, "pose", PoseFeedback, 0);
-        let reference = pubsub!(node, prefix, "reference", ReferenceInput, 0);
-        let status = pubsub!(node, prefix, "status", DaemonStatus, 1);
-        let cycle = pubsub!(node, prefix, "cycle", CycleFrame, 0, CYCLE_BUFFER);
-        let parameters = pubsub!(node, prefix, "parameters", ParameterUpdate, 0);
-        let request = pubsub!(node, prefix, "request", Request, 0);
         let event = feedback_event(node, prefix)?;
         Ok(Self {
             command,
@@ -314,14 +343,61 @@ impl DaemonPorts {
                 .create()
                 .map_err(|e| ipc_error("feedback listener", e))?,
             pose: subscriber(&pose, prefix, "pose")?,
-            reference: subscriber(&reference, prefix, "reference")?,
+        })
+    }
+}
+
+/// The relay thread's ports ([`crate::relay`]): everything monitors and
+/// steering clients connect to.
+#[derive(Debug)]
+pub struct RelayPorts {
+    /// The daemon's status (history 1).
+    pub status: Pub<DaemonStatus>,
+    /// One frame per cycle.
+    pub cycle: Pub<CycleFrame>,
+    /// Copies of the feedback frames the loop used.
+    pub feedback: Pub<DriveFeedback>,
+    /// Copies of the commands the loop sent.
+    pub command: Pub<DriveCommand>,
+    /// External reference stream.
+    pub reference: Sub<ReferenceInput>,
+    /// Parameter updates from a steering client.
+    pub parameters: Sub<ParameterUpdate>,
+    /// Requests from a steering client.
+    pub request: Sub<Request>,
+}
+
+impl RelayPorts {
+    /// Opens (or creates) the monitor- and steering-facing services of
+    /// `prefix` and the relay's ports.
+    ///
+    /// # Errors
+    /// [`ServiceError`]: a second daemon's relay (or any other process)
+    /// holding one of the publishers makes it fail.
+    pub fn open(node: &Node<Ipc>, prefix: &str) -> Result<Self, ServiceError> {
+        let status = pubsub!(node, prefix, "status", DaemonStatus, 1);
+        let cycle = pubsub!(node, prefix, "cycle", CycleFrame, 0, CYCLE_BUFFER);
+        let feedback = pubsub!(node, prefix, MONITOR_FEEDBACK, DriveFeedback, 0);
+        let command = pubsub!(node, prefix, MONITOR_COMMAND, DriveCommand, 0);
+        let reference = pubsub!(node, prefix, "reference", ReferenceInput, 0);
+        let parameters = pubsub!(node, prefix, "parameters", ParameterUpdate, 0);
+        let request = pubsub!(node, prefix, "request", Request, 0);
+        Ok(Self {
             status: publisher(&status, prefix, "status")?,
             cycle: publisher(&cycle, prefix, "cycle")?,
+            feedback: publisher(&feedback, prefix, MONITOR_FEEDBACK)?,
+            command: publisher(&command, prefix, MONITOR_COMMAND)?,
+            reference: subscriber(&reference, prefix, "reference")?,
             parameters: subscriber(&parameters, prefix, "parameters")?,
             request: subscriber(&request, prefix, "request")?,
         })
     }
 }
+
+/// The leaf of the relay's copies of the feedback frames.
+pub const MONITOR_FEEDBACK: &str = "monitor/feedback";
+/// The leaf of the relay's copies of the commands.
+pub const MONITOR_COMMAND: &str = "monitor/command";
 
 /// The drives' (emulator's) ports.
 #[derive(Debug)]
@@ -380,12 +456,13 @@ impl PlannerPorts {
     }
 }
 
-/// A monitor's ports: read-only subscribers for tools and tests.
+/// A monitor's ports: read-only subscribers of the relay's services, for
+/// tools and tests (they never connect to the loop: module docs).
 #[derive(Debug)]
 pub struct MonitorPorts {
-    /// Feedback frames.
+    /// The feedback frames the loop used (`monitor/feedback`).
     pub feedback: Sub<DriveFeedback>,
-    /// Commands.
+    /// The commands the loop sent (`monitor/command`).
     pub command: Sub<DriveCommand>,
     /// Daemon status (history 1: the latest status at connection).
     pub status: Sub<DaemonStatus>,
@@ -402,21 +479,22 @@ impl MonitorPorts {
     /// # Errors
     /// [`ServiceError`].
     pub fn open(node: &Node<Ipc>, prefix: &str) -> Result<Self, ServiceError> {
-        let feedback = pubsub!(node, prefix, "feedback", DriveFeedback, 0);
-        let command = pubsub!(node, prefix, "command", DriveCommand, 0);
+        let feedback = pubsub!(node, prefix, MONITOR_FEEDBACK, DriveFeedback, 0);
+        let command = pubsub!(node, prefix, MONITOR_COMMAND, DriveCommand, 0);
         let status = pubsub!(node, prefix, "status", DaemonStatus, 1);
         let cycle = pubsub!(node, prefix, "cycle", CycleFrame, 0, CYCLE_BUFFER);
         Ok(Self {
-            feedback: subscriber(&feedback, prefix, "feedback")?,
-            command: subscriber(&command, prefix, "command")?,
+            feedback: subscriber(&feedback, prefix, MONITOR_FEEDBACK)?,
+            command: subscriber(&command, prefix, MONITOR_COMMAND)?,
             status: subscriber(&status, prefix, "status")?,
             cycle: subscriber(&cycle, prefix, "cycle")?,
             cycle_service: cycle,
         })
     }
 
-    /// Whether a daemon publishes `pm/<prefix>/cycle` now (the service's
-    /// publisher count, read from shared memory: it connects nothing). A
+    /// Whether a daemon publishes `pm/<prefix>/cycle` now (its relay is the
+    /// service's publisher; the count is read from shared memory: it
+    /// connects nothing). A
     /// daemon killed with `kill -9` still counts until a node's creation
     /// removes its resources ([`create_node`]).
     #[must_use]

@@ -642,6 +642,8 @@ fn status_dict<'py>(py: Python<'py>, s: &DaemonStatus) -> PyResult<Bound<'py, Py
     d.set_item("reference_accepted", s.reference_accepted)?;
     d.set_item("reference_rejected", s.reference_rejected)?;
     d.set_item("reference_lost", s.reference_lost)?;
+    d.set_item("relay_dropped", s.relay_dropped)?;
+    d.set_item("steering_dropped", s.steering_dropped)?;
     d.set_item(
         "reference_rejection",
         rejection_dict(py, &s.reference_rejection)?,
@@ -1172,7 +1174,9 @@ impl PyLive {
     /// (names), ``cycles``, ``overruns``, ``jitter_ns`` / ``compute_ns`` /
     /// ``latency_ns`` (p50, p99, max), ``rejected`` (per counter name),
     /// ``reference_accepted`` / ``reference_rejected`` / ``reference_lost``
-    /// (samples the buffer dropped, from sequence gaps), the latched
+    /// (samples the buffer dropped, from sequence gaps), ``relay_dropped``
+    /// / ``steering_dropped`` (frames the daemon's relay queues could not
+    /// take, out and in), the latched
     /// rejections ``reference_rejection``, ``parameter_rejection``,
     /// ``request_rejection`` (dicts: ``sequence``, ``reason`` — the
     /// daemon's RejectionReason name or None —, ``index``, ``value``,
