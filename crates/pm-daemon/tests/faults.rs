@@ -16,7 +16,7 @@ use common::{
 };
 use core::time::Duration;
 use pm_daemon::frames::{STATUS_BRAKED, WIRE_VERSION};
-use pm_daemon::services::{MonitorPorts, create_node};
+use pm_daemon::services::{DaemonPorts, MonitorPorts, create_node};
 use pm_daemon::state::State;
 use pm_sim::recording::Recording;
 use std::path::PathBuf;
@@ -106,18 +106,22 @@ fn killed_daemon_makes_the_emulator_brake_within_its_timeout() {
         "brakes on the first tick past 4 silent periods: {line}"
     );
 
-    // The frames after the brake: braked, at rest, lengths frozen.
+    // The frames after the brake: braked, at rest, lengths frozen. The
+    // drives' feedback is point to point and nobody relays it now: read it
+    // as the next daemon's loop would (the node's creation removed the dead
+    // daemon's ports, freeing the one subscriber slot), then leave.
     let (node, _) = create_node("test-monitor", Some(&names.domain)).unwrap();
-    let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();
+    let stand_in = DaemonPorts::open(&node, &names.prefix).unwrap();
     let until = Instant::now() + WAIT;
     let mut frames = Vec::new();
     while frames.len() < 5 {
         assert!(Instant::now() < until, "no feedback frames");
-        while let Some(s) = monitor.feedback.receive().unwrap() {
+        while let Some(s) = stand_in.feedback.receive().unwrap() {
             frames.push(*s);
         }
         std::thread::sleep(Duration::from_millis(5));
     }
+    drop(stand_in);
     for f in &frames {
         assert!(f.status.iter().all(|s| s & STATUS_BRAKED != 0), "{f:?}");
         assert_eq!(f.rate, [0.0; 4]);
@@ -139,7 +143,6 @@ fn killed_daemon_makes_the_emulator_brake_within_its_timeout() {
     assert!(emu.term());
     assert_eq!(emu.exit_code(), 0, "{}", emu.output());
     assert!(emu.output().contains("emulator: exit"));
-    drop(monitor);
     drop(node);
 }
 
@@ -305,7 +308,7 @@ fn stale_services_of_killed_processes_are_cleaned_up_at_the_next_start() {
     assert_eq!(next.exit_code(), 0, "{}", next.output());
     assert!(
         next.output()
-            .contains("removed the stale resources of 2 dead iceoryx2 node(s)"),
+            .contains("removed the stale resources of 3 dead iceoryx2 node(s)"),
         "{}",
         next.output()
     );
