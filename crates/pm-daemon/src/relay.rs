@@ -49,10 +49,10 @@ use crate::frames::{
 };
 use crate::services::{RelayPorts, ServiceError, Sub, create_node, send};
 use core::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use core::time::Duration;
 use rtrb::{Consumer, Producer, RingBuffer};
 use std::sync::Arc;
 use std::thread::{JoinHandle, Thread};
-use std::time::Duration;
 
 /// Cycles the loop→relay queue holds: a second of a 1 kHz loop, so a relay
 /// stalled by the machine for less than that loses nothing.

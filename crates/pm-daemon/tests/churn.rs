@@ -233,3 +233,57 @@ fn clients_connecting_and_leaving_cost_the_loop_nothing() {
     );
     println!("three runs in {:.1} s", started.elapsed().as_secs_f64());
 }
+
+/// A subscriber of `T` on the service `leaf` as it is (raw iceoryx2, the
+/// way another program would try).
+fn raw_subscriber<T: core::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static>(
+    node: &iceoryx2::prelude::Node<pm_daemon::services::Ipc>,
+    prefix: &str,
+    leaf: &str,
+) -> Result<(), iceoryx2::port::subscriber::SubscriberCreateError> {
+    use iceoryx2::prelude::ServiceName;
+    let name = ServiceName::new(&pm_daemon::services::service_name(prefix, leaf)).unwrap();
+    let service = node
+        .service_builder(&name)
+        .publish_subscribe::<T>()
+        .open()
+        .expect("the service exists while the daemon runs");
+    service.subscriber_builder().create().map(drop)
+}
+
+#[test]
+fn the_loop_s_services_refuse_a_second_subscriber() {
+    use iceoryx2::port::subscriber::SubscriberCreateError::ExceedsMaxSupportedSubscribers;
+    use pm_daemon::frames::{DriveCommand, DriveFeedback, PoseFeedback};
+    let (dir, cfg) = dir_with_config("[run]\nrate_hz = 200\nduration_s = 2.0\n");
+    let names = unique("point-to-point");
+    let out = dir.path().join("run.mcap");
+    let mut d = daemon(&cfg, &names, &out, &[]);
+    d.wait_line("state: running");
+    let (node, _) = create_node("stray", Some(&names.domain)).unwrap();
+    let p = &names.prefix;
+    assert_eq!(
+        raw_subscriber::<DriveCommand>(&node, p, "command"),
+        Err(ExceedsMaxSupportedSubscribers)
+    );
+    assert_eq!(
+        raw_subscriber::<DriveFeedback>(&node, p, "feedback"),
+        Err(ExceedsMaxSupportedSubscribers)
+    );
+    assert_eq!(
+        raw_subscriber::<PoseFeedback>(&node, p, "pose"),
+        Err(ExceedsMaxSupportedSubscribers)
+    );
+    // The relay's copies are open to it.
+    assert_eq!(
+        raw_subscriber::<DriveCommand>(&node, p, "monitor/command"),
+        Ok(())
+    );
+    // pm-daemon's own monitor ports name the copies, so they connect.
+    assert!(MonitorPorts::open(&node, p).is_ok());
+    drop(node);
+    assert_eq!(d.exit_code(), 0, "{}", d.output());
+    let meta = daemon_metadata(&Recording::read(&out).unwrap());
+    assert_eq!(meta["loop_allocations"], "0", "{meta:?}");
+    assert_eq!(meta["reason"], "completed");
+}
