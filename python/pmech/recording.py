@@ -19,6 +19,13 @@ a ``metrics`` metadata record
 JSON round-trips float64 exactly, so a recording reads back bit for bit
 equal to the run (a non-finite value is written as ``null`` and reads back
 as NaN).
+
+A recording in the compact encoding (``pm-sim paper --encoding protobuf``:
+MCAP message and schema encoding ``protobuf``, the schema a
+``FileDescriptorSet``) holds the same fields as protobuf messages;
+``read_mcap`` decodes each channel by its encoding (``google.protobuf``,
+through the descriptor in the file) into the same field names, so both
+read to the same arrays (protobuf keeps non-finite values as they are).
 """
 
 from __future__ import annotations
@@ -26,7 +33,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass
-from typing import Any, BinaryIO
+from typing import Any, BinaryIO, Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -129,10 +136,60 @@ def _estimates(rows: list[dict[str, Any]], n: int) -> NDArray[np.float64] | None
     return out
 
 
+def _protobuf_fields(message: Any) -> dict[str, Any]:
+    """A protobuf message as the JSON encoding's object: every field by name, in field order, nested messages as dicts."""
+    out: dict[str, Any] = {}
+    for field in message.DESCRIPTOR.fields:
+        value = getattr(message, field.name)
+        repeated = field.is_repeated if hasattr(field, "is_repeated") else field.label == field.LABEL_REPEATED
+        if field.message_type is not None:
+            value = [_protobuf_fields(v) for v in value] if repeated else _protobuf_fields(value)
+        elif repeated:
+            value = list(value)
+        out[field.name] = value
+    return out
+
+
+def _protobuf_decoder(schema: Any) -> Callable[[bytes], dict[str, Any]]:
+    """The decoder of a ``protobuf`` channel: its message class from the schema's FileDescriptorSet."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    files = {f.name: f for f in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file}
+    pool = descriptor_pool.DescriptorPool()
+
+    def add(name: str) -> None:  # dependencies first
+        proto = files.pop(name, None)
+        if proto is not None:
+            for dependency in proto.dependency:
+                add(dependency)
+            pool.Add(proto)
+
+    while files:
+        add(next(iter(files)))
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+    return lambda data: _protobuf_fields(cls.FromString(data))
+
+
+def _decoder(schema: Any, channel: Any) -> Callable[[bytes], Any]:
+    """How the channel's messages decode: JSON, or protobuf through its schema.
+
+    Raises:
+        ValueError: any other message encoding.
+    """
+    if channel.message_encoding == "json":
+        return json.loads
+    if channel.message_encoding == "protobuf" and schema is not None and schema.encoding == "protobuf":
+        return _protobuf_decoder(schema)
+    raise ValueError(f"not a pm-sim recording: {channel.topic} has {channel.message_encoding!r} messages")
+
+
 def _collect(reader: Any, messages: dict[str, list[dict[str, Any]]], metrics: list[dict[str, Any]]) -> None:
     """Appends every message of the run's topics and /controller, and the metrics record, in file order."""
-    for _schema, channel, message in reader.iter_messages(topics=[*_TOPICS, *_TOOL_TOPICS, _CONTROLLER, _ESTIMATES], log_time_order=False):
-        messages[channel.topic].append(json.loads(message.data))
+    decoders: dict[int, Callable[[bytes], Any]] = {}
+    for schema, channel, message in reader.iter_messages(topics=[*_TOPICS, *_TOOL_TOPICS, _CONTROLLER, _ESTIMATES], log_time_order=False):
+        if channel.id not in decoders:
+            decoders[channel.id] = _decoder(schema, channel)
+        messages[channel.topic].append(decoders[channel.id](message.data))
     for record in reader.iter_metadata():
         if record.name == "metrics" and "json" in record.metadata:
             metrics.append(json.loads(record.metadata["json"]))

@@ -85,6 +85,7 @@
 //! path = "pm-daemon.mcap"
 //! queue_capacity = 16384    # records buffered between the loop and the writer thread
 //! every = 1                 # record every n-th cycle
+//! encoding = "json"         # or "protobuf": a quarter smaller (docs/foxglove.md)
 //!
 //! [realtime]
 //! lock_memory = false       # mlockall
@@ -122,6 +123,7 @@ use pm_core::trajectory::{
 use pm_core::{Real, TaskVector, TrajectoryError};
 use pm_sim::machine_test::{MachineTest, TestKind, TestSettings};
 use pm_sim::params_file::ParamsFile;
+use pm_sim::recording::Encoding;
 use pm_sim::scenario::{Compensations, ControllerKind, GainSet, Preset, Scenario, paper_scenario};
 use pm_sim::setup::{ControllerOptions, SetupError, configure_controller};
 use serde::Deserialize;
@@ -707,6 +709,8 @@ pub struct RecordingConfig {
     pub queue_capacity: usize,
     /// Record every n-th cycle.
     pub every: u32,
+    /// Message and schema encoding: `"json"` or `"protobuf"`.
+    pub encoding: Encoding,
 }
 
 impl Default for RecordingConfig {
@@ -716,6 +720,7 @@ impl Default for RecordingConfig {
             path: "pm-daemon.mcap".into(),
             queue_capacity: 16384,
             every: 1,
+            encoding: Encoding::Json,
         }
     }
 }

@@ -478,6 +478,7 @@ fn metadata(c: &Config, controller: &HybridConfig, o: &Outcome) -> BTreeMap<Stri
         m.insert(k.to_owned(), v);
     };
     put("compensate", compensations_in(controller).name());
+    put("recording_encoding", c.recording.encoding.name().into());
     put(
         "wait",
         match c.realtime.wait {
@@ -574,6 +575,7 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
         path: r.enabled.then(|| r.path.clone()),
         scenario,
         capacity: r.queue_capacity,
+        encoding: r.encoding,
     })
     .map_err(|e| format!("recording: {e}"))?;
     let mut child = match config.drives.source {

@@ -42,9 +42,9 @@ use pm_core::{JointVector, Real};
 use pm_sim::console::Console;
 use pm_sim::metrics::{Metrics, MetricsAccumulator};
 use pm_sim::recording::{
-    ControllerSample, EstimatesSample, FileSummary, ForceSample, FrameTransform, JointSample,
-    LoopSample, ParameterSample, Recorder, RecordingError, ReferenceRejectionSample, SceneUpdate,
-    TaskSample, TcpSample, Time, Topic,
+    ControllerSample, Encoding, EstimatesSample, FileSummary, ForceSample, FrameTransform,
+    JointSample, LoopSample, ParameterSample, Recorder, RecorderOptions, RecordingError,
+    ReferenceRejectionSample, SceneUpdate, TaskSample, TcpSample, Time, Topic,
 };
 use pm_sim::scenario::{Sample, Scenario};
 use std::collections::BTreeMap;
@@ -206,6 +206,8 @@ pub struct WriterConfig {
     pub scenario: Scenario,
     /// Records the queue holds.
     pub capacity: usize,
+    /// The recording's message and schema encoding.
+    pub encoding: Encoding,
 }
 
 /// Spawns the writer thread. The queue's buffer is allocated here, before
@@ -216,7 +218,15 @@ pub struct WriterConfig {
 pub fn spawn(
     config: WriterConfig,
 ) -> Result<(RecordSender, JoinHandle<WriterResult>), RecordingError> {
-    let recorder = config.path.as_ref().map(Recorder::create).transpose()?;
+    let options = RecorderOptions {
+        encoding: config.encoding,
+        ..RecorderOptions::default()
+    };
+    let recorder = config
+        .path
+        .as_ref()
+        .map(|path| Recorder::create_with_options(path, &options))
+        .transpose()?;
     let thread_error = |what: &str| {
         let path = PathBuf::from(format!("<{what} thread>"));
         move |source| RecordingError::Io { path, source }

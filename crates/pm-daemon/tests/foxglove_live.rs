@@ -188,6 +188,7 @@ fn recorded(record: &Record, dir: &Path) -> Recording {
         path: Some(path.clone()),
         scenario,
         capacity: 4,
+        encoding: pm_sim::recording::Encoding::Json,
     })
     .unwrap();
     sender.try_send(record);

@@ -21,6 +21,7 @@ use pm_sim::metrics::ContourPoint;
 use pm_sim::params_file::ParamsFile;
 use pm_sim::plant::CuttingLoad;
 use pm_sim::record::{RunRecorder, write_figure_csv};
+use pm_sim::recording::{Encoding, RecorderOptions};
 use pm_sim::scenario::{
     Compensations, ControllerKind, GainSet, Preset, RunResult, Sample, Scenario, payload_params,
     run,
@@ -255,6 +256,10 @@ struct PaperArgs {
     /// Write the run to this MCAP file (Foxglove-ready).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// The MCAP file's encoding: `json` (JSON Schema), or `protobuf`,
+    /// a quarter smaller (docs/foxglove.md, Compact encoding).
+    #[arg(long, default_value_t = Encoding::Json)]
+    encoding: Encoding,
     /// The controller's model from this params file (e.g. written by
     /// `identify`), and its `[[friction]]` table for the friction feed-forward.
     #[arg(long)]
@@ -416,7 +421,14 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
     }
     let mut recorder = match &args.out {
         Some(p) => {
-            Some(RunRecorder::create(p, &scenario).map_err(|e| format!("{}: {e}", p.display()))?)
+            let options = RecorderOptions {
+                encoding: args.encoding,
+                ..RecorderOptions::default()
+            };
+            Some(
+                RunRecorder::create_with_options(p, &scenario, &options)
+                    .map_err(|e| format!("{}: {e}", p.display()))?,
+            )
         }
         None => None,
     };

@@ -16,7 +16,8 @@
 use crate::metrics::{ContourPoint, Metrics};
 use crate::recording::{
     ContourSample, ControllerSample, EstimatesSample, FileSummary, ForceSample, FrameTransform,
-    JointSample, Recorder, RecordingError, SceneUpdate, TaskSample, TcpSample, Time, Topic,
+    JointSample, Recorder, RecorderOptions, RecordingError, SceneUpdate, TaskSample, TcpSample,
+    Time, Topic,
 };
 use crate::scenario::{Sample, Scenario};
 use pm_core::Params;
@@ -42,8 +43,21 @@ impl RunRecorder {
     /// # Errors
     /// [`RecordingError`] if the file cannot be created.
     pub fn create(path: impl AsRef<Path>, scenario: &Scenario) -> Result<Self, RecordingError> {
+        Self::create_with_options(path, scenario, &RecorderOptions::default())
+    }
+
+    /// Creates the file at `path` for `scenario` with the recorder's
+    /// `options` (e.g. [`Encoding::Protobuf`](crate::recording::Encoding)).
+    ///
+    /// # Errors
+    /// [`RecordingError`] if the file cannot be created.
+    pub fn create_with_options(
+        path: impl AsRef<Path>,
+        scenario: &Scenario,
+        options: &RecorderOptions,
+    ) -> Result<Self, RecordingError> {
         Ok(Self {
-            recorder: Recorder::create(path)?,
+            recorder: Recorder::create_with_options(path, options)?,
             controller: scenario.labels.controller.into(),
             mode: scenario.labels.mode.into(),
             tool: scenario.tool,

@@ -29,10 +29,22 @@ pub enum RecordingError {
         #[source]
         source: serde_json::Error,
     },
+    /// A message could not be encoded as protobuf, a recorded protobuf
+    /// message does not decode as its topic's type, or a channel's protobuf
+    /// schema cannot be compiled.
+    #[error("message on {topic} is not protobuf of its type")]
+    Protobuf {
+        /// The channel topic.
+        topic: String,
+        /// What did not fit.
+        #[source]
+        source: super::protobuf::ProtobufError,
+    },
     /// A known topic was recorded with another schema or encoding than the
-    /// one this crate defines for it.
+    /// ones this crate defines for it.
     #[error(
-        "channel {topic}: expected schema {expected:?} (jsonschema) and json messages, \
+        "channel {topic}: expected schema {expected:?} with jsonschema and json messages \
+         or protobuf and protobuf messages, \
          found schema {schema:?} ({schema_encoding:?}) and {message_encoding:?} messages"
     )]
     ChannelMismatch {

@@ -5,7 +5,11 @@
 //! JSON Schema (`jsonschema` schema encoding) derived from the Rust message
 //! struct ([`json_schema`]), so Foxglove plots every field without plug-ins
 //! and the simulator and the daemon, which both record through this module,
-//! write files that read the same.
+//! write files that read the same. [`Encoding::Protobuf`] writes the same
+//! fields as protobuf instead ([`protobuf`]: descriptors derived from the
+//! same structs, Foxglove's own for `/tf` and `/scene`), which Foxglove
+//! reads without plug-ins too and which is a quarter smaller;
+//! [`Recording`] reads either.
 //!
 //! | topic | schema | message | fields |
 //! |---|---|---|---|
@@ -40,7 +44,7 @@
 //! * Run-level facts (parameters, final metrics) go into MCAP metadata
 //!   records ([`Recorder::write_metadata`]).
 //! * Non-finite numbers are recorded as JSON `null` and read back as NaN (see
-//!   [`messages`]).
+//!   [`messages`]); protobuf keeps them as they are.
 //!
 //! [`Recorder`] writes (chunked, flushed regularly, finished on drop);
 //! [`Recording`] reads a file back into per-channel vectors, and
@@ -49,6 +53,7 @@
 mod error;
 pub mod mechanism;
 pub mod messages;
+pub mod protobuf;
 mod reader;
 mod recorder;
 pub mod scene;
@@ -60,8 +65,10 @@ pub use messages::{
     ReferenceRejectionSample, SCENE_PERIOD_NS, TaskSample, TcpSample, Time, Topic, Vector3,
     json_schema,
 };
+pub use protobuf::ProtobufError;
 pub use reader::{MetadataRecord, Recording, Salvaged};
 pub use recorder::{
-    Compression, FileSummary, MESSAGE_ENCODING, Recorder, RecorderOptions, SCHEMA_ENCODING,
+    Compression, Encoding, FileSummary, MESSAGE_ENCODING, Recorder, RecorderOptions,
+    SCHEMA_ENCODING,
 };
 pub use scene::SceneUpdate;

@@ -13,7 +13,8 @@ use super::messages::{
     ContourSample, ControllerSample, EstimatesSample, ForceSample, FrameTransform, JointSample,
     LoopSample, ParameterSample, ReferenceRejectionSample, TaskSample, TcpSample, Topic,
 };
-use super::recorder::{MESSAGE_ENCODING, SCHEMA_ENCODING};
+use super::protobuf::{self, Codec};
+use super::recorder::Encoding;
 use super::scene::SceneUpdate;
 
 /// One MCAP metadata record.
@@ -25,7 +26,8 @@ pub struct MetadataRecord {
     pub entries: BTreeMap<String, String>,
 }
 
-/// The messages of a recording, per channel, in file order.
+/// The messages of a recording, per channel, in file order, whichever its
+/// [`Encoding`] (per channel, from its MCAP schema and message encodings).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Recording {
     /// `/task` messages.
@@ -74,9 +76,9 @@ impl Recording {
     /// # Errors
     /// [`RecordingError::Io`] if the file cannot be read;
     /// [`RecordingError::Mcap`] if it is damaged or truncated (see
-    /// [`Recording::salvage`]); [`RecordingError::ChannelMismatch`] or
-    /// [`RecordingError::Json`] if a known topic holds something else than
-    /// its message type.
+    /// [`Recording::salvage`]); [`RecordingError::ChannelMismatch`],
+    /// [`RecordingError::Json`] or [`RecordingError::Protobuf`] if a known
+    /// topic holds something else than its message type.
     pub fn read(path: impl AsRef<Path>) -> Result<Self, RecordingError> {
         Self::from_bytes(&read_file(path.as_ref())?)
     }
@@ -100,8 +102,8 @@ impl Recording {
     ///
     /// # Errors
     /// [`RecordingError::Io`] if the file cannot be read;
-    /// [`RecordingError::ChannelMismatch`] or [`RecordingError::Json`] as in
-    /// [`Recording::read`]; [`RecordingError::Mcap`] if the data do not start
+    /// [`RecordingError::ChannelMismatch`], [`RecordingError::Json`] or
+    /// [`RecordingError::Protobuf`] as in [`Recording::read`]; [`RecordingError::Mcap`] if the data do not start
     /// like an MCAP file. Later damage of the MCAP structure is no error here
     /// but [`Salvaged::damage`].
     pub fn salvage(path: impl AsRef<Path>) -> Result<Salvaged, RecordingError> {
@@ -115,6 +117,8 @@ impl Recording {
     pub fn salvage_bytes(mcap: &[u8]) -> Result<Salvaged, RecordingError> {
         let mut recording = Self::default();
         let mut damage: Option<McapError> = None;
+        // Per protobuf channel, its schema compiled (once).
+        let mut codecs: BTreeMap<u16, Codec> = BTreeMap::new();
         for message in MessageStream::new(mcap)? {
             let message = match message {
                 Ok(message) => message,
@@ -131,39 +135,54 @@ impl Recording {
                     .or_insert(0) += 1;
                 continue;
             };
-            let (schema, schema_encoding) = channel
+            let (schema, schema_encoding, schema_data) = channel
                 .schema
                 .as_ref()
-                .map(|s| (s.name.as_str(), s.encoding.as_str()))
+                .map(|s| (s.name.as_str(), s.encoding.as_str(), &s.data[..]))
                 .unwrap_or_default();
-            if schema != topic.schema_name()
-                || schema_encoding != SCHEMA_ENCODING
-                || channel.message_encoding != MESSAGE_ENCODING
-            {
-                return Err(RecordingError::ChannelMismatch {
-                    topic: channel.topic.clone(),
-                    expected: topic.schema_name(),
-                    schema: schema.into(),
-                    schema_encoding: schema_encoding.into(),
-                    message_encoding: channel.message_encoding.clone(),
-                });
-            }
-            let data = &message.data;
-            match topic {
-                Topic::Task => push(&mut recording.task, topic, data)?,
-                Topic::Joints => push(&mut recording.joints, topic, data)?,
-                Topic::Forces => push(&mut recording.forces, topic, data)?,
-                Topic::Controller => push(&mut recording.controller, topic, data)?,
-                Topic::Loop => push(&mut recording.loop_stats, topic, data)?,
-                Topic::Tf => push(&mut recording.tf, topic, data)?,
-                Topic::ReferenceRejections => {
-                    push(&mut recording.reference_rejections, topic, data)?;
+            let encoding = Encoding::of_channel(schema_encoding, &channel.message_encoding)
+                .filter(|_| schema == topic.schema_name());
+            let codec = match encoding {
+                None => {
+                    return Err(RecordingError::ChannelMismatch {
+                        topic: channel.topic.clone(),
+                        expected: topic.schema_name(),
+                        schema: schema.into(),
+                        schema_encoding: schema_encoding.into(),
+                        message_encoding: channel.message_encoding.clone(),
+                    });
                 }
-                Topic::Parameters => push(&mut recording.parameters, topic, data)?,
-                Topic::Tcp => push(&mut recording.tcp, topic, data)?,
-                Topic::Contour => push(&mut recording.contour, topic, data)?,
-                Topic::Estimates => push(&mut recording.estimates, topic, data)?,
-                Topic::Scene => push(&mut recording.scene, topic, data)?,
+                Some(Encoding::Json) => None,
+                Some(Encoding::Protobuf) => Some(match codecs.entry(channel.id) {
+                    std::collections::btree_map::Entry::Occupied(e) => &*e.into_mut(),
+                    std::collections::btree_map::Entry::Vacant(e) => {
+                        &*e.insert(Codec::new(schema_data, schema).map_err(|source| {
+                            RecordingError::Protobuf {
+                                topic: channel.topic.clone(),
+                                source,
+                            }
+                        })?)
+                    }
+                }),
+            };
+            let d = Decoder {
+                topic,
+                codec,
+                data: &message.data,
+            };
+            match topic {
+                Topic::Task => d.push(&mut recording.task)?,
+                Topic::Joints => d.push(&mut recording.joints)?,
+                Topic::Forces => d.push(&mut recording.forces)?,
+                Topic::Controller => d.push(&mut recording.controller)?,
+                Topic::Loop => d.push(&mut recording.loop_stats)?,
+                Topic::Tf => d.push(&mut recording.tf)?,
+                Topic::ReferenceRejections => d.push(&mut recording.reference_rejections)?,
+                Topic::Parameters => d.push(&mut recording.parameters)?,
+                Topic::Tcp => d.push(&mut recording.tcp)?,
+                Topic::Contour => d.push(&mut recording.contour)?,
+                Topic::Estimates => d.push(&mut recording.estimates)?,
+                Topic::Scene => d.push(&mut recording.scene)?,
             }
         }
         // Metadata records sit between chunks; read them up to the damage.
@@ -212,17 +231,26 @@ impl Recording {
     }
 }
 
-fn push<M: DeserializeOwned>(
-    out: &mut Vec<M>,
+/// One recorded message and how to decode it.
+struct Decoder<'a> {
     topic: Topic,
-    data: &[u8],
-) -> Result<(), RecordingError> {
-    let message = serde_json::from_slice(data).map_err(|source| RecordingError::Json {
-        topic: topic.name().into(),
-        source,
-    })?;
-    out.push(message);
-    Ok(())
+    /// The channel's protobuf codec; `None`: JSON.
+    codec: Option<&'a Codec>,
+    data: &'a [u8],
+}
+
+impl Decoder<'_> {
+    fn push<M: DeserializeOwned>(&self, out: &mut Vec<M>) -> Result<(), RecordingError> {
+        let topic = self.topic.name().into();
+        let message = match self.codec {
+            None => serde_json::from_slice(self.data)
+                .map_err(|source| RecordingError::Json { topic, source })?,
+            Some(codec) => protobuf::decode(codec, self.data)
+                .map_err(|source| RecordingError::Protobuf { topic, source })?,
+        };
+        out.push(message);
+        Ok(())
+    }
 }
 
 fn read_file(path: &Path) -> Result<Vec<u8>, RecordingError> {

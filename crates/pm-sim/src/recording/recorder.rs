@@ -9,11 +9,101 @@ use mcap::{WriteOptions, Writer};
 
 use super::error::RecordingError;
 use super::messages::{Message, Topic};
+use super::protobuf::{self, Codec};
 
-/// MCAP message encoding of every channel (and of pm-daemon's live view).
+/// MCAP message encoding of every channel of the JSON encoding (and of
+/// pm-daemon's live view).
 pub const MESSAGE_ENCODING: &str = "json";
-/// MCAP schema encoding of every channel (and of pm-daemon's live view).
+/// MCAP schema encoding of every channel of the JSON encoding (and of
+/// pm-daemon's live view).
 pub const SCHEMA_ENCODING: &str = "jsonschema";
+
+/// How a recording's messages and schemas are encoded. Read from its name
+/// ([`Encoding::name`], with serde as with [`str::parse`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Deserialize)]
+#[serde(try_from = "String")]
+#[non_exhaustive]
+pub enum Encoding {
+    /// JSON messages (`json`) with JSON Schemas (`jsonschema`,
+    /// [`Topic::json_schema`]): readable as text; a non-finite value is
+    /// written as `null`.
+    #[default]
+    Json,
+    /// Protobuf messages (`protobuf`) with `FileDescriptorSet` schemas
+    /// (`protobuf`, [`protobuf::file_descriptor_set`]): the same fields,
+    /// a quarter smaller with zstd (docs/foxglove.md, *Compact encoding*), every
+    /// value kept bit for bit (NaN and the infinities too).
+    Protobuf,
+}
+
+impl Encoding {
+    /// Both encodings.
+    pub const ALL: [Self; 2] = [Self::Json, Self::Protobuf];
+
+    /// The MCAP message encoding of its channels: `json` or `protobuf`.
+    #[must_use]
+    pub const fn message_encoding(self) -> &'static str {
+        match self {
+            Self::Json => MESSAGE_ENCODING,
+            Self::Protobuf => "protobuf",
+        }
+    }
+
+    /// The MCAP schema encoding of its channels: `jsonschema` or `protobuf`.
+    #[must_use]
+    pub const fn schema_encoding(self) -> &'static str {
+        match self {
+            Self::Json => SCHEMA_ENCODING,
+            Self::Protobuf => "protobuf",
+        }
+    }
+
+    /// The name of the option: `json` or `protobuf` (as in the daemon's
+    /// `[recording] encoding` and pm-sim's `--encoding`).
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Json => "json",
+            Self::Protobuf => "protobuf",
+        }
+    }
+
+    /// The encoding of the channel with these MCAP schema and message
+    /// encodings, if it is one of this crate's.
+    #[must_use]
+    pub fn of_channel(schema_encoding: &str, message_encoding: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|e| {
+            e.schema_encoding() == schema_encoding && e.message_encoding() == message_encoding
+        })
+    }
+}
+
+impl core::fmt::Display for Encoding {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl TryFrom<String> for Encoding {
+    type Error = String;
+
+    /// As [`str::parse`].
+    fn try_from(s: String) -> Result<Self, Self::Error> {
+        s.parse()
+    }
+}
+
+impl core::str::FromStr for Encoding {
+    type Err = String;
+
+    /// `json` or `protobuf`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|e| e.name() == s)
+            .ok_or_else(|| format!("unknown encoding {s:?}: expected \"json\" or \"protobuf\""))
+    }
+}
 
 /// Compression of the MCAP chunks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -37,15 +127,19 @@ pub struct RecorderOptions {
     pub flush_interval_ns: u64,
     /// Chunk compression.
     pub compression: Compression,
+    /// Message and schema encoding.
+    pub encoding: Encoding,
 }
 
 impl Default for RecorderOptions {
-    /// 1 MiB chunks, written out at least every second of log time, zstd.
+    /// 1 MiB chunks, written out at least every second of log time, zstd,
+    /// JSON.
     fn default() -> Self {
         Self {
             chunk_size: 1 << 20,
             flush_interval_ns: 1_000_000_000,
             compression: Compression::Zstd,
+            encoding: Encoding::Json,
         }
     }
 }
@@ -65,8 +159,10 @@ pub struct FileSummary {
 
 /// Writes the channels of [`Topic::ALL`] to an MCAP file.
 ///
-/// * Every topic's schema (JSON Schema derived from its message type) and
-///   channel (JSON messages) are registered once, when the file is created,
+/// * Every topic's schema and channel, in the options'
+///   [`Encoding`] (JSON Schema derived from its message type and JSON
+///   messages, or a protobuf descriptor and protobuf messages), are
+///   registered once, when the file is created,
 ///   and written out at once, so even a file cut short right away names its
 ///   channels.
 /// * Messages go into chunks built in memory; a chunk reaches the file whole
@@ -97,6 +193,9 @@ pub struct Recorder {
     sequences: [u32; Topic::COUNT],
     /// Log time of the last message per topic (for [`Recorder::is_due`]).
     last_log_time_ns: [Option<u64>; Topic::COUNT],
+    /// Per topic, the protobuf codec ([`Encoding::Protobuf`]; `None`:
+    /// JSON).
+    codecs: [Option<Codec>; Topic::COUNT],
     buffer: Vec<u8>,
     flush_interval_ns: u64,
     next_flush_ns: Option<u64>,
@@ -148,17 +247,35 @@ impl Recorder {
             .disable_seeking(true)
             .compression_threads(0)
             .create(file)?;
+        let encoding = options.encoding;
         let mut channels = [0; Topic::COUNT];
-        for (id, topic) in channels.iter_mut().zip(Topic::ALL) {
-            let schema = serde_json::to_vec(&topic.json_schema()).map_err(|source| {
-                RecordingError::Json {
-                    topic: topic.name().into(),
-                    source,
+        let mut codecs = [const { None }; Topic::COUNT];
+        for ((id, codec), topic) in channels.iter_mut().zip(&mut codecs).zip(Topic::ALL) {
+            let schema = match encoding {
+                Encoding::Json => serde_json::to_vec(&topic.json_schema()).map_err(|source| {
+                    RecordingError::Json {
+                        topic: topic.name().into(),
+                        source,
+                    }
+                })?,
+                Encoding::Protobuf => {
+                    let protobuf_error = |source| RecordingError::Protobuf {
+                        topic: topic.name().into(),
+                        source,
+                    };
+                    let set = protobuf::file_descriptor_set(topic).map_err(protobuf_error)?;
+                    *codec = Some(Codec::new(&set, topic.schema_name()).map_err(protobuf_error)?);
+                    set
                 }
-            })?;
-            let schema_id = writer.add_schema(topic.schema_name(), SCHEMA_ENCODING, &schema)?;
-            *id =
-                writer.add_channel(schema_id, topic.name(), MESSAGE_ENCODING, &BTreeMap::new())?;
+            };
+            let schema_id =
+                writer.add_schema(topic.schema_name(), encoding.schema_encoding(), &schema)?;
+            *id = writer.add_channel(
+                schema_id,
+                topic.name(),
+                encoding.message_encoding(),
+                &BTreeMap::new(),
+            )?;
         }
         writer.flush()?;
         Ok(Self {
@@ -167,6 +284,7 @@ impl Recorder {
             channels,
             sequences: [0; Topic::COUNT],
             last_log_time_ns: [None; Topic::COUNT],
+            codecs,
             buffer: Vec::with_capacity(1024),
             flush_interval_ns: options.flush_interval_ns,
             next_flush_ns: None,
@@ -185,23 +303,33 @@ impl Recorder {
     /// its messages from 0.
     ///
     /// # Errors
-    /// [`RecordingError::Json`] if the message cannot be encoded,
-    /// [`RecordingError::Mcap`] if writing a chunk fails (the recorder then
-    /// rejects every further write).
+    /// [`RecordingError::Json`] or [`RecordingError::Protobuf`] if the
+    /// message cannot be encoded, [`RecordingError::Mcap`] if writing a
+    /// chunk fails (the recorder then rejects every further write).
     pub fn write<M: Message>(
         &mut self,
         log_time_ns: u64,
         message: &M,
     ) -> Result<(), RecordingError> {
         let topic = M::TOPIC;
-        self.buffer.clear();
-        serde_json::to_writer(&mut self.buffer, message).map_err(|source| {
-            RecordingError::Json {
-                topic: topic.name().into(),
-                source,
-            }
-        })?;
         let i = topic.index();
+        self.buffer.clear();
+        match &self.codecs[i] {
+            None => serde_json::to_writer(&mut self.buffer, message).map_err(|source| {
+                RecordingError::Json {
+                    topic: topic.name().into(),
+                    source,
+                }
+            })?,
+            Some(codec) => {
+                protobuf::encode(codec, message, &mut self.buffer).map_err(|source| {
+                    RecordingError::Protobuf {
+                        topic: topic.name().into(),
+                        source,
+                    }
+                })?
+            }
+        }
         let header = MessageHeader {
             channel_id: self.channels[i],
             sequence: self.sequences[i],
