@@ -147,3 +147,23 @@ fn params_file_sets_the_controllers_model() {
         })
     ));
 }
+
+/// `[recording] encoding`: `"json"` (the default) or `"protobuf"`; a typo
+/// is refused with both names.
+#[test]
+fn recording_encoding_is_json_or_protobuf() {
+    use pm_daemon::config::Config;
+    use pm_sim::recording::Encoding;
+    let path = std::path::Path::new("d.toml");
+    let default = Config::from_toml("", path).unwrap();
+    assert_eq!(default.recording.encoding, Encoding::Json);
+    let protobuf = Config::from_toml("[recording]\nencoding = \"protobuf\"\n", path).unwrap();
+    assert_eq!(protobuf.recording.encoding, Encoding::Protobuf);
+    let error = Config::from_toml("[recording]\nencoding = \"protobuff\"\n", path)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        error.contains("protobuff") && error.contains("\"json\" or \"protobuf\""),
+        "{error}"
+    );
+}

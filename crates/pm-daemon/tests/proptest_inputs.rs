@@ -178,6 +178,7 @@ const KEYS: &[(&str, &str)] = &[
     ("recording", "path"),
     ("recording", "queue_capacity"),
     ("recording", "every"),
+    ("recording", "encoding"),
     ("realtime", "cpu"),
     ("realtime", "fifo_priority"),
     ("run", "no_such_key"),

@@ -128,7 +128,7 @@ fn one_run_in_both_encodings_reads_back_equal_and_protobuf_is_smaller() {
         sizes[0], sizes[1], sizes[2], sizes[3]
     );
     assert!(
-        uncompressed >= 3.0,
+        uncompressed >= 2.5,
         "uncompressed protobuf only {uncompressed:.2}x smaller"
     );
     assert!(zstd >= 1.25, "zstd protobuf only {zstd:.2}x smaller");

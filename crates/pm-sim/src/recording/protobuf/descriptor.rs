@@ -308,20 +308,6 @@ impl Codec {
             .ok_or_else(|| ProtobufError::Schema(format!("no message {message} in the set")))?;
         Ok(Self { messages, root })
     }
-
-    /// The codec of `topic`'s message in its [`file_descriptor_set`].
-    ///
-    /// # Errors
-    /// As [`file_descriptor_set`] and [`Codec::new`].
-    pub fn for_topic(topic: Topic) -> Result<Self, ProtobufError> {
-        Self::new(&file_descriptor_set(topic)?, topic.schema_name())
-    }
-
-    /// The full name of the root message, e.g. `pm.Task`.
-    #[must_use]
-    pub fn message_name(&self) -> &str {
-        &self.messages[self.root].full_name
-    }
 }
 
 /// Every message of `m` (itself and its nested types), full names without
