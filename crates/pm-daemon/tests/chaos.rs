@@ -15,6 +15,13 @@
 //! (a stuck sensor over a stop of publishing, say, would make the outcome
 //! a race). Benign kinds are drawn twice as often as stopping ones.
 //!
+//! A stale delay has at least 4 frames: the window's last delayed frame
+//! goes out in one burst with the `periods` frames queued behind it, more
+//! than the daemon's subscriber buffers (`SUBSCRIBER_BUFFER`, 16; the
+//! oldest is overwritten), so it never reaches the daemon; with 3 frames
+//! that one was the third stale frame, and the daemon rejected 2 and went
+//! on (seeds 123 and 187 of the first 200-plan run, before this rule).
+//!
 //! ## The prediction
 //! The earliest stopping fault decides the end: its state, reason and exit
 //! code, and its reaction within its bound (periods after the fault's first
@@ -37,7 +44,7 @@
 //! | corrupt 1–2 frames (nan, stroke, version, repeat, old) | rejected and counted by reason | — |
 //! | stick the force sensor 5–15 frames | ignored (shorter than the 20) | — |
 //! | corrupt 3–6 frames (nan, stroke, version) | SafeStop `rejected-frames` | exactly 2 (the third frame) |
-//! | delay 45–55 periods × 3–10 frames | SafeStop `rejected-frames` (stale) | exactly `periods + 2` |
+//! | delay 45–55 periods × 4–10 frames | SafeStop `rejected-frames` (stale) | exactly `periods + 2` |
 //! | stop publishing | SafeStop `feedback-timeout` | exactly 99 (the timeout after the last frame) |
 //! | stick the force sensor for good | SafeStop `stuck-sensor` | 20 |
 //! | jump an encoder ±0.5–5 mm, 2–10 frames | Fault `controller-fault` | 0 |
@@ -75,9 +82,9 @@
 mod common;
 
 use common::{daemon, daemon_metadata, dir_with_config, emulator_with_faults, unique};
+use core::fmt::Write as _;
 use pm_sim::recording::Recording;
 use std::collections::BTreeMap;
-use std::fmt::Write as _;
 
 const RATE: u32 = 200;
 const TS: f64 = 1.0 / RATE as f64;
@@ -341,9 +348,11 @@ impl Fault {
                     ]),
                     count: rng.range(3, 6),
                 },
+                // Not 3 frames or fewer: the window's last frame goes out
+                // with the backlog's burst ([module docs](self)).
                 1 => Self::Delay {
                     periods: rng.range(45, 55),
-                    count: rng.range(3, 10),
+                    count: rng.range(4, 10),
                 },
                 2 => Self::StopPublishing,
                 3 => Self::StickForce { count: None },
@@ -508,9 +517,16 @@ fn run(plan: &Plan) -> Observed {
 #[derive(Debug, Clone, PartialEq)]
 struct Outcome {
     reason: String,
-    /// Periods from the stopping fault's first frame to the stop, with
-    /// the bound.
-    reaction: Option<(u64, u64)>,
+    reaction: Option<Reacted>,
+}
+
+/// Periods from the stopping fault's first frame to the stop, with the
+/// documented range (its `max` with the frames skipped under load).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Reacted {
+    periods: i64,
+    min: u64,
+    max: u64,
 }
 
 /// Checks every invariant of `obs` against `expect`; the violations, each
@@ -647,7 +663,9 @@ fn check(expect: &Prediction, obs: &Observed) -> Result<Outcome, Vec<String>> {
         ));
     }
     let mut reaction = None;
-    if let Some((p, r)) = expect.stop {
+    if let Some((p, r)) = expect.stop
+        && meta("reason") == r.reason
+    {
         match stop_period(rec, &lines, first_frame(&p) - start, r.clock) {
             Ok((periods, slack)) => {
                 let max = r.max + slack;
@@ -660,7 +678,11 @@ fn check(expect: &Prediction, obs: &Observed) -> Result<Outcome, Vec<String>> {
                         r.max
                     ));
                 }
-                reaction = Some((periods.max(0) as u64, r.max));
+                reaction = Some(Reacted {
+                    periods,
+                    min: r.min,
+                    max,
+                });
             }
             Err(e) => bad.push(e),
         }
@@ -750,8 +772,10 @@ fn line(plan: &Plan, result: &Result<Outcome, Vec<String>>, secs: f64) -> String
             "chaos: {} expected={expect} got={} reaction={} ok ({secs:.1} s)",
             plan.describe(),
             o.reason,
-            o.reaction
-                .map_or("-".into(), |(p, max)| format!("{p}/{max}"))
+            o.reaction.map_or("-".into(), |r| format!(
+                "{} in {}–{}",
+                r.periods, r.min, r.max
+            ))
         ),
         Err(v) => format!(
             "chaos: {} expected={expect} FAIL: {} ({secs:.1} s)",
@@ -852,7 +876,8 @@ fn many_plans_hold_every_invariant() {
     let first = env("CHAOS_SEED", 1);
     let mut kinds: BTreeMap<&str, (u64, u64)> = BTreeMap::new();
     let mut reasons: BTreeMap<String, u64> = BTreeMap::new();
-    let mut reactions: BTreeMap<&str, (u64, u64, u64)> = BTreeMap::new();
+    // Runs, periods lowest and highest, documented lowest and highest.
+    let mut reactions: BTreeMap<&str, (u64, i64, i64, u64, u64)> = BTreeMap::new();
     let mut failures = Vec::new();
     let mut secs_total = 0.0;
     for seed in first..first + plans {
@@ -870,25 +895,38 @@ fn many_plans_hold_every_invariant() {
         match result {
             Ok(o) => {
                 *reasons.entry(o.reason).or_default() += 1;
-                if let (Some((s, _)), Some((periods, max))) = (p.stop, o.reaction) {
-                    let r = reactions.entry(s.fault.label()).or_default();
-                    r.0 += 1;
-                    r.1 = r.1.max(periods);
-                    r.2 = r.2.max(max);
+                if let (Some((s, _)), Some(c)) = (p.stop, o.reaction) {
+                    let r = reactions.entry(s.fault.label()).or_insert((
+                        0,
+                        i64::MAX,
+                        i64::MIN,
+                        u64::MAX,
+                        0,
+                    ));
+                    *r = (
+                        r.0 + 1,
+                        r.1.min(c.periods),
+                        r.2.max(c.periods),
+                        r.3.min(c.min),
+                        r.4.max(c.max),
+                    );
                 }
             }
             Err(v) => failures.push((seed, plan.toml(), v)),
         }
     }
     println!("chaos summary: {plans} plans from seed {first}, {secs_total:.0} s");
-    println!("chaos summary: faults by kind (generated / reached the daemon before the stop):");
+    println!("chaos summary: faults by kind (generated / applied: before the stop, or the stop):");
     for (k, (g, a)) in &kinds {
         println!("chaos summary:   {k:<18} {g:>4} / {a:>4}");
     }
     println!("chaos summary: outcomes: {reasons:?}");
-    println!("chaos summary: reaction by stopping fault (runs, max periods, bound):");
-    for (k, (n, max, bound)) in &reactions {
-        println!("chaos summary:   {k:<18} {n:>4} {max:>5} {bound:>5}");
+    println!(
+        "chaos summary: reaction by stopping fault (runs, periods observed, documented; each \
+         run within its own bound)"
+    );
+    for (k, (n, lo, hi, min, max)) in &reactions {
+        println!("chaos summary:   {k:<18} {n:>4}  {lo}–{hi}  {min}–{max}");
     }
     println!("chaos summary: {} failures", failures.len());
     for (seed, toml, v) in &failures {
