@@ -170,10 +170,12 @@ pub struct RelaySummary {
     pub steering_dropped: u64,
 }
 
-/// The relay thread ([module docs](self)).
+/// The relay thread ([module docs](self)). Dropping it without
+/// [`Relay::finish`] (a start-up that failed after the spawn) stops and
+/// joins the thread the same way.
 #[derive(Debug)]
 pub struct Relay {
-    handle: JoinHandle<RelaySummary>,
+    handle: Option<JoinHandle<RelaySummary>>,
     shared: Arc<Shared>,
 }
 
@@ -255,16 +257,34 @@ impl Relay {
             shared: Arc::clone(&shared),
             dropped: 0,
         };
-        Ok((Self { handle, shared }, link))
+        Ok((
+            Self {
+                handle: Some(handle),
+                shared,
+            },
+            link,
+        ))
     }
 
     /// Publishes what the loop queued last and ends the thread (call after
     /// the loop ended: its final status is then published).
     #[must_use]
-    pub fn finish(self) -> RelaySummary {
+    pub fn finish(mut self) -> RelaySummary {
+        self.stop()
+    }
+
+    fn stop(&mut self) -> RelaySummary {
         self.shared.stop.store(true, Ordering::Release);
-        self.handle.thread().unpark();
-        self.handle.join().unwrap_or_default()
+        self.handle.take().map_or_else(RelaySummary::default, |h| {
+            h.thread().unpark();
+            h.join().unwrap_or_default()
+        })
+    }
+}
+
+impl Drop for Relay {
+    fn drop(&mut self) {
+        let _ = self.stop();
     }
 }
 
