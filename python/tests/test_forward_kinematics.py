@@ -67,10 +67,10 @@ def test_inconsistent_lengths(params):
 def test_options(params):
     default = pmech.FkOptions()
     assert default == pmech.FkOptions(
-        step_tolerance=1e-13, max_iterations=60, residual_tolerance=1e-6, initial_damping=1e-3
+        step_tolerance=1e-13, max_iterations=60, residual_tolerance=1e-6, initial_damping=0.0
     )
     assert (default.step_tolerance, default.max_iterations) == (1e-13, 60)
-    assert (default.residual_tolerance, default.initial_damping) == (1e-6, 1e-3)
+    assert (default.residual_tolerance, default.initial_damping) == (1e-6, 0.0)
     assert "max_iterations=60" in repr(default)
     d = reference_lengths(np.array([0.75, 0.5, -0.5]))
     with pytest.raises(pmech.KinematicsError, match="did not converge in 2 iterations"):

@@ -186,44 +186,42 @@ fn spin_row(s: &Vec3, platform: &PlatformJacobian) -> RowVector3<Real> {
 #[must_use]
 pub fn body_jacobians(params: &Params, limbs: &LimbGeometry, model: Model) -> BodyJacobians {
     let v = params.values();
-    let platform = platform_jacobian(&limbs.pose);
     let v_axis = limbs.pose.v_axis();
     let sublimb_inertia = v.lower_inertia + v.upper_inertia;
-    let mut inverse_jacobian = InverseJacobian::zeros();
-    let mut direction_jacobians = [ZERO3; LIMBS];
-    let mut limb_angular = [ZERO3; LIMBS];
-    let mut limb_inertias = [ZERO3; LIMBS];
-    for i in 0..LIMBS {
-        let (s, d) = (limbs.directions[i], limbs.lengths[i]);
-        let ja = platform_joint_jacobian(limbs, &platform, i);
-        let jd = s.transpose() * ja;
-        let js = (ja - s * jd) / d;
-        let perp = cross_columns(&s, &js);
-        let spr = is_spr(i);
-        limb_angular[i] = if spr && model == Model::Exact {
-            perp + s * spin_row(&s, &platform)
-        } else {
-            perp
-        };
-        let frame_x = if spr { v_axis } else { Vec3::x() };
-        limb_inertias[i] = rotate_inertia(&limb_frame(&s, &frame_x), &sublimb_inertia);
-        inverse_jacobian.set_row(i, &jd);
-        direction_jacobians[i] = js;
-    }
-    BodyJacobians {
+    // Filled field by field in the result (not in local arrays moved into
+    // it at the end); the result itself is still copied out on return.
+    let mut bj = BodyJacobians {
         model,
         limbs: *limbs,
-        platform,
-        inverse_jacobian,
-        direction_jacobians,
-        limb_angular,
+        platform: platform_jacobian(&limbs.pose),
+        inverse_jacobian: InverseJacobian::zeros(),
+        direction_jacobians: [ZERO3; LIMBS],
+        limb_angular: [ZERO3; LIMBS],
         platform_inertia: rotate_inertia(&limbs.pose.rotation, &v.platform_inertia),
-        limb_inertias,
+        limb_inertias: [ZERO3; LIMBS],
         masses: [v.platform_mass, v.lower_mass, v.upper_mass],
         gravity: v.gravity,
         lower_com: v.lower_com,
         upper_com: v.upper_com,
+    };
+    for i in 0..LIMBS {
+        let (s, d) = (limbs.directions[i], limbs.lengths[i]);
+        let ja = platform_joint_jacobian(limbs, &bj.platform, i);
+        let jd = s.transpose() * ja;
+        let js = (ja - s * jd) / d;
+        let perp = cross_columns(&s, &js);
+        let spr = is_spr(i);
+        bj.limb_angular[i] = if spr && model == Model::Exact {
+            perp + s * spin_row(&s, &bj.platform)
+        } else {
+            perp
+        };
+        let frame_x = if spr { v_axis } else { Vec3::x() };
+        bj.limb_inertias[i] = rotate_inertia(&limb_frame(&s, &frame_x), &sublimb_inertia);
+        bj.inverse_jacobian.set_row(i, &jd);
+        bj.direction_jacobians[i] = js;
     }
+    bj
 }
 
 impl BodyJacobians {
@@ -451,7 +449,7 @@ pub fn coriolis_matrix(bj: &BodyJacobians, xdot: &TaskVector) -> Mat3 {
 /// applied once for all bodies.
 #[must_use]
 pub fn coriolis_vector(bj: &BodyJacobians, xdot: &TaskVector) -> TaskVector {
-    coriolis_pass::<One>(bj, xdot)
+    coriolis_pass::<One>(bj, xdot, None)
 }
 
 /// The product `C(X, Ẋ) y` of the Christoffel matrix with any task vector
@@ -465,7 +463,7 @@ pub fn coriolis_vector(bj: &BodyJacobians, xdot: &TaskVector) -> TaskVector {
 /// `J_wpᵀ`, `J_0ᵀ`) is done once.
 #[must_use]
 pub fn coriolis_product(bj: &BodyJacobians, xdot: &TaskVector, y: &TaskVector) -> TaskVector {
-    coriolis_pass::<Two>(bj, &[*xdot, *y])
+    coriolis_pass::<Two>(bj, &[*xdot, *y], None)
 }
 
 /// The task velocities of a Coriolis pass: one ([`coriolis_vector`], the
@@ -597,8 +595,39 @@ fn limb_motion(bj: &BodyJacobians, i: usize, p: &PlatformMotion) -> LimbMotion {
     }
 }
 
-/// [`coriolis_vector`] (one velocity) or [`coriolis_product`] (two).
-fn coriolis_pass<V: Velocities>(bj: &BodyJacobians, v: &V::Each<TaskVector>) -> TaskVector {
+/// The velocity-independent loads a Coriolis pass can carry along
+/// ([`forward_dynamics`]): limb forces `τ` and the external wrench, with
+/// gravity.
+struct Loads<'a> {
+    tau: &'a JointVector,
+    wrench: &'a Wrench,
+}
+
+/// The platform's weight plus the external force, `m_a g + f_e` (mapped
+/// by `J_vpᵀ`; `N` subtracts it).
+fn platform_load(bj: &BodyJacobians, wrench: &Wrench) -> Vec3 {
+    bj.gravity * bj.masses[0] + wrench.force
+}
+
+/// Gravity of limb `i`'s two sublimbs (eq 15–17) as the pass's per-limb
+/// loads: the force mapped by `J_siᵀ`, `g (m_1 e_1 + m_2 (d_i − e_2))`,
+/// and the axial one mapped by `J_diᵀ`, `m_2 (s_i·g)` (both with the sign
+/// of a weight: `N` subtracts them).
+fn limb_weight(bj: &BodyJacobians, i: usize) -> (Vec3, Real) {
+    let [_, m_1, m_2] = bj.masses;
+    let (s, d) = (bj.limbs.directions[i], bj.limbs.lengths[i]);
+    let weight = m_1 * bj.lower_com + m_2 * (d - bj.upper_com);
+    (bj.gravity * weight, m_2 * s.dot(&bj.gravity))
+}
+
+/// [`coriolis_vector`] (one velocity) or [`coriolis_product`] (two); with
+/// `loads`, `C(X, v) v + N − J_0ᵀ τ` in the same pass (the loads join the
+/// pass's force sums before their Jacobians map them once).
+fn coriolis_pass<V: Velocities>(
+    bj: &BodyJacobians,
+    v: &V::Each<TaskVector>,
+    loads: Option<Loads<'_>>,
+) -> TaskVector {
     let [m_a, m_1, m_2] = bj.masses;
     let limbs = &bj.limbs;
     let jp = &bj.platform;
@@ -618,8 +647,14 @@ fn coriolis_pass<V: Velocities>(bj: &BodyJacobians, v: &V::Each<TaskVector>) -> 
     // Moments through J_wpᵀ (the platform's, the SPR limbs' spin) and the
     // limbs' axial forces through J_0ᵀ, each applied once at the end.
     let mut moment = inertia * alpha_p + V::sym(&platform, |p, q| p.angular.cross(&q.momentum));
+    let mut platform_force = acc_p * m_a;
     let mut axial = JointVector::zeros();
-    let mut c = jp.linear.transpose() * (acc_p * m_a);
+    if let Some(l) = &loads {
+        platform_force -= platform_load(bj, l.wrench);
+        moment -= l.wrench.moment;
+        axial -= l.tau;
+    }
+    let mut c = jp.linear.transpose() * platform_force;
     let lower = m_1 * bj.lower_com;
     for i in 0..LIMBS {
         let (s, d, a) = (
@@ -642,7 +677,12 @@ fn coriolis_pass<V: Velocities>(bj: &BodyJacobians, v: &V::Each<TaskVector>) -> 
         // Everything that goes through J_siᵀ: the sublimbs' linear terms,
         // and the angular ones, as `([s]× J_s)ᵀ y = J_sᵀ (y × s)`.
         let mut direction = s_bias * (lower * bj.lower_com) + upper_bias * (m_2 * upper);
-        axial[i] = m_2 * s.dot(&upper_bias);
+        axial[i] += m_2 * s.dot(&upper_bias);
+        if loads.is_some() {
+            let (weight, axial_weight) = limb_weight(bj, i);
+            direction -= weight;
+            axial[i] -= axial_weight;
+        }
         let perp_bias = s.cross(&s_bias);
         let w_iw = V::sym(&motion, |m, n| m.w.cross(&n.iw));
         match (bj.model, spr) {
@@ -675,15 +715,12 @@ fn coriolis_pass<V: Velocities>(bj: &BodyJacobians, v: &V::Each<TaskVector>) -> 
 /// `J_siᵀ g (m_1 e_1 + m_2 (d_i − e_2)) + J_diᵀ m_2 (s_i·g)`.
 #[must_use]
 pub fn generalized_gravity(bj: &BodyJacobians, wrench: &Wrench) -> TaskVector {
-    let [m_a, m_1, m_2] = bj.masses;
-    let g = &bj.gravity;
-    let mut n = bj.platform.linear.transpose() * (g * m_a + wrench.force)
+    let mut n = bj.platform.linear.transpose() * platform_load(bj, wrench)
         + bj.platform.angular.transpose() * wrench.moment;
     for i in 0..LIMBS {
-        let (s, d) = (bj.limbs.directions[i], bj.limbs.lengths[i]);
-        let weight = m_1 * bj.lower_com + m_2 * (d - bj.upper_com);
-        n += bj.direction_jacobians[i].transpose() * (g * weight)
-            + bj.inverse_jacobian.row(i).transpose() * (m_2 * s.dot(g));
+        let (weight, axial_weight) = limb_weight(bj, i);
+        n += bj.direction_jacobians[i].transpose() * weight
+            + bj.inverse_jacobian.row(i).transpose() * axial_weight;
     }
     -n
 }
@@ -727,7 +764,9 @@ pub fn task_force(
     Ok(mass_matrix(bj) * xddot + coriolis_vector(bj, xdot) + generalized_gravity(bj, wrench))
 }
 
-/// Forward dynamics: `Ẍ = M⁻¹ (J_0ᵀ τ − C Ẋ − N)` (eq 23, 25) by Cholesky.
+/// Forward dynamics: `Ẍ = M⁻¹ (J_0ᵀ τ − C Ẋ − N)` (eq 23, 25) by Cholesky,
+/// the right-hand side in one pass ([`coriolis_vector`]'s, carrying `τ`,
+/// gravity and the wrench along).
 ///
 /// # Errors
 /// [`DynamicsError::NotFinite`] for a non-finite input;
@@ -741,9 +780,7 @@ pub fn forward_dynamics(
     if !finite(xdot.as_slice()) || !finite(tau.as_slice()) || !wrench.is_finite() {
         return Err(DynamicsError::NotFinite);
     }
-    let rhs = bj.inverse_jacobian.transpose() * tau
-        - coriolis_vector(bj, xdot)
-        - generalized_gravity(bj, wrench);
+    let rhs = -coriolis_pass::<One>(bj, xdot, Some(Loads { tau, wrench }));
     let chol =
         Cholesky::new(mass_matrix(bj)).ok_or(DynamicsError::MassMatrixNotPositiveDefinite)?;
     Ok(chol.solve(&rhs))

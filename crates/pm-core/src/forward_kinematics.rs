@@ -10,15 +10,27 @@
 //!
 //! ## Algorithm
 //! Each iteration solves `(J_0ᵀJ_0 + λ·diag(J_0ᵀJ_0)) δ = −J_0ᵀ r` (Marquardt
-//! scaling), accepts the step if it lowers `|r|²` and stays a valid pose
-//! (then `λ ← λ/10`), otherwise rejects it (`λ ← 10λ`). Near the solution λ
-//! vanishes and the iteration becomes Gauss-Newton, which converges
-//! quadratically for consistent lengths. It stops when a step is shorter than
-//! [`FkOptions::step_tolerance`] (∞-norm, m and rad).
+//! scaling), accepts the step if it does not raise `|r|²` beyond the
+//! rounding of `|r|²` (`8ε Σ |r_i| d_i`: near the solution of inconsistent
+//! lengths a step lowers it by less than that) and stays a valid pose
+//! (then `λ ← λ/10`, and 0 once below 10⁻¹⁵), otherwise rejects it (`λ ← max(10λ, λ_r)`,
+//! [`REJECTED_STEP_DAMPING`] `λ_r = 10⁻³`). It stops when a step is shorter
+//! than [`FkOptions::step_tolerance`] (∞-norm, m and rad).
+//!
+//! **Undamped first.** The default [`FkOptions::initial_damping`] is 0: the
+//! iteration starts as Gauss-Newton, which converges quadratically for
+//! consistent lengths, and turns into Levenberg-Marquardt only when a step
+//! fails (or the Gram matrix does not factor). A control loop starts from
+//! the previous sample's pose, within one sample's motion (≤ 10⁻³ m or rad
+//! at 1 kHz on eq 44's trajectory) of the solution, where the undamped step
+//! is the best one: 3 iterations there instead of the 5 that a start at
+//! `λ = 10⁻³` needs (each damped step keeps a factor ≈ λ of the error).
+//! When the last iteration is undamped, its Cholesky factor is the Gram
+//! matrix's and gives `J_f` (after the rank check) without a second one.
 
 use crate::error::KinematicsError;
 use crate::inverse_kinematics::{LimbGeometry, check_stroke, inverse_kinematics};
-use crate::jacobian::{ForwardJacobian, conditioning, gram_cholesky, inverse_jacobian};
+use crate::jacobian::{ForwardJacobian, check_rank, conditioning, gram_cholesky, inverse_jacobian};
 use crate::{JointVector, Mat3, Params, Real, TaskVector};
 use nalgebra::Cholesky;
 
@@ -32,7 +44,9 @@ pub struct FkOptions {
     /// Largest admissible residual norm `|d(X) − d_measured|` at the solution
     /// (m). Default `1e-6` (a micrometre: encoder resolution class).
     pub residual_tolerance: Real,
-    /// Initial Marquardt damping λ. Default `1e-3`.
+    /// Marquardt damping λ of the first iteration (`≥ 0`). Default `0`:
+    /// Gauss-Newton first (module docs, *Undamped first*); a rejected step
+    /// raises λ to at least [`REJECTED_STEP_DAMPING`].
     pub initial_damping: Real,
 }
 
@@ -42,10 +56,15 @@ impl Default for FkOptions {
             step_tolerance: 1e-13,
             max_iterations: 60,
             residual_tolerance: 1e-6,
-            initial_damping: 1e-3,
+            initial_damping: 0.0,
         }
     }
 }
+
+/// The least damping λ after a rejected step (module docs): the step that
+/// failed is retried at `λ = max(10λ, λ_r)`, so an undamped start turns
+/// into Levenberg-Marquardt at `λ_r`.
+pub const REJECTED_STEP_DAMPING: Real = 1e-3;
 
 /// A forward-kinematics solution.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -96,7 +115,42 @@ pub fn forward_kinematics(
     options: &FkOptions,
 ) -> Result<ForwardKinematics, KinematicsError> {
     check_stroke(params, lengths)?;
-    let mut limbs = inverse_kinematics(params, initial)?;
+    iterate(
+        params,
+        lengths,
+        inverse_kinematics(params, initial)?,
+        options,
+    )
+}
+
+/// [`forward_kinematics`] from the limb geometry of the start pose, as
+/// [`inverse_kinematics`] returns it (a control loop's previous solution,
+/// [`ForwardKinematics::limbs`]): the same iterates without the start's
+/// inverse kinematics.
+///
+/// # Errors
+/// As [`forward_kinematics`]; [`KinematicsError::NotFinite`] also for a
+/// start geometry with a non-finite length.
+pub fn forward_kinematics_from(
+    params: &Params,
+    lengths: &JointVector,
+    start: &LimbGeometry,
+    options: &FkOptions,
+) -> Result<ForwardKinematics, KinematicsError> {
+    check_stroke(params, lengths)?;
+    if !start.lengths.iter().all(|d| d.is_finite()) {
+        return Err(KinematicsError::NotFinite);
+    }
+    iterate(params, lengths, *start, options)
+}
+
+/// The iteration of the module docs from `limbs`, for checked `lengths`.
+fn iterate(
+    params: &Params,
+    lengths: &JointVector,
+    mut limbs: LimbGeometry,
+    options: &FkOptions,
+) -> Result<ForwardKinematics, KinematicsError> {
     let mut residual = limbs.lengths - lengths;
     let mut cost = residual.norm_squared();
     let mut lambda = options.initial_damping;
@@ -106,6 +160,11 @@ pub fn forward_kinematics(
         let gradient = j0.transpose() * residual;
         let damped = gram + Mat3::from_diagonal(&gram.diagonal()) * lambda;
         let Some(chol) = Cholesky::new(damped) else {
+            if lambda == 0.0 {
+                // Undamped and not numerically positive definite: damp.
+                lambda = REJECTED_STEP_DAMPING;
+                continue;
+            }
             return Err(KinematicsError::SingularJacobian {
                 sigma_min: conditioning(&j0).sigma_min,
             });
@@ -115,22 +174,38 @@ pub fn forward_kinematics(
             if step.iter().any(|v| !v.is_finite()) {
                 return Err(KinematicsError::NotFinite);
             }
-            return finish(limbs, residual, iteration, &j0, options);
+            // Undamped, `chol` is the Gram matrix's factor.
+            let gram_factor = if lambda == 0.0 {
+                check_rank(&j0, chol)?
+            } else {
+                gram_cholesky(&j0)?
+            };
+            return finish(limbs, residual, iteration, &j0, &gram_factor, options);
         }
+        let rejected = (lambda * 10.0).max(REJECTED_STEP_DAMPING);
+        // The rounding of |r|²: each `r_i = d_i(X) − d_i` carries the
+        // inverse kinematics' rounding, a few ε·d_i, so |r|² is uncertain by
+        // about `2 Σ |r_i| · 4ε d_i`. Near the solution of inconsistent
+        // lengths (a residual of a millimetre) a step lowers |r|² by less
+        // than that; rejecting it would damp the iteration into stopping
+        // short (a gradient `J_0ᵀ r` of 10⁻¹¹ instead of 10⁻¹⁶).
+        let rounding = 8.0 * Real::EPSILON * residual.abs().dot(&lengths.abs());
         match inverse_kinematics(params, &(limbs.pose.task + step)) {
             Ok(trial) => {
                 let trial_residual = trial.lengths - lengths;
                 let trial_cost = trial_residual.norm_squared();
-                if trial_cost <= cost {
+                if trial_cost <= cost + rounding {
                     limbs = trial;
                     residual = trial_residual;
                     cost = trial_cost;
-                    lambda = (lambda * 0.1).max(1e-15);
+                    // Below 1e-15 the damping is rounding: undamped from there.
+                    let next = lambda * 0.1;
+                    lambda = if next < 1e-15 { 0.0 } else { next };
                 } else {
-                    lambda *= 10.0;
+                    lambda = rejected;
                 }
             }
-            Err(_) => lambda *= 10.0,
+            Err(_) => lambda = rejected,
         }
     }
     Err(KinematicsError::NotConverged {
@@ -144,9 +219,10 @@ fn finish(
     residual: JointVector,
     iterations: usize,
     j0: &crate::jacobian::InverseJacobian,
+    gram_factor: &Cholesky<Real, nalgebra::U3>,
     options: &FkOptions,
 ) -> Result<ForwardKinematics, KinematicsError> {
-    let forward_jacobian = gram_cholesky(j0)?.solve(&j0.transpose());
+    let forward_jacobian = gram_factor.solve(&j0.transpose());
     let norm = residual.norm();
     if !(norm <= options.residual_tolerance) {
         return Err(KinematicsError::InconsistentLengths {

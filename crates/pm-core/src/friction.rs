@@ -14,6 +14,7 @@
 //! `f_fr`.
 
 use crate::Real;
+use crate::math::tanh;
 
 /// Friction and force offset of one limb (module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -31,13 +32,22 @@ impl LimbFriction {
     /// smoothing velocity `smoothing_velocity` (m/s, 0 for `sign`).
     #[must_use]
     pub fn force(&self, rate: Real, smoothing_velocity: Real) -> Real {
-        self.viscous * rate + self.coulomb * coulomb_shape(rate, smoothing_velocity) + self.offset
+        // No Coulomb force (the ideal plant): no `tanh` to evaluate.
+        let coulomb = if self.coulomb == 0.0 {
+            0.0
+        } else {
+            self.coulomb * coulomb_shape(rate, smoothing_velocity)
+        };
+        self.viscous * rate + coulomb + self.offset
     }
 
     /// `∂f_fr/∂ḋ = c_v + F_c φ'(ḋ)` (N·s/m): what the drive-lag lead
     /// multiplies by the limb acceleration (`d f_fr/dt = ∂f_fr/∂ḋ · d̈`).
     #[must_use]
     pub fn slope(&self, rate: Real, smoothing_velocity: Real) -> Real {
+        if self.coulomb == 0.0 {
+            return self.viscous;
+        }
         self.viscous + self.coulomb * coulomb_slope(rate, smoothing_velocity)
     }
 
@@ -53,11 +63,12 @@ impl LimbFriction {
     }
 }
 
-/// Coulomb shape `φ(v)`: `tanh(v / v_s)`, or `sign v` (0 at 0) for `v_s = 0`.
+/// Coulomb shape `φ(v)`: `tanh(v / v_s)` ([`crate::math::tanh`], within 2ε
+/// of libm's), or `sign v` (0 at 0) for `v_s = 0`.
 #[must_use]
 pub fn coulomb_shape(v: Real, smoothing_velocity: Real) -> Real {
     if smoothing_velocity > 0.0 {
-        libm::tanh(v / smoothing_velocity)
+        tanh(v / smoothing_velocity)
     } else if v > 0.0 {
         1.0
     } else if v < 0.0 {
@@ -72,7 +83,7 @@ pub fn coulomb_shape(v: Real, smoothing_velocity: Real) -> Real {
 #[must_use]
 pub fn coulomb_slope(v: Real, smoothing_velocity: Real) -> Real {
     if smoothing_velocity > 0.0 {
-        let t = libm::tanh(v / smoothing_velocity);
+        let t = tanh(v / smoothing_velocity);
         (1.0 - t * t) / smoothing_velocity
     } else {
         0.0

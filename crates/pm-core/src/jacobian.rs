@@ -216,6 +216,19 @@ pub fn gram_cholesky(
         sigma_min: conditioning(j0).sigma_min,
     };
     let chol = Cholesky::new(j0.transpose() * j0).ok_or_else(singular)?;
+    check_rank(j0, chol)
+}
+
+/// [`gram_cholesky`]'s rank check of an existing Cholesky factor `chol` of
+/// `J_0ᵀ J_0` (e.g. the last undamped iteration's in
+/// [`crate::forward_kinematics`]); returns it if `J_0` is not singular.
+///
+/// # Errors
+/// As [`forward_jacobian`].
+pub(crate) fn check_rank(
+    j0: &InverseJacobian,
+    chol: Cholesky<Real, nalgebra::U3>,
+) -> Result<Cholesky<Real, nalgebra::U3>, KinematicsError> {
     let bound = 1.0 / chol.inverse().trace();
     if bound >= SIGMA_MIN_SINGULAR * SIGMA_MIN_SINGULAR {
         return Ok(chol);

@@ -53,6 +53,7 @@ pub mod forward_kinematics;
 pub mod friction;
 pub mod inverse_kinematics;
 pub mod jacobian;
+pub mod math;
 pub mod params;
 pub mod pose;
 pub mod regressor;

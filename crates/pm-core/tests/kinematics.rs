@@ -6,7 +6,7 @@ mod common;
 
 use core::f64::consts::PI;
 use nalgebra::{Matrix3, SVD};
-use pm_core::forward_kinematics::{FkOptions, forward_kinematics};
+use pm_core::forward_kinematics::{FkOptions, forward_kinematics, forward_kinematics_from};
 use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::jacobian::{
     acceleration_bias, conditioning, forward_jacobian, inverse_jacobian, joint_jacobian,
@@ -207,6 +207,66 @@ fn forward_of_inverse_is_identity_at_1000_poses_including_the_stroke_edge() {
         let jf = forward_jacobian(&inverse_jacobian(&fk.limbs)).unwrap();
         assert_eq!(fk.forward_jacobian, jf);
     }
+}
+
+#[test]
+fn forward_kinematics_from_a_start_geometry_is_the_same_solve_and_checks_it() {
+    let p = Params::paper();
+    let mut rng = common::rng(9);
+    let opts = FkOptions::default();
+    for _ in 0..200 {
+        let x = common::pose_in_workspace(&p, &mut rng);
+        let guess = x + common::velocity(&mut rng) * 0.01;
+        let d = lengths(&p, &x);
+        let start = inverse_kinematics(&p, &guess).unwrap();
+        assert_eq!(
+            forward_kinematics_from(&p, &d, &start, &opts).unwrap(),
+            forward_kinematics(&p, &d, &guess, &opts).unwrap()
+        );
+    }
+    let home = TaskVector::new(0.7, 0.0, 0.0);
+    let d = lengths(&p, &TaskVector::new(0.72, 0.1, -0.1));
+    let mut start = inverse_kinematics(&p, &home).unwrap();
+    start.lengths[2] = f64::NAN;
+    assert_eq!(
+        forward_kinematics_from(&p, &d, &start, &opts).unwrap_err(),
+        KinematicsError::NotFinite
+    );
+    // The lengths are checked first, as in forward_kinematics.
+    let mut out = d;
+    out[0] = 10.0;
+    assert!(matches!(
+        forward_kinematics_from(&p, &out, &start, &opts).unwrap_err(),
+        KinematicsError::OutOfStroke { .. }
+    ));
+}
+
+#[test]
+fn forward_kinematics_of_inconsistent_lengths_reaches_the_least_squares_optimum() {
+    // Lengths off by a millimetre (a sensor error): the solution is where
+    // the gradient J_0ᵀ r of ½|r|² vanishes. Rejecting steps whose cost
+    // change is below the cost's rounding left it at 1e-11; the step
+    // tolerance (1e-13) bounds it at about 1e-13.
+    let p = Params::paper();
+    let mut rng = common::rng(10);
+    let opts = FkOptions {
+        residual_tolerance: 1.0,
+        ..FkOptions::default()
+    };
+    let home = TaskVector::new(0.7, 0.0, 0.0);
+    let mut worst: f64 = 0.0;
+    for _ in 0..200 {
+        let x = common::pose_in_workspace(&p, &mut rng);
+        let noise = common::velocity(&mut rng) * 1e-3;
+        let mut d = lengths(&p, &x);
+        d[0] += noise[0];
+        d[1] -= noise[1];
+        d[3] += noise[2];
+        let fk = forward_kinematics(&p, &d, &home, &opts).unwrap();
+        let gradient = inverse_jacobian(&fk.limbs).transpose() * fk.residual;
+        worst = worst.max(gradient.amax());
+    }
+    assert!(worst < 1e-12, "largest |J_0ᵀ r| at the solution: {worst:e}");
 }
 
 #[test]

@@ -16,7 +16,8 @@ use crate::params::PyParams;
 /// Settings of ``forward_kinematics`` (pm_core::forward_kinematics::FkOptions).
 ///
 /// ``FkOptions()`` is pm-core's default (step_tolerance 1e-13,
-/// max_iterations 60, residual_tolerance 1e-6, initial_damping 1e-3); pass
+/// max_iterations 60, residual_tolerance 1e-6, initial_damping 0: Gauss-Newton
+/// first, damped from 1e-3 after a rejected step); pass
 /// any field by keyword to change it. Immutable. pm-core does not validate
 /// the values; whatever they are, a solution is only returned if its
 /// residual is within residual_tolerance.

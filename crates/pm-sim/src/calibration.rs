@@ -777,8 +777,11 @@ mod tests {
                 ..FkOptions::default()
             };
             let core = forward_kinematics(&params, &d, &home, &options).expect("core fk");
+            // Residuals of a millimetre: pm-core stopped short of the
+            // solution (1.8e-10 apart) until its step acceptance allowed for
+            // the rounding of |r|²; both now meet to 1e-13.
             assert!(
-                (ours - core.task()).amax() < 1e-10,
+                (ours - core.task()).amax() < 1e-12,
                 "{ours} vs {}",
                 core.task()
             );

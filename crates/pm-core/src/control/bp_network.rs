@@ -89,6 +89,7 @@
 use super::rng::SplitMix64;
 use super::{ControlError, check_limits, check_sample_time, saturate};
 use crate::Real;
+use crate::math::tanh;
 use nalgebra::{SMatrix, SVector, Vector3, Vector4};
 
 /// Network inputs: `[r, y, e, 1]` (Fig 3).
@@ -154,20 +155,6 @@ impl NetworkWeights {
             rng.next_symmetric(half_width)
         }));
         Self { hidden, output }
-    }
-
-    /// One training step with momentum (module docs): `self + gradient ·
-    /// rate + (self − previous) · momentum`, element by element.
-    fn momentum_step(&self, previous: &Self, gradient: &Self, rate: Real, momentum: Real) -> Self {
-        let step = |w: Real, g: Real, p: Real| w + g * rate + (w - p) * momentum;
-        Self {
-            hidden: self
-                .hidden
-                .zip_zip_map(&gradient.hidden, &previous.hidden, step),
-            output: self
-                .output
-                .zip_zip_map(&gradient.output, &previous.output, step),
-        }
     }
 
     /// `true` if every weight is finite.
@@ -394,44 +381,6 @@ struct Evaluation {
     terms: Vector3<Real>,
 }
 
-/// Numerator `P` of [`tanh`]'s rational form, highest power first (Cephes).
-const TANH_P: [Real; 3] = [
-    -9.643_991_794_250_522e-1,
-    -9.928_772_310_019_186e1,
-    -1.614_687_684_417_084_5e3,
-];
-/// Denominator `Q` (monic; leading 1 omitted), highest power first (Cephes).
-const TANH_Q: [Real; 3] = [
-    1.128_116_784_916_329_3e2,
-    2.235_488_390_601_004_6e3,
-    4.844_063_053_251_255e3,
-];
-
-/// `tanh x` for the network's activations (Fig 3), cheaper than libm's
-/// (which goes through `expm1` for every argument): the form of Cody and
-/// Waite (*Software Manual for the Elementary Functions*, 1980, ch. 13),
-/// with the coefficients of Moshier's Cephes library:
-/// * `|x| < 0.625`: `x + x s P(s)/Q(s)`, `s = x²` (a degree-3/3 rational
-///   in `s`; no cancellation near 0);
-/// * otherwise `±(1 − 2/(e^{2|x|} + 1))`, where the result is above 0.55,
-///   so the subtraction loses nothing; `e^{2|x|}` overflowing to `∞` gives
-///   exactly ±1, a NaN stays NaN.
-///
-/// Relative difference from libm's `tanh` below `2ε` (`ε = 2⁻⁵²`; 1.8ε
-/// measured over `[−25, 25]`, module tests); not bit-equal to it.
-fn tanh(x: Real) -> Real {
-    let z = x.abs();
-    if z < 0.625 {
-        let s = x * x;
-        let p = (TANH_P[0] * s + TANH_P[1]) * s + TANH_P[2];
-        let q = ((s + TANH_Q[0]) * s + TANH_Q[1]) * s + TANH_Q[2];
-        x + x * s * p / q
-    } else {
-        let t = 1.0 - 2.0 / (libm::exp(2.0 * z) + 1.0);
-        if x < 0.0 { -t } else { t }
-    }
-}
-
 /// The non-negative sigmoid `g(x) = (1 + tanh x)/2`, from `t = tanh x`.
 fn sigmoid(t: Real) -> Real {
     0.5 * (1.0 + t)
@@ -445,15 +394,19 @@ fn sigmoid_derivative(t: Real) -> Real {
 
 /// The BP-network PID tuner of one coordinate (module docs): validated
 /// configuration, initial and current weights, momentum memory, the stored
-/// gradient and the error/output history. Fixed size (about 2 KiB), no
+/// gradient and the error/output history. Fixed size (about 2.5 KiB), no
 /// allocation.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// The current weights `W(k−1)`, the momentum memory `W(k−2)` and the set
+/// the next training writes into live in three slots that rotate by index
+/// (`WeightSlots`): a training step copies no weights. Equality compares
+/// the state (configuration, the two weight sets, gradient, histories), not
+/// the scratch slot.
+#[derive(Debug, Clone)]
 pub struct BpPid {
     config: BpPidConfig,
     initial: NetworkWeights,
-    weights: NetworkWeights,
-    /// `W(k−2)` seen from the next update: the momentum memory.
-    previous_weights: NetworkWeights,
+    slots: WeightSlots,
     /// `∂Δu(k−1)/∂W` as its two outer products' factors, consumed by the
     /// next step's training; `None` right after `new`, `reset` or
     /// `set_weights`.
@@ -464,6 +417,96 @@ pub struct BpPid {
     error_before: Real,
     /// `u(k−1)`.
     previous_output: Real,
+}
+
+impl PartialEq for BpPid {
+    fn eq(&self, other: &Self) -> bool {
+        self.config == other.config
+            && self.initial == other.initial
+            && self.slots.current() == other.slots.current()
+            && self.slots.previous() == other.slots.previous()
+            && self.pending_gradient == other.pending_gradient
+            && self.previous_error == other.previous_error
+            && self.error_before == other.error_before
+            && self.previous_output == other.previous_output
+    }
+}
+
+/// Three weight sets rotating by index: the current `W(k−1)`, the momentum
+/// memory `W(k−2)` and a scratch that [`Self::train`] fills; [`Self::rotate`]
+/// makes the scratch current and the current the memory without copying.
+#[derive(Debug, Clone)]
+struct WeightSlots {
+    slots: [NetworkWeights; 3],
+    /// Index of `W(k−1)`.
+    current: usize,
+    /// Index of `W(k−2)`.
+    previous: usize,
+}
+
+impl WeightSlots {
+    /// `W(k−1) = W(k−2) = weights` (no momentum yet).
+    fn new(weights: &NetworkWeights) -> Self {
+        Self {
+            slots: [*weights; 3],
+            current: 0,
+            previous: 1,
+        }
+    }
+
+    fn current(&self) -> &NetworkWeights {
+        &self.slots[self.current]
+    }
+
+    fn previous(&self) -> &NetworkWeights {
+        &self.slots[self.previous]
+    }
+
+    fn scratch_index(&self) -> usize {
+        3 - self.current - self.previous
+    }
+
+    fn scratch(&self) -> &NetworkWeights {
+        &self.slots[self.scratch_index()]
+    }
+
+    /// One training step with momentum into the scratch slot (module docs):
+    /// `W + rate · ∂Δu/∂W + momentum · (W − W(k−2))`, element by element,
+    /// the gradient's entries formed from its factors on the way. Returns
+    /// whether every new weight is finite.
+    fn train(&mut self, gradient: &Gradient, rate: Real, momentum: Real) -> bool {
+        let indices = [self.current, self.previous, self.scratch_index()];
+        let Ok([w, p, out]) = self.slots.get_disjoint_mut(indices) else {
+            // Unreachable: the three indices are distinct by construction.
+            return false;
+        };
+        let step = |w: Real, g: Real, p: Real| w + g * rate + (w - p) * momentum;
+        let mut finite = true;
+        for i in 0..INPUTS {
+            for j in 0..HIDDEN {
+                let g = gradient.hidden_delta[j] * gradient.input[i];
+                let v = step(w.hidden[(j, i)], g, p.hidden[(j, i)]);
+                finite &= v.is_finite();
+                out.hidden[(j, i)] = v;
+            }
+        }
+        for j in 0..HIDDEN {
+            for l in 0..OUTPUTS {
+                let g = gradient.output_delta[l] * gradient.hidden[j];
+                let v = step(w.output[(l, j)], g, p.output[(l, j)]);
+                finite &= v.is_finite();
+                out.output[(l, j)] = v;
+            }
+        }
+        finite
+    }
+
+    /// The scratch becomes `W(k−1)`, `W(k−1)` becomes `W(k−2)`.
+    fn rotate(&mut self) {
+        let scratch = self.scratch_index();
+        self.previous = self.current;
+        self.current = scratch;
+    }
 }
 
 impl BpPid {
@@ -479,8 +522,7 @@ impl BpPid {
         Ok(Self {
             config,
             initial,
-            weights: initial,
-            previous_weights: initial,
+            slots: WeightSlots::new(&initial),
             pending_gradient: None,
             previous_error: 0.0,
             error_before: 0.0,
@@ -497,13 +539,12 @@ impl BpPid {
     /// The current weights.
     #[must_use]
     pub fn weights(&self) -> &NetworkWeights {
-        &self.weights
+        self.slots.current()
     }
 
     /// Back to the state right after [`Self::new`], bit for bit.
     pub fn reset(&mut self) {
-        self.weights = self.initial;
-        self.previous_weights = self.initial;
+        self.slots = WeightSlots::new(&self.initial);
         self.pending_gradient = None;
         self.previous_error = 0.0;
         self.error_before = 0.0;
@@ -546,8 +587,7 @@ impl BpPid {
         if !weights.is_finite() {
             return Err(ControlError::NonFiniteInput);
         }
-        self.weights = *weights;
-        self.previous_weights = *weights;
+        self.slots = WeightSlots::new(weights);
         self.pending_gradient = None;
         Ok(())
     }
@@ -566,7 +606,7 @@ impl BpPid {
         ts: Real,
     ) -> Result<BpPidOutput, ControlError> {
         Ok(self
-            .evaluate_with(&self.weights, reference, measurement, ts)?
+            .evaluate_with(self.slots.current(), reference, measurement, ts)?
             .output)
     }
 
@@ -582,8 +622,9 @@ impl BpPid {
         measurement: Real,
         ts: Real,
     ) -> Result<NetworkWeights, ControlError> {
-        let evaluation = self.evaluate_with(&self.weights, reference, measurement, ts)?;
-        let gradient = Gradient::new(&self.weights, &evaluation);
+        let weights = self.slots.current();
+        let evaluation = self.evaluate_with(weights, reference, measurement, ts)?;
+        let gradient = Gradient::new(weights, &evaluation);
         if gradient.is_finite() {
             Ok(gradient.weights())
         } else {
@@ -612,26 +653,26 @@ impl BpPid {
     ) -> Result<BpPidOutput, ControlError> {
         check_inputs(reference, measurement, ts)?;
         let error = reference - measurement;
-        // Trained weights (none before the first gradient); the state is
-        // written only after every check has passed.
-        let trained = self.pending_gradient.as_ref().map(|gradient| {
-            let rate = self.config.learning_rate * error * self.config.plant_sign.value();
-            self.weights.momentum_step(
-                &self.previous_weights,
-                &gradient.weights(),
-                rate,
-                self.config.momentum,
-            )
-        });
-        let weights = trained.as_ref().unwrap_or(&self.weights);
+        // Trained weights (none before the first gradient), written into
+        // the scratch slot; the state changes only after every check.
+        // The current weights are finite: every way in (`new`, `reset`,
+        // `set_weights`, a rotation after this check) checks them.
+        let trained = self.pending_gradient.is_some();
+        let (weights, weights_finite) = match &self.pending_gradient {
+            Some(gradient) => {
+                let rate = self.config.learning_rate * error * self.config.plant_sign.value();
+                let finite = self.slots.train(gradient, rate, self.config.momentum);
+                (self.slots.scratch(), finite)
+            }
+            None => (self.slots.current(), true),
+        };
         let evaluation = self.evaluate_with(weights, reference, measurement, ts)?;
         let gradient = Gradient::new(weights, &evaluation);
-        if !(weights.is_finite() && gradient.is_finite()) {
+        if !(weights_finite && gradient.is_finite()) {
             return Err(ControlError::NonFiniteResult);
         }
-        if let Some(trained) = trained {
-            self.previous_weights = self.weights;
-            self.weights = trained;
+        if trained {
+            self.slots.rotate();
         }
         self.pending_gradient = Some(gradient);
         self.error_before = self.previous_error;
@@ -769,7 +810,7 @@ impl Gradient {
 
 #[cfg(test)]
 mod tests {
-    use super::{Gradient, HiddenVector, Real, tanh};
+    use super::{Gradient, HiddenVector, Real};
     use nalgebra::{Vector3, Vector4};
 
     #[test]
@@ -809,28 +850,5 @@ mod tests {
             }
         }
         assert_eq!(cases, 324);
-    }
-
-    #[test]
-    fn tanh_is_within_two_epsilon_of_libm_and_keeps_its_limits() {
-        let mut worst: f64 = 0.0;
-        // Dense over [-25, 25] (both branches and their seam at 0.625),
-        // then small arguments down to subnormal-free tiny ones.
-        let grid = (-2_500_000..=2_500_000).map(|k| f64::from(k) * 1e-5);
-        let tiny = (1..300).flat_map(|e| [1.37f64.powi(-e), -(1.37f64.powi(-e))]);
-        for x in grid.chain(tiny) {
-            let (t, r) = (tanh(x), libm::tanh(x));
-            if r != 0.0 {
-                worst = worst.max(((t - r) / r).abs() / f64::EPSILON);
-            } else {
-                assert_eq!(t, 0.0);
-            }
-            assert_eq!(tanh(-x), -t, "odd at {x}");
-        }
-        assert!(worst <= 2.0, "worst relative difference {worst} ε");
-        assert_eq!(tanh(1e3), 1.0);
-        assert_eq!(tanh(f64::INFINITY), 1.0);
-        assert_eq!(tanh(f64::NEG_INFINITY), -1.0);
-        assert!(tanh(f64::NAN).is_nan());
     }
 }

@@ -84,9 +84,9 @@ use crate::dynamics::{
     Model, Wrench, body_jacobians, coriolis_product, generalized_gravity, mass_matrix,
 };
 use crate::error::KinematicsError;
-use crate::forward_kinematics::{FkOptions, forward_kinematics};
+use crate::forward_kinematics::{FkOptions, forward_kinematics, forward_kinematics_from};
 use crate::friction::LimbFriction;
-use crate::inverse_kinematics::{check_stroke, inverse_kinematics};
+use crate::inverse_kinematics::{LimbGeometry, check_stroke, inverse_kinematics};
 use crate::jacobian::{InverseJacobian, acceleration_bias, forward_jacobian, inverse_jacobian};
 use crate::pose::task_from_rotation_height;
 use crate::regressor::{StructuredVector, regressor, structured_regressor};
@@ -594,7 +594,9 @@ pub struct HybridController {
     feedback: Feedback,
     force_law: ForceLaw,
     observer: Option<DisturbanceObserver>,
-    last_task: TaskVector,
+    /// The last sample's pose geometry (forward kinematics starts from it);
+    /// `None` before the first step: it starts at `initial_pose` then.
+    last_limbs: Option<LimbGeometry>,
     last_command: Option<JointVector>,
     /// The previous sample's minimum-norm model feed-forward `τ_m`, for the
     /// lead.
@@ -667,7 +669,7 @@ impl HybridController {
             feedback,
             force_law: ForceLaw::new(config.force_law)?,
             observer,
-            last_task: config.initial_pose,
+            last_limbs: None,
             last_command: None,
             last_model_forces: None,
             pending: None,
@@ -842,7 +844,7 @@ impl HybridController {
         if let Some(o) = &mut self.observer {
             o.reset();
         }
-        self.last_task = self.config.initial_pose;
+        self.last_limbs = None;
         self.last_command = None;
         self.last_model_forces = None;
         self.pending = None;
@@ -900,8 +902,11 @@ impl HybridController {
         // 1. State.
         let (limbs, fk_jacobian, fk_iterations, fk_residual) = match c.pose_source {
             PoseSource::ForwardKinematics => {
-                let fk = forward_kinematics(&c.params, &m.lengths, &self.last_task, &c.fk)
-                    .map_err(Fault::Measurement)?;
+                let fk = match &self.last_limbs {
+                    Some(start) => forward_kinematics_from(&c.params, &m.lengths, start, &c.fk),
+                    None => forward_kinematics(&c.params, &m.lengths, &c.initial_pose, &c.fk),
+                }
+                .map_err(Fault::Measurement)?;
                 let residual = fk.residual_norm();
                 (fk.limbs, Some(fk.forward_jacobian), fk.iterations, residual)
             }
@@ -1116,7 +1121,7 @@ impl HybridController {
         if !all_finite(forces.as_slice()) {
             return Err(Fault::NonFiniteCommand);
         }
-        self.last_task = x;
+        self.last_limbs = Some(limbs);
         self.last_command = Some(forces);
         self.last_model_forces = model_forces;
         if let Some(o) = &mut self.observer {
