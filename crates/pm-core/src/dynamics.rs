@@ -595,12 +595,21 @@ fn limb_motion(bj: &BodyJacobians, i: usize, p: &PlatformMotion) -> LimbMotion {
     }
 }
 
-/// The velocity-independent loads a Coriolis pass can carry along
-/// ([`forward_dynamics`]): limb forces `τ` and the external wrench, with
-/// gravity.
+/// The velocity-independent terms a Coriolis pass can carry along: gravity
+/// and the external wrench (`N`), with the limb forces `τ` of
+/// [`forward_dynamics`] (`− J_0ᵀ τ`) or the task acceleration `Ẍ` of
+/// [`task_force`] and [`reference_task_force`] (`M Ẍ`).
+///
+/// `M Ẍ` needs no mass matrix: `Ẍ` enters the platform's acceleration
+/// bias, `J̇_vp v + J_vp Ẍ` and `J̇_wp v + J_wp Ẍ`, and every body's bias
+/// the pass derives from these (eq 18: the limbs' `J̇_ai v`, `J̇_di v`,
+/// `J̇_si v`, the angular `J̇_ω v`) is linear in them, so it becomes the
+/// body's full acceleration `J Ẍ + J̇ v`, and the pass's `Jᵀ (m a)`,
+/// `J_ωᵀ I α` sums are then `M Ẍ + C v` (the Newton–Euler form of eq 23).
 struct Loads<'a> {
-    tau: &'a JointVector,
     wrench: &'a Wrench,
+    tau: Option<&'a JointVector>,
+    acceleration: Option<&'a TaskVector>,
 }
 
 /// The platform's weight plus the external force, `m_a g + f_e` (mapped
@@ -621,8 +630,8 @@ fn limb_weight(bj: &BodyJacobians, i: usize) -> (Vec3, Real) {
 }
 
 /// [`coriolis_vector`] (one velocity) or [`coriolis_product`] (two); with
-/// `loads`, `C(X, v) v + N − J_0ᵀ τ` in the same pass (the loads join the
-/// pass's force sums before their Jacobians map them once).
+/// `loads`, `M Ẍ + C(X, v) v + N − J_0ᵀ τ` in the same pass (the loads join
+/// the pass's force sums before their Jacobians map them once; [`Loads`]).
 fn coriolis_pass<V: Velocities>(
     bj: &BodyJacobians,
     v: &V::Each<TaskVector>,
@@ -642,8 +651,12 @@ fn coriolis_pass<V: Velocities>(
             momentum: inertia * angular,
         }
     });
-    let acc_p = V::sym(&platform, |p, q| p.rate.linear * q.v);
-    let alpha_p = V::sym(&platform, |p, q| p.rate.angular * q.v);
+    let mut acc_p = V::sym(&platform, |p, q| p.rate.linear * q.v);
+    let mut alpha_p = V::sym(&platform, |p, q| p.rate.angular * q.v);
+    if let Some(a) = loads.as_ref().and_then(|l| l.acceleration) {
+        acc_p += jp.linear * a;
+        alpha_p += jp.angular * a;
+    }
     // Moments through J_wpᵀ (the platform's, the SPR limbs' spin) and the
     // limbs' axial forces through J_0ᵀ, each applied once at the end.
     let mut moment = inertia * alpha_p + V::sym(&platform, |p, q| p.angular.cross(&q.momentum));
@@ -652,7 +665,9 @@ fn coriolis_pass<V: Velocities>(
     if let Some(l) = &loads {
         platform_force -= platform_load(bj, l.wrench);
         moment -= l.wrench.moment;
-        axial -= l.tau;
+        if let Some(tau) = l.tau {
+            axial -= tau;
+        }
     }
     let mut c = jp.linear.transpose() * platform_force;
     let lower = m_1 * bj.lower_com;
@@ -748,7 +763,9 @@ fn finite(v: &[Real]) -> bool {
     v.iter().all(|x| x.is_finite())
 }
 
-/// Inverse dynamics in task space (eq 23): `F_X = M Ẍ + C Ẋ + N`.
+/// Inverse dynamics in task space (eq 23): `F_X = M Ẍ + C Ẋ + N`, in one
+/// [`coriolis_vector`] pass carrying `Ẍ` and the loads ([`Loads`]): no mass
+/// matrix is formed.
 ///
 /// # Errors
 /// [`DynamicsError::NotFinite`] if `xdot`, `xddot` or the wrench is not finite.
@@ -761,7 +778,43 @@ pub fn task_force(
     if !finite(xdot.as_slice()) || !finite(xddot.as_slice()) || !wrench.is_finite() {
         return Err(DynamicsError::NotFinite);
     }
-    Ok(mass_matrix(bj) * xddot + coriolis_vector(bj, xdot) + generalized_gravity(bj, wrench))
+    let loads = Loads {
+        wrench,
+        tau: None,
+        acceleration: Some(xddot),
+    };
+    Ok(coriolis_pass::<One>(bj, xdot, Some(loads)))
+}
+
+/// Eq 33's model force at the reference, `M(X) Ẍ_d + C(X, Ẋ) Ẋ_d + N(X)`:
+/// the measured pose and velocity `Ẋ`, the reference velocity and
+/// acceleration. One [`coriolis_product`] pass carrying `Ẍ_d` and the
+/// loads ([`Loads`]): no mass matrix is formed.
+///
+/// # Errors
+/// [`DynamicsError::NotFinite`] if a velocity, the acceleration or the
+/// wrench is not finite.
+pub fn reference_task_force(
+    bj: &BodyJacobians,
+    xdot: &TaskVector,
+    reference_velocity: &TaskVector,
+    reference_acceleration: &TaskVector,
+    wrench: &Wrench,
+) -> Result<TaskVector, DynamicsError> {
+    let inputs = [xdot, reference_velocity, reference_acceleration];
+    if !inputs.iter().all(|v| finite(v.as_slice())) || !wrench.is_finite() {
+        return Err(DynamicsError::NotFinite);
+    }
+    let loads = Loads {
+        wrench,
+        tau: None,
+        acceleration: Some(reference_acceleration),
+    };
+    Ok(coriolis_pass::<Two>(
+        bj,
+        &[*xdot, *reference_velocity],
+        Some(loads),
+    ))
 }
 
 /// Forward dynamics: `Ẍ = M⁻¹ (J_0ᵀ τ − C Ẋ − N)` (eq 23, 25) by Cholesky,
@@ -780,7 +833,12 @@ pub fn forward_dynamics(
     if !finite(xdot.as_slice()) || !finite(tau.as_slice()) || !wrench.is_finite() {
         return Err(DynamicsError::NotFinite);
     }
-    let rhs = -coriolis_pass::<One>(bj, xdot, Some(Loads { tau, wrench }));
+    let loads = Loads {
+        wrench,
+        tau: Some(tau),
+        acceleration: None,
+    };
+    let rhs = -coriolis_pass::<One>(bj, xdot, Some(loads));
     let chol =
         Cholesky::new(mass_matrix(bj)).ok_or(DynamicsError::MassMatrixNotPositiveDefinite)?;
     Ok(chol.solve(&rhs))

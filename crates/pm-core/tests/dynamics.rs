@@ -11,7 +11,7 @@ use pm_core::distribution::minimum_norm;
 use pm_core::dynamics::{
     BODIES, Model, Wrench, body_jacobians, coriolis_matrix, coriolis_product, coriolis_vector,
     forward_dynamics, generalized_gravity, joint_space_dynamics, kinetic_energy, mass_matrix,
-    mass_matrix_rate, potential_energy, task_force,
+    mass_matrix_rate, potential_energy, reference_task_force, task_force,
 };
 use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::jacobian::{acceleration_bias, inverse_jacobian, inverse_jacobian_rate};
@@ -279,6 +279,49 @@ fn coriolis_product_equals_christoffel_matrix_times_any_vector() {
     }
 }
 
+/// The one-pass inverse dynamics (`M Ẍ` folded into the Coriolis pass's
+/// accelerations) against the mass matrix and the Christoffel matrix
+/// formed from `M`'s partial derivatives, with gravity and a wrench.
+#[test]
+fn one_pass_inverse_dynamics_equals_mass_matrix_christoffel_matrix_and_gravity() {
+    let mut rng = common::rng(28);
+    let mut checked = 0;
+    for p in [Params::paper(), skewed_inertia_params()] {
+        for _ in 0..300 {
+            let x = common::pose_in_workspace(&p, &mut rng);
+            let (xd, y) = (common::velocity(&mut rng), common::velocity(&mut rng));
+            let a = common::velocity(&mut rng) * 5.0;
+            let w = Wrench {
+                force: V3::new(50.0, -20.0, -300.0),
+                moment: V3::new(5.0, 2.0, -1.0),
+            };
+            for model in [Model::Paper, Model::Exact] {
+                let bj = bodies(&p, &x, model);
+                let (m, c, n) = (
+                    mass_matrix(&bj),
+                    coriolis_matrix(&bj, &xd),
+                    generalized_gravity(&bj, &w),
+                );
+                let scale = 1.0 + m.amax() * a.amax() + c.amax() * y.amax() + n.amax();
+                let reference = reference_task_force(&bj, &xd, &y, &a, &w).unwrap();
+                let expected = m * a + c * y + n;
+                assert!(
+                    (reference - expected).amax() <= 1e-12 * scale,
+                    "{model:?}: {reference} vs {expected}"
+                );
+                let own = task_force(&bj, &xd, &a, &w).unwrap();
+                let expected = m * a + c * xd + n;
+                assert!(
+                    (own - expected).amax() <= 1e-12 * (scale + c.amax() * xd.amax()),
+                    "{model:?}: {own} vs {expected}"
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, 1200);
+}
+
 #[test]
 fn lagrange_residual_vanishes_along_random_motions() {
     let p = Params::paper();
@@ -530,6 +573,16 @@ fn non_finite_inputs_are_errors() {
         moment: V3::zeros(),
     };
     assert_eq!(task_force(&bj, &ok, &ok, &bad_wrench), Err(NotFinite));
+    for (v, y, a) in [(nan, ok, ok), (ok, nan, ok), (ok, ok, nan)] {
+        assert_eq!(
+            reference_task_force(&bj, &v, &y, &a, &Wrench::zero()),
+            Err(NotFinite)
+        );
+    }
+    assert_eq!(
+        reference_task_force(&bj, &ok, &ok, &ok, &bad_wrench),
+        Err(NotFinite)
+    );
     assert_eq!(
         forward_dynamics(&bj, &ok, &JointVector::repeat(f64::NAN), &Wrench::zero()),
         Err(NotFinite)

@@ -82,6 +82,7 @@ use super::{ControlError, saturate};
 use crate::distribution::{ForceBounds, bounded, minimum_norm_with, null_space};
 use crate::dynamics::{
     Model, Wrench, body_jacobians, coriolis_product, generalized_gravity, mass_matrix,
+    reference_task_force,
 };
 use crate::error::KinematicsError;
 use crate::forward_kinematics::{FkOptions, forward_kinematics, forward_kinematics_from};
@@ -965,14 +966,19 @@ impl HybridController {
             }
             _ => None,
         };
-        let model = (c.feed_forward || self.observer.is_some())
+        // `M` and `N` only for the observer: the model's feed-forward is
+        // one pass that forms no mass matrix.
+        let model = self
+            .observer
+            .is_some()
             .then(|| (mass_matrix(&bj), generalized_gravity(&bj, &Wrench::zero())));
-        let feed_forward = match (&model, &adaptive, c.feed_forward) {
-            (_, Some((_, ff, _)), true) => *ff,
-            (Some((mass, gravity)), None, true) => {
-                mass * r.acceleration + coriolis_product(&bj, &xdot, &r.velocity) + gravity
+        let feed_forward = match (&adaptive, c.feed_forward) {
+            (Some((_, ff, _)), true) => *ff,
+            (None, true) => {
+                reference_task_force(&bj, &xdot, &r.velocity, &r.acceleration, &Wrench::zero())
+                    .map_err(|_| Fault::NonFiniteCommand)?
             }
-            _ => TaskVector::zeros(),
+            (_, false) => TaskVector::zeros(),
         };
         // The friction law in effect: the adaptive law's estimates, else the
         // configured table.
