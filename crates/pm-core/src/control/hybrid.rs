@@ -966,19 +966,22 @@ impl HybridController {
             }
             _ => None,
         };
-        // `M` and `N` only for the observer: the model's feed-forward is
-        // one pass that forms no mass matrix.
+        // `M` and `N` only for the observer, which needs them; without it
+        // the model's feed-forward is one pass that forms no mass matrix.
         let model = self
             .observer
             .is_some()
             .then(|| (mass_matrix(&bj), generalized_gravity(&bj, &Wrench::zero())));
-        let feed_forward = match (&adaptive, c.feed_forward) {
-            (Some((_, ff, _)), true) => *ff,
-            (None, true) => {
+        let feed_forward = match (&adaptive, &model, c.feed_forward) {
+            (Some((_, ff, _)), _, true) => *ff,
+            (None, Some((mass, gravity)), true) => {
+                mass * r.acceleration + coriolis_product(&bj, &xdot, &r.velocity) + gravity
+            }
+            (None, None, true) => {
                 reference_task_force(&bj, &xdot, &r.velocity, &r.acceleration, &Wrench::zero())
                     .map_err(|_| Fault::NonFiniteCommand)?
             }
-            (_, false) => TaskVector::zeros(),
+            (_, _, false) => TaskVector::zeros(),
         };
         // The friction law in effect: the adaptive law's estimates, else the
         // configured table.
