@@ -110,6 +110,7 @@ pub fn platform_joint_jacobian(limbs: &LimbGeometry, jp: &PlatformJacobian, limb
 }
 
 /// `[a]× J`, column by column (`a × J_k`: 18 products instead of 27).
+#[inline]
 pub(crate) fn cross_columns(a: &Vec3, j: &Mat3) -> Mat3 {
     Mat3::from_columns(&[
         a.cross(&j.column(0).into_owned()),
