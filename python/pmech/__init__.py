@@ -120,6 +120,7 @@ from pmech._native import (
     sweep_run,
     sweep_to_csv,
     task_force,
+    reference_task_force,
     task_from_rotation_height,
     wire_layouts,
 )
@@ -218,6 +219,7 @@ __all__ = [
     "sweep_run",
     "sweep_to_csv",
     "task_force",
+    "reference_task_force",
     "task_from_rotation_height",
     "wire_layouts",
 ]

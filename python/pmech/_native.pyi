@@ -67,6 +67,7 @@ __all__ = [
     "sweep_to_csv",
     "SweepOutput",
     "task_force",
+    "reference_task_force",
     "Command",
     "ControlError",
     "ControllerFault",
@@ -311,6 +312,15 @@ def task_force(
     x: _F64,
     xdot: _F64,
     xddot: _F64,
+    model: _Model = "paper",
+    wrench: _F64 | None = None,
+) -> _F64: ...
+def reference_task_force(
+    params: Params,
+    x: _F64,
+    xdot: _F64,
+    reference_velocity: _F64,
+    reference_acceleration: _F64,
     model: _Model = "paper",
     wrench: _F64 | None = None,
 ) -> _F64: ...

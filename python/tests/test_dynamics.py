@@ -79,6 +79,29 @@ def test_task_force_is_m_xddot_plus_c_xdot_plus_n(model):
 
 
 @pytest.mark.parametrize("model", MODELS)
+def test_reference_task_force_is_m_xddot_d_plus_c_xdot_d_plus_n(model):
+    wrench = np.array([0.0, 0.0, -150.0, 1.0, 0.0, 0.0])
+    reference_velocity = VELOCITIES[::-1] * 0.7
+    f = pmech.reference_task_force(P, POSES, VELOCITIES, reference_velocity, ACCELERATIONS, model, wrench)
+    m = pmech.mass_matrix(P, POSES, model)
+    c = pmech.coriolis_matrix(P, POSES, VELOCITIES, model)
+    expected = (
+        np.einsum("nij,nj->ni", m, ACCELERATIONS)
+        + np.einsum("nij,nj->ni", c, reference_velocity)
+        + pmech.generalized_gravity(P, POSES, model, wrench)
+    )
+    np.testing.assert_allclose(f, expected, rtol=1e-12, atol=1e-9)
+    # With Ẋ_d = Ẋ it is the inverse dynamics.
+    same = pmech.reference_task_force(P, POSES, VELOCITIES, VELOCITIES, ACCELERATIONS, model, wrench)
+    np.testing.assert_allclose(same, pmech.task_force(P, POSES, VELOCITIES, ACCELERATIONS, model, wrench), rtol=1e-12, atol=1e-9)
+    with pytest.raises(ValueError, match="reference_acceleration"):
+        pmech.reference_task_force(P, POSES, VELOCITIES, reference_velocity, ACCELERATIONS[:1], model)
+    nan = np.array([np.nan, 0.0, 0.0])
+    with pytest.raises(pmech.DynamicsError):
+        pmech.reference_task_force(P, POSES[0], VELOCITIES[0], nan, ACCELERATIONS[0], model)
+
+
+@pytest.mark.parametrize("model", MODELS)
 def test_forward_dynamics_inverts_inverse_dynamics(model):
     f = pmech.task_force(P, POSES, VELOCITIES, ACCELERATIONS, model)
     tau = pmech.minimum_norm(P, POSES, f)

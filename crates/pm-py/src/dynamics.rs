@@ -244,6 +244,48 @@ fn task_force<'py>(
     write(x.py(), batched, &values)
 }
 
+/// Eq 33's model force at a reference: F = M(X) Ẍ_d + C(X, Ẋ) Ẋ_d + N(X),
+/// at the pose x with its velocity Ẋ, for the reference velocity and
+/// acceleration (pm_core::dynamics::reference_task_force, one pass).
+///
+/// Args:
+///     params: the model.
+///     x: float64 array (3,) or (N, 3): [z (m), α (rad), β (rad)].
+///     xdot: task velocity Ẋ at x, same shape as x.
+///     reference_velocity: Ẋ_d, same shape as x.
+///     reference_acceleration: Ẍ_d, same shape as x (m/s², rad/s²).
+///     model: ``"paper"`` or ``"exact"``.
+///     wrench: (6,) external wrench [f_e; n_e] for every row, or None.
+///
+/// Returns:
+///     F: (3,) or (N, 3), in N, N·m, N·m.
+///
+/// Raises:
+///     DynamicsError: IK of x fails; a velocity, the acceleration or the
+///         wrench is not finite.
+#[pyfunction]
+#[pyo3(signature = (params, x, xdot, reference_velocity, reference_acceleration, model="paper", wrench=None))]
+fn reference_task_force<'py>(
+    params: &Bound<'py, PyParams>,
+    x: &Bound<'py, PyAny>,
+    xdot: &Bound<'py, PyAny>,
+    reference_velocity: &Bound<'py, PyAny>,
+    reference_acceleration: &Bound<'py, PyAny>,
+    model: &str,
+    wrench: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let w = self::wrench(wrench)?;
+    let others = [
+        ("xdot", xdot),
+        ("reference_velocity", reference_velocity),
+        ("reference_acceleration", reference_acceleration),
+    ];
+    let (batched, values) = per_row(params, x, &others, model, |bj, v| {
+        core_dynamics::reference_task_force(bj, &v[0], &v[1], &v[2], &w)
+    })?;
+    write(x.py(), batched, &values)
+}
+
 /// Forward dynamics: Ẍ = M⁻¹ (J_0ᵀ τ − C Ẋ − N) (eq 23, 25), by Cholesky
 /// (pm_core::dynamics::forward_dynamics).
 ///
@@ -352,6 +394,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(coriolis_vector, m)?)?;
     m.add_function(wrap_pyfunction!(generalized_gravity, m)?)?;
     m.add_function(wrap_pyfunction!(task_force, m)?)?;
+    m.add_function(wrap_pyfunction!(reference_task_force, m)?)?;
     m.add_function(wrap_pyfunction!(forward_dynamics, m)?)?;
     m.add_function(wrap_pyfunction!(kinetic_energy, m)?)?;
     m.add_function(wrap_pyfunction!(potential_energy, m)?)?;
