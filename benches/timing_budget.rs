@@ -12,7 +12,7 @@ use pm_core::control::hybrid::{HybridConfig, HybridController, Measurement};
 use pm_core::distribution::{ForceBounds, bounded, minimum_norm};
 use pm_core::dynamics::{
     Model, Wrench, body_jacobians, coriolis_matrix, coriolis_product, coriolis_vector,
-    forward_dynamics, generalized_gravity, mass_matrix,
+    forward_dynamics, generalized_gravity, mass_matrix, reference_task_force,
 };
 use pm_core::forward_kinematics::{FkOptions, forward_kinematics};
 use pm_core::inverse_kinematics::inverse_kinematics;
@@ -89,6 +89,15 @@ fn dynamics(c: &mut Criterion) {
                     mass_matrix(&bj) * xdd
                         + coriolis_product(&bj, &xd, &xd_d)
                         + generalized_gravity(&bj, &Wrench::zero())
+                })
+            },
+        );
+        g.bench_function(
+            format!("{model:?} feed-forward in one pass (with body_jacobians)"),
+            |b| {
+                b.iter(|| {
+                    let bj = body_jacobians(&p, black_box(&limbs), model);
+                    reference_task_force(&bj, &xd, &xd_d, &xdd, &Wrench::zero())
                 })
             },
         );
