@@ -81,8 +81,8 @@ use super::tuning::{RetuneCause, RetuneError, Tuning, TuningGroup};
 use super::{ControlError, saturate};
 use crate::distribution::{ForceBounds, bounded, minimum_norm_with, null_space};
 use crate::dynamics::{
-    Model, Wrench, body_jacobians, coriolis_product, generalized_gravity, mass_matrix,
-    reference_task_force,
+    Model, Wrench, body_jacobians, coriolis_product, coriolis_vector, generalized_gravity,
+    mass_matrix, reference_task_force,
 };
 use crate::error::KinematicsError;
 use crate::forward_kinematics::{FkOptions, forward_kinematics, forward_kinematics_from};
@@ -1053,7 +1053,7 @@ impl HybridController {
                 &ObserverInputs {
                     inverse_jacobian: &j0,
                     mass,
-                    coriolis: &coriolis_product(&bj, &xdot, &xdot),
+                    coriolis: &coriolis_vector(&bj, &xdot),
                     gravity,
                     task_rate: &xdot,
                     rates: &m.rates,
