@@ -790,9 +790,16 @@ impl Gradient {
     }
 
     /// `true` if every entry of [`Self::weights`] is finite, without forming
-    /// them: an outer product `a bᵀ` of finite vectors is finite exactly
+    /// them, for the gradient of an evaluation that passed its checks
+    /// (`BpPid::evaluate_with`). Such an evaluation has a finite `c` (its
+    /// products `p, i, d` with the gains in `[0, 1]` are finite, and a gain
+    /// of exactly 0 turns an infinite factor into NaN), so `δ_o = c ∘ g'(n)`
+    /// is finite (`0 ≤ g' ≤ ½`), and `|h_j| ≤ 1` (a NaN in `h` reaches every
+    /// gain through `W_o h`). Then `δ_o hᵀ` is finite and only `δ_h xᵀ` can
+    /// overflow: an outer product `a bᵀ` of finite vectors is finite exactly
     /// when its largest entry `|a|_∞ |b|_∞` is (every other entry is at most
-    /// that one in magnitude, and it is an entry itself).
+    /// that one in magnitude, and it is an entry itself); a non-finite
+    /// `δ_h` makes that product NaN or infinite (`|x|_∞ ≥ 1`: the bias input).
     fn is_finite(&self) -> bool {
         // Largest magnitude, or NaN if an entry is not finite (`0·x` is
         // NaN for ±∞ and NaN, and a NaN maximum fails every later `>`).
@@ -802,15 +809,16 @@ impl Gradient {
                 larger + 0.0 * x
             })
         };
-        let hidden = amax(self.hidden_delta.as_slice()) * amax(self.input.as_slice());
-        let output = amax(self.output_delta.as_slice()) * amax(self.hidden.as_slice());
-        hidden.is_finite() && output.is_finite()
+        (amax(self.hidden_delta.as_slice()) * amax(self.input.as_slice())).is_finite()
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::{Gradient, HiddenVector, Real};
+    use super::{
+        Amplification, BpPid, BpPidConfig, Gradient, HiddenVector, NetworkWeights, Real, WeightInit,
+    };
+    use crate::control::rng::SplitMix64;
     use nalgebra::{Vector3, Vector4};
 
     #[test]
@@ -830,25 +838,71 @@ mod tests {
         let mut cases = 0;
         for (k, &a) in specials.iter().enumerate() {
             for &b in &specials {
-                for slot in 0..4 {
-                    // One special value in one factor, another in a second.
+                for slot in 0..2 {
+                    // Special values in the hidden part's factors; the
+                    // output part as an evaluation leaves it (finite δ_o,
+                    // |h| ≤ 1, the bias input 1).
                     let mut g = Gradient {
                         hidden_delta: HiddenVector::from_fn(|j, _| 0.1 * j as Real - 0.3),
                         input: Vector4::new(0.7, -0.2, 1e-3, 1.0),
-                        output_delta: Vector3::new(2.0, -1.0, 0.5),
-                        hidden: HiddenVector::from_fn(|j, _| 0.05 * j as Real),
+                        output_delta: Vector3::new(2.0, -1.0, 1e300),
+                        hidden: HiddenVector::from_fn(|j, _| 0.125 * j as Real - 0.5),
                     };
                     match slot {
-                        0 => (g.hidden_delta[k % 8], g.input[k % 4]) = (a, b),
-                        1 => (g.output_delta[k % 3], g.hidden[k % 8]) = (a, b),
-                        2 => (g.hidden_delta[k % 8], g.hidden[(k + 3) % 8]) = (a, b),
-                        _ => (g.input[k % 4], g.output_delta[k % 3]) = (a, b),
+                        0 => (g.hidden_delta[k % 8], g.input[k % 3]) = (a, b),
+                        _ => (g.hidden_delta[k % 8], g.hidden_delta[(k + 3) % 8]) = (a, b),
                     }
                     assert_eq!(g.is_finite(), g.weights().is_finite(), "{a} {b} in {slot}");
                     cases += 1;
                 }
             }
         }
-        assert_eq!(cases, 324);
+        assert_eq!(cases, 162);
+    }
+
+    /// The shortcut's premise, on real evaluations: weights and inputs of
+    /// every magnitude up to overflow; wherever the evaluation passes its
+    /// checks, the factor test agrees with the formed gradient. Both
+    /// outcomes must occur.
+    #[test]
+    fn evaluations_that_pass_have_gradients_whose_finiteness_the_factors_tell() {
+        let mut rng = SplitMix64::new(7);
+        let magnitude = |rng: &mut SplitMix64| {
+            let exponent = (rng.next_symmetric(1.0) * 300.0).round() as i32;
+            rng.next_symmetric(1.0) * (10.0 as Real).powi(exponent)
+        };
+        let (mut finite, mut overflowing) = (0, 0);
+        for _ in 0..20_000 {
+            let scale = 10.0_f64.powi((rng.next_symmetric(1.0) * 150.0).round() as i32);
+            let mut weights = NetworkWeights::seeded_uniform(rng.next_u64(), 1.0);
+            weights.hidden *= scale;
+            weights.output *= 1.0 / scale.sqrt();
+            let config = BpPidConfig {
+                init: WeightInit::Zeros,
+                ..BpPidConfig::new(Amplification::Single(magnitude(&mut rng).abs()))
+            };
+            let Ok(mut tuner) = BpPid::new(config) else {
+                continue;
+            };
+            if tuner.set_weights(&weights).is_err() {
+                continue;
+            }
+            let (r, y) = (magnitude(&mut rng), magnitude(&mut rng));
+            let Ok(evaluation) = tuner.evaluate_with(&weights, r, y, 1e-3) else {
+                continue;
+            };
+            let gradient = Gradient::new(&weights, &evaluation);
+            let formed = gradient.weights().is_finite();
+            assert_eq!(gradient.is_finite(), formed, "r {r}, y {y}, scale {scale}");
+            if formed {
+                finite += 1;
+            } else {
+                overflowing += 1;
+            }
+        }
+        assert!(
+            finite > 1_000 && overflowing > 100,
+            "{finite} finite, {overflowing} overflowing"
+        );
     }
 }
