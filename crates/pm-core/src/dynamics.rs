@@ -34,6 +34,17 @@
 //! non-holonomic limb velocity), and [`coriolis_product`] any `C(X, Ẋ) y`
 //! from two such passes.
 //!
+//! ## Inverse dynamics in one pass
+//! [`task_force`] and [`reference_task_force`] need no mass matrix for
+//! `M Ẍ`: `Ẍ` enters the platform's acceleration bias (`J̇_vp v + J_vp Ẍ`,
+//! `J̇_wp v + J_wp Ẍ`); every body's bias the Coriolis pass derives from it
+//! (eq 18's `J̇_ai v`, `J̇_di v`, `J̇_si v`, the angular `J̇_ω v`) is linear
+//! in it and becomes the body's full acceleration `J Ẍ + J̇ v`, so the
+//! pass's `Jᵀ (m a)` and `J_ωᵀ I α` sums are `M Ẍ + C v` (the Newton–Euler
+//! form of eq 23). Gravity and the external wrench join the same sums
+//! (`N`), and [`forward_dynamics`] carries the limb forces (`− J_0ᵀ τ`)
+//! the same way.
+//!
 //! ## Sign of N (SPEC §4)
 //! `N = ∂V/∂X − J_pᵀ [f_e; n_e] = −Σ m J_vᵀ g − J_vpᵀ f_e − J_wpᵀ n_e`. The
 //! paper prints the gravity part with the opposite sign; with this one the
@@ -598,14 +609,8 @@ fn limb_motion(bj: &BodyJacobians, i: usize, p: &PlatformMotion) -> LimbMotion {
 /// The velocity-independent terms a Coriolis pass can carry along: gravity
 /// and the external wrench (`N`), with the limb forces `τ` of
 /// [`forward_dynamics`] (`− J_0ᵀ τ`) or the task acceleration `Ẍ` of
-/// [`task_force`] and [`reference_task_force`] (`M Ẍ`).
-///
-/// `M Ẍ` needs no mass matrix: `Ẍ` enters the platform's acceleration
-/// bias, `J̇_vp v + J_vp Ẍ` and `J̇_wp v + J_wp Ẍ`, and every body's bias
-/// the pass derives from these (eq 18: the limbs' `J̇_ai v`, `J̇_di v`,
-/// `J̇_si v`, the angular `J̇_ω v`) is linear in them, so it becomes the
-/// body's full acceleration `J Ẍ + J̇ v`, and the pass's `Jᵀ (m a)`,
-/// `J_ωᵀ I α` sums are then `M Ẍ + C v` (the Newton–Euler form of eq 23).
+/// [`task_force`] and [`reference_task_force`] (`M Ẍ`; module docs,
+/// *Inverse dynamics in one pass*).
 struct Loads<'a> {
     wrench: &'a Wrench,
     tau: Option<&'a JointVector>,
@@ -631,7 +636,7 @@ fn limb_weight(bj: &BodyJacobians, i: usize) -> (Vec3, Real) {
 
 /// [`coriolis_vector`] (one velocity) or [`coriolis_product`] (two); with
 /// `loads`, `M Ẍ + C(X, v) v + N − J_0ᵀ τ` in the same pass (the loads join
-/// the pass's force sums before their Jacobians map them once; [`Loads`]).
+/// the pass's force sums before their Jacobians map them once; `Loads`).
 fn coriolis_pass<V: Velocities>(
     bj: &BodyJacobians,
     v: &V::Each<TaskVector>,
@@ -764,8 +769,8 @@ fn finite(v: &[Real]) -> bool {
 }
 
 /// Inverse dynamics in task space (eq 23): `F_X = M Ẍ + C Ẋ + N`, in one
-/// [`coriolis_vector`] pass carrying `Ẍ` and the loads ([`Loads`]): no mass
-/// matrix is formed.
+/// [`coriolis_vector`] pass carrying `Ẍ`, gravity and the wrench (module
+/// docs, *Inverse dynamics in one pass*): no mass matrix is formed.
 ///
 /// # Errors
 /// [`DynamicsError::NotFinite`] if `xdot`, `xddot` or the wrench is not finite.
@@ -788,8 +793,9 @@ pub fn task_force(
 
 /// Eq 33's model force at the reference, `M(X) Ẍ_d + C(X, Ẋ) Ẋ_d + N(X)`:
 /// the measured pose and velocity `Ẋ`, the reference velocity and
-/// acceleration. One [`coriolis_product`] pass carrying `Ẍ_d` and the
-/// loads ([`Loads`]): no mass matrix is formed.
+/// acceleration. One [`coriolis_product`] pass carrying `Ẍ_d`, gravity
+/// and the wrench (module docs, *Inverse dynamics in one pass*): no mass
+/// matrix is formed.
 ///
 /// # Errors
 /// [`DynamicsError::NotFinite`] if a velocity, the acceleration or the
