@@ -16,7 +16,7 @@
 
 use crate::error::{DistributionError, KinematicsError};
 use crate::jacobian::{ForwardJacobian, InverseJacobian, forward_jacobian};
-use crate::{JointVector, LIMBS, Mat3, Real, TaskVector};
+use crate::{JointVector, LIMBS, Real, TaskVector, Vec3};
 
 /// Per-limb force limits (N): `min_i ≤ τ_i ≤ max_i`. A positive `min` is a
 /// preload floor (keeps a ball screw out of backlash).
@@ -61,15 +61,12 @@ const NULL_COMPONENT_EPS: Real = 1e-12;
 /// [`KinematicsError::SingularJacobian`] if `J_0` has lost rank (then the
 /// null space is more than one-dimensional).
 pub fn null_space(j0: &InverseJacobian) -> Result<JointVector, KinematicsError> {
-    let mut n = JointVector::zeros();
-    for i in 0..LIMBS {
-        let mut minor = Mat3::zeros();
-        for (r, k) in (0..LIMBS).filter(|&k| k != i).enumerate() {
-            minor.set_row(r, &j0.row(k));
-        }
-        let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
-        n[i] = sign * minor.determinant();
-    }
+    // The four minors as triple products of J_0's rows r_k, sharing two
+    // cross products: det(r_a, r_b, r_c) = r_a · (r_b × r_c) = r_c · (r_a × r_b).
+    let row = |k: usize| Vec3::new(j0[(k, 0)], j0[(k, 1)], j0[(k, 2)]);
+    let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
+    let (c23, c01) = (r2.cross(&r3), r0.cross(&r1));
+    let mut n = JointVector::new(r1.dot(&c23), -r0.dot(&c23), r3.dot(&c01), -r2.dot(&c01));
     let norm = n.norm();
     if !(norm > 1e-12 * (1.0 + j0.norm_squared() * j0.norm())) {
         return Err(KinematicsError::SingularJacobian { sigma_min: 0.0 });

@@ -900,32 +900,39 @@ impl HybridController {
             return Err(Fault::NonFiniteReference);
         }
 
-        // 1. State.
+        // 1. State, borrowed where the solver left it (not moved out).
+        let fk;
+        let seen;
         let (limbs, fk_jacobian, fk_iterations, fk_residual) = match c.pose_source {
             PoseSource::ForwardKinematics => {
-                let fk = match &self.last_limbs {
+                fk = match &self.last_limbs {
                     Some(start) => forward_kinematics_from(&c.params, &m.lengths, start, &c.fk),
                     None => forward_kinematics(&c.params, &m.lengths, &c.initial_pose, &c.fk),
                 }
                 .map_err(Fault::Measurement)?;
                 let residual = fk.residual_norm();
-                (fk.limbs, Some(fk.forward_jacobian), fk.iterations, residual)
+                (
+                    &fk.limbs,
+                    Some(&fk.forward_jacobian),
+                    fk.iterations,
+                    residual,
+                )
             }
             PoseSource::Vision => {
                 check_stroke(&c.params, &m.lengths).map_err(Fault::Measurement)?;
                 let v = m.vision.ok_or(Fault::VisionMissing)?;
                 let x = task_from_rotation_height(&v.rotation, v.height, c.vision_tolerance)
                     .map_err(Fault::Vision)?;
-                let limbs = inverse_kinematics(&c.params, &x).map_err(Fault::Vision)?;
-                (limbs, None, 0, (limbs.lengths - m.lengths).norm())
+                seen = inverse_kinematics(&c.params, &x).map_err(Fault::Vision)?;
+                (&seen, None, 0, (seen.lengths - m.lengths).norm())
             }
         };
         let x = limbs.pose.task;
-        let bj = body_jacobians(&c.params, &limbs, c.model);
+        let bj = body_jacobians(&c.params, limbs, c.model);
         let j0 = bj.inverse_jacobian;
         // J_f at the pose: forward kinematics has it from its last iterate.
         let jf = match fk_jacobian {
-            Some(jf) => jf,
+            Some(jf) => *jf,
             None => forward_jacobian(&j0).map_err(Fault::Measurement)?,
         };
         let xdot = jf * m.rates;
@@ -1130,7 +1137,7 @@ impl HybridController {
         if !all_finite(forces.as_slice()) {
             return Err(Fault::NonFiniteCommand);
         }
-        self.last_limbs = Some(limbs);
+        self.last_limbs = Some(*limbs);
         self.last_command = Some(forces);
         self.last_model_forces = model_forces;
         if let Some(o) = &mut self.observer {
