@@ -32,7 +32,7 @@
 //! skew-consistent. [`coriolis_vector`] computes the Christoffel `C Ẋ` of
 //! either model at velocity level (Kane form plus the correction of eq 14's
 //! non-holonomic limb velocity), and [`coriolis_product`] any `C(X, Ẋ) y`
-//! from two such passes.
+//! from the same pass over two velocities.
 //!
 //! ## Inverse dynamics in one pass
 //! [`task_force`] and [`reference_task_force`] need no mass matrix for

@@ -481,24 +481,19 @@ impl WeightSlots {
             return false;
         };
         let step = |w: Real, g: Real, p: Real| w + g * rate + (w - p) * momentum;
-        let mut finite = true;
-        for i in 0..INPUTS {
-            for j in 0..HIDDEN {
-                let g = gradient.hidden_delta[j] * gradient.input[i];
-                let v = step(w.hidden[(j, i)], g, p.hidden[(j, i)]);
-                finite &= v.is_finite();
-                out.hidden[(j, i)] = v;
-            }
-        }
-        for j in 0..HIDDEN {
-            for l in 0..OUTPUTS {
-                let g = gradient.output_delta[l] * gradient.hidden[j];
-                let v = step(w.output[(l, j)], g, p.output[(l, j)]);
-                finite &= v.is_finite();
-                out.output[(l, j)] = v;
-            }
-        }
-        finite
+        let hidden = train_layer(
+            (&w.hidden, &p.hidden, &mut out.hidden),
+            &gradient.hidden_delta,
+            &gradient.input,
+            step,
+        );
+        let output = train_layer(
+            (&w.output, &p.output, &mut out.output),
+            &gradient.output_delta,
+            &gradient.hidden,
+            step,
+        );
+        hidden & output
     }
 
     /// The scratch becomes `W(k−1)`, `W(k−1)` becomes `W(k−2)`.
@@ -507,6 +502,30 @@ impl WeightSlots {
         self.previous = self.current;
         self.current = scratch;
     }
+}
+
+/// One layer of [`WeightSlots::train`]: `out = step(w, δ_r x_c, p)` entry by
+/// entry, the gradient `δ xᵀ` formed from its factors on the way (column by
+/// column, the storage order). Returns whether every new weight is finite.
+fn train_layer<const R: usize, const C: usize>(
+    (w, p, out): (
+        &SMatrix<Real, R, C>,
+        &SMatrix<Real, R, C>,
+        &mut SMatrix<Real, R, C>,
+    ),
+    delta: &SVector<Real, R>,
+    x: &SVector<Real, C>,
+    step: impl Fn(Real, Real, Real) -> Real,
+) -> bool {
+    let mut finite = true;
+    for c in 0..C {
+        for r in 0..R {
+            let v = step(w[(r, c)], delta[r] * x[c], p[(r, c)]);
+            finite &= v.is_finite();
+            out[(r, c)] = v;
+        }
+    }
+    finite
 }
 
 impl BpPid {
