@@ -57,7 +57,8 @@ use crate::jacobian::{
     platform_joint_jacobian,
 };
 use crate::{JointVector, LIMBS, Mat3, Params, Real, TaskVector, Vec3};
-use nalgebra::{Cholesky, RowVector3};
+use crate::math::solve_spd3;
+use nalgebra::RowVector3;
 
 /// Number of rigid bodies: the platform and two sublimbs per limb.
 pub const BODIES: usize = 1 + 2 * LIMBS;
@@ -216,10 +217,11 @@ pub fn body_jacobians(params: &Params, limbs: &LimbGeometry, model: Model) -> Bo
         upper_com: v.upper_com,
     };
     for i in 0..LIMBS {
-        let (s, d) = (limbs.directions[i], limbs.lengths[i]);
+        let s = limbs.directions[i];
         let ja = platform_joint_jacobian(limbs, &bj.platform, i);
         let jd = s.transpose() * ja;
-        let js = (ja - s * jd) / d;
+        // One division per limb, not nine (a division costs several products).
+        let js = (ja - s * jd) * limbs.lengths[i].recip();
         let perp = cross_columns(&s, &js);
         let spr = is_spr(i);
         bj.limb_angular[i] = if spr && model == Model::Exact {
@@ -585,7 +587,7 @@ fn limb_motion(bj: &BodyJacobians, i: usize, p: &PlatformMotion) -> LimbMotion {
     );
     let v_a = p.linear + p.angular.cross(&a);
     let d_dot = s.dot(&v_a);
-    let s_dot = (v_a - s * d_dot) / d;
+    let s_dot = (v_a - s * d_dot) * d.recip();
     let spin = s.dot(&p.angular);
     let w_perp = s.cross(&s_dot);
     let w_f = if is_spr(i) { w_perp + s * spin } else { w_perp };
@@ -691,7 +693,7 @@ fn coriolis_pass<V: Velocities>(
             + V::sym(&platform, |p, q| p.angular.cross(&q.angular.cross(&a)));
         let d_bias = V::sym(&motion, |m, n| m.s_dot.dot(&n.v_a)) + s.dot(&acc_a);
         let stretch = V::sym(&motion, |m, n| m.s_dot * (2.0 * n.d_dot));
-        let s_bias = (acc_a - stretch - s * d_bias) / d;
+        let s_bias = (acc_a - stretch - s * d_bias) * d.recip();
         let upper = d - bj.upper_com;
         let upper_bias = stretch + s * d_bias + s_bias * upper;
         // Everything that goes through J_siᵀ: the sublimbs' linear terms,
@@ -823,13 +825,15 @@ pub fn reference_task_force(
     ))
 }
 
-/// Forward dynamics: `Ẍ = M⁻¹ (J_0ᵀ τ − C Ẋ − N)` (eq 23, 25) by Cholesky,
+/// Forward dynamics: `Ẍ = M⁻¹ (J_0ᵀ τ − C Ẋ − N)` (eq 23, 25) by an
+/// `L D Lᵀ` Cholesky solve ([`solve_spd3`]),
 /// the right-hand side in one pass ([`coriolis_vector`]'s, carrying `τ`,
 /// gravity and the wrench along).
 ///
 /// # Errors
 /// [`DynamicsError::NotFinite`] for a non-finite input;
-/// [`DynamicsError::MassMatrixNotPositiveDefinite`] if Cholesky fails.
+/// [`DynamicsError::MassMatrixNotPositiveDefinite`] if a pivot of `M`'s
+/// factorisation is not positive.
 pub fn forward_dynamics(
     bj: &BodyJacobians,
     xdot: &TaskVector,
@@ -845,9 +849,7 @@ pub fn forward_dynamics(
         acceleration: None,
     };
     let rhs = -coriolis_pass::<One>(bj, xdot, Some(loads));
-    let chol =
-        Cholesky::new(mass_matrix(bj)).ok_or(DynamicsError::MassMatrixNotPositiveDefinite)?;
-    Ok(chol.solve(&rhs))
+    solve_spd3(&mass_matrix(bj), &rhs).ok_or(DynamicsError::MassMatrixNotPositiveDefinite)
 }
 
 /// Joint-space dynamics `τ = M_q q̈ + C_q q̇ + N_q` (eq 27), for consistent

@@ -1,8 +1,10 @@
 //! Elementary functions of the control laws, cheaper than libm's where a
 //! cycle evaluates many of them: [`tanh`] (the BP networks' activations,
-//! Fig 3, and the Coulomb shape of [`crate::friction`]).
+//! Fig 3, and the Coulomb shape of [`crate::friction`]), and the 3×3
+//! symmetric positive-definite solve [`solve_spd3`] of the forward dynamics
+//! (eq 23's `M Ẍ = F`).
 
-use crate::Real;
+use crate::{Mat3, Real, Vec3};
 
 /// Numerator `P` of [`tanh`]'s rational form, highest power first (Cephes).
 const TANH_P: [Real; 3] = [
@@ -53,9 +55,76 @@ pub fn tanh(x: Real) -> Real {
     }
 }
 
+/// `A⁻¹ b` for a symmetric positive-definite 3×3 `A` (its lower triangle is
+/// read), by the square-root-free Cholesky factorisation `A = L D Lᵀ`
+/// (Golub & Van Loan, *Matrix Computations*, §4.1): three divisions, no
+/// square root, unrolled. `None` unless every pivot `D_kk` is positive
+/// (so a NaN, an indefinite or a singular `A` is refused, as Cholesky's
+/// test would).
+#[must_use]
+pub fn solve_spd3(a: &Mat3, b: &Vec3) -> Option<Vec3> {
+    // A pivot that is not positive (NaN included) ends the solve.
+    let pivot = |d: Real| (d > 0.0).then_some(d);
+    let d0 = pivot(a[(0, 0)])?;
+    let r0 = d0.recip();
+    let (a10, a20) = (a[(1, 0)], a[(2, 0)]);
+    let (l10, l20) = (a10 * r0, a20 * r0);
+    let d1 = pivot(a[(1, 1)] - l10 * a10)?;
+    let r1 = d1.recip();
+    let a21 = a[(2, 1)] - l20 * a10;
+    let l21 = a21 * r1;
+    let d2 = pivot(a[(2, 2)] - l20 * a20 - l21 * a21)?;
+    // L y = b, then D Lᵀ x = y.
+    let y0 = b[0];
+    let y1 = b[1] - l10 * y0;
+    let y2 = b[2] - l20 * y0 - l21 * y1;
+    let x2 = y2 / d2;
+    let x1 = y1 * r1 - l21 * x2;
+    let x0 = y0 * r0 - l10 * x1 - l20 * x2;
+    Some(Vec3::new(x0, x1, x2))
+}
+
 #[cfg(test)]
 mod tests {
-    use super::tanh;
+    use super::{solve_spd3, tanh};
+    use crate::{Mat3, Vec3};
+
+    #[test]
+    fn spd_solve_matches_lu_and_refuses_what_is_not_positive_definite() {
+        // Deterministic SPD matrices G Gᵀ + δ I over a wide range of
+        // conditioning; the reference is nalgebra's partial-pivoting LU.
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut worst: f64 = 0.0;
+        for k in 0..20_000 {
+            let g = Mat3::from_fn(|_, _| next());
+            let delta = 10f64.powi(-(k % 8));
+            let a = g * g.transpose() + Mat3::identity() * delta;
+            let b = Vec3::new(next(), next(), next()) * 10f64.powi(k % 5);
+            let x = solve_spd3(&a, &b).expect("positive definite");
+            let lu = a.lu().solve(&b).expect("regular");
+            // Backward-stable solves agree to cond(A)·ε relative.
+            let cond = a.norm() * a.try_inverse().unwrap().norm();
+            worst = worst.max((x - lu).norm() / (lu.norm() * cond * f64::EPSILON));
+        }
+        assert!(worst < 10.0, "worst {worst} cond·ε");
+        let b = Vec3::new(1.0, 2.0, 3.0);
+        let indefinite = Mat3::new(1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        assert_eq!(solve_spd3(&indefinite, &b), None);
+        assert_eq!(solve_spd3(&Mat3::zeros(), &b), None);
+        let mut rank_two = Mat3::identity();
+        rank_two[(2, 2)] = 0.0;
+        assert_eq!(solve_spd3(&rank_two, &b), None);
+        let mut nan = Mat3::identity();
+        nan[(1, 1)] = f64::NAN;
+        assert_eq!(solve_spd3(&nan, &b), None);
+        assert_eq!(solve_spd3(&(-Mat3::identity()), &b), None);
+    }
 
     #[test]
     fn tanh_is_within_two_epsilon_of_libm_and_keeps_its_limits() {
