@@ -11,8 +11,8 @@ use pm_core::control::hybrid::HybridMode;
 use pm_core::control::hybrid::{HybridConfig, HybridController, Measurement};
 use pm_core::distribution::{ForceBounds, bounded, minimum_norm};
 use pm_core::dynamics::{
-    Model, Wrench, body_jacobians, coriolis_matrix, coriolis_product, coriolis_vector,
-    forward_dynamics, generalized_gravity, mass_matrix, reference_task_force,
+    BodyJacobians, Model, Wrench, body_jacobians, coriolis_matrix, coriolis_product,
+    coriolis_vector, forward_dynamics, generalized_gravity, mass_matrix, reference_task_force,
 };
 use pm_core::forward_kinematics::{FkOptions, forward_kinematics};
 use pm_core::inverse_kinematics::inverse_kinematics;
@@ -103,7 +103,16 @@ fn dynamics(c: &mut Criterion) {
         );
     }
     let tau = JointVector::new(100.0, 40.0, 120.0, 45.0);
+    // As the plant evaluates it: the body Jacobians rebuilt in place in a
+    // workspace (`BodyJacobians::update`), then the solve.
+    let mut ws = BodyJacobians::ZERO;
     g.bench_function("Exact forward dynamics (one derivative)", |b| {
+        b.iter(|| {
+            ws.update(&p, black_box(&limbs), Model::Exact);
+            forward_dynamics(&ws, black_box(&xd), black_box(&tau), &Wrench::zero())
+        })
+    });
+    g.bench_function("Exact forward dynamics (body_jacobians by value)", |b| {
         b.iter(|| {
             let bj = body_jacobians(&p, black_box(&limbs), Model::Exact);
             forward_dynamics(&bj, black_box(&xd), black_box(&tau), &Wrench::zero())

@@ -56,8 +56,8 @@ use crate::jacobian::{
     InverseJacobian, PlatformJacobian, cross_columns, platform_jacobian, platform_jacobian_rate,
     platform_joint_jacobian,
 };
-use crate::{JointVector, LIMBS, Mat3, Params, Real, TaskVector, Vec3};
 use crate::math::solve_spd3;
+use crate::{JointVector, LIMBS, Mat3, Params, Real, TaskVector, Vec3};
 use nalgebra::RowVector3;
 
 /// Number of rigid bodies: the platform and two sublimbs per limb.
@@ -194,50 +194,87 @@ fn spin_row(s: &Vec3, platform: &PlatformJacobian) -> RowVector3<Real> {
 }
 
 /// Mass, inertia and velocity Jacobians of the nine bodies at the pose of
-/// `limbs`, for `model`, grouped as [`BodyJacobians`] documents.
+/// `limbs`, for `model`, grouped as [`BodyJacobians`] documents. A loop
+/// that builds them every cycle keeps one and calls
+/// [`BodyJacobians::update`] instead (no 1.7 kB result to copy out).
 #[must_use]
 pub fn body_jacobians(params: &Params, limbs: &LimbGeometry, model: Model) -> BodyJacobians {
-    let v = params.values();
-    let v_axis = limbs.pose.v_axis();
-    let sublimb_inertia = v.lower_inertia + v.upper_inertia;
-    // Filled field by field in the result (not in local arrays moved into
-    // it at the end); the result itself is still copied out on return.
-    let mut bj = BodyJacobians {
-        model,
-        limbs: *limbs,
-        platform: platform_jacobian(&limbs.pose),
-        inverse_jacobian: InverseJacobian::zeros(),
-        direction_jacobians: [ZERO3; LIMBS],
-        limb_angular: [ZERO3; LIMBS],
-        platform_inertia: rotate_inertia(&limbs.pose.rotation, &v.platform_inertia),
-        limb_inertias: [ZERO3; LIMBS],
-        masses: [v.platform_mass, v.lower_mass, v.upper_mass],
-        gravity: v.gravity,
-        lower_com: v.lower_com,
-        upper_com: v.upper_com,
-    };
-    for i in 0..LIMBS {
-        let s = limbs.directions[i];
-        let ja = platform_joint_jacobian(limbs, &bj.platform, i);
-        let jd = s.transpose() * ja;
-        // One division per limb, not nine (a division costs several products).
-        let js = (ja - s * jd) * limbs.lengths[i].recip();
-        let perp = cross_columns(&s, &js);
-        let spr = is_spr(i);
-        bj.limb_angular[i] = if spr && model == Model::Exact {
-            perp + s * spin_row(&s, &bj.platform)
-        } else {
-            perp
-        };
-        let frame_x = if spr { v_axis } else { Vec3::x() };
-        bj.limb_inertias[i] = rotate_inertia(&limb_frame(&s, &frame_x), &sublimb_inertia);
-        bj.inverse_jacobian.set_row(i, &jd);
-        bj.direction_jacobians[i] = js;
-    }
+    let mut bj = BodyJacobians::ZERO;
+    bj.update(params, limbs, model);
     bj
 }
 
+const ZERO_VEC3: Vec3 = Vec3::from_array_storage(nalgebra::ArrayStorage([[0.0; 3]; 1]));
+const ZERO_TASK: TaskVector = ZERO_VEC3;
+
 impl BodyJacobians {
+    /// All zeros (no pose; every mass zero): storage for [`Self::update`],
+    /// the caller-owned workspace of a loop.
+    pub const ZERO: Self = Self {
+        model: Model::Paper,
+        limbs: LimbGeometry {
+            pose: crate::pose::Pose {
+                task: ZERO_TASK,
+                rotation: ZERO3,
+                position: ZERO_VEC3,
+            },
+            lengths: JointVector::from_array_storage(nalgebra::ArrayStorage([[0.0; LIMBS]; 1])),
+            directions: [ZERO_VEC3; LIMBS],
+            base_points: [ZERO_VEC3; LIMBS],
+            platform_offsets: [ZERO_VEC3; LIMBS],
+        },
+        platform: PlatformJacobian {
+            linear: ZERO3,
+            angular: ZERO3,
+        },
+        inverse_jacobian: InverseJacobian::from_array_storage(nalgebra::ArrayStorage(
+            [[0.0; LIMBS]; 3],
+        )),
+        direction_jacobians: [ZERO3; LIMBS],
+        limb_angular: [ZERO3; LIMBS],
+        platform_inertia: ZERO3,
+        limb_inertias: [ZERO3; LIMBS],
+        masses: [0.0; 3],
+        gravity: ZERO_VEC3,
+        lower_com: 0.0,
+        upper_com: 0.0,
+    };
+
+    /// Rebuild in place at the pose of `limbs`, for `model`: afterwards
+    /// `self` equals [`body_jacobians`]`(params, limbs, model)`. Every
+    /// field is written where it lies.
+    pub fn update(&mut self, params: &Params, limbs: &LimbGeometry, model: Model) {
+        let v = params.values();
+        let v_axis = limbs.pose.v_axis();
+        let sublimb_inertia = v.lower_inertia + v.upper_inertia;
+        self.model = model;
+        self.limbs = *limbs;
+        self.platform = platform_jacobian(&limbs.pose);
+        self.platform_inertia = rotate_inertia(&limbs.pose.rotation, &v.platform_inertia);
+        self.masses = [v.platform_mass, v.lower_mass, v.upper_mass];
+        self.gravity = v.gravity;
+        self.lower_com = v.lower_com;
+        self.upper_com = v.upper_com;
+        for i in 0..LIMBS {
+            let s = limbs.directions[i];
+            let ja = platform_joint_jacobian(limbs, &self.platform, i);
+            let jd = s.transpose() * ja;
+            // One division per limb, not nine (a division costs several products).
+            let js = (ja - s * jd) * limbs.lengths[i].recip();
+            let perp = cross_columns(&s, &js);
+            let spr = is_spr(i);
+            self.limb_angular[i] = if spr && model == Model::Exact {
+                perp + s * spin_row(&s, &self.platform)
+            } else {
+                perp
+            };
+            let frame_x = if spr { v_axis } else { Vec3::x() };
+            self.limb_inertias[i] = rotate_inertia(&limb_frame(&s, &frame_x), &sublimb_inertia);
+            self.inverse_jacobian.set_row(i, &jd);
+            self.direction_jacobians[i] = js;
+        }
+    }
+
     /// The angular-velocity Jacobian of limb `limb`'s body *frame* (the true
     /// one, spin included; the inertia rotates with it): [`Self::limb_angular`]
     /// except for the SPR limbs in [`Model::Paper`].

@@ -54,7 +54,7 @@ pub fn inverse_kinematics(
             return Err(KinematicsError::DegenerateLimb { limb: i + 1 });
         }
         lengths[i] = d;
-        directions[i] = chord / d;
+        directions[i] = chord * d.recip();
         platform_offsets[i] = a;
     }
     Ok(LimbGeometry {

@@ -9,9 +9,9 @@ mod common;
 use nalgebra::{Matrix3, Vector3};
 use pm_core::distribution::minimum_norm;
 use pm_core::dynamics::{
-    BODIES, Model, Wrench, body_jacobians, coriolis_matrix, coriolis_product, coriolis_vector,
-    forward_dynamics, generalized_gravity, joint_space_dynamics, kinetic_energy, mass_matrix,
-    mass_matrix_rate, potential_energy, reference_task_force, task_force,
+    BODIES, BodyJacobians, Model, Wrench, body_jacobians, coriolis_matrix, coriolis_product,
+    coriolis_vector, forward_dynamics, generalized_gravity, joint_space_dynamics, kinetic_energy,
+    mass_matrix, mass_matrix_rate, potential_energy, reference_task_force, task_force,
 };
 use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::jacobian::{acceleration_bias, inverse_jacobian, inverse_jacobian_rate};
@@ -233,6 +233,28 @@ fn skewed_inertia_params() -> Params {
     off(&mut v.lower_inertia, 0.002, 0.001, -0.001);
     off(&mut v.upper_inertia, -0.003, 0.001, 0.001);
     Params::new(v).unwrap()
+}
+
+#[test]
+fn a_reused_workspace_equals_fresh_body_jacobians_bit_for_bit() {
+    // Every field must be rewritten by `update`: one workspace carried
+    // through random poses, both models and two parameter sets (so masses,
+    // inertias and the model change too) must equal a fresh build each time.
+    let sets = [Params::paper(), skewed_inertia_params()];
+    let mut rng = common::rng(24);
+    let mut ws = BodyJacobians::ZERO;
+    for k in 0..400 {
+        let p = &sets[k % 2];
+        let model = if k % 3 == 0 {
+            Model::Paper
+        } else {
+            Model::Exact
+        };
+        let limbs = inverse_kinematics(p, &common::pose_in_workspace(p, &mut rng)).unwrap();
+        ws.update(p, &limbs, model);
+        assert_eq!(ws, body_jacobians(p, &limbs, model), "update {k}");
+    }
+    assert_ne!(ws, BodyJacobians::ZERO);
 }
 
 #[test]

@@ -81,7 +81,7 @@ use super::tuning::{RetuneCause, RetuneError, Tuning, TuningGroup};
 use super::{ControlError, saturate};
 use crate::distribution::{ForceBounds, bounded, minimum_norm_with, null_space};
 use crate::dynamics::{
-    Model, Wrench, body_jacobians, coriolis_product, coriolis_vector, generalized_gravity,
+    BodyJacobians, Model, Wrench, coriolis_product, coriolis_vector, generalized_gravity,
     mass_matrix, reference_task_force,
 };
 use crate::error::KinematicsError;
@@ -604,6 +604,27 @@ pub struct HybridController {
     last_model_forces: Option<JointVector>,
     /// A validated configuration to switch to after the next step.
     pending: Option<HybridConfig>,
+    /// The step's dynamics at the measured pose, rebuilt in place every
+    /// step ([`BodyJacobians::update`]; no 1.7 kB value copied out).
+    body: Scratch<BodyJacobians>,
+}
+
+/// Storage a step overwrites before it reads it: no state, so it takes no
+/// part in the controller's equality (two controllers in the same state
+/// compare equal whatever their last pose was) and prints as its type.
+#[derive(Clone)]
+struct Scratch<T>(T);
+
+impl<T> PartialEq for Scratch<T> {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl<T> core::fmt::Debug for Scratch<T> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("Scratch")
+    }
 }
 
 fn all_finite(values: &[Real]) -> bool {
@@ -674,6 +695,7 @@ impl HybridController {
             last_command: None,
             last_model_forces: None,
             pending: None,
+            body: Scratch(BodyJacobians::ZERO),
             config,
         })
     }
@@ -928,7 +950,8 @@ impl HybridController {
             }
         };
         let x = limbs.pose.task;
-        let bj = body_jacobians(&c.params, limbs, c.model);
+        self.body.0.update(&c.params, limbs, c.model);
+        let bj = &self.body.0;
         let j0 = bj.inverse_jacobian;
         // J_f at the pose: forward kinematics has it from its last iterate.
         let jf = match fk_jacobian {
@@ -978,14 +1001,14 @@ impl HybridController {
         let model = self
             .observer
             .is_some()
-            .then(|| (mass_matrix(&bj), generalized_gravity(&bj, &Wrench::zero())));
+            .then(|| (mass_matrix(bj), generalized_gravity(bj, &Wrench::zero())));
         let feed_forward = match (&adaptive, &model, c.feed_forward) {
             (Some((_, ff, _)), _, true) => *ff,
             (None, Some((mass, gravity)), true) => {
-                mass * r.acceleration + coriolis_product(&bj, &xdot, &r.velocity) + gravity
+                mass * r.acceleration + coriolis_product(bj, &xdot, &r.velocity) + gravity
             }
             (None, None, true) => {
-                reference_task_force(&bj, &xdot, &r.velocity, &r.acceleration, &Wrench::zero())
+                reference_task_force(bj, &xdot, &r.velocity, &r.acceleration, &Wrench::zero())
                     .map_err(|_| Fault::NonFiniteCommand)?
             }
             (_, _, false) => TaskVector::zeros(),
@@ -1060,7 +1083,7 @@ impl HybridController {
                 &ObserverInputs {
                     inverse_jacobian: &j0,
                     mass,
-                    coriolis: &coriolis_vector(&bj, &xdot),
+                    coriolis: &coriolis_vector(bj, &xdot),
                     gravity,
                     task_rate: &xdot,
                     rates: &m.rates,

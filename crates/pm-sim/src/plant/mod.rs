@@ -35,10 +35,11 @@
 pub mod sampled;
 
 use crate::integrators::{AdaptiveOptions, DormandPrince5, FixedStep, System};
+use core::cell::RefCell;
 use core::num::NonZeroUsize;
 use nalgebra::SVector;
 use pm_core::control::hybrid::{Measurement, VisionPose};
-use pm_core::dynamics::{Model, Wrench, body_jacobians, forward_dynamics};
+use pm_core::dynamics::{BodyJacobians, Model, Wrench, body_jacobians, forward_dynamics};
 use pm_core::friction::LimbFriction;
 use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::jacobian::inverse_jacobian;
@@ -259,14 +260,27 @@ struct Dynamics<'a> {
     /// The true parameters over this period (the payload step's after it).
     params: &'a Params,
     command: JointVector,
+    /// The dynamics at the evaluated state, rebuilt in place by every
+    /// evaluation ([`BodyJacobians::update`]; no 1.7 kB value copied out).
+    /// A cell because an evaluation has `&self`; none is reentrant.
+    body: RefCell<BodyJacobians>,
 }
 
-impl Dynamics<'_> {
-    /// Force transmitted to the mechanism per limb, `τ = f_a − f_fr(ḋ)`.
-    fn transmitted(&self, f_a: &JointVector, rates: &JointVector) -> JointVector {
-        let fr = &self.config.friction;
-        let law = fr.limb();
-        JointVector::from_fn(|i, _| f_a[i] - law.force(rates[i], fr.smoothing_velocity))
+/// Force transmitted to the mechanism per limb, `τ = f_a − f_fr(ḋ)`.
+fn transmitted(config: &PlantConfig, f_a: &JointVector, rates: &JointVector) -> JointVector {
+    let fr = &config.friction;
+    let law = fr.limb();
+    JointVector::from_fn(|i, _| f_a[i] - law.force(rates[i], fr.smoothing_velocity))
+}
+
+impl<'a> Dynamics<'a> {
+    fn new(config: &'a PlantConfig, params: &'a Params, command: JointVector) -> Self {
+        Self {
+            config,
+            params,
+            command,
+            body: RefCell::new(BodyJacobians::ZERO),
+        }
     }
 }
 
@@ -285,9 +299,10 @@ impl System<STATE> for Dynamics<'_> {
         let (task, task_rate, f_a) = split(x);
         let params = self.params;
         let limbs = inverse_kinematics(params, &task).map_err(DynamicsError::from)?;
-        let bj = body_jacobians(params, &limbs, Model::Exact);
+        let mut bj = self.body.borrow_mut();
+        bj.update(params, &limbs, Model::Exact);
         let rates = bj.inverse_jacobian * task_rate;
-        let tau = self.transmitted(&f_a, &rates);
+        let tau = transmitted(self.config, &f_a, &rates);
         let wrench = match &self.config.cutting {
             Some(c) => c.wrench(t, &limbs.pose.rotation),
             None => Wrench::zero(),
@@ -296,7 +311,7 @@ impl System<STATE> for Dynamics<'_> {
         let limit = self.config.drive.force_limit;
         let target = self.command.map(|u| u.clamp(-limit, limit));
         let drive_rate = if self.config.drive.time_constant > 0.0 {
-            (target - f_a) / self.config.drive.time_constant
+            (target - f_a) * self.config.drive.time_constant.recip()
         } else {
             JointVector::zeros()
         };
@@ -467,12 +482,11 @@ impl Plant {
     /// As [`Self::joints`].
     pub fn joint_forces(&self) -> Result<Joints, PlantError> {
         let (lengths, rates) = self.joints()?;
-        let d = Dynamics {
-            config: &self.config,
-            params: self.params(),
-            command: JointVector::zeros(),
-        };
-        Ok((lengths, rates, d.transmitted(&self.drive_forces(), &rates)))
+        Ok((
+            lengths,
+            rates,
+            transmitted(&self.config, &self.drive_forces(), &rates),
+        ))
     }
 
     /// Total energy of the mechanism, kinetic plus gravitational (J).
@@ -494,11 +508,7 @@ impl Plant {
     /// # Errors
     /// As [`Self::advance`].
     pub fn derivative(&self, command: &JointVector) -> Result<State, PlantError> {
-        let dynamics = Dynamics {
-            config: &self.config,
-            params: self.params(),
-            command: *command,
-        };
+        let dynamics = Dynamics::new(&self.config, self.params(), *command);
         dynamics.derivative(self.time, &self.state)
     }
 
@@ -571,11 +581,7 @@ impl Plant {
                 .copy_from(&command.map(|u| u.clamp(-limit, limit)));
         }
         let params = params_at(&self.stepped, &self.config.params, self.time);
-        let dynamics = Dynamics {
-            config: &self.config,
-            params,
-            command: *command,
-        };
+        let dynamics = Dynamics::new(&self.config, params, *command);
         let (t0, t1) = (self.time, self.time + ts);
         let next = match (&self.config.integration, &mut self.adaptive) {
             (Integration::Fixed { method, substeps }, _) => {
