@@ -56,7 +56,7 @@ use crate::jacobian::{
     InverseJacobian, PlatformJacobian, cross_columns, platform_jacobian, platform_jacobian_rate,
     platform_joint_jacobian,
 };
-use crate::math::solve_spd3;
+use crate::math::SpdFactor;
 use crate::{JointVector, LIMBS, Mat3, Params, Real, TaskVector, Vec3};
 use nalgebra::RowVector3;
 
@@ -863,7 +863,7 @@ pub fn reference_task_force(
 }
 
 /// Forward dynamics: `Ẍ = M⁻¹ (J_0ᵀ τ − C Ẋ − N)` (eq 23, 25) by an
-/// `L D Lᵀ` Cholesky solve ([`solve_spd3`]),
+/// `L D Lᵀ` Cholesky solve ([`SpdFactor`]),
 /// the right-hand side in one pass ([`coriolis_vector`]'s, carrying `τ`,
 /// gravity and the wrench along).
 ///
@@ -886,7 +886,9 @@ pub fn forward_dynamics(
         acceleration: None,
     };
     let rhs = -coriolis_pass::<One>(bj, xdot, Some(loads));
-    solve_spd3(&mass_matrix(bj), &rhs).ok_or(DynamicsError::MassMatrixNotPositiveDefinite)
+    let factor =
+        SpdFactor::new(&mass_matrix(bj)).ok_or(DynamicsError::MassMatrixNotPositiveDefinite)?;
+    Ok(factor.solve(&rhs))
 }
 
 /// Joint-space dynamics `τ = M_q q̈ + C_q q̇ + N_q` (eq 27), for consistent

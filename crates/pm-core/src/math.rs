@@ -1,10 +1,11 @@
 //! Elementary functions of the control laws, cheaper than libm's where a
 //! cycle evaluates many of them: [`tanh`] (the BP networks' activations,
 //! Fig 3, and the Coulomb shape of [`crate::friction`]), and the 3×3
-//! symmetric positive-definite solve [`solve_spd3`] of the forward dynamics
-//! (eq 23's `M Ẍ = F`).
+//! symmetric positive-definite factorisation [`SpdFactor`] of the forward
+//! dynamics and the forward kinematics.
 
 use crate::{Mat3, Real, Vec3};
+use nalgebra::SMatrix;
 
 /// Numerator `P` of [`tanh`]'s rational form, highest power first (Cephes).
 const TANH_P: [Real; 3] = [
@@ -55,42 +56,84 @@ pub fn tanh(x: Real) -> Real {
     }
 }
 
-/// `A⁻¹ b` for a symmetric positive-definite 3×3 `A` (its lower triangle is
-/// read), by the square-root-free Cholesky factorisation `A = L D Lᵀ`
-/// (Golub & Van Loan, *Matrix Computations*, §4.1): three divisions, no
-/// square root, unrolled. `None` unless every pivot `D_kk` is positive
-/// (so a NaN, an indefinite or a singular `A` is refused, as Cholesky's
-/// test would).
-#[must_use]
-pub fn solve_spd3(a: &Mat3, b: &Vec3) -> Option<Vec3> {
-    // A pivot that is not positive (NaN included) ends the solve.
-    let pivot = |d: Real| (d > 0.0).then_some(d);
-    let d0 = pivot(a[(0, 0)])?;
-    let r0 = d0.recip();
-    let (a10, a20) = (a[(1, 0)], a[(2, 0)]);
-    let (l10, l20) = (a10 * r0, a20 * r0);
-    let d1 = pivot(a[(1, 1)] - l10 * a10)?;
-    let r1 = d1.recip();
-    let a21 = a[(2, 1)] - l20 * a10;
-    let l21 = a21 * r1;
-    let d2 = pivot(a[(2, 2)] - l20 * a20 - l21 * a21)?;
-    // L y = b, then D Lᵀ x = y.
-    let y0 = b[0];
-    let y1 = b[1] - l10 * y0;
-    let y2 = b[2] - l20 * y0 - l21 * y1;
-    let x2 = y2 / d2;
-    let x1 = y1 * r1 - l21 * x2;
-    let x0 = y0 * r0 - l10 * x1 - l20 * x2;
-    Some(Vec3::new(x0, x1, x2))
+/// The square-root-free Cholesky factorisation `A = L D Lᵀ` of a
+/// symmetric positive-definite 3×3 `A` (Golub & Van Loan, *Matrix
+/// Computations*, §4.1), unrolled, with the pivots' reciprocals kept: three
+/// divisions to factor, none to solve (a division costs several products).
+/// What the forward dynamics (eq 23's `M Ẍ = F`) and forward kinematics
+/// (the Gauss–Newton normal equations, `J_f = (J_0ᵀ J_0)⁻¹ J_0ᵀ`, eq 7)
+/// solve with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpdFactor {
+    /// `L`'s strict lower triangle `[l₁₀, l₂₀, l₂₁]` (unit diagonal).
+    lower: [Real; 3],
+    /// `1 / D_kk`.
+    inverse_pivots: [Real; 3],
+}
+
+impl SpdFactor {
+    /// The factor of `a` (its lower triangle is read); `None` unless every
+    /// pivot `D_kk` is positive, so a NaN, an indefinite or a singular `a`
+    /// is refused as Cholesky's test would refuse it.
+    #[must_use]
+    pub fn new(a: &Mat3) -> Option<Self> {
+        // A pivot that is not positive (NaN included) ends the factorisation.
+        let pivot = |d: Real| (d > 0.0).then_some(d);
+        let r0 = pivot(a[(0, 0)])?.recip();
+        let (a10, a20) = (a[(1, 0)], a[(2, 0)]);
+        let (l10, l20) = (a10 * r0, a20 * r0);
+        let r1 = pivot(a[(1, 1)] - l10 * a10)?.recip();
+        let a21 = a[(2, 1)] - l20 * a10;
+        let l21 = a21 * r1;
+        let r2 = pivot(a[(2, 2)] - l20 * a20 - l21 * a21)?.recip();
+        Some(Self {
+            lower: [l10, l20, l21],
+            inverse_pivots: [r0, r1, r2],
+        })
+    }
+
+    /// `A⁻¹ b`: `L y = b`, then `D Lᵀ x = y`.
+    #[must_use]
+    pub fn solve(&self, b: &Vec3) -> Vec3 {
+        let [l10, l20, l21] = self.lower;
+        let [r0, r1, r2] = self.inverse_pivots;
+        let y1 = b[1] - l10 * b[0];
+        let y2 = b[2] - l20 * b[0] - l21 * y1;
+        let x2 = y2 * r2;
+        let x1 = y1 * r1 - l21 * x2;
+        let x0 = b[0] * r0 - l10 * x1 - l20 * x2;
+        Vec3::new(x0, x1, x2)
+    }
+
+    /// `A⁻¹ B`, column by column.
+    #[must_use]
+    pub fn solve_columns<const C: usize>(&self, b: &SMatrix<Real, 3, C>) -> SMatrix<Real, 3, C> {
+        let mut x = *b;
+        for mut column in x.column_iter_mut() {
+            let solved = self.solve(&column.clone_owned());
+            column.copy_from(&solved);
+        }
+        x
+    }
+
+    /// `tr(A⁻¹) = Σ_k D_kk⁻¹ |row k of L⁻¹|²` (`A⁻¹ = L⁻ᵀ D⁻¹ L⁻¹`), with
+    /// `L⁻¹ = [[1, 0, 0], [−l₁₀, 1, 0], [l₁₀ l₂₁ − l₂₀, −l₂₁, 1]]`.
+    #[must_use]
+    pub fn inverse_trace(&self) -> Real {
+        let [l10, l20, l21] = self.lower;
+        let [r0, r1, r2] = self.inverse_pivots;
+        let m20 = l10 * l21 - l20;
+        r0 + r1 * (l10 * l10 + 1.0) + r2 * (m20 * m20 + l21 * l21 + 1.0)
+    }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::{solve_spd3, tanh};
+    use super::{SpdFactor, tanh};
     use crate::{Mat3, Vec3};
 
     #[test]
-    fn spd_solve_matches_lu_and_refuses_what_is_not_positive_definite() {
+    fn spd_factor_solves_as_lu_gives_the_inverse_trace_and_refuses_what_is_not_positive_definite() {
         // Deterministic SPD matrices G Gᵀ + δ I over a wide range of
         // conditioning; the reference is nalgebra's partial-pivoting LU.
         let mut state = 0x2545_f491_4f6c_dd1d_u64;
@@ -100,30 +143,40 @@ mod tests {
             state ^= state << 17;
             (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
         };
-        let mut worst: f64 = 0.0;
+        let (mut worst, mut worst_trace): (f64, f64) = (0.0, 0.0);
         for k in 0..20_000 {
             let g = Mat3::from_fn(|_, _| next());
             let delta = 10f64.powi(-(k % 8));
             let a = g * g.transpose() + Mat3::identity() * delta;
             let b = Vec3::new(next(), next(), next()) * 10f64.powi(k % 5);
-            let x = solve_spd3(&a, &b).expect("positive definite");
+            let f = SpdFactor::new(&a).expect("positive definite");
+            let x = f.solve(&b);
             let lu = a.lu().solve(&b).expect("regular");
             // Backward-stable solves agree to cond(A)·ε relative.
             let cond = a.norm() * a.try_inverse().unwrap().norm();
             worst = worst.max((x - lu).norm() / (lu.norm() * cond * f64::EPSILON));
+            let inverse = a.try_inverse().unwrap();
+            let trace_error = (f.inverse_trace() - inverse.trace()).abs() / inverse.trace();
+            worst_trace = worst_trace.max(trace_error / (cond * f64::EPSILON));
+            let columns = nalgebra::Matrix3x4::from_fn(|_, _| next());
+            let solved = f.solve_columns(&columns);
+            for c in 0..4 {
+                assert_eq!(solved.column(c), f.solve(&columns.column(c).into_owned()));
+            }
+            assert!((a * solved - columns).amax() < 1e-12 * cond * columns.amax().max(1.0));
         }
+        assert!(worst_trace < 10.0, "tr(A⁻¹): worst {worst_trace} cond·ε");
         assert!(worst < 10.0, "worst {worst} cond·ε");
-        let b = Vec3::new(1.0, 2.0, 3.0);
         let indefinite = Mat3::new(1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0);
-        assert_eq!(solve_spd3(&indefinite, &b), None);
-        assert_eq!(solve_spd3(&Mat3::zeros(), &b), None);
+        assert_eq!(SpdFactor::new(&indefinite), None);
+        assert_eq!(SpdFactor::new(&Mat3::zeros()), None);
         let mut rank_two = Mat3::identity();
         rank_two[(2, 2)] = 0.0;
-        assert_eq!(solve_spd3(&rank_two, &b), None);
+        assert_eq!(SpdFactor::new(&rank_two), None);
         let mut nan = Mat3::identity();
         nan[(1, 1)] = f64::NAN;
-        assert_eq!(solve_spd3(&nan, &b), None);
-        assert_eq!(solve_spd3(&(-Mat3::identity()), &b), None);
+        assert_eq!(SpdFactor::new(&nan), None);
+        assert_eq!(SpdFactor::new(&(-Mat3::identity())), None);
     }
 
     #[test]
