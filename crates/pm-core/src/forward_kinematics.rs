@@ -31,8 +31,8 @@
 use crate::error::KinematicsError;
 use crate::inverse_kinematics::{LimbGeometry, check_stroke, inverse_kinematics};
 use crate::jacobian::{ForwardJacobian, check_rank, conditioning, gram_cholesky, inverse_jacobian};
-use crate::math::SpdFactor;
 use crate::{JointVector, Mat3, Params, Real, TaskVector};
+use nalgebra::Cholesky;
 
 /// Settings of [`forward_kinematics`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -159,7 +159,7 @@ fn iterate(
         let gram = j0.transpose() * j0;
         let gradient = j0.transpose() * residual;
         let damped = gram + Mat3::from_diagonal(&gram.diagonal()) * lambda;
-        let Some(chol) = SpdFactor::new(&damped) else {
+        let Some(chol) = Cholesky::new(damped) else {
             if lambda == 0.0 {
                 // Undamped and not numerically positive definite: damp.
                 lambda = REJECTED_STEP_DAMPING;
@@ -219,10 +219,10 @@ fn finish(
     residual: JointVector,
     iterations: usize,
     j0: &crate::jacobian::InverseJacobian,
-    gram_factor: &SpdFactor,
+    gram_factor: &Cholesky<Real, nalgebra::U3>,
     options: &FkOptions,
 ) -> Result<ForwardKinematics, KinematicsError> {
-    let forward_jacobian = gram_factor.solve_columns(&j0.transpose());
+    let forward_jacobian = gram_factor.solve(&j0.transpose());
     let norm = residual.norm();
     if !(norm <= options.residual_tolerance) {
         return Err(KinematicsError::InconsistentLengths {

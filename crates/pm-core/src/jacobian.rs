@@ -16,10 +16,9 @@
 
 use crate::error::KinematicsError;
 use crate::inverse_kinematics::LimbGeometry;
-use crate::math::SpdFactor;
 use crate::pose::Pose;
 use crate::{JointVector, LIMBS, Mat3, Real, TaskVector, Vec3};
-use nalgebra::{Matrix3x4, Matrix4x3, SMatrix, SymmetricEigen};
+use nalgebra::{Cholesky, Matrix3x4, Matrix4x3, SMatrix, SymmetricEigen};
 
 /// `J_0` (4×3): `q̇ = J_0 Ẋ` (eq 3).
 pub type InverseJacobian = Matrix4x3<Real>;
@@ -201,25 +200,27 @@ pub const SIGMA_MIN_SINGULAR: Real = 1e-9;
 /// [`KinematicsError::SingularJacobian`] if `σ_min(J_0) <`
 /// [`SIGMA_MIN_SINGULAR`] or `J_0ᵀ J_0` is not numerically positive definite.
 pub fn forward_jacobian(j0: &InverseJacobian) -> Result<ForwardJacobian, KinematicsError> {
-    Ok(gram_cholesky(j0)?.solve_columns(&j0.transpose()))
+    Ok(gram_cholesky(j0)?.solve(&j0.transpose()))
 }
 
-/// `L D Lᵀ` Cholesky factor of `J_0ᵀ J_0` after the rank check of
+/// Cholesky factor of `J_0ᵀ J_0` after the rank check of
 /// [`forward_jacobian`]. Cheap on the common path: `σ_min² ≥ 1/tr((J_0ᵀJ_0)⁻¹)`
 /// (as `tr(G⁻¹) = Σ 1/λ_i ≥ 1/λ_min`), so only when that bound is below the
 /// threshold are the singular values computed.
 ///
 /// # Errors
 /// As [`forward_jacobian`].
-pub fn gram_cholesky(j0: &InverseJacobian) -> Result<SpdFactor, KinematicsError> {
+pub fn gram_cholesky(
+    j0: &InverseJacobian,
+) -> Result<Cholesky<Real, nalgebra::U3>, KinematicsError> {
     let singular = || KinematicsError::SingularJacobian {
         sigma_min: conditioning(j0).sigma_min,
     };
-    let chol = SpdFactor::new(&(j0.transpose() * j0)).ok_or_else(singular)?;
+    let chol = Cholesky::new(j0.transpose() * j0).ok_or_else(singular)?;
     check_rank(j0, chol)
 }
 
-/// [`gram_cholesky`]'s rank check of an existing factor `chol` of
+/// [`gram_cholesky`]'s rank check of an existing Cholesky factor `chol` of
 /// `J_0ᵀ J_0` (e.g. the last undamped iteration's in
 /// [`crate::forward_kinematics`]); returns it if `J_0` is not singular.
 ///
@@ -227,9 +228,9 @@ pub fn gram_cholesky(j0: &InverseJacobian) -> Result<SpdFactor, KinematicsError>
 /// As [`forward_jacobian`].
 pub(crate) fn check_rank(
     j0: &InverseJacobian,
-    chol: SpdFactor,
-) -> Result<SpdFactor, KinematicsError> {
-    let bound = 1.0 / chol.inverse_trace();
+    chol: Cholesky<Real, nalgebra::U3>,
+) -> Result<Cholesky<Real, nalgebra::U3>, KinematicsError> {
+    let bound = 1.0 / chol.inverse().trace();
     if bound >= SIGMA_MIN_SINGULAR * SIGMA_MIN_SINGULAR {
         return Ok(chol);
     }

@@ -2,10 +2,9 @@
 //! cycle evaluates many of them: [`tanh`] (the BP networks' activations,
 //! Fig 3, and the Coulomb shape of [`crate::friction`]), and the 3×3
 //! symmetric positive-definite factorisation [`SpdFactor`] of the forward
-//! dynamics and the forward kinematics.
+//! dynamics.
 
 use crate::{Mat3, Real, Vec3};
-use nalgebra::SMatrix;
 
 /// Numerator `P` of [`tanh`]'s rational form, highest power first (Cephes).
 const TANH_P: [Real; 3] = [
@@ -60,9 +59,7 @@ pub fn tanh(x: Real) -> Real {
 /// symmetric positive-definite 3×3 `A` (Golub & Van Loan, *Matrix
 /// Computations*, §4.1), unrolled, with the pivots' reciprocals kept: three
 /// divisions to factor, none to solve (a division costs several products).
-/// What the forward dynamics (eq 23's `M Ẍ = F`) and forward kinematics
-/// (the Gauss–Newton normal equations, `J_f = (J_0ᵀ J_0)⁻¹ J_0ᵀ`, eq 7)
-/// solve with.
+/// What the forward dynamics solves eq 23's `M Ẍ = F` with.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SpdFactor {
     /// `L`'s strict lower triangle `[l₁₀, l₂₀, l₂₁]` (unit diagonal).
@@ -104,27 +101,6 @@ impl SpdFactor {
         let x0 = b[0] * r0 - l10 * x1 - l20 * x2;
         Vec3::new(x0, x1, x2)
     }
-
-    /// `A⁻¹ B`, column by column.
-    #[must_use]
-    pub fn solve_columns<const C: usize>(&self, b: &SMatrix<Real, 3, C>) -> SMatrix<Real, 3, C> {
-        let mut x = *b;
-        for mut column in x.column_iter_mut() {
-            let solved = self.solve(&column.clone_owned());
-            column.copy_from(&solved);
-        }
-        x
-    }
-
-    /// `tr(A⁻¹) = Σ_k D_kk⁻¹ |row k of L⁻¹|²` (`A⁻¹ = L⁻ᵀ D⁻¹ L⁻¹`), with
-    /// `L⁻¹ = [[1, 0, 0], [−l₁₀, 1, 0], [l₁₀ l₂₁ − l₂₀, −l₂₁, 1]]`.
-    #[must_use]
-    pub fn inverse_trace(&self) -> Real {
-        let [l10, l20, l21] = self.lower;
-        let [r0, r1, r2] = self.inverse_pivots;
-        let m20 = l10 * l21 - l20;
-        r0 + r1 * (l10 * l10 + 1.0) + r2 * (m20 * m20 + l21 * l21 + 1.0)
-    }
 }
 
 #[cfg(test)]
@@ -133,7 +109,7 @@ mod tests {
     use crate::{Mat3, Vec3};
 
     #[test]
-    fn spd_factor_solves_as_lu_gives_the_inverse_trace_and_refuses_what_is_not_positive_definite() {
+    fn spd_factor_solves_as_lu_and_refuses_what_is_not_positive_definite() {
         // Deterministic SPD matrices G Gᵀ + δ I over a wide range of
         // conditioning; the reference is nalgebra's partial-pivoting LU.
         let mut state = 0x2545_f491_4f6c_dd1d_u64;
@@ -143,7 +119,7 @@ mod tests {
             state ^= state << 17;
             (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
         };
-        let (mut worst, mut worst_trace): (f64, f64) = (0.0, 0.0);
+        let mut worst: f64 = 0.0;
         for k in 0..20_000 {
             let g = Mat3::from_fn(|_, _| next());
             let delta = 10f64.powi(-(k % 8));
@@ -155,17 +131,7 @@ mod tests {
             // Backward-stable solves agree to cond(A)·ε relative.
             let cond = a.norm() * a.try_inverse().unwrap().norm();
             worst = worst.max((x - lu).norm() / (lu.norm() * cond * f64::EPSILON));
-            let inverse = a.try_inverse().unwrap();
-            let trace_error = (f.inverse_trace() - inverse.trace()).abs() / inverse.trace();
-            worst_trace = worst_trace.max(trace_error / (cond * f64::EPSILON));
-            let columns = nalgebra::Matrix3x4::from_fn(|_, _| next());
-            let solved = f.solve_columns(&columns);
-            for c in 0..4 {
-                assert_eq!(solved.column(c), f.solve(&columns.column(c).into_owned()));
-            }
-            assert!((a * solved - columns).amax() < 1e-12 * cond * columns.amax().max(1.0));
         }
-        assert!(worst_trace < 10.0, "tr(A⁻¹): worst {worst_trace} cond·ε");
         assert!(worst < 10.0, "worst {worst} cond·ε");
         let indefinite = Mat3::new(1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0);
         assert_eq!(SpdFactor::new(&indefinite), None);
