@@ -220,6 +220,19 @@ pub fn gram_cholesky(
     check_rank(j0, chol)
 }
 
+/// `tr(A⁻¹) = |L⁻¹|_F²` for `A = L Lᵀ` (`A⁻¹ = L⁻ᵀ L⁻¹`), from the lower
+/// triangle of `l`, with `L⁻¹` in closed form: three divisions, where
+/// `Cholesky::inverse` solves three columns (eighteen). Only
+/// [`check_rank`]'s threshold reads it, so its rounding never reaches a
+/// result.
+fn inverse_trace(l: &Mat3) -> Real {
+    let (m00, m11, m22) = (l[(0, 0)].recip(), l[(1, 1)].recip(), l[(2, 2)].recip());
+    let m10 = -l[(1, 0)] * m00 * m11;
+    let m21 = -l[(2, 1)] * m11 * m22;
+    let m20 = -(l[(2, 0)] * m00 + l[(2, 1)] * m10) * m22;
+    m00 * m00 + m11 * m11 + m22 * m22 + m10 * m10 + m21 * m21 + m20 * m20
+}
+
 /// [`gram_cholesky`]'s rank check of an existing Cholesky factor `chol` of
 /// `J_0ᵀ J_0` (e.g. the last undamped iteration's in
 /// [`crate::forward_kinematics`]); returns it if `J_0` is not singular.
@@ -230,7 +243,7 @@ pub(crate) fn check_rank(
     j0: &InverseJacobian,
     chol: Cholesky<Real, nalgebra::U3>,
 ) -> Result<Cholesky<Real, nalgebra::U3>, KinematicsError> {
-    let bound = 1.0 / chol.inverse().trace();
+    let bound = 1.0 / inverse_trace(chol.l_dirty());
     if bound >= SIGMA_MIN_SINGULAR * SIGMA_MIN_SINGULAR {
         return Ok(chol);
     }
@@ -267,4 +280,35 @@ pub fn inverse_jacobian_rate(limbs: &LimbGeometry, xdot: &TaskVector) -> Inverse
         rate.set_row(i, &(s_dot.transpose() * ja + s.transpose() * ja_dot));
     }
     rate
+}
+
+#[cfg(test)]
+mod tests {
+    use super::inverse_trace;
+    use crate::Mat3;
+    use nalgebra::Cholesky;
+
+    #[test]
+    fn inverse_trace_from_the_factor_equals_the_inverses_trace() {
+        // SPD matrices G Gᵀ + δ I from a fixed xorshift sequence, condition
+        // numbers up to about 10⁸; reference: the explicit inverse.
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut worst: f64 = 0.0;
+        for k in 0..10_000 {
+            let g = Mat3::from_fn(|_, _| next());
+            let a = g * g.transpose() + Mat3::identity() * 10f64.powi(-(k % 8));
+            let inverse = a.try_inverse().unwrap();
+            let cond = a.norm() * inverse.norm();
+            let t = inverse_trace(Cholesky::new(a).unwrap().l_dirty());
+            worst =
+                worst.max((t - inverse.trace()).abs() / inverse.trace() / (cond * f64::EPSILON));
+        }
+        assert!(worst < 10.0, "worst {worst} cond·ε");
+    }
 }
