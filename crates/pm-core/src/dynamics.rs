@@ -205,7 +205,6 @@ pub fn body_jacobians(params: &Params, limbs: &LimbGeometry, model: Model) -> Bo
 }
 
 const ZERO_VEC3: Vec3 = Vec3::from_array_storage(nalgebra::ArrayStorage([[0.0; 3]; 1]));
-const ZERO_TASK: TaskVector = ZERO_VEC3;
 
 impl BodyJacobians {
     /// All zeros (no pose; every mass zero): storage for [`Self::update`],
@@ -214,7 +213,7 @@ impl BodyJacobians {
         model: Model::Paper,
         limbs: LimbGeometry {
             pose: crate::pose::Pose {
-                task: ZERO_TASK,
+                task: ZERO_VEC3,
                 rotation: ZERO3,
                 position: ZERO_VEC3,
             },

@@ -285,24 +285,17 @@ pub fn inverse_jacobian_rate(limbs: &LimbGeometry, xdot: &TaskVector) -> Inverse
 #[cfg(test)]
 mod tests {
     use super::inverse_trace;
-    use crate::Mat3;
+    use crate::control::rng::SplitMix64;
+    use crate::math::test_spd_matrix;
     use nalgebra::Cholesky;
 
     #[test]
     fn inverse_trace_from_the_factor_equals_the_inverses_trace() {
-        // SPD matrices G Gᵀ + δ I from a fixed xorshift sequence, condition
-        // numbers up to about 10⁸; reference: the explicit inverse.
-        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        // Reference: the explicit inverse.
+        let mut rng = SplitMix64::new(32);
         let mut worst: f64 = 0.0;
         for k in 0..10_000 {
-            let g = Mat3::from_fn(|_, _| next());
-            let a = g * g.transpose() + Mat3::identity() * 10f64.powi(-(k % 8));
+            let a = test_spd_matrix(&mut rng, k);
             let inverse = a.try_inverse().unwrap();
             let cond = a.norm() * inverse.norm();
             let t = inverse_trace(Cholesky::new(a).unwrap().l_dirty());

@@ -103,28 +103,29 @@ impl SpdFactor {
     }
 }
 
+/// Test matrices: the `k`-th of a deterministic sequence of symmetric
+/// positive-definite `G Gᵀ + 10^{−(k mod 8)} I` (`G` uniform in [−1, 1)),
+/// condition numbers up to about 10⁸.
+#[cfg(test)]
+pub(crate) fn test_spd_matrix(rng: &mut crate::control::rng::SplitMix64, k: i32) -> Mat3 {
+    let g = Mat3::from_fn(|_, _| rng.next_symmetric(1.0));
+    g * g.transpose() + Mat3::identity() * 10f64.powi(-(k % 8))
+}
+
 #[cfg(test)]
 mod tests {
-    use super::{SpdFactor, tanh};
+    use super::{SpdFactor, tanh, test_spd_matrix};
+    use crate::control::rng::SplitMix64;
     use crate::{Mat3, Vec3};
 
     #[test]
     fn spd_factor_solves_as_lu_and_refuses_what_is_not_positive_definite() {
-        // Deterministic SPD matrices G Gᵀ + δ I over a wide range of
-        // conditioning; the reference is nalgebra's partial-pivoting LU.
-        let mut state = 0x2545_f491_4f6c_dd1d_u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        // The reference is nalgebra's partial-pivoting LU.
+        let mut rng = SplitMix64::new(31);
         let mut worst: f64 = 0.0;
         for k in 0..20_000 {
-            let g = Mat3::from_fn(|_, _| next());
-            let delta = 10f64.powi(-(k % 8));
-            let a = g * g.transpose() + Mat3::identity() * delta;
-            let b = Vec3::new(next(), next(), next()) * 10f64.powi(k % 5);
+            let a = test_spd_matrix(&mut rng, k);
+            let b = Vec3::from_fn(|_, _| rng.next_symmetric(1.0)) * 10f64.powi(k % 5);
             let f = SpdFactor::new(&a).expect("positive definite");
             let x = f.solve(&b);
             let lu = a.lu().solve(&b).expect("regular");
