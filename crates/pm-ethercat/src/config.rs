@@ -1,0 +1,229 @@
+//! The ring's configuration (TOML, `pm-ethercat ring --config FILE`):
+//! the drive datasheet, the SubDevices' identity and the timing. Every
+//! key is optional, an unknown key is refused, and every value is checked
+//! with an error naming its key (as the daemon's configuration,
+//! `pm_daemon::config`); `pm-ethercat` exits 2 on either.
+//!
+//! ```toml
+//! [drive]                          # the datasheet, crate::datasheet
+//! rated_torque_nm = 1.27
+//! max_torque_permille = 3000
+//! screw_lead_m = 0.005
+//! gear_ratio = 1.0
+//! efficiency = 0.9
+//! encoder_increments_per_rev = 1048576
+//! zero_offset_m = 0.5
+//! brake_release_delay_ms = 20
+//! brake_engage_delay_ms = 10
+//!
+//! [identity]                       # SII and object 0x1018
+//! vendor_id = 0x7E570402           # not a registered vendor (docs/ethercat.md)
+//! product_code = 0x00000402
+//! revision = 1
+//! serial_base = 1                  # limb k's serial number is serial_base + k - 1
+//! name = "PM limb drive"           # limb k's device name is "<name> <k>"
+//!
+//! [timing]
+//! cycle_us = 1000                  # the ring's cycle while no SYNC0 is active
+//! sm_watchdog_ms = 100             # the SyncManager watchdog's start value
+//! ```
+
+use crate::datasheet::{DatasheetError, DriveDatasheet};
+use std::path::Path;
+
+/// `[identity]`: what the SII EEPROM and object 0x1018 say.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Identity {
+    /// Vendor ID (SII word 0x0008, 0x1018:01).
+    pub vendor_id: u32,
+    /// Product code (SII word 0x000A, 0x1018:02).
+    pub product_code: u32,
+    /// Revision number (SII word 0x000C, 0x1018:03).
+    pub revision: u32,
+    /// Serial number of limb 1; limb k has `serial_base + k − 1`.
+    pub serial_base: u32,
+    /// Device name; limb k's is `"<name> <k>"` (SII string 1, 0x1008).
+    pub name: String,
+}
+
+/// The default vendor ID, `0x7E57_0402` ("TEST 402"): no vendor's ID in
+/// the EtherCAT Technology Group's published list (docs/ethercat.md).
+pub const DEFAULT_VENDOR_ID: u32 = 0x7E57_0402;
+
+impl Default for Identity {
+    fn default() -> Self {
+        Self {
+            vendor_id: DEFAULT_VENDOR_ID,
+            product_code: 0x0000_0402,
+            revision: 1,
+            serial_base: 1,
+            name: "PM limb drive".into(),
+        }
+    }
+}
+
+/// `[timing]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Timing {
+    /// The ring's cycle while no SubDevice has SYNC0 active (µs).
+    pub cycle_us: u32,
+    /// The SyncManager watchdog's start value (ms; a master may change it
+    /// through 0x0400/0x0420). 0: off.
+    pub sm_watchdog_ms: u32,
+}
+
+impl Default for Timing {
+    fn default() -> Self {
+        Self {
+            cycle_us: 1000,
+            sm_watchdog_ms: 100,
+        }
+    }
+}
+
+/// The whole configuration.
+#[derive(Debug, Clone, PartialEq, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RingConfig {
+    /// The drive datasheet (the same for the four drives).
+    pub drive: DriveDatasheet,
+    /// The SubDevices' identity.
+    pub identity: Identity,
+    /// Timing.
+    pub timing: Timing,
+}
+
+/// Why a configuration is unusable.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// The file cannot be read.
+    #[error("{path}: {source}")]
+    Read {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Not TOML of the schema; the message names the key (an unknown key
+    /// included) and its line.
+    #[error("{path}: {message}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// toml's message.
+        message: String,
+    },
+    /// A value out of range.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl From<DatasheetError> for ConfigError {
+    fn from(e: DatasheetError) -> Self {
+        Self::Invalid(e.to_string())
+    }
+}
+
+impl RingConfig {
+    /// Parses and validates a configuration; `path` only names it in errors.
+    ///
+    /// # Errors
+    /// [`ConfigError::Parse`] or [`ConfigError::Invalid`].
+    pub fn from_toml(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let config: Self = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Reads, parses and validates `path`.
+    ///
+    /// # Errors
+    /// [`ConfigError`].
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the first bad key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.drive.validate()?;
+        let bad = |key: &str, why: &str| Err(ConfigError::Invalid(format!("{key}: {why}")));
+        let name = &self.identity.name;
+        // The SII string, with " 4" appended, must fit a length byte, and
+        // 0x1008 one mailbox.
+        if name.is_empty() || name.len() > 60 || !name.is_ascii() {
+            return bad("identity.name", "must be 1–60 ASCII characters");
+        }
+        if self.identity.serial_base > u32::MAX - 3 {
+            return bad("identity.serial_base", "must leave room for four serials");
+        }
+        if !(100..=100_000).contains(&self.timing.cycle_us) {
+            return bad("timing.cycle_us", "must be 100–100000 µs");
+        }
+        if self.timing.sm_watchdog_ms > 6000 {
+            return bad(
+                "timing.sm_watchdog_ms",
+                "must be ≤ 6000 ms (16-bit register)",
+            );
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<RingConfig, ConfigError> {
+        RingConfig::from_toml(text, Path::new("ring.toml"))
+    }
+
+    #[test]
+    fn empty_is_the_defaults() {
+        assert_eq!(parse("").ok(), Some(RingConfig::default()));
+    }
+
+    #[test]
+    fn unknown_and_bad_keys_are_named() {
+        let e = parse("[drive]\nscrew_pitch = 1.0\n")
+            .err()
+            .map(|e| e.to_string());
+        assert!(
+            e.as_deref().is_some_and(|m| m.contains("screw_pitch")),
+            "{e:?}"
+        );
+        let e = parse("[timing]\ncycle_us = 5\n")
+            .err()
+            .map(|e| e.to_string());
+        assert!(
+            e.as_deref().is_some_and(|m| m.contains("timing.cycle_us")),
+            "{e:?}"
+        );
+        let e = parse("[drive]\nefficiency = 0.0\n")
+            .err()
+            .map(|e| e.to_string());
+        assert!(
+            e.as_deref().is_some_and(|m| m.contains("drive.efficiency")),
+            "{e:?}"
+        );
+        let e = parse("[identity]\nvendor_id = \"x\"\n")
+            .err()
+            .map(|e| e.to_string());
+        assert!(
+            e.as_deref().is_some_and(|m| m.contains("vendor_id")),
+            "{e:?}"
+        );
+    }
+}

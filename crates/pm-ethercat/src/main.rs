@@ -1,0 +1,163 @@
+//! `pm-ethercat`: the software EtherCAT ring (`pm-ethercat ring`).
+//!
+//! Exit codes: 0 stopped by SIGINT/SIGTERM or `--max-duration`; 2 bad
+//! arguments or configuration (the message names the key); 5 start-up
+//! failure (no such interface, no permission for a raw socket, a start
+//! pose that cannot be held).
+
+use clap::{Parser, Subcommand, ValueEnum};
+use core::sync::atomic::{AtomicBool, Ordering};
+use pm_core::TaskVector;
+use pm_daemon::alloc_count::CountingAllocator;
+use pm_daemon::realtime::{RealtimeRequest, apply};
+use pm_ethercat::config::RingConfig;
+use pm_ethercat::ring::Ring;
+use pm_ethercat::socket::RawSocket;
+use pm_sim::scenario::Preset;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+const EXIT_CONFIG: u8 = 2;
+const EXIT_STARTUP: u8 = 5;
+
+#[derive(Parser)]
+#[command(
+    name = "pm-ethercat",
+    about = "A software EtherCAT ring of four CiA 402 drives"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Four emulated CiA 402 drives with the pm-sim plant behind one raw socket.
+    Ring(RingArgs),
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum PresetArg {
+    Ideal,
+    Realistic,
+}
+
+#[derive(clap::Args)]
+struct RingArgs {
+    /// The network interface (raw socket, EtherType 0x88A4; needs CAP_NET_RAW).
+    #[arg(long)]
+    interface: String,
+    /// Configuration (TOML: [drive] datasheet, [identity], [timing]).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// The pm-sim plant preset.
+    #[arg(long, value_enum, default_value = "ideal")]
+    preset: PresetArg,
+    /// Sensor-noise seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// The pose the drives start braked at, `z,alpha,beta` (m, rad, rad;
+    /// default: the paper trajectory's start, as `pm-daemon emulator`).
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    start: Option<Vec<f64>>,
+    /// Stop after this long (s).
+    #[arg(long)]
+    max_duration: Option<f64>,
+    /// SCHED_FIFO priority (1–99) of the ring's thread; a refusal is a warning.
+    #[arg(long)]
+    fifo_priority: Option<i32>,
+    /// Lock the ring's memory (mlockall); a refusal is a warning.
+    #[arg(long)]
+    lock_memory: bool,
+}
+
+fn ring(args: &RingArgs) -> ExitCode {
+    let config = match &args.config {
+        Some(path) => match RingConfig::load(path) {
+            Ok(c) => c,
+            Err(e) => {
+                eprintln!("pm-ethercat ring: {e}");
+                return ExitCode::from(EXIT_CONFIG);
+            }
+        },
+        None => RingConfig::default(),
+    };
+    let start = match args.start.as_deref() {
+        None => pm_core::trajectory::paper_trajectory(0.0).position,
+        Some(&[z, alpha, beta]) if [z, alpha, beta].iter().all(|v| v.is_finite()) => {
+            TaskVector::new(z, alpha, beta)
+        }
+        Some(other) => {
+            eprintln!(
+                "pm-ethercat ring: --start needs three finite values z,alpha,beta, got {other:?}"
+            );
+            return ExitCode::from(EXIT_CONFIG);
+        }
+    };
+    let max_duration_ns = match args.max_duration {
+        None => None,
+        Some(s) if s.is_finite() && s > 0.0 => Some((s * 1e9) as u64),
+        Some(s) => {
+            eprintln!("pm-ethercat ring: --max-duration {s} must be positive");
+            return ExitCode::from(EXIT_CONFIG);
+        }
+    };
+    let preset = match args.preset {
+        PresetArg::Ideal => Preset::Ideal,
+        PresetArg::Realistic => Preset::Realistic,
+    };
+    let mut ring = match Ring::new(&config, preset, args.seed, &start) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("pm-ethercat ring: {e}");
+            return ExitCode::from(EXIT_STARTUP);
+        }
+    };
+    let socket = match RawSocket::open(&args.interface) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("pm-ethercat ring: interface {}: {e}", args.interface);
+            return ExitCode::from(EXIT_STARTUP);
+        }
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)) {
+        eprintln!("pm-ethercat ring: warning: no SIGINT/SIGTERM handler: {e}");
+    }
+    for warning in apply(&RealtimeRequest {
+        lock_memory: args.lock_memory,
+        cpu: None,
+        fifo_priority: args.fifo_priority,
+    }) {
+        eprintln!("pm-ethercat ring: warning: {warning}");
+    }
+    println!(
+        "ring: ready interface={} subdevices=4 preset={} vendor_id={:#010x} pid={}",
+        args.interface,
+        preset.name(),
+        config.identity.vendor_id,
+        std::process::id()
+    );
+    let summary = pm_ethercat::run::run(&mut ring, &socket, &stop, max_duration_ns);
+    println!("{}", summary.line());
+    ExitCode::SUCCESS
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { EXIT_CONFIG } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    match &cli.command {
+        Command::Ring(args) => ring(args),
+    }
+}

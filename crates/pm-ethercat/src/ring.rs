@@ -1,0 +1,388 @@
+//! The ring: four SubDevices (limbs 1–4 in ring order), their CiA 402
+//! drives and the pm-sim plant behind them, on the ring's own SYNC0 clock.
+//!
+//! ## The plant (as the iceoryx2 emulator runs it, `pm_daemon::emulator`)
+//! `pm_sim::scenario::plant_preset` of the preset and seed with the
+//! paper's parameters, at rest at the start pose, its drives holding the
+//! pose's static forces (`pm_sim::scenario::static_forces`), braked. Any
+//! braked drive freezes the whole plant: on braking it is rebuilt at rest
+//! where it is, holding its drive forces (the emulator's brake). The
+//! realistic preset's one-sample computation delay is *not* added: on the
+//! bus a command written after the inputs of SYNC0 `k` acts from SYNC0
+//! `k + 1` on, which is that delay already; the bus is the only delay the
+//! ring adds.
+//!
+//! ## The clock: SYNC0, never frames
+//! The ring's SYNC0 is that of the first SubDevice (in ring order) whose
+//! SYNC0 runs (DC activation 0x0981 with the cycle 0x09A0); while none
+//! does, a free-running cycle of `[timing] cycle_us` from the start. The
+//! ring sleeps to each SYNC0's absolute deadline (its local time) and
+//! then, for every drive at once:
+//! 1. checks the SyncManager watchdogs (an expiry faults the drive);
+//! 2. advances the plant over the period that just ended with the forces
+//!    latched at the previous SYNC0 (or keeps it frozen if any drive was
+//!    braked);
+//! 3. latches each drive's outputs and runs its state machine
+//!    ([`crate::drive::Drive::latch`]): the forces of the next period;
+//! 4. samples the inputs: position, velocity, torque, limb force and
+//!    statusword into each SubDevice's SM3 buffer.
+//!
+//! Frames in between only read and write ESC memory ([`crate::frame`]);
+//! no frame moves the plant. A deadline missed by more than a cycle is
+//! counted (`overruns`) and the missed SYNC0s are skipped (the plant
+//! advances one cycle per SYNC0 that happened).
+
+use crate::config::RingConfig;
+use crate::drive::{Actuation, Drive, ERROR_PLANT, ERROR_WATCHDOG, Sensors};
+use crate::esc::{Identity, SubDevice};
+use crate::frame::{self, Outcome};
+use pm_core::{JointVector, Params, Real, TaskVector};
+use pm_sim::plant::{Plant, PlantConfig};
+use pm_sim::scenario::{Preset, plant_preset, static_forces};
+
+/// Number of SubDevices (one per limb).
+pub const LIMBS: usize = 4;
+
+/// Counters of a ring's run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RingStats {
+    /// EtherCAT frames answered.
+    pub frames: u64,
+    /// Frames ignored (not EtherCAT, or our own replies).
+    pub ignored: u64,
+    /// EtherCAT frames dropped as malformed.
+    pub malformed: u64,
+    /// SYNC0 events (plant cycles).
+    pub sync0: u64,
+    /// SYNC0 deadlines missed by more than a cycle.
+    pub overruns: u64,
+    /// Times the plant was frozen by a brake.
+    pub brakes: u64,
+    /// SyncManager watchdog expiries.
+    pub watchdog_expiries: u64,
+}
+
+/// Why a ring cannot be built.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RingError {
+    /// The plant could not be built at the start pose.
+    #[error("plant: {0}")]
+    Plant(#[from] pm_sim::plant::PlantError),
+}
+
+/// The ring (module docs).
+#[derive(Debug)]
+pub struct Ring {
+    /// The SubDevices, limb 1 first.
+    pub devices: [SubDevice; LIMBS],
+    drives: [Drive; LIMBS],
+    applied: [Actuation; LIMBS],
+    plant_config: PlantConfig,
+    plant: Plant,
+    frozen: bool,
+    faulted: bool,
+    free_cycle_ns: u64,
+    free_next: u64,
+    last_sync0: u64,
+    stats: RingStats,
+}
+
+impl Ring {
+    /// The ring of `config` with the plant of `preset` and `seed` at rest
+    /// at `start` (braked), its clock at local time 0.
+    ///
+    /// # Errors
+    /// [`RingError::Plant`] if the start pose is not a valid pose or
+    /// cannot be held.
+    pub fn new(
+        config: &RingConfig,
+        preset: Preset,
+        seed: u64,
+        start: &TaskVector,
+    ) -> Result<Self, RingError> {
+        let plant_config = plant_preset(preset, Params::paper(), seed);
+        let hold = static_forces(&plant_config.params, start)?;
+        let plant = Plant::new(plant_config, start, &hold)?;
+        let id = &config.identity;
+        let mut names = [[0u8; 72]; LIMBS];
+        let devices = core::array::from_fn(|i| {
+            let name = format!("{} {}", id.name, i + 1);
+            let n = name.len().min(names[i].len());
+            names[i][..n].copy_from_slice(&name.as_bytes()[..n]);
+            SubDevice::new(
+                &Identity {
+                    vendor_id: id.vendor_id,
+                    product_code: id.product_code,
+                    revision: id.revision,
+                    serial: id.serial_base.wrapping_add(i as u32),
+                    name: &name,
+                    rated_torque_mnm: config.drive.rated_torque_mnm(),
+                    max_torque_permille: config.drive.max_torque_permille,
+                },
+                i as u16,
+                LIMBS as u16,
+                config.timing.sm_watchdog_ms,
+            )
+        });
+        let free_cycle_ns = u64::from(config.timing.cycle_us) * 1000;
+        let mut ring = Self {
+            devices,
+            drives: core::array::from_fn(|_| Drive::new(config.drive)),
+            applied: [Actuation {
+                force: 0.0,
+                braked: true,
+            }; LIMBS],
+            plant_config,
+            plant,
+            frozen: true,
+            faulted: false,
+            free_cycle_ns,
+            free_next: free_cycle_ns,
+            last_sync0: 0,
+            stats: RingStats::default(),
+        };
+        ring.sample();
+        Ok(ring)
+    }
+
+    /// The counters.
+    #[must_use]
+    pub fn stats(&self) -> RingStats {
+        self.stats
+    }
+
+    /// The plant (for tests and logging).
+    #[must_use]
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// The drives, limb 1 first.
+    #[must_use]
+    pub fn drives(&self) -> &[Drive; LIMBS] {
+        &self.drives
+    }
+
+    /// Whether the plant is frozen (some drive braked).
+    #[must_use]
+    pub fn frozen(&self) -> bool {
+        self.frozen
+    }
+
+    /// One received frame at local time `now` (ns), processed in place.
+    pub fn handle_frame(&mut self, buffer: &mut [u8], len: usize, now: u64) -> Outcome {
+        let outcome = frame::process(buffer, len, &mut self.devices, now);
+        match outcome {
+            Outcome::Reply(_) => self.stats.frames += 1,
+            Outcome::Ignored => self.stats.ignored += 1,
+            Outcome::Malformed => self.stats.malformed += 1,
+        }
+        outcome
+    }
+
+    /// The SYNC0 source: its next SYNC0 (local time) and cycle (ns).
+    fn sync0(&self) -> Option<(u64, u64)> {
+        self.devices
+            .iter()
+            .find_map(|d| Some((d.next_sync0_local()?, d.sync0_cycle()?)))
+    }
+
+    /// The local time of the next SYNC0 (module docs).
+    #[must_use]
+    pub fn next_deadline(&self) -> u64 {
+        self.sync0().map_or(self.free_next, |(t, _)| t)
+    }
+
+    /// The SYNC0 event due at local time `now` (module docs, steps 1–4).
+    pub fn tick(&mut self, now: u64) {
+        let (deadline, cycle) = self.sync0().unwrap_or((self.free_next, self.free_cycle_ns));
+        let cycle = cycle.max(1);
+        if now > deadline.saturating_add(cycle) {
+            self.stats.overruns += (now - deadline) / cycle;
+        }
+        self.stats.sync0 += 1;
+        // 1. Watchdogs.
+        for (esc, drive) in self.devices.iter_mut().zip(self.drives.iter_mut()) {
+            if esc.check_watchdog(now) {
+                self.stats.watchdog_expiries += 1;
+                drive.fault(ERROR_WATCHDOG);
+            }
+        }
+        // 2. The plant over the period that ended.
+        let ts = cycle as Real * 1e-9;
+        self.advance(ts);
+        // 3. Latch the outputs.
+        for (i, (esc, drive)) in self
+            .devices
+            .iter_mut()
+            .zip(self.drives.iter_mut())
+            .enumerate()
+        {
+            self.applied[i] = drive.latch(esc, now);
+        }
+        // 4. Sample the inputs.
+        self.sample();
+        for d in &mut self.devices {
+            d.sync0_pulse(now);
+        }
+        if self.sync0().is_none() {
+            let missed = now.saturating_sub(self.free_next) / self.free_cycle_ns.max(1);
+            self.free_next += (missed + 1) * self.free_cycle_ns;
+        }
+        self.last_sync0 = now;
+    }
+
+    fn advance(&mut self, ts: Real) {
+        let braked = self.faulted || self.applied.iter().any(|a| a.braked);
+        if braked {
+            if !self.frozen {
+                self.frozen = true;
+                self.stats.brakes += 1;
+                // The emulator's brake: at rest where it is.
+                if let Ok(p) = Plant::new(
+                    self.plant_config,
+                    &self.plant.task(),
+                    &self.plant.drive_forces(),
+                ) {
+                    self.plant = p;
+                }
+            }
+            return;
+        }
+        self.frozen = false;
+        let force = JointVector::from_fn(|i, _| self.applied[i].force);
+        if self.plant.advance(&force, ts).is_err() {
+            self.faulted = true;
+            for d in &mut self.drives {
+                d.fault(ERROR_PLANT);
+            }
+        }
+    }
+
+    /// Step 4: the sensors into every SubDevice's inputs.
+    fn sample(&mut self) {
+        let m = self.plant.measure().ok();
+        let transmitted = self.plant.transmitted_forces().ok();
+        let drive_forces = self.plant.drive_forces();
+        for i in 0..LIMBS {
+            let limb_force = if i == 3 {
+                m.as_ref().map_or(Real::NAN, |m| m.force)
+            } else {
+                transmitted.map_or(Real::NAN, |t| t[i])
+            };
+            let sensors = Sensors {
+                length: m.as_ref().map_or(Real::NAN, |m| m.lengths[i]),
+                rate: m.as_ref().map_or(Real::NAN, |m| m.rates[i]),
+                drive_force: drive_forces[i],
+                limb_force,
+            };
+            let braked = self.frozen || self.applied[i].braked;
+            self.drives[i].sample(&mut self.devices[i], &sensors, braked);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pm_core::inverse_kinematics::inverse_kinematics;
+
+    #[test]
+    fn sync0_samples_the_encoders_of_the_inverse_kinematics() {
+        let config = RingConfig::default();
+        let start = pm_core::trajectory::paper_trajectory(0.0).position;
+        let mut ring = Ring::new(&config, Preset::Ideal, 0, &start).expect("ring");
+        ring.tick(1_000_000);
+        let lengths = inverse_kinematics(&Params::paper(), &start)
+            .expect("ik")
+            .lengths;
+        for (i, d) in ring.devices.iter().enumerate() {
+            let inc = d.od.value(0x6064, 0) as i32;
+            let want = config.drive.increments_from_length(lengths[i]);
+            assert!((inc - want).abs() <= 1, "limb {}: {inc} vs {want}", i + 1);
+            assert!(ring.frozen(), "braked at start");
+        }
+    }
+}
+
+#[cfg(test)]
+mod drive_tests {
+    use super::*;
+    use crate::registers as reg;
+
+    /// Brings every SubDevice to Op by register writes (as a master would).
+    fn to_op(ring: &mut Ring) {
+        for d in &mut ring.devices {
+            for (n, start, len, control) in [
+                (0u16, 0x1000u16, 128u16, 0x26u8),
+                (1, 0x1080, 128, 0x22),
+                (2, 0x1100, 5, 0x64),
+                (3, 0x1180, 17, 0x20),
+            ] {
+                let mut b = [0u8; 8];
+                b[0..2].copy_from_slice(&start.to_le_bytes());
+                b[2..4].copy_from_slice(&len.to_le_bytes());
+                b[4] = control;
+                b[6] = 1;
+                assert!(d.write(reg::SM + 8 * n, &b, 0));
+            }
+            for state in [2u16, 4, 8] {
+                assert!(d.write(reg::AL_CONTROL, &state.to_le_bytes(), 0));
+            }
+            assert_eq!(d.al_state(), crate::esc::AlState::Op);
+        }
+    }
+
+    fn command(ring: &mut Ring, controlword: u16, torque: [i16; 4], now: u64) {
+        for (d, t) in ring.devices.iter_mut().zip(torque) {
+            let mut out = [0u8; 5];
+            out[0..2].copy_from_slice(&controlword.to_le_bytes());
+            out[2..4].copy_from_slice(&t.to_le_bytes());
+            out[4] = 10;
+            assert!(d.write(0x1100, &out, now));
+        }
+    }
+
+    #[test]
+    fn enabled_drives_push_the_plant_and_disabled_ones_do_not() {
+        let config = RingConfig::default();
+        let start = pm_core::trajectory::paper_trajectory(0.0).position;
+        let mut ring = Ring::new(&config, Preset::Ideal, 0, &start).expect("ring");
+        to_op(&mut ring);
+        let hold = static_forces(&Params::paper(), &start).expect("hold");
+        let holds: [i16; 4] = core::array::from_fn(|i| config.drive.permille_from_force(hold[i]));
+        let mut t = 0;
+        let mut step = |ring: &mut Ring, cw: u16, torque: [i16; 4], n: usize| {
+            for _ in 0..n {
+                t += 1_000_000;
+                command(ring, cw, torque, t);
+                ring.tick(t);
+            }
+        };
+        // Big torque while not enabled: nothing moves.
+        let x0 = ring.plant().task();
+        step(&mut ring, 0x06, [800; 4], 5);
+        step(&mut ring, 0x07, [800; 4], 5);
+        assert_eq!(ring.plant().task(), x0);
+        assert!(ring.frozen());
+        // Enabled with the hold torques: released after the brake delay,
+        // and the platform stays close (the torque is quantised).
+        step(&mut ring, 0x0F, holds, 100);
+        assert!(!ring.frozen());
+        for d in ring.drives() {
+            assert_eq!(d.state(), crate::cia402::State::OperationEnabled);
+        }
+        let drift = (ring.plant().task() - x0).norm();
+        assert!(drift < 2e-3, "drift {drift}");
+        // More torque on every limb: the platform rises.
+        let z = ring.plant().task()[0];
+        let more: [i16; 4] = core::array::from_fn(|i| holds[i] + 20);
+        step(&mut ring, 0x0F, more, 50);
+        assert!(
+            ring.plant().task()[0] > z + 1e-3,
+            "rose {}",
+            ring.plant().task()[0] - z
+        );
+    }
+}

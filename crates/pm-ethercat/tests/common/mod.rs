@@ -1,0 +1,212 @@
+//! What every ring test needs: a network namespace with a veth pair of
+//! its own (removed on drop, also when the test fails), the ring running
+//! inside it on one end, the master on the other end in the test's
+//! namespace, and the root check (skip with the reason, or fail in CI).
+#![allow(dead_code, reason = "each test binary uses part of this module")]
+
+use core::sync::atomic::{AtomicU32, Ordering};
+use core::time::Duration;
+use std::io::{BufRead, BufReader};
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::time::Instant;
+
+/// Whether the test can run: root (network namespaces, raw sockets). Not
+/// root: fails when `CI=true`, else prints why and returns `false`.
+pub fn privileged(test: &str) -> bool {
+    let uid = std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("Uid:"))
+                .and_then(|l| l.split_whitespace().nth(1).map(str::to_owned))
+        })
+        .unwrap_or_default();
+    let has_ip = Command::new("ip")
+        .arg("-V")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if uid == "0" && has_ip {
+        return true;
+    }
+    let why = if has_ip {
+        "not root: network namespaces and raw sockets need root"
+    } else {
+        "no `ip` command (iproute2)"
+    };
+    assert!(
+        std::env::var("CI").as_deref() != Ok("true"),
+        "{test}: {why}, and CI=true requires this test to run"
+    );
+    eprintln!("{test}: skipped: {why}");
+    false
+}
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let out = Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| format!("ip {args:?}: {e}"))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "ip {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
+static NEXT: AtomicU32 = AtomicU32::new(0);
+
+/// A network namespace with one veth end inside (`ring_end`) and one in
+/// the test's namespace (`master_end`); both removed on drop.
+pub struct Veth {
+    /// The namespace's name.
+    pub namespace: String,
+    /// The interface the master uses.
+    pub master_end: String,
+    /// The interface inside the namespace, for the ring.
+    pub ring_end: String,
+}
+
+impl Veth {
+    /// Creates them, with names unique to this process and call.
+    pub fn new() -> Self {
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        let tag = format!("{:x}{n}", std::process::id() & 0xF_FFFF);
+        let v = Self {
+            namespace: format!("pmring-{tag}"),
+            master_end: format!("pem{tag}"),
+            ring_end: format!("per{tag}"),
+        };
+        // From here on, drop removes whatever was made.
+        let made = (|| {
+            ip(&["netns", "add", &v.namespace])?;
+            ip(&[
+                "link",
+                "add",
+                &v.master_end,
+                "type",
+                "veth",
+                "peer",
+                "name",
+                &v.ring_end,
+            ])?;
+            ip(&["link", "set", &v.ring_end, "netns", &v.namespace])?;
+            ip(&["-n", &v.namespace, "link", "set", &v.ring_end, "up"])?;
+            ip(&["link", "set", &v.master_end, "up"])
+        })();
+        if let Err(e) = made {
+            drop(v);
+            panic!("cannot set up the veth pair: {e}");
+        }
+        // IPv6 autoconfiguration would put other frames on the pair.
+        let _ = Command::new("sysctl")
+            .args([
+                "-qw",
+                &format!("net.ipv6.conf.{}.disable_ipv6=1", v.master_end),
+            ])
+            .status();
+        v
+    }
+}
+
+impl Drop for Veth {
+    fn drop(&mut self) {
+        // Deleting one end deletes the pair; the namespace goes last.
+        let _ = ip(&["link", "del", &self.master_end]);
+        let _ = ip(&["netns", "del", &self.namespace]);
+    }
+}
+
+/// The ring (`pm-ethercat ring`) running in a namespace; SIGTERM and
+/// wait on drop.
+pub struct RingProcess {
+    child: Child,
+    stdout: BufReader<ChildStdout>,
+    /// The ready line.
+    pub ready: String,
+}
+
+impl RingProcess {
+    /// Starts the ring on `veth.ring_end` with `extra` arguments and waits
+    /// for its ready line.
+    pub fn start(veth: &Veth, extra: &[&str]) -> Self {
+        let mut child = Command::new("ip")
+            .args([
+                "netns",
+                "exec",
+                &veth.namespace,
+                env!("CARGO_BIN_EXE_pm-ethercat"),
+            ])
+            .args([
+                "ring",
+                "--interface",
+                &veth.ring_end,
+                "--max-duration",
+                "300",
+            ])
+            // SCHED_FIFO (a refusal is only a warning): the machine running
+            // the suite is busy with builds.
+            .args(["--fifo-priority", "30"])
+            .args(extra)
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("start pm-ethercat ring");
+        let stdout = child.stdout.take().expect("ring stdout");
+        let mut ring = Self {
+            child,
+            stdout: BufReader::new(stdout),
+            ready: String::new(),
+        };
+        let mut line = String::new();
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while Instant::now() < deadline {
+            line.clear();
+            match ring.stdout.read_line(&mut line) {
+                Ok(0) | Err(_) => break,
+                Ok(_) if line.starts_with("ring: ready") => {
+                    ring.ready = line.trim().to_owned();
+                    return ring;
+                }
+                Ok(_) => {}
+            }
+        }
+        panic!("the ring did not start: {line}");
+    }
+
+    /// Stops the ring (SIGTERM) and returns its exit line.
+    pub fn stop(mut self) -> String {
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        let mut exit = String::new();
+        let mut line = String::new();
+        loop {
+            line.clear();
+            match self.stdout.read_line(&mut line) {
+                Ok(0) | Err(_) => break,
+                Ok(_) if line.starts_with("ring: exit") => exit = line.trim().to_owned(),
+                Ok(_) => {}
+            }
+        }
+        let _ = self.child.wait();
+        exit
+    }
+}
+
+impl Drop for RingProcess {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// The value of `key=` in a `ring: exit` line.
+pub fn field(line: &str, key: &str) -> Option<f64> {
+    line.split_whitespace()
+        .find_map(|kv| kv.strip_prefix(key)?.strip_prefix('='))
+        .and_then(|v| v.parse().ok())
+}
