@@ -116,8 +116,17 @@ def _to_csv(runs: list[str], out: Path, client: Any, threads: int | None) -> Non
 
     output = _native.SweepOutput(out)
     todo = [r for r in runs if not output.holds(json.loads(r)["id"])]
+    unwritten = []
     for future in as_completed(client.map(_run_one, todo, pure=True)):
-        output.append(future.result())
+        row = future.result()
+        try:
+            output.append(row)
+        except _native.PmechError as e:  # the sweep goes on; named below
+            unwritten.append(f"run {row['id']}: {e}")
+    if unwritten:
+        raise _native.PmechError(
+            f"{out}: {len(unwritten)} rows not written (the other runs were): " + "; ".join(unwritten)
+        )
 
 
 def read_csv(path: str | Path) -> Any:

@@ -171,3 +171,76 @@ def test_map_draws_the_stability_boundary(tmp_path):
     ax.figure.savefig(tmp_path / "m.png")
     with pytest.raises(ValueError, match="filter"):
         pmech.plot_sweep_map(pd.concat([df, df]), "kv", "payload")
+
+
+# Runs that stop early and runs that complete, on the realistic plant over
+# 3.5 s: the paper's gains leave the stroke at 0.47 s; a 2 t payload step at
+# 1.5 s stops the run at 1.66 s, at 3.2 s at 3.40 s (joint_rms_3_5 then has
+# values); at 9 s it never happens and the run completes.
+MIXED = {
+    "base": {"preset": "realistic", "duration": 3.5, "payload_step_mass": 2000.0},
+    "grid": {"gains": ["default", "paper"], "payload_step_time": [1.5, 3.2, 9.0]},
+}
+
+
+def flat_metrics(value: object, name: str = "") -> dict[str, object]:
+    """The ``--metrics-json`` file flattened by hand: arrays as ``name_1`` ..."""
+    if isinstance(value, dict):
+        return {k2: v2 for k, v in value.items() for k2, v2 in flat_metrics(v, k).items()}
+    if isinstance(value, list):
+        return {k2: v2 for i, v in enumerate(value) for k2, v2 in flat_metrics(v, f"{name}_{i + 1}").items()}
+    return {name: value}
+
+
+def test_every_cell_of_a_mixed_sweep_is_its_runs_metrics_json(tmp_path):
+    import json
+
+    df = pmech.sweep(MIXED, threads=2)
+    assert list(df.columns) == pmech._native.sweep_columns() and len(df) == 6
+    params = set(json.loads(pmech._native.sweep_expand(json.dumps(MIXED), format="json")[0])["params"])
+    durations = []
+    for _, row in df.iterrows():
+        out = tmp_path / f"{row['id']}.json"
+        pm_sim(
+            "paper",
+            "--preset",
+            "realistic",
+            "--duration",
+            "3.5",
+            "--gains",
+            row["gains"],
+            "--payload-step",
+            str(float(row["payload_step_mass"])),
+            "--payload-step-time",
+            str(float(row["payload_step_time"])),
+            "--metrics-json",
+            str(out),
+        )
+        metrics = flat_metrics(json.loads(out.read_text()))
+        assert len(metrics) >= 47
+        for name, want in metrics.items():
+            if want is None and name not in row.index:
+                # A metric the run does not have: its per-limb cells empty.
+                cells = [row[c] for c in row.index if c.rsplit("_", 1)[0] == name and c.rsplit("_", 1)[1].isdigit()]
+                assert len(cells) == 4 and all(empty(c) for c in cells), (name, cells)
+                continue
+            got = row[f"metric_{name}" if name in params else name]
+            if want is None:
+                assert empty(got), (name, got)
+            else:
+                assert got == want, (row["id"], name, got, want)
+        durations.append(metrics["duration"])
+    durations.sort()
+    assert durations[0] < 0.5, durations
+    assert sum(1.0 <= d < 3.0 for d in durations) == 1, durations
+    assert sum(3.0 <= d < 3.49 for d in durations) == 1, durations
+    assert sum(d >= 3.49 for d in durations) == 1, durations
+    # The CLI's CSV of the same spec: the same cells.
+    toml = tmp_path / "mixed.toml"
+    toml.write_text(
+        '[base]\npreset = "realistic"\nduration = 3.5\npayload_step_mass = 2000.0\n'
+        '[grid]\ngains = ["default", "paper"]\npayload_step_time = [1.5, 3.2, 9.0]\n'
+    )
+    csv = tmp_path / "mixed.csv"
+    pm_sim("sweep", str(toml), "--out", str(csv), "--quiet")
+    same_rows(pmech.sweep_read_csv(csv), df)

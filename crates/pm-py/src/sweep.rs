@@ -125,8 +125,10 @@ fn summary_dict<'py>(py: Python<'py>, s: &Summary) -> PyResult<Bound<'py, PyDict
 /// --out``, resumable). Returns ``{"ran", "ok", "unstable", "error"}``.
 ///
 /// Raises:
-///     PmechError: a malformed run, an ``out`` that is not a sweep CSV of
-///         this version, or an I/O failure.
+///     PmechError: a malformed run, or an ``out`` that is not a sweep CSV
+///         of this version (before any run); rows that could not be
+///         written (after every run, each named by its run id: the sweep
+///         goes on past them).
 #[pyfunction]
 #[pyo3(signature = (runs, out, threads=None))]
 fn sweep_to_csv<'py>(
@@ -139,25 +141,33 @@ fn sweep_to_csv<'py>(
     let summary = guarded(py, true, || -> Result<Summary, SweepError> {
         let output = CsvOutput::open(&out)?;
         let todo: Vec<Run> = runs.into_iter().filter(|r| !output.holds(&r.id)).collect();
-        let state = Mutex::new((output, Summary::default(), None::<SweepError>));
+        let state = Mutex::new((output, Summary::default()));
         execute_all(&todo, threads, |o| {
             let mut guard = state
                 .lock()
                 .unwrap_or_else(std::sync::PoisonError::into_inner);
-            let (output, summary, failed) = &mut *guard;
-            summary.count(o.status);
-            if let Err(e) = output.append(o)
-                && failed.is_none()
-            {
-                *failed = Some(e);
-            }
+            let (output, summary) = &mut *guard;
+            output.record(o, summary);
         })?;
-        let (_, summary, failed) = state
+        let (_, summary) = state
             .into_inner()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
-        failed.map_or(Ok(summary), Err)
+        Ok(summary)
     })?
     .map_err(|e| spec_err(&e))?;
+    if !summary.unwritten.is_empty() {
+        let lines: Vec<String> = summary
+            .unwritten
+            .iter()
+            .map(|u| format!("run {}: {}", u.id, u.message))
+            .collect();
+        return Err(spec_err(&format!(
+            "{}: {} rows not written (the other runs were): {}",
+            out.display(),
+            lines.len(),
+            lines.join("; ")
+        )));
+    }
     summary_dict(py, &summary)
 }
 

@@ -158,7 +158,21 @@ fn sweep(args: &SweepArgs) -> Result<(), String> {
         s.error,
         s.total - s.skipped - s.ran()
     );
-    Ok(())
+    for u in &s.unwritten {
+        eprintln!(
+            "error: run {}: its row was not written: {}",
+            u.id, u.message
+        );
+    }
+    if s.unwritten.is_empty() {
+        Ok(())
+    } else {
+        Err(format!(
+            "{}: {} rows not written (listed above); a resume runs them again",
+            args.out.display(),
+            s.unwritten.len()
+        ))
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]

@@ -48,16 +48,29 @@
 //!
 //! None of these stops a sweep.
 //!
+//! ## Columns
+//! One definition ([`columns`]), shared by the CSV writer, the resumable
+//! reader and `pmech.sweep`: `id` (a hash of the run's parameters,
+//! [`run_id`]), `index` (its place in the expansion), `status`, `reason`,
+//! the parameters ([`RunParams`], one column each), then the metrics of the
+//! `--metrics-json` file flattened (`joint_rms_1_5_1` … `_4` per limb,
+//! `task_rms_1_5_1` … `_3` for z, α, β); metric names that are also
+//! parameter names get the prefix `metric_` (`metric_duration` is the
+//! simulated time). The columns come from the types, not from any run's
+//! values: an optional metric always has its cells, empty when the run has
+//! no value (`joint_rms_3_5_1` … `_4` for a run shorter than 3 s,
+//! `settling_time` for one that never settles, a non-finite value of a
+//! diverged run, every metric of a run that could not start).
+//!
 //! ## Output
-//! One CSV row per run, flushed as it finishes: `id` (a hash of the run's
-//! parameters, [`run_id`]), `index` (its place in the expansion), `status`,
-//! `reason`, the parameters, then the metrics of the `--metrics-json` file
-//! flattened (`joint_rms_1_5_1` … `_4` per limb, `task_rms_1_5_1` … `_3`
-//! for z, α, β); metric names that are also parameter names get the prefix
-//! `metric_` (`metric_duration` is the simulated time). Resuming skips the
-//! runs whose id is in the file already.
+//! One CSV row per run, flushed as it finishes. Resuming skips the runs
+//! whose id is in the file already; a file whose header is not today's
+//! columns is refused before any run, naming the first column that
+//! differs. A row that cannot be written (an I/O failure) is reported with
+//! its run id ([`Summary::unwritten`]) and the sweep goes on; a resume runs
+//! it again.
 
-use crate::metrics::{Metrics, compute_metrics};
+use crate::metrics::Metrics;
 use crate::params_file::ParamsFile;
 use crate::plant::PayloadStep;
 use crate::scenario::{
@@ -665,9 +678,11 @@ pub enum Cell {
 }
 
 impl Cell {
-    fn from_json(v: &Value) -> Self {
-        match v {
-            Value::Null | Value::Array(_) | Value::Object(_) => Self::Empty,
+    /// The cell of a JSON scalar (`null` is [`Cell::Empty`]); `None` for an
+    /// array or object.
+    fn from_json(v: &Value) -> Option<Self> {
+        Some(match v {
+            Value::Null => Self::Empty,
             Value::Bool(b) => Self::Bool(*b),
             Value::Number(n) => n
                 .as_u64()
@@ -675,7 +690,8 @@ impl Cell {
                 .or_else(|| n.as_i64().map(Self::Int))
                 .unwrap_or_else(|| Self::Float(n.as_f64().unwrap_or(f64::NAN))),
             Value::String(s) => Self::Text(s.clone()),
-        }
+            Value::Array(_) | Value::Object(_) => return None,
+        })
     }
 
     /// The CSV text: floats in Rust's shortest round-trip form (`{:?}`),
@@ -693,79 +709,182 @@ impl Cell {
     }
 }
 
-/// `(name, cell)` for every scalar of `v`, arrays as `name_1` … `name_N`.
-fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, Cell)>) {
-    match v {
-        Value::Object(m) => {
-            for (k, x) in m {
-                flatten(k, x, out);
+/// `(name, cell)` for every leaf of `shape` (module docs, "Columns"),
+/// taking each cell from the same place in `value`: object fields by their
+/// key, arrays as `name_1` … `name_N`. A `null` (or missing) part of
+/// `value` gives an empty cell for every leaf of `shape` under it, so the
+/// cells depend on the shape alone, never on which values are present.
+///
+/// # Errors
+/// A part of `value` that does not fit `shape` (a field with no column, an
+/// array of another length, an object where a scalar belongs), named.
+fn flatten_like(
+    name: &str,
+    shape: &Value,
+    value: &Value,
+    out: &mut Vec<(String, Cell)>,
+) -> Result<(), String> {
+    match shape {
+        Value::Object(fields) => {
+            let given = match value {
+                Value::Object(m) => Some(m),
+                Value::Null => None,
+                _ => return Err(format!("{name}: a value where fields belong")),
+            };
+            if let Some(extra) = given.and_then(|m| m.keys().find(|k| !fields.contains_key(*k))) {
+                return Err(format!("{extra}: a value with no sweep column"));
+            }
+            for (k, s) in fields {
+                let v = given.and_then(|m| m.get(k)).unwrap_or(&Value::Null);
+                flatten_like(k, s, v, out)?;
             }
         }
         Value::Array(items) => {
-            for (i, x) in items.iter().enumerate() {
-                flatten(&format!("{prefix}_{}", i + 1), x, out);
+            let given = match value {
+                Value::Array(v) if v.len() == items.len() => Some(v),
+                Value::Null => None,
+                _ => return Err(format!("{name}: not {} values", items.len())),
+            };
+            for (i, s) in items.iter().enumerate() {
+                let v = given.map_or(&Value::Null, |v| &v[i]);
+                flatten_like(&format!("{name}_{}", i + 1), s, v, out)?;
             }
         }
-        x => out.push((prefix.to_owned(), Cell::from_json(x))),
+        _ => {
+            let cell = Cell::from_json(value).ok_or_else(|| format!("{name}: not a scalar"))?;
+            out.push((name.to_owned(), cell));
+        }
+    }
+    Ok(())
+}
+
+/// The metrics a sweep row has columns for: every field of [`Metrics`],
+/// each optional one present (`joint_rms_3_5` per limb, `settling_time`),
+/// values irrelevant. Written out field by field, so that a new field of
+/// `Metrics` does not compile until it is placed here. A sweep runs the
+/// paper trajectory, which has no machine-test [`Metrics::contour`]: it has
+/// no columns, and a run that had one would be a row of status `error`
+/// (its reason names the field).
+fn metrics_shape() -> Metrics {
+    Metrics {
+        controller: String::new(),
+        mode: String::new(),
+        preset: String::new(),
+        duration: 0.0,
+        samples: 0,
+        joint_rms_0_5: [0.0; 4],
+        joint_rms_1_5: [0.0; 4],
+        joint_max_1_5: [0.0; 4],
+        joint_rms_3_5: Some([0.0; 4]),
+        joint_rms_last_second: [0.0; 4],
+        force_err_rms_1_5: [0.0; 4],
+        peak_force: [0.0; 4],
+        force_rms_1_5: [0.0; 4],
+        preload_rms_1_5: 0.0,
+        task_rms_1_5: [0.0; 3],
+        tool_length: 0.0,
+        tcp_rms_1_5: 0.0,
+        tcp_max_1_5: 0.0,
+        tool_axis_rms_1_5: 0.0,
+        tool_axis_max_1_5: 0.0,
+        saturated_samples: 0,
+        distribution_infeasible_samples: 0,
+        settling_time: Some(0.0),
+        stable: false,
+        contour: None,
     }
 }
 
-fn flat_params(p: &RunParams) -> Vec<(String, Cell)> {
-    let mut out = Vec::new();
-    flatten(
-        "",
-        &serde_json::to_value(p).unwrap_or(Value::Null),
-        &mut out,
-    );
-    out
+/// The one definition of a sweep row's columns (module docs, "Columns"):
+/// the JSON shapes of the parameters and of the metrics, and the names
+/// they give.
+struct Layout {
+    /// [`RunParams`]' fields (every one a scalar or `null`).
+    params: Value,
+    /// [`metrics_shape`].
+    metrics: Value,
+    /// `id`, `index`, `status`, `reason`, the parameters, the metrics.
+    names: Vec<String>,
 }
 
-fn flat_metrics(m: &Metrics) -> Vec<(String, Cell)> {
-    let mut out = Vec::new();
-    flatten(
-        "",
-        &serde_json::to_value(m).unwrap_or(Value::Null),
-        &mut out,
-    );
-    out
+/// The fixed leading columns.
+const HEAD: [&str; 4] = ["id", "index", "status", "reason"];
+
+fn layout() -> &'static Layout {
+    static LAYOUT: std::sync::LazyLock<Layout> = std::sync::LazyLock::new(|| {
+        let json = |v: Result<Value, serde_json::Error>| v.unwrap_or(Value::Null);
+        let params = json(serde_json::to_value(RunParams::default()));
+        let metrics = json(serde_json::to_value(metrics_shape()));
+        let mut names: Vec<String> = HEAD.map(String::from).into();
+        for (shape, rename) in [(&params, false), (&metrics, true)] {
+            let mut cells = Vec::new();
+            // A shape flattened against itself always fits.
+            let _ = flatten_like("", shape, shape, &mut cells);
+            for (k, _) in cells {
+                let clash = rename && names.contains(&k);
+                names.push(if clash { format!("metric_{k}") } else { k });
+            }
+        }
+        Layout {
+            params,
+            metrics,
+            names,
+        }
+    });
+    &LAYOUT
 }
 
-/// The columns of a sweep's rows (module docs).
+/// The columns of a sweep's rows (module docs, "Columns"): the same for
+/// every run, whatever it measured.
 #[must_use]
 pub fn columns() -> Vec<String> {
-    let params = flat_params(&RunParams::default());
-    // The metric names, from a metrics value of the default scenario.
-    let metrics = RunParams::default()
-        .scenario()
-        .map(|s| flat_metrics(&compute_metrics(&[], &s, false)))
-        .unwrap_or_default();
-    let mut cols: Vec<String> = ["id", "index", "status", "reason"].map(String::from).into();
-    cols.extend(params.iter().map(|(k, _)| k.clone()));
-    for (k, _) in metrics {
-        let clash = cols.contains(&k);
-        cols.push(if clash { format!("metric_{k}") } else { k });
-    }
-    cols
+    layout().names.clone()
 }
 
 impl Outcome {
-    /// The row, in the order of [`columns`].
+    /// The row, in the order of [`columns`]. A run whose parameters or
+    /// metrics do not fit the columns (which the suite shows cannot happen
+    /// for the paper scenario) is a row of status `error` with empty
+    /// metrics, the reason naming the misfit, so that the run is kept and
+    /// can be repeated from its row.
     #[must_use]
     pub fn row(&self) -> Vec<Cell> {
+        let l = layout();
+        let mut cells = Vec::with_capacity(l.names.len());
+        let fitted = to_json(&self.run.params)
+            .and_then(|p| flatten_like("", &l.params, &p, &mut cells))
+            .and_then(|()| match &self.metrics {
+                Some(m) => to_json(m).and_then(|m| flatten_like("", &l.metrics, &m, &mut cells)),
+                None => flatten_like("", &l.metrics, &Value::Null, &mut cells),
+            });
+        let (status, reason) = match fitted {
+            Ok(()) => (self.status, self.reason.clone()),
+            Err(misfit) => {
+                cells.clear();
+                // The parameters alone, then empty metrics: the shape
+                // flattened against null always fits.
+                let _ = to_json(&self.run.params)
+                    .and_then(|p| flatten_like("", &l.params, &p, &mut cells));
+                cells.resize(l.names.len() - HEAD.len(), (String::new(), Cell::Empty));
+                (
+                    Status::Error,
+                    format!("outside the sweep columns: {misfit}"),
+                )
+            }
+        };
         let mut row = vec![
             Cell::Text(self.run.id.clone()),
             Cell::UInt(self.run.index as u64),
-            Cell::Text(self.status.name().into()),
-            Cell::Text(self.reason.clone()),
+            Cell::Text(status.name().into()),
+            Cell::Text(reason),
         ];
-        row.extend(flat_params(&self.run.params).into_iter().map(|(_, c)| c));
-        let n_metrics = columns().len() - row.len();
-        match &self.metrics {
-            Some(m) => row.extend(flat_metrics(m).into_iter().map(|(_, c)| c)),
-            None => row.extend(core::iter::repeat_n(Cell::Empty, n_metrics)),
-        }
+        row.extend(cells.into_iter().map(|(_, c)| c));
         row
     }
+}
+
+fn to_json(v: &impl Serialize) -> Result<Value, String> {
+    serde_json::to_value(v).map_err(|e| e.to_string())
 }
 
 /// Runs every run on a rayon pool of `threads` threads (`None`: all cores)
@@ -809,8 +928,18 @@ pub struct CsvOptions {
     pub progress: bool,
 }
 
+/// A run that finished but whose row could not be written (module docs,
+/// "Output").
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Unwritten {
+    /// The run's id.
+    pub id: String,
+    /// Why the row was not written.
+    pub message: String,
+}
+
 /// What [`run_to_csv`] did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct Summary {
     /// Runs in the spec.
     pub total: usize,
@@ -822,6 +951,9 @@ pub struct Summary {
     pub unstable: usize,
     /// Runs `error` in this call.
     pub error: usize,
+    /// Runs of this call whose rows could not be written (the sweep went
+    /// on), in the order they finished.
+    pub unwritten: Vec<Unwritten>,
 }
 
 impl Summary {
@@ -874,16 +1006,36 @@ fn existing_ids(
         .iter()
         .map(String::from)
         .collect();
-    if found != header {
-        return Err(bad(
-            "its header is not this version's sweep columns; write to a new file".into(),
-        ));
+    if let Some(differs) = header_difference(&found, header) {
+        return Err(bad(format!(
+            "its header is not this version's sweep columns ({differs}); write to a new file"
+        )));
     }
     for record in reader.records() {
         let record = record.map_err(|e| bad(e.to_string()))?;
         ids.insert(record.get(0).unwrap_or_default().to_owned());
     }
     Ok(ids)
+}
+
+/// Where the header `found` first differs from `header`: the column's
+/// place and both names, or the count when one is a prefix of the other.
+fn header_difference(found: &[String], header: &[String]) -> Option<String> {
+    let at = found.iter().zip(header).position(|(f, h)| f != h);
+    match at {
+        Some(i) => Some(format!(
+            "column {} is {:?} in the file, {:?} in this version",
+            i + 1,
+            found[i],
+            header[i]
+        )),
+        None if found.len() != header.len() => Some(format!(
+            "the file has {} columns, this version {}",
+            found.len(),
+            header.len()
+        )),
+        None => None,
+    }
 }
 
 /// A sweep CSV opened for appending (module docs): created with its header,
@@ -938,6 +1090,19 @@ impl CsvOutput {
     /// The I/O failure.
     pub fn append(&mut self, outcome: &Outcome) -> Result<(), SweepError> {
         self.append_row(&outcome.run.id, &outcome.row())
+    }
+
+    /// Appends the outcome's row and counts it in `summary`: its status, or,
+    /// when the row cannot be written, the run's id and the failure in
+    /// [`Summary::unwritten`], so that a sweep goes on past it.
+    pub fn record(&mut self, outcome: &Outcome, summary: &mut Summary) {
+        summary.count(outcome.status);
+        if let Err(e) = self.append(outcome) {
+            summary.unwritten.push(Unwritten {
+                id: outcome.run.id.clone(),
+                message: e.to_string(),
+            });
+        }
     }
 
     /// Appends a row (in the order of [`columns`]) of the run `id` and
@@ -999,31 +1164,25 @@ pub fn run_to_csv(
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let state = Mutex::new((output, Summary::default(), None::<SweepError>));
+    let state = Mutex::new((output, Summary::default()));
     execute_all(&todo, options.threads, |o| {
         let mut guard = state
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
-        let (out, summary, failed) = &mut *guard;
-        summary.count(o.status);
-        if let Err(e) = out.append(o)
-            && failed.is_none()
-        {
-            *failed = Some(e);
-        }
+        let (out, summary) = &mut *guard;
+        out.record(o, summary);
         bar.set_message(format!(
-            "{} unstable, {} error",
-            summary.unstable, summary.error
+            "{} unstable, {} error, {} unwritten",
+            summary.unstable,
+            summary.error,
+            summary.unwritten.len()
         ));
         bar.inc(1);
     })?;
     bar.finish_and_clear();
-    let (_, summary, failed) = state
+    let (_, summary) = state
         .into_inner()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
-    if let Some(e) = failed {
-        return Err(e);
-    }
     Ok(Summary {
         total: runs.len(),
         skipped,
@@ -1397,5 +1556,161 @@ mod tests {
         ] {
             assert!(c.iter().any(|x| x == name), "{name} in {c:?}");
         }
+        // Every optional metric has its cells: 4 for joint_rms_3_5.
+        for name in ["joint_rms_3_5_1", "joint_rms_3_5_4", "settling_time"] {
+            assert!(c.iter().any(|x| x == name), "{name} in {c:?}");
+        }
+        assert!(!c.iter().any(|x| x == "joint_rms_3_5" || x == "contour"));
+    }
+
+    #[test]
+    fn the_metrics_shape_has_every_optional_metric_present() {
+        // A `null` in the shape would be one column where a value has
+        // several: the defect of a shape taken from a run's values.
+        let shape = serde_json::to_value(metrics_shape()).unwrap();
+        let mut cells = Vec::new();
+        flatten_like("", &shape, &shape, &mut cells).unwrap();
+        let empty: Vec<&String> = cells
+            .iter()
+            .filter(|(_, c)| *c == Cell::Empty)
+            .map(|(k, _)| k)
+            .collect();
+        assert!(empty.is_empty(), "{empty:?}");
+        assert_eq!(cells.len() + HEAD.len() + params_width(), columns().len());
+    }
+
+    fn params_width() -> usize {
+        serde_json::to_value(RunParams::default())
+            .unwrap()
+            .as_object()
+            .unwrap()
+            .len()
+    }
+
+    fn outcome(metrics: Option<Metrics>) -> Outcome {
+        Outcome {
+            run: Run {
+                id: "0123456789abcdef".into(),
+                index: 7,
+                params: RunParams {
+                    bandwidth: Some(50.0),
+                    ..RunParams::default()
+                },
+            },
+            status: Status::Ok,
+            reason: String::new(),
+            metrics,
+        }
+    }
+
+    #[test]
+    fn a_row_has_the_same_cells_whatever_the_run_measured() {
+        let at = |name: &str, row: &[Cell]| {
+            row[columns().iter().position(|c| c == name).unwrap()].clone()
+        };
+        let mut m = metrics_shape();
+        m.joint_rms_3_5 = None;
+        m.settling_time = None;
+        m.joint_rms_0_5 = [1.0, 2.0, 3.0, f64::NAN];
+        let short = outcome(Some(m.clone())).row();
+        m.joint_rms_3_5 = Some([4.0, 5.0, 6.0, 7.0]);
+        m.settling_time = Some(0.25);
+        let long = outcome(Some(m)).row();
+        let none = outcome(None).row();
+        for row in [&short, &long, &none] {
+            assert_eq!(row.len(), columns().len());
+        }
+        assert_eq!(at("joint_rms_3_5_1", &short), Cell::Empty);
+        assert_eq!(at("joint_rms_3_5_4", &short), Cell::Empty);
+        assert_eq!(at("settling_time", &short), Cell::Empty);
+        assert_eq!(at("joint_rms_3_5_1", &long), Cell::Float(4.0));
+        assert_eq!(at("joint_rms_3_5_4", &long), Cell::Float(7.0));
+        assert_eq!(at("settling_time", &long), Cell::Float(0.25));
+        // The cells after the optional ones are not shifted.
+        assert_eq!(at("joint_rms_0_5_3", &long), Cell::Float(3.0));
+        assert_eq!(at("joint_rms_0_5_4", &long), Cell::Empty); // non-finite
+        assert_eq!(at("stable", &long), Cell::Bool(false));
+        assert_eq!(at("bandwidth", &none), Cell::Float(50.0));
+        assert_eq!(at("kv", &none), Cell::Empty);
+        assert_eq!(at("stable", &none), Cell::Empty);
+        assert_eq!(at("status", &long), Cell::Text("ok".into()));
+    }
+
+    #[test]
+    fn metrics_outside_the_columns_make_an_error_row_that_keeps_the_run() {
+        let mut m = metrics_shape();
+        m.contour = Some(crate::metrics::ContourReport::new(
+            "circle",
+            "ccw",
+            crate::metrics::RevolutionWindow {
+                start: 0.0,
+                end: 1.0,
+                revolutions: 1,
+            },
+            &[],
+        ));
+        let row = outcome(Some(m)).row();
+        let c = columns();
+        let at = |name: &str| row[c.iter().position(|x| x == name).unwrap()].clone();
+        assert_eq!(row.len(), c.len());
+        assert_eq!(at("status"), Cell::Text("error".into()));
+        let Cell::Text(reason) = at("reason") else {
+            panic!("reason")
+        };
+        assert!(reason.contains("contour"), "{reason}");
+        assert_eq!(at("bandwidth"), Cell::Float(50.0));
+        assert_eq!(at("id"), Cell::Text("0123456789abcdef".into()));
+        assert_eq!(at("stable"), Cell::Empty);
+    }
+
+    #[test]
+    fn a_header_of_another_version_is_refused_naming_the_first_difference() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = spec("[base]\nduration = 0.01");
+        let mut renamed = columns();
+        renamed[10] = "old_name".into();
+        let mut shorter = columns();
+        shorter.pop();
+        for (header, what) in [
+            (
+                renamed,
+                format!("column 11 is \"old_name\" in the file, {:?}", columns()[10]),
+            ),
+            (
+                shorter,
+                format!("the file has {} columns", columns().len() - 1),
+            ),
+        ] {
+            let p = dir.path().join("old.csv");
+            let text = format!("{}\n", header.join(","));
+            std::fs::write(&p, &text).unwrap();
+            let e = run_to_csv(&s, &p, &CsvOptions::default()).unwrap_err();
+            assert!(e.to_string().contains(&what), "{e}");
+            assert_eq!(std::fs::read_to_string(&p).unwrap(), text);
+        }
+    }
+
+    #[test]
+    fn a_row_that_cannot_be_written_is_reported_and_the_sweep_goes_on() {
+        // /dev/full accepts the open and fails every write (ENOSPC).
+        let full = Path::new("/dev/full");
+        let s = spec("[base]\nduration = 0.01\n[grid]\nseed = [1, 2, 3]");
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("o.csv");
+        let mut output = CsvOutput::open(&p).unwrap();
+        // Swap the file for /dev/full under the writer: every row fails.
+        output.writer = csv::WriterBuilder::new()
+            .has_headers(false)
+            .from_writer(std::fs::OpenOptions::new().write(true).open(full).unwrap());
+        let runs = expand(&s).unwrap();
+        let mut summary = Summary::default();
+        for o in execute_all(&runs, Some(1), |_| {}).unwrap() {
+            output.record(&o, &mut summary);
+        }
+        assert_eq!(summary.ok, 3);
+        let ids: Vec<&str> = summary.unwritten.iter().map(|u| u.id.as_str()).collect();
+        let want: Vec<&str> = runs.iter().map(|r| r.id.as_str()).collect();
+        assert_eq!(ids, want);
+        assert!(!output.holds(&runs[0].id));
     }
 }
