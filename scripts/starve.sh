@@ -28,7 +28,7 @@ prefix = "starve$$$mode"
 feedback_timeout_periods = 50
 max_frame_age_periods = 50
 [drives]
-command_timeout_periods = 100
+command_timeout_s = 0.1
 $extra
 TOML
     stress-ng --cpu $(( HOGS * $(nproc) )) --timeout $(( DURATION + 15 ))s --quiet &

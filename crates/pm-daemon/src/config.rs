@@ -25,7 +25,7 @@
 //! preset = "ideal"          # emulator plant: "ideal" or "realistic" (pm-sim presets)
 //! seed = 1                  # emulator sensor-noise seed
 //! handshake_timeout_s = 10.0
-//! command_timeout_periods = 500  # the emulator brakes after this many periods without a command
+//! command_timeout_s = 0.05  # the emulator brakes after this long without a command (s; whole periods, at least one)
 //! lockstep = false          # emulator ticks wait for each command (simulation in the loop, not real time)
 //!
 //! [controller]
@@ -79,6 +79,9 @@
 //! hold_force_limit_n = 500.0
 //! start_tolerance = 0.001        # |X − X_d(0)| allowed when going Running (m, rad)
 //! stuck_force_periods = 0        # limb 4's force bit-identical this many periods while released → SafeStop (0: off)
+//! following_error_m = 0.005      # max |d − d_d| per limb once running → Fault following-error (m; 0: off)
+//! following_error_tool_m = 0.02  # max tool-tip error |t(X) − t(X_d)| at [tool] → Fault following-error (m; 0: off)
+//! saturation_s = 0.05            # a limb at its force limit this long, the reference not demanding it → Fault saturation (s; 0: off)
 //!
 //! [recording]
 //! enabled = true
@@ -272,8 +275,13 @@ pub struct Drives {
     pub seed: u64,
     /// Longest wait for the drives' first frames and the hand-shake (s).
     pub handshake_timeout_s: Real,
-    /// Periods without a command after which the emulator brakes.
-    pub command_timeout_periods: u32,
+    /// Time without a command after which the emulator brakes (s), in
+    /// whole periods at its rate, at least one
+    /// ([`crate::emulator::timeout_periods`]). Set in time, not periods, so
+    /// that a stale command acts for the same time at every rate
+    /// (docs/robustness.md, "Following-error limit, saturation watchdog,
+    /// command timeout in time").
+    pub command_timeout_s: Real,
     /// Run the emulator in lock-step (each tick waits for the command of
     /// the previous frame): simulation in the loop, not real time.
     pub lockstep: bool,
@@ -286,7 +294,7 @@ impl Default for Drives {
             preset: PresetName::Ideal,
             seed: 1,
             handshake_timeout_s: 10.0,
-            command_timeout_periods: 500,
+            command_timeout_s: 0.05,
             lockstep: false,
         }
     }
@@ -681,6 +689,16 @@ pub struct Watchdog {
     /// by default because the `ideal` emulator's exact sensor repeats
     /// itself at rest; on a real load cell (noise in the last bits) 20–50.
     pub stuck_force_periods: u32,
+    /// Largest joint tracking error `max_i |d_i − d_d,i|` once Running
+    /// (m); beyond it, Fault `following-error`; 0: off
+    /// ([`crate::supervision`]).
+    pub following_error_m: Real,
+    /// Largest tool-tip error `|t(X) − t(X_d)|` at `[tool]` once Running
+    /// (m); beyond it, Fault `following-error`; 0: off.
+    pub following_error_tool_m: Real,
+    /// Longest time a limb may sit at its force limit without the
+    /// reference demanding it (s); beyond it, Fault `saturation`; 0: off.
+    pub saturation_s: Real,
 }
 
 impl Default for Watchdog {
@@ -693,6 +711,9 @@ impl Default for Watchdog {
             hold_force_limit_n: 500.0,
             start_tolerance: 1e-3,
             stuck_force_periods: 0,
+            following_error_m: 5e-3,
+            following_error_tool_m: 0.02,
+            saturation_s: 0.05,
         }
     }
 }
@@ -959,11 +980,13 @@ impl Config {
                 "must be at most 3600 s",
             ));
         }
-        if self.drives.command_timeout_periods == 0 {
+        if !positive(self.drives.command_timeout_s)
+            || self.drives.command_timeout_s > MAX_HANDSHAKE_S
+        {
             return Err(bad(
-                "drives.command_timeout_periods",
-                0,
-                "must be at least 1",
+                "drives.command_timeout_s",
+                self.drives.command_timeout_s,
+                "must be finite, positive and at most 3600 s",
             ));
         }
         if !positive(self.controller.force_limit_n) {
@@ -1002,6 +1025,19 @@ impl Config {
                 w.hold_force_limit_n,
                 "must be finite and non-negative (N)",
             ));
+        }
+        for (key, value) in [
+            ("watchdog.following_error_m", w.following_error_m),
+            ("watchdog.following_error_tool_m", w.following_error_tool_m),
+            ("watchdog.saturation_s", w.saturation_s),
+        ] {
+            if !(value.is_finite() && (0.0..=MAX_HANDSHAKE_S).contains(&value)) {
+                return Err(bad(
+                    key,
+                    value,
+                    "must be finite, 0 (off) or positive, at most 3600",
+                ));
+            }
         }
         if !positive(w.start_tolerance) {
             return Err(bad(

@@ -59,6 +59,7 @@ use crate::steering::{
     ReferenceInEffect, RequestAction, check_reference, check_reference_age, decide_request,
     parameter_tuning, parameters_in_effect, rejection, retune_rejection,
 };
+use crate::supervision::{Cycle, Limits, Supervisor, Trip};
 use core::sync::atomic::{AtomicBool, Ordering};
 use iceoryx2::prelude::FileDescriptorBased;
 use pm_core::control::hybrid::{Fault, HybridConfig, HybridController, Status};
@@ -71,6 +72,27 @@ use pm_sim::scenario::static_forces;
 /// Cycles the daemon keeps sending the safe command after it stopped,
 /// so that the drives see it, before the loop ends.
 pub const LINGER_CYCLES: u64 = 10;
+
+/// The supervision's limits of `[watchdog]` and `[tool]`
+/// ([`crate::supervision`]) with the controller's dynamics `model`; the
+/// saturation time in whole periods (0 stays off).
+fn supervision_limits(config: &Config, model: pm_core::dynamics::Model) -> Limits {
+    let w = &config.watchdog;
+    Limits {
+        following_error_m: w.following_error_m,
+        following_error_tool_m: w.following_error_tool_m,
+        saturation_periods: if w.saturation_s > 0.0 {
+            u64::from(crate::emulator::timeout_periods(
+                w.saturation_s,
+                config.run.rate_hz,
+            ))
+        } else {
+            0
+        },
+        model,
+        tool: config.tool().unwrap_or_default(),
+    }
+}
 
 /// The feedback listener's file descriptor (a unix datagram socket in
 /// iceoryx2 0.9), to wait on with a deadline.
@@ -106,6 +128,9 @@ pub struct Outcome {
     pub reason: Option<StopReason>,
     /// The controller's fault, if any.
     pub fault: Option<Fault>,
+    /// What tripped the following-error limit or the saturation watchdog,
+    /// if one did ([`crate::supervision`]).
+    pub trip: Option<Trip>,
     /// Loop cycles.
     pub cycles: u64,
     /// Running cycles (controller steps).
@@ -141,6 +166,9 @@ pub struct Daemon<'a> {
     stats: LoopStats,
     machine: StateMachine,
     fault: Option<Fault>,
+    limits: Limits,
+    supervisor: Supervisor,
+    trip: Option<Trip>,
     cycle: u64,
     command_sequence: u64,
     status_sequence: u64,
@@ -220,6 +248,7 @@ impl<'a> Daemon<'a> {
         let ts = controller.sample_time;
         let start = trajectory.start();
         let listener_fd = listener_fd(&ports);
+        let limits = supervision_limits(config, controller.model);
         Ok(Self {
             config,
             trajectory,
@@ -236,6 +265,9 @@ impl<'a> Daemon<'a> {
             stats: LoopStats::new(period_ns),
             machine: StateMachine::new(),
             fault: None,
+            limits,
+            supervisor: Supervisor::default(),
+            trip: None,
             cycle: 0,
             // Newer than anything a predecessor sent (module docs).
             command_sequence: monotonic_ns(),
@@ -333,6 +365,7 @@ impl<'a> Daemon<'a> {
             state: self.machine.state(),
             reason: self.machine.reason(),
             fault: self.fault,
+            trip: self.trip,
             cycles: self.cycle,
             steps: self.stats.latency.count(),
             rejected: self.rejected,
@@ -659,6 +692,8 @@ impl<'a> Daemon<'a> {
         self.machine.drives_seen();
         self.controller.reset();
         self.fault = None;
+        self.trip = None;
+        self.supervisor = Supervisor::default();
         self.first_ready_command = None;
         self.released = false;
         self.stopped_cycles = 0;
@@ -712,6 +747,32 @@ impl<'a> Daemon<'a> {
                 let off = (c.status.task - reference.position).amax();
                 if k == 0 && !(off <= self.config.watchdog.start_tolerance) {
                     self.machine.stop(StopReason::StartPose);
+                    let command = self.stopped_command(f.sequence);
+                    self.finish_cycle(
+                        t,
+                        Some(f),
+                        None,
+                        command,
+                        Some(c.status),
+                        wake_ns,
+                        Some(reference),
+                    );
+                    return;
+                }
+                let cycle = Cycle::new(
+                    f.sequence,
+                    JointVector::from(f.length),
+                    reference,
+                    &c.status,
+                );
+                let force_limit = self.controller.config().force_limit;
+                if let Some(trip) =
+                    self.supervisor
+                        .check(&self.limits, &self.params, &cycle, &force_limit)
+                {
+                    // The safe command goes out in this very cycle.
+                    self.trip = Some(trip);
+                    self.machine.stop(trip.reason());
                     let command = self.stopped_command(f.sequence);
                     self.finish_cycle(
                         t,

@@ -29,7 +29,7 @@
 //! release on the first command that enables all four limbs in force
 //! mode, and brake again when
 //! a command clears the enable (the daemon's safe stop), when no command has
-//! arrived for `command_timeout_periods` ticks (the drives' own watchdog:
+//! arrived for `command_timeout_s` (in whole ticks; the drives' own watchdog:
 //! the daemon died or hangs), or when the plant fails. Braked, the limbs are
 //! locked: the plant is frozen at rest where it was, the feedback reports
 //! [`STATUS_BRAKED`] and zero rates (in lock-step the rates as the sensors
@@ -59,6 +59,21 @@ use pm_sim::console::Console;
 use pm_sim::plant::{Plant, PlantConfig};
 use pm_sim::scenario::static_forces;
 use pm_sim::scenario::{Preset, plant_preset};
+
+/// A drive-side timeout of `seconds` in whole periods at `rate_hz`: the
+/// periods that fit in it, at least one (a timeout shorter than a period
+/// brakes at the first tick without a command).
+#[must_use]
+pub fn timeout_periods(seconds: Real, rate_hz: u32) -> u32 {
+    let periods = (seconds * Real::from(rate_hz.max(1)) + 1e-9).floor();
+    if periods.is_nan() || periods < 1.0 {
+        1
+    } else if periods >= Real::from(u32::MAX) {
+        u32::MAX
+    } else {
+        periods as u32
+    }
+}
 
 /// How a feedback frame is corrupted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Deserialize)]
@@ -102,6 +117,12 @@ pub enum FaultKind {
     JumpEncoder,
     /// Nothing is published any more (the drives' bus died).
     StopPublishing,
+    /// Limb `limb`'s drive adds `force_n` to its command (a drive whose
+    /// current loop ran away, or a collision on that limb), within the
+    /// drive's force limit: the controller no longer holds that limb, and
+    /// the three others saturate fighting it (the daemon's following-error
+    /// limit and saturation watchdog, crate::supervision).
+    RunawayDrive,
 }
 
 impl FaultKind {
@@ -118,6 +139,7 @@ impl FaultKind {
             Self::StickForce => "stick-force",
             Self::JumpEncoder => "jump-encoder",
             Self::StopPublishing => "stop-publishing",
+            Self::RunawayDrive => "runaway-drive",
         }
     }
 }
@@ -143,7 +165,8 @@ pub struct FaultSpec {
     /// Frames affected (default: all from `start` on).
     #[serde(default = "forever")]
     pub count: u64,
-    /// The limb (1–4) of `freeze-drive` and `jump-encoder`.
+    /// The limb (1–4) of `freeze-drive`, `jump-encoder` and
+    /// `runaway-drive`.
     #[serde(default = "first_limb")]
     pub limb: usize,
     /// The delay of `delay` (periods).
@@ -152,6 +175,9 @@ pub struct FaultSpec {
     /// The jump of `jump-encoder` (m).
     #[serde(default)]
     pub jump_m: Real,
+    /// The force `runaway-drive` adds to the limb's command (N).
+    #[serde(default)]
+    pub force_n: Real,
     /// The corruption of `corrupt`.
     #[serde(default)]
     pub corruption: Option<InjectKind>,
@@ -170,10 +196,11 @@ impl FaultSpec {
 /// ```toml
 /// [[fault]]
 /// kind = "drop"          # drop, delay, duplicate, reorder, corrupt, freeze-drive,
-///                        # stick-force, jump-encoder, stop-publishing
+///                        # stick-force, jump-encoder, stop-publishing, runaway-drive
 /// start = 100            # frames after the release
 /// count = 5              # frames affected (default: all from start on)
-/// # limb = 2             # freeze-drive, jump-encoder (1–4)
+/// # limb = 2             # freeze-drive, jump-encoder, runaway-drive (1–4)
+/// # force_n = 4000.0     # runaway-drive
 /// # periods = 3          # delay
 /// # jump_m = 0.002       # jump-encoder
 /// # corruption = "nan"   # corrupt: nan, repeat, old, stroke, version
@@ -221,8 +248,13 @@ impl FaultPlan {
                 })
             };
             match f.kind {
-                FaultKind::FreezeDrive | FaultKind::JumpEncoder if !(1..=4).contains(&f.limb) => {
+                FaultKind::FreezeDrive | FaultKind::JumpEncoder | FaultKind::RunawayDrive
+                    if !(1..=4).contains(&f.limb) =>
+                {
                     return bad("limb must be 1–4");
+                }
+                FaultKind::RunawayDrive if !f.force_n.is_finite() => {
+                    return bad("force_n must be finite");
                 }
                 FaultKind::JumpEncoder if !f.jump_m.is_finite() => {
                     return bad("jump_m must be finite");
@@ -253,8 +285,9 @@ pub struct EmulatorConfig {
     pub preset: Preset,
     /// Sensor-noise seed.
     pub seed: u64,
-    /// Ticks without a command after which the drives brake.
-    pub command_timeout_periods: u32,
+    /// Time without a command after which the drives brake (s), counted
+    /// in whole ticks ([`timeout_periods`]).
+    pub command_timeout_s: Real,
     /// Exit when this process is no longer our parent (the daemon that
     /// started us died).
     pub parent_pid: Option<u32>,
@@ -383,7 +416,9 @@ impl Drives {
     }
 
     /// Steps 2–3 of the cycle for frame `sequence`.
-    fn tick(&mut self, fresh: bool, sequence: u64, timeout: u64, ts: Real) {
+    /// `runaway` is added to the command's forces
+    /// ([`FaultKind::RunawayDrive`]).
+    fn tick(&mut self, fresh: bool, sequence: u64, timeout: u64, ts: Real, runaway: JointVector) {
         self.silent = if fresh { 0 } else { self.silent + 1 };
         let command = self.command;
         if self.braked {
@@ -403,7 +438,8 @@ impl Drives {
         if c.reply_to + 1 != sequence {
             self.summary.commands_missed += 1;
         }
-        let force = JointVector::from(c.force);
+        // The plant saturates the sum at its drives' limit.
+        let force = JointVector::from(c.force) + runaway;
         let applied = if self.delay { self.pending } else { force };
         self.pending = force;
         if self.plant.advance(&applied, ts).is_err() {
@@ -581,9 +617,29 @@ impl Faults {
                 }
                 FaultKind::StickForce => f.force[3] = first.force[3],
                 FaultKind::JumpEncoder => f.length[limb] += spec.jump_m,
+                // Acts on the drives' forces ([`Self::runaway`]), not on
+                // the frame.
+                FaultKind::RunawayDrive => {}
             }
         }
         delivery
+    }
+
+    /// The forces the plan's `runaway-drive` faults add to the drives'
+    /// commands over the tick that ends in frame `sequence` (counted from
+    /// the release as [`Self::apply`] counts frames).
+    fn runaway(&self, sequence: u64, braked: bool, released_at: u64) -> JointVector {
+        let mut push = JointVector::zeros();
+        if braked || sequence <= released_at {
+            return push;
+        }
+        let n = sequence - released_at - 1;
+        for spec in &self.plan.fault {
+            if spec.kind == FaultKind::RunawayDrive && spec.covers(n) {
+                push[spec.limb.clamp(1, 4) - 1] += spec.force_n;
+            }
+        }
+        push
     }
 
     /// Puts the frames of tick `tick` on the bus; returns how many went.
@@ -668,7 +724,7 @@ pub fn run_emulator(
     };
     let period_ns = crate::clock::NANOS_PER_SEC / u64::from(config.rate_hz.max(1));
     let ts = 1.0 / Real::from(config.rate_hz.max(1));
-    let timeout = u64::from(config.command_timeout_periods);
+    let timeout = u64::from(timeout_periods(config.command_timeout_s, config.rate_hz));
     let end = monotonic_ns().saturating_add((config.max_duration_s * 1e9) as u64);
     pm_sim::say_to!(
         drives.console,
@@ -705,7 +761,8 @@ pub fn run_emulator(
                 continue;
             }
         }
-        drives.tick(fresh, sequence, timeout, ts);
+        let runaway = faults.runaway(sequence, drives.braked, drives.released_at);
+        drives.tick(fresh, sequence, timeout, ts, runaway);
         let (mut feedback, pose) = drives.frame(sequence, period_ns);
         let delivery = faults.apply(
             &mut feedback,
@@ -736,4 +793,49 @@ pub fn run_emulator(
         s.brakes
     );
     Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_timeout_in_time_is_the_same_time_at_every_rate() {
+        // 50 ms: 10 periods at 200 Hz, 50 at 1 kHz, 500 at 10 kHz, 1000 at
+        // 20 kHz; each is 50 ms of drive time.
+        for (rate, periods) in [(200, 10), (1000, 50), (10_000, 500), (20_000, 1000)] {
+            assert_eq!(timeout_periods(0.05, rate), periods, "{rate} Hz");
+            let t = f64::from(periods) / f64::from(rate);
+            assert!((t - 0.05).abs() < 1e-12);
+        }
+        // Whole periods that fit, at least one; bad values give one.
+        assert_eq!(timeout_periods(0.0149, 200), 2);
+        assert_eq!(timeout_periods(1e-6, 1000), 1);
+        assert_eq!(timeout_periods(f64::NAN, 1000), 1);
+        assert_eq!(timeout_periods(-1.0, 1000), 1);
+        assert_eq!(timeout_periods(1e12, 20_000), u32::MAX);
+    }
+
+    #[test]
+    fn a_runaway_fault_pushes_only_its_limb_in_its_window_after_the_release() {
+        let plan = FaultPlan::from_toml(
+            "[[fault]]\nkind = \"runaway-drive\"\nlimb = 3\nforce_n = 700.0\nstart = 2\ncount = 3\n",
+        )
+        .unwrap();
+        let faults = Faults::new(plan);
+        let released_at = 10;
+        let pushed: Vec<Real> = (10..18)
+            .map(|k| faults.runaway(k, false, released_at)[2])
+            .collect();
+        // Frames n = k − 11: n = 2, 3, 4 are k = 13, 14, 15.
+        assert_eq!(pushed, [0.0, 0.0, 0.0, 700.0, 700.0, 700.0, 0.0, 0.0]);
+        assert_eq!(faults.runaway(14, true, released_at), JointVector::zeros());
+        assert_eq!(faults.runaway(14, false, released_at)[0], 0.0);
+        for bad in [
+            "[[fault]]\nkind = \"runaway-drive\"\nlimb = 5\nforce_n = 1.0\n",
+            "[[fault]]\nkind = \"runaway-drive\"\nforce_n = nan\n",
+        ] {
+            assert!(FaultPlan::from_toml(bad).is_err(), "{bad}");
+        }
+    }
 }

@@ -56,3 +56,4 @@ pub mod services;
 pub mod state;
 pub mod stats;
 pub mod steering;
+pub mod supervision;

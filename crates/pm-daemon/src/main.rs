@@ -145,9 +145,10 @@ struct EmulatorArgs {
     /// Sensor-noise seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Brake after this many periods without a command.
-    #[arg(long, default_value_t = 500)]
-    command_timeout_periods: u32,
+    /// Brake after this long without a command (s; whole periods, at
+    /// least one).
+    #[arg(long, default_value_t = 0.05)]
+    command_timeout_s: f64,
     /// Exit when this process is no longer the parent.
     #[arg(long)]
     parent_pid: Option<u32>,
@@ -202,6 +203,7 @@ fn fault_plan(args: &EmulatorArgs) -> Result<FaultPlan, String> {
             limb: 1,
             periods: 0,
             jump_m: 0.0,
+            force_n: 0.0,
             corruption: Some(kind),
         });
     }
@@ -238,6 +240,16 @@ fn emulator(args: &EmulatorArgs) -> ExitCode {
         );
         return ExitCode::from(EXIT_CONFIG);
     }
+    if !(args.command_timeout_s.is_finite()
+        && args.command_timeout_s > 0.0
+        && args.command_timeout_s <= pm_daemon::config::MAX_HANDSHAKE_S)
+    {
+        say_err!(
+            "pm-daemon emulator: --command-timeout-s {} must be finite, positive and at most 3600 s",
+            args.command_timeout_s
+        );
+        return ExitCode::from(EXIT_CONFIG);
+    }
     let faults = match fault_plan(args) {
         Ok(p) => p,
         Err(e) => {
@@ -270,7 +282,7 @@ fn emulator(args: &EmulatorArgs) -> ExitCode {
         rate_hz: args.rate,
         preset: args.preset.preset(),
         seed: args.seed,
-        command_timeout_periods: args.command_timeout_periods.max(1),
+        command_timeout_s: args.command_timeout_s,
         parent_pid: args.parent_pid,
         max_duration_s: args.max_duration,
         lockstep: args.lockstep,
@@ -409,8 +421,8 @@ fn emulator_args(c: &Config, start: &TaskVector) -> Vec<String> {
         c.drives.preset.name().into(),
         "--seed".into(),
         c.drives.seed.to_string(),
-        "--command-timeout-periods".into(),
-        c.drives.command_timeout_periods.to_string(),
+        "--command-timeout-s".into(),
+        c.drives.command_timeout_s.to_string(),
         "--parent-pid".into(),
         std::process::id().to_string(),
         "--max-duration".into(),
@@ -510,6 +522,9 @@ fn metadata(
     );
     put("state", o.state.name().into());
     put("reason", o.reason.map_or("none", StopReason::name).into());
+    if let Some(trip) = &o.trip {
+        put("trip", trip.to_string());
+    }
     put("prefix", c.services.prefix.clone());
     put("rate_hz", c.run.rate_hz.to_string());
     put("preset", c.drives.preset.name().into());
@@ -662,6 +677,9 @@ fn report(config: &Config, o: &Outcome, written: &pm_daemon::record::WriterResul
         o.cycles,
         o.steps
     );
+    if let Some(trip) = &o.trip {
+        say!("supervision: {trip}");
+    }
     pm_sim::console::text(&o.stats.report());
     let rejected: Vec<String> = REJECTION_NAMES
         .iter()

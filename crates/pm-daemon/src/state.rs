@@ -134,6 +134,12 @@ pub enum StopReason {
     StuckSensor = 10,
     /// A steering client's `REQUEST_STOP` (SafeStop).
     Request = 11,
+    /// The joint or tool-tip tracking error passed its limit
+    /// (`watchdog.following_error_m`, `following_error_tool_m`; Fault).
+    FollowingError = 12,
+    /// A limb sat at its force limit for `watchdog.saturation_s` without
+    /// the reference demanding it (Fault).
+    Saturation = 13,
 }
 
 impl StopReason {
@@ -152,6 +158,8 @@ impl StopReason {
             Self::Ipc => "ipc",
             Self::StuckSensor => "stuck-sensor",
             Self::Request => "request",
+            Self::FollowingError => "following-error",
+            Self::Saturation => "saturation",
         }
     }
 
@@ -172,6 +180,8 @@ impl StopReason {
             9 => Self::Ipc,
             10 => Self::StuckSensor,
             11 => Self::Request,
+            12 => Self::FollowingError,
+            13 => Self::Saturation,
             _ => return None,
         })
     }
@@ -181,7 +191,12 @@ impl StopReason {
     pub const fn is_fault(self) -> bool {
         matches!(
             self,
-            Self::Controller | Self::StartPose | Self::DriveFault | Self::Ipc
+            Self::Controller
+                | Self::StartPose
+                | Self::DriveFault
+                | Self::Ipc
+                | Self::FollowingError
+                | Self::Saturation
         )
     }
 }
@@ -302,14 +317,14 @@ mod tests {
     #[test]
     fn stop_reasons_read_back_from_the_wire() {
         let reasons: Vec<StopReason> = (0..64).filter_map(StopReason::from_wire).collect();
-        assert_eq!(reasons.len(), 11);
+        assert_eq!(reasons.len(), 13);
         for r in &reasons {
             assert_eq!(StopReason::from_wire(*r as u32), Some(*r));
         }
         let mut names: Vec<_> = reasons.iter().map(|r| r.name()).collect();
         names.sort_unstable();
         names.dedup();
-        assert_eq!(names.len(), 11);
+        assert_eq!(names.len(), 13);
         assert_eq!(StopReason::from_wire(0), None);
         assert_eq!(
             state_label(State::SafeStop, Some(StopReason::Completed)),

@@ -113,7 +113,7 @@ fn run_daemon(name: &str, drives: &str, file: &ParamsFile, expected: &HybridConf
     file.write(&params).unwrap();
     let text = format!(
         "{CONFIG}[controller]\nparams = {params:?}\ncompensate = \"all\"\n\
-         [drives]\npreset = \"realistic\"\ncommand_timeout_periods = 2000\n{drives}"
+         [drives]\npreset = \"realistic\"\ncommand_timeout_s = 10.0\n{drives}"
     );
     let (_cfg_dir, config) = dir_with_config(&text);
     let same = Config::load(&config)

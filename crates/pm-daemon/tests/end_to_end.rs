@@ -41,7 +41,7 @@ const MAX_MISSED: u64 = 100;
 /// `[drives]` comes last, so a test can append to it.
 const CONFIG: &str = "[realtime]\nfifo_priority = 10\n\
     [watchdog]\nfeedback_timeout_periods = 1000\nmax_frame_age_periods = 1000\n\
-    [drives]\ncommand_timeout_periods = 2000\n";
+    [drives]\ncommand_timeout_s = 10.0\n";
 
 struct Run {
     recording: Recording,

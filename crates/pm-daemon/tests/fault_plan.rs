@@ -343,3 +343,197 @@ fn a_bad_fault_plan_is_refused_by_name() {
     assert_eq!(p.exit_code(), 2, "{}", p.output());
     assert!(p.output().contains("melt"), "{}", p.output());
 }
+
+/// The largest |e_i| of each recorded `/joints` sample from the fault on.
+fn joint_errors_after(r: &Run) -> Vec<(f64, f64)> {
+    r.rec
+        .joints
+        .iter()
+        .filter(|j| j.t > r.t_fault - TS / 4.0)
+        .map(|j| {
+            (
+                j.t,
+                [j.e1, j.e2, j.e3, j.e4]
+                    .map(f64::abs)
+                    .into_iter()
+                    .fold(0.0, f64::max),
+            )
+        })
+        .collect()
+}
+
+/// Every recorded length stays inside the stroke (SPEC: 0.45–1.05 m).
+fn in_stroke(rec: &Recording) -> bool {
+    rec.joints.iter().all(|j| {
+        [j.d1, j.d2, j.d3, j.d4]
+            .iter()
+            .all(|d| (0.45..=1.05).contains(d))
+    })
+}
+
+#[test]
+fn a_runaway_drive_is_stopped_by_the_following_error_limit_within_a_cycle() {
+    // Limb 1's drive pushes 4 kN on top of its command (the plant holds it
+    // at its 2 kN limit): the controller loses that limb. The saturation
+    // watchdog off, so the following-error limit is what stops it.
+    let r = run(
+        "runaway-fe",
+        "kind = \"runaway-drive\"\nlimb = 1\nforce_n = 4000.0",
+        "saturation_s = 0.0",
+    );
+    assert_eq!(r.code, 4, "{}", r.out);
+    let (t_stop, state) = r.stop();
+    assert!(state.contains("following-error"), "{state}");
+    assert!(r.out.contains("supervision: limb "), "{}", r.out);
+    assert!(r.meta["trip"].contains("following error"), "{:?}", r.meta);
+    // The recording shows the error growing past the 5 mm limit: every
+    // sample before the stop within it, the stop's sample beyond it. The
+    // safe command is that cycle's command (reaction within one cycle).
+    let errors = joint_errors_after(&r);
+    let before: Vec<f64> = errors
+        .iter()
+        .filter(|e| e.0 < t_stop - TS / 4.0)
+        .map(|e| e.1)
+        .collect();
+    assert!(!before.is_empty(), "{errors:?}");
+    assert!(before.iter().all(|e| *e <= 5e-3), "{errors:?}");
+    assert!(
+        before.last().unwrap() > &1e-4,
+        "the error grows: {errors:?}"
+    );
+    let at_stop = errors
+        .iter()
+        .find(|e| near(e.0, t_stop))
+        .expect("the stop's sample");
+    assert!(at_stop.1 > 5e-3, "{errors:?}");
+    let stop_command = r.rec.forces.iter().find(|f| near(f.t, t_stop)).unwrap();
+    let hold_limit = 500.0;
+    for f in [
+        stop_command.f1,
+        stop_command.f2,
+        stop_command.f3,
+        stop_command.f4,
+    ] {
+        assert!(
+            f.abs() <= hold_limit,
+            "the stop cycle's command is the hold: {f}"
+        );
+    }
+    assert!(in_stroke(&r.rec));
+    println!("fault-table: runaway-fe error at stop {:.6} m", at_stop.1);
+}
+
+#[test]
+fn an_unstable_loop_is_stopped_by_the_saturation_watchdog_after_its_time() {
+    // A loop made unstable as an overloaded PC makes it (a bandwidth of
+    // 400 rad/s at 200 Hz: ω T = 2), with the following-error limits off:
+    // the commands swing between the force limits, which the reference
+    // does not demand. (A runaway drive does not show it: the controller,
+    // not knowing which limb fails, spreads its correction over all four
+    // and none reaches its limit before the stroke's end.)
+    let (dir, cfg) = dir_with_config(&format!(
+        "[run]\nrate_hz = {RATE}\nduration_s = 2.0\n[realtime]\nfifo_priority = {FIFO}\n\
+         [drives]\nsource = \"external\"\n\
+         [watchdog]\nfollowing_error_m = 0.0\nfollowing_error_tool_m = 0.0\nsaturation_s = 0.05\n\
+         [controller]\nbandwidth = 400.0\n"
+    ));
+    let names = unique("unstable");
+    let out = dir.path().join("run.mcap");
+    let _emu = common::emulator(&names, dir.path(), RATE, FIFO, &[]);
+    let mut d = daemon(&cfg, &names, &out, &[]);
+    let code = d.exit_code();
+    let rec = Recording::read(&out).expect("a finished recording");
+    let r = Run {
+        code,
+        meta: daemon_metadata(&rec),
+        rec,
+        out: d.output(),
+        t_fault: 0.0,
+    };
+    assert_eq!(r.code, 4, "{}", r.out);
+    let (t_stop, state) = r.stop();
+    assert!(state.contains("saturation"), "{state}");
+    assert!(r.meta["trip"].contains("saturated for"), "{:?}", r.meta);
+    // 0.05 s at 200 Hz is 10 periods: 10 recorded commands of one limb at
+    // its limit, and the 11th period's (saturated too) trips the watchdog
+    // and goes out as the hold instead.
+    let limb = r.meta["trip"]
+        .split_whitespace()
+        .nth(1)
+        .and_then(|l| l.parse::<usize>().ok())
+        .expect("the trip names its limb");
+    let at_limit = |f: &pm_sim::recording::ForceSample| {
+        [f.f1, f.f2, f.f3, f.f4][limb - 1].abs() >= 2000.0 - 1e-9
+    };
+    let before: Vec<_> = r
+        .rec
+        .forces
+        .iter()
+        .filter(|f| f.t < t_stop - TS / 4.0)
+        .collect();
+    let stretch = before.iter().rev().take_while(|f| at_limit(f)).count();
+    assert_eq!(
+        stretch, 10,
+        "periods of limb {limb} at its limit before the stop"
+    );
+    assert!(in_stroke(&r.rec));
+    println!("fault-table: unstable-sat limb {limb} at its limit {stretch} periods, then the stop");
+}
+
+#[test]
+fn a_stalled_daemon_is_braked_by_the_drives_command_timeout_in_time() {
+    // The controller PC stalls (SIGSTOP of the daemon for 0.4 s, as an
+    // overloaded machine would) while the drives go on: the emulator's
+    // command timeout, set in time (0.05 s, 10 periods at 200 Hz), brakes
+    // them right after that silence, the platform never leaves its
+    // stroke, and the daemon, resumed, stops on the braked drives.
+    let (dir, cfg) = dir_with_config(&format!(
+        "[run]\nrate_hz = {RATE}\nduration_s = 2.0\n[realtime]\nfifo_priority = {FIFO}\n\
+         [drives]\nsource = \"external\"\n"
+    ));
+    let names = unique("stall");
+    let out = dir.path().join("run.mcap");
+    let emu = common::emulator(
+        &names,
+        dir.path(),
+        RATE,
+        FIFO,
+        &["--command-timeout-s", "0.05"],
+    );
+    let mut d = daemon(&cfg, &names, &out, &[]);
+    d.wait_line("state: running");
+    std::thread::sleep(core::time::Duration::from_millis(500));
+    let pid = d.pid().to_string();
+    let signal = |s: &str| {
+        assert!(
+            std::process::Command::new("kill")
+                .args([s, &pid])
+                .status()
+                .expect("kill")
+                .success()
+        );
+    };
+    signal("-STOP");
+    std::thread::sleep(core::time::Duration::from_millis(400));
+    signal("-CONT");
+    let code = d.exit_code();
+    let brake = emu.wait_line("event=brake reason=command-timeout");
+    let silent: u64 = brake
+        .split("silent_periods=")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("{brake}"));
+    // 10 silent periods (0.05 s) are allowed, the 11th brakes, as the
+    // SIGKILL test of faults.rs counts them.
+    assert_eq!(silent, 11, "braked after 0.05 s of silence: {brake}");
+    let rec = Recording::read(&out).expect("a finished recording");
+    let meta = daemon_metadata(&rec);
+    assert_ne!(meta["reason"], "completed", "{}", d.output());
+    assert_ne!(meta["reason"], "rejected-frames", "{}", d.output());
+    assert!(in_stroke(&rec));
+    println!(
+        "fault-table: stall exit={code} reason={} brake after {silent} silent periods",
+        meta["reason"]
+    );
+}

@@ -90,7 +90,7 @@ fn killed_daemon_makes_the_emulator_brake_within_its_timeout() {
         dir.path(),
         RATE,
         FIFO,
-        &["--command-timeout-periods", "4"],
+        &["--command-timeout-s", "0.02"],
     );
     let mut d = daemon(&cfg, &names, &out, &[]);
     d.wait_line("state: running");

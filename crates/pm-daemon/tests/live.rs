@@ -495,8 +495,15 @@ fn desired_rates(t: f64) -> JointVector {
 #[test]
 fn a_friction_update_adds_the_friction_law_from_the_next_cycle() {
     // At 200 Hz the default design (80 rad/s) saturates limbs 1 and 3 now and then,
-    // which hides the feed-forward; 30 rad/s does not.
-    let (dir, cfg) = dir_with_config(&format!("{BASE}[controller]\nbandwidth = 30.0\n"));
+    // which hides the feed-forward; 30 rad/s does not. The law pushes on
+    // an ideal plant that has no friction: the joint error reaches 7.2 mm
+    // within 0.1 s of switching it on (measured), which the default 5 mm
+    // following-error limit rightly stops; this test is of the command's
+    // arithmetic, so the limits are off.
+    let (dir, cfg) = dir_with_config(&format!(
+        "{BASE}following_error_m = 0.0\nfollowing_error_tool_m = 0.0\n\
+         [controller]\nbandwidth = 30.0\n"
+    ));
     let names = unique("friction");
     let (node, _) = create_node("test-steering", Some(&names.domain)).unwrap();
     let monitor = MonitorPorts::open(&node, &names.prefix).unwrap();

@@ -23,7 +23,7 @@ const CONFIG: &str = "[reference]\nsource = \"circle\"\n\
     [tool]\nlength_m = 0.25\n\
     [realtime]\nfifo_priority = 10\n\
     [watchdog]\nfeedback_timeout_periods = 1000\nmax_frame_age_periods = 1000\n\
-    [drives]\ncommand_timeout_periods = 2000\nlockstep = true\n";
+    [drives]\ncommand_timeout_s = 10.0\nlockstep = true\n";
 
 #[test]
 fn the_daemon_runs_the_circle_like_the_simulator() {

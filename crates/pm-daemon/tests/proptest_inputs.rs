@@ -162,7 +162,7 @@ const KEYS: &[(&str, &str)] = &[
     ("drives", "preset"),
     ("drives", "seed"),
     ("drives", "handshake_timeout_s"),
-    ("drives", "command_timeout_periods"),
+    ("drives", "command_timeout_s"),
     ("drives", "lockstep"),
     ("controller", "kind"),
     ("controller", "force_limit_n"),

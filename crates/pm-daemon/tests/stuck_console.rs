@@ -25,7 +25,7 @@ use std::time::Instant;
 const CONFIG: &str = "[run]\nrate_hz = 1000\nduration_s = 4.0\n\
     [realtime]\nfifo_priority = 10\n\
     [watchdog]\nfeedback_timeout_periods = 1000\nmax_frame_age_periods = 1000\n\
-    [drives]\ncommand_timeout_periods = 2000\n\
+    [drives]\ncommand_timeout_s = 10.0\n\
     [reference]\nsource = \"external\"\n\
     [recording]\nqueue_capacity = 300\n";
 

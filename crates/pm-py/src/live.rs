@@ -580,21 +580,7 @@ fn state_name(code: u32) -> &'static str {
 }
 
 fn stop_reason_name(code: u32) -> Option<&'static str> {
-    [
-        StopReason::Completed,
-        StopReason::Signal,
-        StopReason::FeedbackTimeout,
-        StopReason::RejectedFrames,
-        StopReason::DrivesStopped,
-        StopReason::Controller,
-        StopReason::StartPose,
-        StopReason::DriveFault,
-        StopReason::Ipc,
-        StopReason::StuckSensor,
-    ]
-    .into_iter()
-    .find(|s| *s as u32 == code)
-    .map(StopReason::name)
+    StopReason::from_wire(code).map(StopReason::name)
 }
 
 /// The name of a [`RejectionReason`] wire value (None for 0, nothing).

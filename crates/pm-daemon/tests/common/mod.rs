@@ -296,7 +296,11 @@ pub fn emulator(names: &Names, dir: &Path, rate: u32, fifo: &str, extra: &[&str]
 }
 
 /// [`emulator`] with the fault plan `plan` (TOML), written to
-/// `dir/plan.toml`.
+/// `dir/plan.toml`, and a command timeout of 10 s: the drives go on
+/// without commands long enough for the daemon's own watchdogs (the
+/// feedback timeout of a bus that stops publishing, say) to be what a
+/// fault meets; the default 0.05 s has its own test (`fault_plan.rs`, the
+/// stalled daemon).
 pub fn emulator_with_faults(names: &Names, dir: &Path, rate: u32, fifo: &str, plan: &str) -> Proc {
     let path = dir.join("plan.toml");
     std::fs::write(&path, plan).unwrap();
@@ -305,7 +309,12 @@ pub fn emulator_with_faults(names: &Names, dir: &Path, rate: u32, fifo: &str, pl
         dir,
         rate,
         fifo,
-        &["--fault-plan", path.to_str().unwrap()],
+        &[
+            "--fault-plan",
+            path.to_str().unwrap(),
+            "--command-timeout-s",
+            "10",
+        ],
     )
 }
 
