@@ -45,6 +45,7 @@ pub mod machine_test;
 pub mod metrics;
 pub mod optimal;
 pub mod params_file;
+pub mod path;
 pub mod plant;
 pub mod pose_set;
 pub mod record;

@@ -32,6 +32,7 @@ use std::process::ExitCode;
 
 mod cli {
     pub mod machine_test;
+    pub mod path;
 }
 use cli::machine_test::{MachineTestArgs, TrajectoryArg};
 
@@ -77,6 +78,11 @@ enum Command {
     /// Coverage of identify's σ: seeded excitation runs on a preset, the
     /// fraction per base parameter with |estimate − true| ≤ 3σ.
     IdentifyCoverage(CoverageArgs),
+    /// A CAM program (CSV CL points or APT CLDATA): plan it time-optimal
+    /// under the drives' force bounds, jerk-limited, and run it; reports
+    /// the contour deviation at the tip, the cycle time, the peak forces
+    /// and where the feed was limited.
+    Path(cli::path::PathArgs),
     /// Kinematic calibration: the joint geometry from measured lengths and
     /// external poses (a .csv set or a .mcap recording); prints the
     /// parameter table and the held-out FK error before and after, and
@@ -1234,6 +1240,7 @@ fn main() -> ExitCode {
         Command::IdentifyCoverage(args) => identify_coverage(args),
         Command::Calibrate(args) => calibrate(args),
         Command::CalibPoses(args) => calib_poses(args),
+        Command::Path(args) => cli::path::path(args),
         Command::Capability { out, points, limit } => capability(out, *points, *limit),
     };
     match outcome {
