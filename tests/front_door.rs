@@ -480,7 +480,13 @@ fn check_command(words: &[String]) -> Result<Outcome, String> {
     }
     match words.as_slice() {
         ["cargo", sub, rest @ ..] => check_cargo(sub, rest),
-        [bin @ ("pm-sim" | "pm-daemon"), args @ ..] => {
+        // Root's network setup for pm-ethercat (docs/ethercat.md): the
+        // command run inside a namespace is checked, the rest is iproute2's.
+        ["ip", "netns", "exec", _namespace, rest @ ..] => {
+            check_command(&rest.iter().map(|w| (*w).to_owned()).collect::<Vec<_>>())
+        }
+        ["ip" | "sysctl", ..] => Ok(Outcome::Reference),
+        [bin @ ("pm-sim" | "pm-daemon" | "pm-ethercat"), args @ ..] => {
             run_with_help(bin, args).map(|()| Outcome::Binary)
         }
         ["bash", script, ..] => exists(script).map(|()| Outcome::Reference),
@@ -505,7 +511,9 @@ fn exists(path: &str) -> Result<(), String> {
 fn package_dir(package: &str) -> Result<PathBuf, String> {
     match package {
         "pm-stack" => Ok(root().to_path_buf()),
-        "pm-core" | "pm-sim" | "pm-daemon" | "pm-py" => Ok(root().join("crates").join(package)),
+        "pm-core" | "pm-sim" | "pm-daemon" | "pm-py" | "pm-ethercat" => {
+            Ok(root().join("crates").join(package))
+        }
         _ => Err(format!("{package} is not a package of the workspace")),
     }
 }
@@ -573,7 +581,7 @@ fn check_cargo(sub: &str, rest: &[&str]) -> Result<Outcome, String> {
     ) {
         ("run", [example], [], []) => file_in("examples", example),
         ("run", [], [], []) => match package {
-            "pm-sim" | "pm-daemon" => {
+            "pm-sim" | "pm-daemon" | "pm-ethercat" => {
                 run_with_help(package, program.unwrap_or(&[])).map(|()| Outcome::Binary)
             }
             _ => Err(format!("{package} has no binary this test knows")),
@@ -709,14 +717,18 @@ fn binary_dir() -> Result<PathBuf, String> {
         let sources = ["Cargo.toml", "Cargo.lock"]
             .iter()
             .map(|f| root().join(f))
-            .chain(["pm-core", "pm-sim", "pm-daemon"].iter().flat_map(|c| {
-                let dir = root().join("crates").join(c);
-                [dir.join("src"), dir.join("Cargo.toml")]
-            }))
+            .chain(
+                ["pm-core", "pm-sim", "pm-daemon", "pm-ethercat"]
+                    .iter()
+                    .flat_map(|c| {
+                        let dir = root().join("crates").join(c);
+                        [dir.join("src"), dir.join("Cargo.toml")]
+                    }),
+            )
             .map(|p| newest(&p))
             .max()
             .expect("sources");
-        let fresh = ["pm-sim", "pm-daemon"].iter().all(|bin| {
+        let fresh = ["pm-sim", "pm-daemon", "pm-ethercat"].iter().all(|bin| {
             let path = profile_dir.join(format!("{bin}{}", std::env::consts::EXE_SUFFIX));
             fs::metadata(path)
                 .and_then(|m| m.modified())
@@ -730,7 +742,16 @@ fn binary_dir() -> Result<PathBuf, String> {
             };
             let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
             let output = Command::new(cargo)
-                .args(["build", "-p", "pm-sim", "-p", "pm-daemon", "--bins"])
+                .args([
+                    "build",
+                    "-p",
+                    "pm-sim",
+                    "-p",
+                    "pm-daemon",
+                    "-p",
+                    "pm-ethercat",
+                    "--bins",
+                ])
                 .args(["--profile", &profile])
                 .arg("--target-dir")
                 .arg(target_dir)

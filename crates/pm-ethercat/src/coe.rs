@@ -39,6 +39,12 @@
 //! long (0x06040042), a value out of range (0x06090030/31), a toggle bit
 //! not alternated (0x05030000), an unknown command (0x05040001), and
 //! complete access (0x06010000: not served, the SII says so).
+//!
+//! A request the SDO server cannot take gets a mailbox error reply
+//! (ETG.1000.6 Table 30, [`mailbox_error`]) instead: 0x0002 for another
+//! mailbox protocol (EoE, FoE, SoE), 0x0004 for another CoE service (SDO
+//! information, emergency, PDOs by mailbox), 0x0006 for data too short
+//! for its header, 0x0008 for a length beyond the mailbox.
 
 use crate::esc::AlState;
 
@@ -549,6 +555,20 @@ impl Dictionary {
     }
 }
 
+/// Mailbox error codes (ETG.1000.6 Table 30), the detail of a mailbox
+/// error reply (mailbox type 0).
+pub mod mailbox_error {
+    /// The mailbox protocol (type) is not supported: EoE, FoE, SoE, VoE.
+    pub const UNSUPPORTED_PROTOCOL: u16 = 0x0002;
+    /// The service within the protocol is not supported: CoE services
+    /// other than SDO (SDO information, emergency, PDOs by mailbox).
+    pub const SERVICE_NOT_SUPPORTED: u16 = 0x0004;
+    /// The data is too short for the service's header.
+    pub const SIZE_TOO_SHORT: u16 = 0x0006;
+    /// The length in the mailbox header exceeds the mailbox.
+    pub const INVALID_SIZE: u16 = 0x0008;
+}
+
 /// The mailbox header's type field: CoE.
 pub const MAILBOX_COE: u8 = 0x03;
 /// Mailbox header length.
@@ -630,10 +650,13 @@ impl SdoServer {
             *b = sub;
         }
         put_u32(out, 12, code);
-        MailboxReply::Response(self.header(out, 10, MAILBOX_COE, 3))
+        // An abort is an "Abort SDO Transfer Request": CoE service 2 (SDO
+        // request), not 3 (ETG.1000.6 Table 40); SOEM tells it by that.
+        MailboxReply::Response(self.header(out, 10, MAILBOX_COE, 2))
     }
 
-    /// A mailbox error reply (ETG.1000.6 Table 30) with `detail`.
+    /// A mailbox error reply (ETG.1000.6 Table 30) with `detail`, one of
+    /// the codes of the `mailbox_error` module.
     fn mailbox_error(&mut self, out: &mut [u8], detail: u16) -> MailboxReply {
         put_u16(out, 6, 0x0001);
         put_u16(out, 8, detail);
@@ -656,21 +679,22 @@ impl SdoServer {
         let length = usize::from(u16::from_le_bytes([request[0], request[1]]));
         let kind = request[5] & 0x0F;
         let Some(body) = request.get(MAILBOX_HEADER..MAILBOX_HEADER + length) else {
-            return self.mailbox_error(out, 0x0005); // size too short
+            return self.mailbox_error(out, mailbox_error::INVALID_SIZE);
         };
         if kind != MAILBOX_COE {
-            return self.mailbox_error(out, 0x0002); // unsupported protocol
+            return self.mailbox_error(out, mailbox_error::UNSUPPORTED_PROTOCOL);
         }
         if body.len() < 2 {
-            return self.mailbox_error(out, 0x0005);
+            return self.mailbox_error(out, mailbox_error::SIZE_TOO_SHORT);
         }
         let service = u16::from_le_bytes([body[0], body[1]]) >> 12;
         if service != 2 {
-            return self.mailbox_error(out, 0x0002);
+            // SDO information, emergencies, PDOs over the mailbox.
+            return self.mailbox_error(out, mailbox_error::SERVICE_NOT_SUPPORTED);
         }
         let sdo = &body[2..];
         let Some(&command) = sdo.first() else {
-            return self.mailbox_error(out, 0x0005);
+            return self.mailbox_error(out, mailbox_error::SIZE_TOO_SHORT);
         };
         let ccs = command >> 5;
         let (index, sub) = match sdo.get(1..4) {
@@ -678,7 +702,7 @@ impl SdoServer {
             None => (0, 0),
         };
         match ccs {
-            1 | 2 if sdo.len() < 8 => self.mailbox_error(out, 0x0005),
+            1 | 2 if sdo.len() < 8 => self.mailbox_error(out, mailbox_error::SIZE_TOO_SHORT),
             1 | 2 if command & 0x10 != 0 => self.abort(out, index, sub, abort::UNSUPPORTED_ACCESS),
             1 => self.download_initiate(od, sdo, index, sub, state, out),
             2 => self.upload_initiate(od, index, sub, out),
@@ -909,6 +933,50 @@ mod tests {
 
     fn abort_code(out: &[u8]) -> Option<u32> {
         (out[8] == 0x80).then(|| u32::from_le_bytes([out[12], out[13], out[14], out[15]]))
+    }
+
+    /// The detail of a mailbox error reply, if `out` is one.
+    fn mailbox_error_detail(out: &[u8]) -> Option<u16> {
+        (out[5] & 0x0F == 0 && out[6..8] == [1, 0]).then(|| u16::from_le_bytes([out[8], out[9]]))
+    }
+
+    #[test]
+    fn requests_the_sdo_server_cannot_take_get_mailbox_errors() {
+        let mut d = od();
+        let mut s = SdoServer::default();
+        let mut out = [0u8; 128];
+        let mut serve = |request: &[u8]| {
+            out.fill(0xAA);
+            let r = s.serve(&mut d, request, AlState::PreOp, &mut out);
+            let detail = mailbox_error_detail(&out);
+            if detail.is_some() {
+                assert_eq!(r, MailboxReply::Response(10), "header and 4 bytes");
+            }
+            (detail, out[8])
+        };
+        // SDO information (CoE service 8), as SOEM's ecx_readODlist sends it.
+        let mut info = sdo(0x01, 0, 0, &[]);
+        info[0] = 8;
+        info[6..8].copy_from_slice(&(8u16 << 12).to_le_bytes());
+        assert_eq!(serve(&info).0, Some(mailbox_error::SERVICE_NOT_SUPPORTED));
+        // FoE (mailbox type 4).
+        let mut foe = sdo(0x40, 0x1000, 0, &[]);
+        foe[5] = 0x04;
+        assert_eq!(serve(&foe).0, Some(mailbox_error::UNSUPPORTED_PROTOCOL));
+        // An SDO request with 2 of its 8 bytes.
+        let mut short = sdo(0x40, 0x1000, 0, &[]);
+        short[0] = 4;
+        assert_eq!(serve(&short).0, Some(mailbox_error::SIZE_TOO_SHORT));
+        // A length beyond the mailbox.
+        let mut long = sdo(0x40, 0x1000, 0, &[]);
+        long[0..2].copy_from_slice(&200u16.to_le_bytes());
+        assert_eq!(serve(&long).0, Some(mailbox_error::INVALID_SIZE));
+        // And an ordinary upload still works afterwards.
+        assert_eq!(
+            serve(&sdo(0x40, 0x1000, 0, &[])),
+            (None, 0x43),
+            "expedited upload of 4 bytes"
+        );
     }
 
     #[test]

@@ -21,7 +21,8 @@
 //! product_code = 0x00000402
 //! revision = 1
 //! serial_base = 1                  # limb k's serial number is serial_base + k - 1
-//! name = "PM limb drive"           # limb k's device name is "<name> <k>"
+//! name = "PM limb drive"           # the device name (SII string 1, 0x1008) of all four;
+//!                                  # limb k has station alias k and serial serial_base + k - 1
 //!
 //! [timing]
 //! cycle_us = 1000                  # the ring's cycle while no SYNC0 is active
@@ -43,7 +44,9 @@ pub struct Identity {
     pub revision: u32,
     /// Serial number of limb 1; limb k has `serial_base + k − 1`.
     pub serial_base: u32,
-    /// Device name; limb k's is `"<name> <k>"` (SII string 1, 0x1008).
+    /// Device name of the four (SII string 1, 0x1008): a type name, as
+    /// masters such as SOEM copy it between SubDevices of one identity.
+    /// Limb k is told by its station alias k and its serial number.
     pub name: String,
 }
 
@@ -161,8 +164,7 @@ impl RingConfig {
         self.drive.validate()?;
         let bad = |key: &str, why: &str| Err(ConfigError::Invalid(format!("{key}: {why}")));
         let name = &self.identity.name;
-        // The SII string, with " 4" appended, must fit a length byte, and
-        // 0x1008 one mailbox.
+        // The SII string must fit a length byte, and 0x1008 one mailbox.
         if name.is_empty() || name.len() > 60 || !name.is_ascii() {
             return bad("identity.name", "must be 1–60 ASCII characters");
         }

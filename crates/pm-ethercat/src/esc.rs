@@ -164,6 +164,8 @@ pub struct Identity<'a> {
     pub serial: u32,
     /// Device name.
     pub name: &'a str,
+    /// Station alias (SII word 4, register 0x0012): the limb number.
+    pub alias: u16,
     /// Rated torque (mN·m).
     pub rated_torque_mnm: u32,
     /// Max torque (‰).
@@ -217,6 +219,7 @@ impl SubDevice {
             revision: id.revision,
             serial: id.serial,
             name: id.name,
+            alias: id.alias,
         });
         let od = Dictionary::new(&DictionaryIdentity {
             vendor_id: id.vendor_id,
@@ -783,7 +786,8 @@ mod tests {
                 product_code: 0x402,
                 revision: 1,
                 serial: 1,
-                name: "PM limb drive 1",
+                name: "PM limb drive",
+                alias: 1,
                 rated_torque_mnm: 1270,
                 max_torque_permille: 3000,
             },
@@ -922,6 +926,7 @@ mod tests {
                 revision: 3,
                 serial: 4,
                 name: "x",
+                alias: 2,
                 rated_torque_mnm: 1,
                 max_torque_permille: 1,
             },

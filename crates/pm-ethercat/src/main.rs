@@ -70,6 +70,10 @@ struct RingArgs {
     /// SCHED_FIFO priority (1–99) of the ring's thread; a refusal is a warning.
     #[arg(long)]
     fifo_priority: Option<i32>,
+    /// Pin the ring's thread to this CPU (an isolated one on a controller
+    /// PC); a refusal is a warning.
+    #[arg(long)]
+    cpu: Option<usize>,
     /// Lock the ring's memory (mlockall); a refusal is a warning.
     #[arg(long)]
     lock_memory: bool,
@@ -131,7 +135,7 @@ fn ring(args: &RingArgs) -> ExitCode {
     }
     for warning in apply(&RealtimeRequest {
         lock_memory: args.lock_memory,
-        cpu: None,
+        cpu: args.cpu,
         fifo_priority: args.fifo_priority,
     }) {
         eprintln!("pm-ethercat ring: warning: {warning}");

@@ -105,18 +105,15 @@ impl Ring {
         let hold = static_forces(&plant_config.params, start)?;
         let plant = Plant::new(plant_config, start, &hold)?;
         let id = &config.identity;
-        let mut names = [[0u8; 72]; LIMBS];
         let devices = core::array::from_fn(|i| {
-            let name = format!("{} {}", id.name, i + 1);
-            let n = name.len().min(names[i].len());
-            names[i][..n].copy_from_slice(&name.as_bytes()[..n]);
             SubDevice::new(
                 &Identity {
                     vendor_id: id.vendor_id,
                     product_code: id.product_code,
                     revision: id.revision,
                     serial: id.serial_base.wrapping_add(i as u32),
-                    name: &name,
+                    name: &id.name,
+                    alias: i as u16 + 1,
                     rated_torque_mnm: config.drive.rated_torque_mnm(),
                     max_torque_permille: config.drive.max_torque_permille,
                 },

@@ -52,7 +52,7 @@ pub const COE_DETAILS: u8 = 0x0D;
 
 /// The strings of the Strings category, by index (1-based on the wire).
 const STRINGS: [&str; 14] = [
-    "",          // 1: the device name, per limb (order index: what masters show)
+    "",          // 1: the device name, the same for the four (order index: what masters show)
     "PM drives", // 2: group
     "PM CiA 402 servo drive, cyclic synchronous torque (emulated)", // 3: long name
     "Outputs",   // 4
@@ -97,6 +97,8 @@ pub struct SiiIdentity<'a> {
     pub serial: u32,
     /// Device name (string 1).
     pub name: &'a str,
+    /// Configured station alias (word 4).
+    pub alias: u16,
 }
 
 /// An SII image.
@@ -202,7 +204,7 @@ impl Sii {
         w.word(0); // PDI configuration
         w.word(SYNC_IMPULSE);
         w.word(0); // extended PDI configuration
-        w.word(0); // station alias
+        w.word(identity.alias);
         w.word(0);
         w.word(0);
         let crc = crc8(&w.image[..14]);
@@ -350,7 +352,8 @@ mod tests {
             product_code: 0x402,
             revision: 1,
             serial: 3,
-            name: "PM limb drive 3",
+            name: "PM limb drive",
+            alias: 3,
         })
     }
 
@@ -398,7 +401,8 @@ mod tests {
             .collect();
         assert_eq!(bytes[0] as usize, STRINGS.len());
         let n = bytes[1] as usize;
-        assert_eq!(&bytes[2..2 + n], b"PM limb drive 3");
+        assert_eq!(&bytes[2..2 + n], b"PM limb drive");
+        assert_eq!(sii.word(4), 3, "station alias");
         assert_eq!(sii.word(10_000), 0xFFFF);
     }
 
@@ -419,7 +423,7 @@ mod tests {
         regs.set_u16(registers::EEPROM_DATA, 0x1234);
         regs.set_u16(registers::EEPROM_CONTROL, 0x0200);
         sii.command(&mut regs);
-        assert_eq!(sii.word(4), 0);
+        assert_eq!(sii.word(4), 3, "unchanged without write enable");
         regs.set_u16(registers::EEPROM_CONTROL, 0x0201);
         sii.command(&mut regs);
         assert_eq!(sii.word(4), 0x1234);

@@ -73,7 +73,12 @@ fn ethercrab_reaches_op_with_dc_and_exchanges_5000_cycles() {
             assert_eq!(id.vendor_id, defaults.identity.vendor_id);
             assert_eq!(id.product_id, defaults.identity.product_code);
             assert_eq!(id.serial, defaults.identity.serial_base + i as u32);
-            assert_eq!(sd.name(), format!("{} {}", defaults.identity.name, i + 1));
+            assert_eq!(sd.name(), defaults.identity.name);
+            assert_eq!(
+                sd.alias_address(),
+                i as u16 + 1,
+                "limb number as station alias"
+            );
             sd.set_dc_sync(DcSync::Sync0);
         }
         // SDO reads (expedited) of dictionary values, in PRE-OP.

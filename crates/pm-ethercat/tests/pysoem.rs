@@ -67,8 +67,9 @@ fn pysoem_finds_four_drives_reaches_op_and_exchanges_1000_cycles() {
         .iter()
         .enumerate()
     {
-        let want_name = format!("{} {}", id.name, i + 1);
-        assert_eq!(s["name"], want_name.as_str(), "{s}");
+        let want_name = id.name.as_str();
+        assert_eq!(s["name"], want_name, "{s}");
+        assert_eq!(s["alias"], i + 1, "SII word 4: the limb number");
         assert_eq!(s["vendor_id"], id.vendor_id, "{s}");
         assert_eq!(s["product_code"], id.product_code, "{s}");
         assert_eq!(s["revision"], id.revision, "{s}");
@@ -77,7 +78,7 @@ fn pysoem_finds_four_drives_reaches_op_and_exchanges_1000_cycles() {
         assert_eq!(sdo["product_code"], id.product_code);
         assert_eq!(sdo["serial"], id.serial_base + i as u32);
         assert_eq!(sdo["device_type"], 0x0002_0192);
-        assert_eq!(sdo["device_name"], want_name.as_str());
+        assert_eq!(sdo["device_name"], want_name);
         assert_eq!(sdo["rated_torque_mnm"], defaults.drive.rated_torque_mnm());
         // 0x1600: controlword, target torque, modes of operation.
         assert_eq!(

@@ -33,6 +33,7 @@ def main():
             "product_code": s.id,
             "revision": s.rev,
             "state": s.state,
+            "alias": int.from_bytes(s.eeprom_read(4)[:2], "little"),
             "sdo": {
                 "vendor_id": u32(s.sdo_read(0x1018, 1)),
                 "product_code": u32(s.sdo_read(0x1018, 2)),
@@ -51,7 +52,8 @@ def main():
             entry["abort"] = e.abort_code
         out["slaves"].append(entry)
     out["io_map_bytes"] = master.config_map()
-    out["dc"] = master.config_dc()
+    # SOEM returns its C boolean (an int): 1 if a SubDevice has DC.
+    out["dc"] = bool(master.config_dc())
     for s in master.slaves:
         s.dc_sync(True, CYCLE_NS)
     out["safe_op"] = master.state_check(pysoem.SAFEOP_STATE, 5_000_000)
