@@ -12,6 +12,21 @@
 /// Nanoseconds per second.
 pub const NANOS_PER_SEC: u64 = 1_000_000_000;
 
+/// A time of `seconds` in whole periods at `rate_hz` (a drive's command
+/// timeout, the saturation watchdog's time): the periods that fit in it,
+/// at least one (a timeout shorter than a period acts at the first tick).
+#[must_use]
+pub fn whole_periods(seconds: f64, rate_hz: u32) -> u32 {
+    let periods = (seconds * f64::from(rate_hz.max(1)) + 1e-9).floor();
+    if periods.is_nan() || periods < 1.0 {
+        1
+    } else if periods >= f64::from(u32::MAX) {
+        u32::MAX
+    } else {
+        periods as u32
+    }
+}
+
 /// `CLOCK_MONOTONIC` now (ns).
 #[must_use]
 pub fn monotonic_ns() -> u64 {
@@ -88,6 +103,23 @@ pub fn wait_readable(fd: i32, deadline_ns: u64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_timeout_in_time_is_the_same_time_at_every_rate() {
+        // 50 ms: 10 periods at 200 Hz, 50 at 1 kHz, 500 at 10 kHz, 1000 at
+        // 20 kHz; each is 50 ms of drive time.
+        for (rate, periods) in [(200, 10), (1000, 50), (10_000, 500), (20_000, 1000)] {
+            assert_eq!(whole_periods(0.05, rate), periods, "{rate} Hz");
+            let t = f64::from(periods) / f64::from(rate);
+            assert!((t - 0.05).abs() < 1e-12);
+        }
+        // Whole periods that fit, at least one; bad values give one.
+        assert_eq!(whole_periods(0.0149, 200), 2);
+        assert_eq!(whole_periods(1e-6, 1000), 1);
+        assert_eq!(whole_periods(f64::NAN, 1000), 1);
+        assert_eq!(whole_periods(-1.0, 1000), 1);
+        assert_eq!(whole_periods(1e12, 20_000), u32::MAX);
+    }
 
     #[test]
     fn sleeping_to_the_past_returns_and_time_advances() {

@@ -277,7 +277,7 @@ pub struct Drives {
     pub handshake_timeout_s: Real,
     /// Time without a command after which the emulator brakes (s), in
     /// whole periods at its rate, at least one
-    /// ([`crate::emulator::timeout_periods`]). Set in time, not periods, so
+    /// ([`crate::clock::whole_periods`]). Set in time, not periods, so
     /// that a stale command acts for the same time at every rate
     /// (docs/robustness.md, "Following-error limit, saturation watchdog,
     /// command timeout in time").

@@ -82,7 +82,7 @@ fn supervision_limits(config: &Config, model: pm_core::dynamics::Model) -> Limit
         following_error_m: w.following_error_m,
         following_error_tool_m: w.following_error_tool_m,
         saturation_periods: if w.saturation_s > 0.0 {
-            u64::from(crate::emulator::timeout_periods(
+            u64::from(crate::clock::whole_periods(
                 w.saturation_s,
                 config.run.rate_hz,
             ))
@@ -745,34 +745,31 @@ impl<'a> Daemon<'a> {
             Ok(c) => {
                 self.last_task = c.status.task;
                 let off = (c.status.task - reference.position).amax();
-                if k == 0 && !(off <= self.config.watchdog.start_tolerance) {
-                    self.machine.stop(StopReason::StartPose);
-                    let command = self.stopped_command(f.sequence);
-                    self.finish_cycle(
-                        t,
-                        Some(f),
-                        None,
-                        command,
-                        Some(c.status),
-                        wake_ns,
-                        Some(reference),
+                // The start-pose check first; then the supervision
+                // (following error, saturation). Either stop sends the
+                // safe command in this very cycle.
+                let start_off = k == 0 && !(off <= self.config.watchdog.start_tolerance);
+                let trip = if start_off {
+                    None
+                } else {
+                    let cycle = Cycle::new(
+                        f.sequence,
+                        JointVector::from(f.length),
+                        reference,
+                        &c.status,
                     );
-                    return;
-                }
-                let cycle = Cycle::new(
-                    f.sequence,
-                    JointVector::from(f.length),
-                    reference,
-                    &c.status,
-                );
-                let force_limit = self.controller.config().force_limit;
-                if let Some(trip) =
+                    let force_limit = self.controller.config().force_limit;
                     self.supervisor
                         .check(&self.limits, &self.params, &cycle, &force_limit)
-                {
-                    // The safe command goes out in this very cycle.
-                    self.trip = Some(trip);
-                    self.machine.stop(trip.reason());
+                };
+                let stop = if start_off {
+                    Some(StopReason::StartPose)
+                } else {
+                    trip.map(Trip::reason)
+                };
+                if let Some(reason) = stop {
+                    self.trip = trip;
+                    self.machine.stop(reason);
                     let command = self.stopped_command(f.sequence);
                     self.finish_cycle(
                         t,

@@ -45,7 +45,7 @@
 //! checks and watchdogs can be exercised over real services. The first
 //! frame of each fault prints `emulator: event=fault kind=… seq=…`.
 
-use crate::clock::{monotonic_ns, sleep_until};
+use crate::clock::{monotonic_ns, sleep_until, whole_periods};
 use crate::frames::{
     DriveCommand, DriveFeedback, PoseFeedback, STATUS_BRAKED, STATUS_ENABLED, STATUS_FAULT,
     STATUS_LIMITED, WIRE_VERSION, check_sequence,
@@ -59,21 +59,6 @@ use pm_sim::console::Console;
 use pm_sim::plant::{Plant, PlantConfig};
 use pm_sim::scenario::static_forces;
 use pm_sim::scenario::{Preset, plant_preset};
-
-/// A drive-side timeout of `seconds` in whole periods at `rate_hz`: the
-/// periods that fit in it, at least one (a timeout shorter than a period
-/// brakes at the first tick without a command).
-#[must_use]
-pub fn timeout_periods(seconds: Real, rate_hz: u32) -> u32 {
-    let periods = (seconds * Real::from(rate_hz.max(1)) + 1e-9).floor();
-    if periods.is_nan() || periods < 1.0 {
-        1
-    } else if periods >= Real::from(u32::MAX) {
-        u32::MAX
-    } else {
-        periods as u32
-    }
-}
 
 /// How a feedback frame is corrupted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Deserialize)]
@@ -286,7 +271,7 @@ pub struct EmulatorConfig {
     /// Sensor-noise seed.
     pub seed: u64,
     /// Time without a command after which the drives brake (s), counted
-    /// in whole ticks ([`timeout_periods`]).
+    /// in whole ticks ([`whole_periods`]).
     pub command_timeout_s: Real,
     /// Exit when this process is no longer our parent (the daemon that
     /// started us died).
@@ -724,7 +709,7 @@ pub fn run_emulator(
     };
     let period_ns = crate::clock::NANOS_PER_SEC / u64::from(config.rate_hz.max(1));
     let ts = 1.0 / Real::from(config.rate_hz.max(1));
-    let timeout = u64::from(timeout_periods(config.command_timeout_s, config.rate_hz));
+    let timeout = u64::from(whole_periods(config.command_timeout_s, config.rate_hz));
     let end = monotonic_ns().saturating_add((config.max_duration_s * 1e9) as u64);
     pm_sim::say_to!(
         drives.console,
@@ -798,23 +783,6 @@ pub fn run_emulator(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_timeout_in_time_is_the_same_time_at_every_rate() {
-        // 50 ms: 10 periods at 200 Hz, 50 at 1 kHz, 500 at 10 kHz, 1000 at
-        // 20 kHz; each is 50 ms of drive time.
-        for (rate, periods) in [(200, 10), (1000, 50), (10_000, 500), (20_000, 1000)] {
-            assert_eq!(timeout_periods(0.05, rate), periods, "{rate} Hz");
-            let t = f64::from(periods) / f64::from(rate);
-            assert!((t - 0.05).abs() < 1e-12);
-        }
-        // Whole periods that fit, at least one; bad values give one.
-        assert_eq!(timeout_periods(0.0149, 200), 2);
-        assert_eq!(timeout_periods(1e-6, 1000), 1);
-        assert_eq!(timeout_periods(f64::NAN, 1000), 1);
-        assert_eq!(timeout_periods(-1.0, 1000), 1);
-        assert_eq!(timeout_periods(1e12, 20_000), u32::MAX);
-    }
 
     #[test]
     fn a_runaway_fault_pushes_only_its_limb_in_its_window_after_the_release() {

@@ -25,6 +25,18 @@ fn cl(text: &str) -> Result<pm_sim::path::Program, String> {
     parse_program("prog.cl", text, Format::Cldata).map_err(|e| e.to_string())
 }
 
+/// Each `(text, format, message)`: the program `text` is refused with
+/// exactly `message`.
+fn assert_refusals(cases: &[(&str, Format, &str)]) {
+    for &(text, format, message) in cases {
+        let got = match format {
+            Format::Csv => csv(text),
+            Format::Cldata => cl(text),
+        };
+        assert_eq!(got.err().as_deref(), Some(message), "{text:?}");
+    }
+}
+
 #[test]
 fn csv_points_are_read_in_si_units_and_a_blank_feed_keeps_the_last() {
     let p = csv("x,y,z,i,j,k,feed\n1,2,3,0,0,2,600\n\n# a comment\n4,5,6,0,3,4,\n7,8,9,1,0,0\n")
@@ -157,13 +169,7 @@ fn every_refusal_names_the_file_the_line_and_the_reason() {
             "prog.cl:3: UNITS after the first move",
         ),
     ];
-    for (text, format, message) in cases {
-        let got = match format {
-            Format::Csv => csv(text),
-            Format::Cldata => cl(text),
-        };
-        assert_eq!(got.err().as_deref(), Some(message), "{text:?}");
-    }
+    assert_refusals(&cases);
     assert_eq!(
         cl("FEDRAT/100\nGOTO/1,2,$\n").err().as_deref(),
         Some("prog.cl:2: continuation at the end of the file")
@@ -312,13 +318,7 @@ fn more_refusals_of_the_readers_with_their_exact_messages() {
             "prog.cl:7: unsupported statement `STOP`",
         ),
     ];
-    for (text, format, message) in cases {
-        let got = match format {
-            Format::Csv => csv(text),
-            Format::Cldata => cl(text),
-        };
-        assert_eq!(got.err().as_deref(), Some(message), "{text:?}");
-    }
+    assert_refusals(&cases);
     // A file that cannot be read names itself, at line 0.
     let missing = std::path::Path::new("/nonexistent/prog.cl");
     assert_eq!(

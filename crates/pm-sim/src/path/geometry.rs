@@ -186,11 +186,7 @@ impl SmoothPath {
         settings: &GeometrySettings,
         grid: usize,
     ) -> Result<Self, ReadError> {
-        let bad = |why: &str| ReadError {
-            file: program.file.clone(),
-            line: 0,
-            reason: Reason::Malformed(why.to_owned()),
-        };
+        let bad = |why: &str| ReadError::setting(&program.file, why);
         if !(settings.tolerance.is_finite() && settings.tolerance > 0.0) {
             return Err(bad("the smoothing tolerance must be finite and > 0"));
         }

@@ -265,11 +265,7 @@ pub fn plan_motion(
     params: &Params,
     settings: &JerkSettings,
 ) -> Result<Motion, ReadError> {
-    let bad = |why: &str| ReadError {
-        file: path.file().to_owned(),
-        line: 0,
-        reason: Reason::Malformed(why.to_owned()),
-    };
+    let bad = |why: &str| ReadError::setting(path.file(), why);
     if !(settings.tip_jerk.is_finite() && settings.tip_jerk > 0.0) {
         return Err(bad("the tip jerk limit must be finite and > 0"));
     }

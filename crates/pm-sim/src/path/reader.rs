@@ -131,6 +131,12 @@ impl ReadError {
             reason,
         }
     }
+
+    /// A planner setting out of range for the program `file` (line 0: no
+    /// line of the file is at fault).
+    pub(crate) fn setting(file: &str, why: &str) -> Self {
+        Self::new(file, 0, Reason::Malformed(why.to_owned()))
+    }
 }
 
 /// Which format a file is in.

@@ -234,11 +234,7 @@ impl Problem {
         limits: &Limits,
         grid: usize,
     ) -> Result<Self, ReadError> {
-        let bad = |why: &str| ReadError {
-            file: path.file().to_owned(),
-            line: 0,
-            reason: Reason::Malformed(why.to_owned()),
-        };
+        let bad = |why: &str| ReadError::setting(path.file(), why);
         if !(limits.joint_speed.is_finite() && limits.joint_speed > 0.0) {
             return Err(bad("the joint speed limit must be finite and > 0"));
         }
