@@ -25,7 +25,7 @@ Conventions
 * Failures reported by pm-core raise ``PmechError`` (a ``ValueError``) or a
   subclass (``ParamsError``, ``KinematicsError``, ``DynamicsError``,
   ``DistributionError``, ``SimulationError``, ``ControlError``,
-  ``ControllerFault``, ``PlantError``) with the Rust message; a
+  ``ControllerFault``, ``PlantError``, ``PathError``) with the Rust message; a
   vectorised call stops at the first failing row and sets the exception's
   ``row``. Vectorised calls release the GIL.
 
@@ -71,6 +71,7 @@ from pmech._native import (
     ParameterRejected,
     Params,
     ParamsError,
+    PathError,
     Plant,
     PlantBatch,
     PlantError,
@@ -108,6 +109,7 @@ from pmech._native import (
     minimum_norm,
     null_space,
     paper_trajectory,
+    plan_path,
     platform_jacobian,
     platform_jacobian_rate,
     pose,
@@ -161,6 +163,7 @@ __all__ = [
     "ParameterRejected",
     "Params",
     "ParamsError",
+    "PathError",
     "Plant",
     "PlantBatch",
     "PlantError",
@@ -203,6 +206,7 @@ __all__ = [
     "minimum_norm",
     "null_space",
     "paper_trajectory",
+    "plan_path",
     "platform_jacobian",
     "platform_jacobian_rate",
     "plot_sweep_map",

@@ -98,6 +98,8 @@ __all__ = [
     "Plant",
     "PlantBatch",
     "PlantError",
+    "PathError",
+    "plan_path",
 ]
 
 __version__: Final[str]
@@ -1012,4 +1014,27 @@ def calibrate_geometry(
     sigma_length: float | None = None,
     sigma_height: float | None = None,
     sigma_angle: float | None = None,
+) -> dict[str, Any]: ...
+
+# ---------------------------------------------------------------- tool paths (pm_sim::path)
+
+class PathError(PmechError):
+    """A program refused before any motion (pm_sim::path::ReadError): FILE:LINE: reason."""
+
+    file: str
+    line: int
+    reason: str
+
+def plan_path(
+    file: str | os.PathLike[str],
+    *,
+    params: str | os.PathLike[str] | None = None,
+    tolerance: float = 5e-6,
+    tip_jerk: float = 50.0,
+    tip_acceleration: float = 3.0,
+    joint_speed: float = 0.5,
+    force_bound: float = 1800.0,
+    rapid_feed: float = 0.2,
+    grid: int | None = None,
+    sample_time: float = 1e-3,
 ) -> dict[str, Any]: ...

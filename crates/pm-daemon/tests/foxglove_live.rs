@@ -53,7 +53,8 @@ fn the_channels_are_the_recordings_topics() {
         [
             Topic::ReferenceRejections,
             Topic::Parameters,
-            Topic::Contour
+            Topic::Contour,
+            Topic::Path
         ]
     );
 }

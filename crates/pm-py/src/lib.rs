@@ -15,7 +15,8 @@
 //!   `forward_kinematics`, `dynamics`, `distribution`, `control`: the bindings of the
 //!   pm-core modules of the same names, each with a `register` function
 //!   that `native` calls; `simulation`: pm-sim's paper scenario; `plant`:
-//!   pm-sim's plant as a stepped object (`Plant`, `PlantBatch`). A new
+//!   pm-sim's plant as a stepped object (`Plant`, `PlantBatch`); `path`:
+//!   pm-sim's CAM tool-path planner (`plan_path`). A new
 //!   module gets a file of the same name and one line here.
 //!
 //! ## Conventions
@@ -36,6 +37,7 @@ mod inverse_kinematics;
 mod jacobian;
 mod live;
 mod params;
+mod path;
 mod plant;
 mod pose;
 mod simulation;
@@ -65,5 +67,6 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     live::register(m)?;
     identification::register(m)?;
     calibration::register(m)?;
+    path::register(m)?;
     Ok(())
 }

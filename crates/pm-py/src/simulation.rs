@@ -446,7 +446,7 @@ fn simulate_paper(
 
 /// A params file that cannot be used: `OSError` if it cannot be read,
 /// else `ParamsError` (pm-sim's message names the file and the key).
-fn params_file_err(e: &ParamsFileError) -> PyErr {
+pub(crate) fn params_file_err(e: &ParamsFileError) -> PyErr {
     match e {
         ParamsFileError::Io { .. } => PyOSError::new_err(e.to_string()),
         _ => ParamsError::new_err(e.to_string()),

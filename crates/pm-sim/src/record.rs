@@ -16,8 +16,8 @@
 use crate::metrics::{ContourPoint, Metrics};
 use crate::recording::{
     ContourSample, ControllerSample, EstimatesSample, FileSummary, ForceSample, FrameTransform,
-    JointSample, Recorder, RecorderOptions, RecordingError, SceneUpdate, TaskSample, TcpSample,
-    Time, Topic,
+    JointSample, PathSample, Recorder, RecorderOptions, RecordingError, SceneUpdate, TaskSample,
+    TcpSample, Time, Topic,
 };
 use crate::scenario::{Sample, Scenario};
 use pm_core::Params;
@@ -135,6 +135,18 @@ impl RunRecorder {
         }
         let ns = Time::from_secs_f64(p.t).as_nanos();
         if let Err(e) = self.recorder.write(ns, &ContourSample::from(p)) {
+            self.error = Some(e);
+        }
+    }
+
+    /// Records a CAM program's run point on `/path` (errors as
+    /// [`Self::record`]).
+    pub fn record_path(&mut self, p: &crate::path::run::PathPoint) {
+        if self.error.is_some() {
+            return;
+        }
+        let ns = Time::from_secs_f64(p.t).as_nanos();
+        if let Err(e) = self.recorder.write(ns, &PathSample::from(p)) {
             self.error = Some(e);
         }
     }

@@ -1104,3 +1104,55 @@ fn the_cam_examples_run_on_the_realistic_plant_within_10_um_of_contour() {
         }
     }
 }
+
+#[test]
+fn the_recording_has_the_axes_on_the_runs_time_base_and_they_close_the_tip() {
+    // `pm-sim path --out --csv` on the flank wall: `/path` has a message
+    // per sample, on the time base of `/tcp`, equal to the CSV's columns;
+    // and the split closes (SPEC §8): the head's reference tip (`/tcp`,
+    // from the reference pose X_d) plus the X/Y axes (`/path`) is the
+    // programmed path's tip (the CSV's `tip_d`, from the smoothed path),
+    // two computations that meet only in the split.
+    let exe = env!("CARGO_BIN_EXE_pm-sim");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (mcap, csv) = (dir.path().join("run.mcap"), dir.path().join("run.csv"));
+    let out = std::process::Command::new(exe)
+        .arg("path")
+        .arg(root.join("examples/paths/flank_wall.cl"))
+        .arg("--out")
+        .arg(&mcap)
+        .arg("--csv")
+        .arg(&csv)
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rec = pm_sim::recording::Recording::read(&mcap).expect("the recording reads");
+    let text = std::fs::read_to_string(&csv).expect("csv");
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().expect("a number")).collect())
+        .collect();
+    assert!(rows.len() > 5000, "{} samples", rows.len());
+    assert_eq!(rec.path.len(), rows.len());
+    assert_eq!(rec.tcp.len(), rows.len());
+    let mut worst: f64 = 0.0;
+    for ((p, tcp), row) in rec.path.iter().zip(&rec.tcp).zip(&rows) {
+        assert_eq!(p.t, tcp.t);
+        assert_eq!(
+            [p.t, p.s, p.feed, p.axis_x, p.axis_y, p.tracking, p.contour],
+            [row[0], row[1], row[2], row[3], row[4], row[11], row[12]]
+        );
+        let closed = [tcp.x_d + p.axis_x, tcp.y_d + p.axis_y, tcp.z_d];
+        for (c, d) in closed.iter().zip(&row[8..11]) {
+            worst = worst.max((c - d).abs());
+        }
+    }
+    eprintln!("head tip + axes against the path's tip: within {worst:.1e} m");
+    assert!(worst < 1e-9, "{worst:e}");
+}

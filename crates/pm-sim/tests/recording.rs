@@ -310,6 +310,8 @@ fn read_with_python(
             counts(Topic::Estimates, written.estimates.len()),
         ),
         topic_expectation(&written.scene, counts(Topic::Scene, written.scene.len())),
+        // `pm-sim path`'s topic: registered, empty in this run.
+        topic_expectation::<pm_sim::recording::PathSample>(&[], 0),
     ]
     .into_iter()
     .collect();

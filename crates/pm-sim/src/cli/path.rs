@@ -178,9 +178,10 @@ pub fn path(args: &PathArgs) -> Result<(), String> {
         ),
         None => None,
     };
-    let run = run_plan(&scenario, &plan, |s, _| {
+    let run = run_plan(&scenario, &plan, |s, p| {
         if let Some(r) = recorder.as_mut() {
             r.record(s);
+            r.record_path(p);
         }
     })
     .map_err(|e| e.to_string())?;

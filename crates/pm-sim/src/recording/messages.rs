@@ -16,6 +16,7 @@
 //! Foxglove shows `null` as a gap in a plot.
 
 use crate::metrics::ContourPoint;
+use crate::path::run::PathPoint;
 use crate::scenario::ControllerKind;
 use pm_core::control::hybrid::Status;
 use pm_core::regressor::{STRUCTURED_FRICTION_OFFSET, StructuredVector};
@@ -52,6 +53,7 @@ pub const SCENE_PERIOD_NS: u64 = 20_000_000;
 /// | `/contour` | `pm.Contour` | [`ContourSample`] |
 /// | `/estimates` | `pm.Estimates` | [`EstimatesSample`] |
 /// | `/scene` | `foxglove.SceneUpdate` | [`SceneUpdate`] |
+/// | `/path` | `pm.Path` | [`PathSample`] |
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {
     /// Task-space pose, reference and error.
@@ -79,11 +81,14 @@ pub enum Topic {
     /// The mechanism drawn for Foxglove's 3D panel (issue 24), every
     /// [`SCENE_PERIOD_NS`].
     Scene,
+    /// A CAM program's run (`pm-sim path`): path position, feed, the
+    /// machine's X/Y axes, the tip's errors (SPEC §8).
+    Path,
 }
 
 impl Topic {
     /// Number of topics.
-    pub const COUNT: usize = 12;
+    pub const COUNT: usize = 13;
     /// Every topic, in channel-registration order.
     pub const ALL: [Self; Self::COUNT] = [
         Self::Task,
@@ -98,6 +103,7 @@ impl Topic {
         Self::Contour,
         Self::Estimates,
         Self::Scene,
+        Self::Path,
     ];
 
     /// The MCAP channel topic, e.g. `"/task"`.
@@ -116,6 +122,7 @@ impl Topic {
             Self::Contour => "/contour",
             Self::Estimates => "/estimates",
             Self::Scene => "/scene",
+            Self::Path => "/path",
         }
     }
 
@@ -137,6 +144,7 @@ impl Topic {
             Self::Contour => "pm.Contour",
             Self::Estimates => "pm.Estimates",
             Self::Scene => "foxglove.SceneUpdate",
+            Self::Path => "pm.Path",
         }
     }
 
@@ -162,6 +170,7 @@ impl Topic {
             Self::Contour => json_schema::<ContourSample>(),
             Self::Estimates => json_schema::<EstimatesSample>(),
             Self::Scene => json_schema::<SceneUpdate>(),
+            Self::Path => json_schema::<PathSample>(),
         }
     }
 
@@ -874,6 +883,47 @@ impl From<&ContourPoint> for ContourSample {
 
 impl Message for ContourSample {
     const TOPIC: Topic = Topic::Contour;
+}
+
+json_struct! {
+    /// `/path` (`pm.Path`): a CAM program's run (`pm-sim path`, SPEC §8)
+    /// on the run's time base.
+    pub struct PathSample {
+        /// Time since the start of the run (s).
+        pub t: f64,
+        /// The reference's path position `s_d` (m).
+        pub s: f64,
+        /// The reference's tip speed (m/s).
+        pub feed: f64,
+        /// The machine's X axis, the part frame's offset from the head's
+        /// frame along x_B (m; an ideal kinematic axis).
+        pub axis_x: f64,
+        /// The machine's Y axis, along y_B (m).
+        pub axis_y: f64,
+        /// Tip tracking error `|t(X) − t(X_d)|` (m).
+        pub tracking: f64,
+        /// Contour deviation: the tip's distance to the planned tip path
+        /// near `s_d` (m).
+        pub contour: f64,
+    }
+}
+
+impl From<&PathPoint> for PathSample {
+    fn from(p: &PathPoint) -> Self {
+        Self {
+            t: p.t,
+            s: p.s,
+            feed: p.feed,
+            axis_x: p.axes[0],
+            axis_y: p.axes[1],
+            tracking: p.tracking,
+            contour: p.contour,
+        }
+    }
+}
+
+impl Message for PathSample {
+    const TOPIC: Topic = Topic::Path;
 }
 
 json_struct! {

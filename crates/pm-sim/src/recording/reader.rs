@@ -11,7 +11,8 @@ use serde::de::DeserializeOwned;
 use super::error::RecordingError;
 use super::messages::{
     ContourSample, ControllerSample, EstimatesSample, ForceSample, FrameTransform, JointSample,
-    LoopSample, ParameterSample, ReferenceRejectionSample, TaskSample, TcpSample, Topic,
+    LoopSample, ParameterSample, PathSample, ReferenceRejectionSample, TaskSample, TcpSample,
+    Topic,
 };
 use super::protobuf::{self, Codec};
 use super::recorder::Encoding;
@@ -54,6 +55,8 @@ pub struct Recording {
     pub estimates: Vec<EstimatesSample>,
     /// `/scene` messages (decimated, [`Topic::period_ns`]).
     pub scene: Vec<SceneUpdate>,
+    /// `/path` messages (`pm-sim path`).
+    pub path: Vec<PathSample>,
     /// Metadata records, in file order.
     pub metadata: Vec<MetadataRecord>,
     /// Message counts of channels whose topic is not a [`Topic`] (skipped).
@@ -183,6 +186,7 @@ impl Recording {
                 Topic::Contour => d.push(&mut recording.contour)?,
                 Topic::Estimates => d.push(&mut recording.estimates)?,
                 Topic::Scene => d.push(&mut recording.scene)?,
+                Topic::Path => d.push(&mut recording.path)?,
             }
         }
         // Metadata records sit between chunks; read them up to the damage.
@@ -221,6 +225,7 @@ impl Recording {
             Topic::Contour => self.contour.len(),
             Topic::Estimates => self.estimates.len(),
             Topic::Scene => self.scene.len(),
+            Topic::Path => self.path.len(),
         }
     }
 
