@@ -231,6 +231,8 @@ def test_refusals_of_the_reader(tmp_path):
         ("tolerance", 0.0, ["--tolerance-um=0"], "the smoothing tolerance must be finite and > 0"),
         ("rapid_feed", -1.0, ["--rapid-m-min=-60"], "the rapid feed must be finite and > 0"),
         ("sample_time", math.nan, None, "the sample time must be finite and > 0"),
+        ("grid", 2, ["--grid=2"], "the grid must have 3 to 200000 points, got 2"),
+        ("grid", 10_000_000, ["--grid=10000000"], "the grid must have 3 to 200000 points, got 10000000"),
     ],
 )  # fmt: skip
 def test_bad_settings(option, value, cli, why):
@@ -281,8 +283,6 @@ def test_params_file_friction_as_the_cli(tmp_path):
 
 
 def test_bad_arguments(tmp_path):
-    with pytest.raises(ValueError, match="grid must be at most 200000 points, got 10000000"):
-        pmech.plan_path(FLANK_WALL, grid=10_000_000)
     with pytest.raises(OverflowError):
         pmech.plan_path(FLANK_WALL, grid=-1)
     with pytest.raises(TypeError):

@@ -16,7 +16,6 @@ use pm_sim::path::motion::JerkSettings;
 use pm_sim::path::run::machine_limits;
 use pm_sim::path::topp::Limits;
 use pm_sim::path::{Plan, PlanSettings, ReadError, limited_stretches, plan_program, read_program};
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
@@ -33,11 +32,6 @@ pyo3::create_exception!(
      FILE:LINE: reason, as `pm-sim path` prints it. Attributes: file, line (1-based; 0:\n\
      the file as a whole or a setting) and reason (the text after FILE:LINE: )."
 );
-
-/// The largest grid `plan_path` accepts: the upper end of the default
-/// grid (`pm_sim::path::default_grid`); a larger one would only exhaust
-/// the memory.
-const MAX_GRID: usize = 200_000;
 
 /// The `PathError` of a refusal, with its `file`, `line` and `reason`.
 fn path_err(py: Python<'_>, e: &ReadError) -> PyErr {
@@ -98,9 +92,8 @@ fn plan(
 ///         2000 N less the 200 N feedback margin.
 ///     rapid_feed: the machine's rapid feed for RAPID moves (m/s;
 ///         ``--rapid-m-min`` in m/min).
-///     grid: grid points of the parametrisation (at most 200 000; fewer
-///         than 2 plan on 2), or None: one every half of the smoothing's
-///         half-width, 200 to 200 000.
+///     grid: grid points of the parametrisation (3 to 200 000), or None:
+///         one every half of the smoothing's half-width, 200 to 200 000.
 ///     sample_time: the motion's sample period (s): the controller's.
 ///
 ///     The defaults are ``pm-sim path``'s (a test compares them with its
@@ -129,10 +122,10 @@ fn plan(
 /// Raises:
 ///     PathError: the program is refused (its message names the file, the
 ///         line and the reason, exactly as ``pm-sim path`` prints it), or
-///         a setting is out of range (not finite, ≤ 0: line 0).
+///         a setting is out of range (not finite, ≤ 0, a grid outside
+///         3–200 000: line 0).
 ///     OSError: the params file cannot be read.
 ///     ParamsError: the params file is not a valid model.
-///     ValueError: ``grid`` above 200 000.
 #[pyfunction]
 #[pyo3(signature = (
     file, *, params=None, tolerance=5e-6, tip_jerk=50.0, tip_acceleration=3.0, joint_speed=0.5,
@@ -155,11 +148,6 @@ fn plan_path<'py>(
     grid: Option<usize>,
     sample_time: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    if let Some(n) = grid.filter(|&n| n > MAX_GRID) {
-        return Err(PyValueError::new_err(format!(
-            "grid must be at most {MAX_GRID} points, got {n}"
-        )));
-    }
     let params_file = params
         .map(|p| ParamsFile::read(&p).map_err(|e| params_file_err(&e)))
         .transpose()?;

@@ -40,8 +40,9 @@ pub struct PlanSettings {
     pub limits: Limits,
     /// Stage (b)'s limit and the output period.
     pub jerk: JerkSettings,
-    /// Grid points; `None`: one every half of the smoothing's half-width,
-    /// at least 200 and at most 200 000.
+    /// Grid points, [`MIN_GRID`] to [`MAX_GRID`]; `None`: one every half
+    /// of the smoothing's half-width, at least 200 and at most
+    /// [`MAX_GRID`].
     pub grid: Option<usize>,
 }
 
@@ -56,24 +57,39 @@ pub struct Plan {
     pub motion: Motion,
 }
 
+/// The fewest grid points a plan takes: both ends and one between.
+pub const MIN_GRID: usize = 3;
+/// The most grid points a plan takes (a larger grid would only exhaust
+/// the memory: each point holds its constraints' rows).
+pub const MAX_GRID: usize = 200_000;
+
 /// The grid size for `path` (see [`PlanSettings::grid`]).
 #[must_use]
 pub fn default_grid(path: &SmoothPath) -> usize {
     let w = path.deviation().half_width;
-    ((path.length() / (0.5 * w)).ceil() as usize + 1).clamp(200, 200_000)
+    ((path.length() / (0.5 * w)).ceil() as usize + 1).clamp(200, MAX_GRID)
 }
 
 /// Plans `program` for the controller's model `params` (module docs).
 ///
 /// # Errors
 /// [`ReadError`] naming the file, the line and the reason: settings out
-/// of range, a path out of the workspace (less the stroke margin), no
-/// admissible motion.
+/// of range (a grid outside [`MIN_GRID`]–[`MAX_GRID`] among them), a
+/// path out of the workspace (less the stroke margin), no admissible
+/// motion.
 pub fn plan_program(
     program: &Program,
     params: &Params,
     settings: &PlanSettings,
 ) -> Result<Plan, ReadError> {
+    if let Some(n) = settings.grid
+        && !(MIN_GRID..=MAX_GRID).contains(&n)
+    {
+        return Err(ReadError::setting(
+            &program.file,
+            &format!("the grid must have {MIN_GRID} to {MAX_GRID} points, got {n}"),
+        ));
+    }
     let path = SmoothPath::new(program, &settings.geometry, settings.grid.unwrap_or(2000))?;
     let grid = settings.grid.unwrap_or_else(|| default_grid(&path));
     let problem = Problem::new(&path, params, &settings.limits, grid)?;

@@ -546,7 +546,12 @@ impl Motion {
                 ..*last
             };
         }
-        let k = ((t / self.sample_time).floor().max(0.0) as usize).min(self.samples.len() - 1);
+        let mut k = ((t / self.sample_time).floor().max(0.0) as usize).min(self.samples.len() - 1);
+        // `t / h` can round below the time of the sample `t` is at: take
+        // that sample itself, not the one before pushed on by its jerk.
+        if self.samples.get(k + 1).is_some_and(|next| next.t <= t) {
+            k += 1;
+        }
         let p = self.samples[k];
         let tau = t - p.t;
         PathState {
