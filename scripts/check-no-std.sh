@@ -4,13 +4,13 @@
 #    without its `std` feature, no crate enabling one) and the source.
 # 2. Cross-builds pm-core for thumbv7em-none-eabihf (Cortex-M4F/M7) and
 #    thumbv8m.main-none-eabihf (Cortex-M33), adding each target with rustup
-#    first. A target that cannot be installed is reported and skipped (the
-#    graph check of 1 still stands); that alone never fails the check.
+#    first.
 # 3. The firmware of crates/pm-core/embedded: rustfmt and clippy, and
-#    qemu-system-arm installed (apt-get, only if missing; a failure is
-#    reported, not fatal) for the root package's tests/embedded_qemu.rs,
-#    which `cargo test` runs (and which skips, saying why, without QEMU or
-#    the target).
+#    qemu-system-arm installed (apt-get, only if missing) for the root
+#    package's tests/embedded_qemu.rs, which `cargo test` runs.
+# A target or QEMU that cannot be had is reported; outside CI the check goes
+# on without it (embedded_qemu.rs then skips, saying why); with CI=true it
+# fails here, before `cargo test` (README, *Checks and what they need*).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -26,6 +26,15 @@ if grep -rnE '\bextern crate (std|alloc)\b|\buse (std|alloc)::' crates/pm-core/s
 fi
 echo "pm-core: no std, no alloc in its dependency graph or source"
 
+# A tool that cannot be had: fatal under CI=true, reported otherwise.
+unavailable() {
+  if [ "${CI:-}" = true ]; then
+    echo "check-no-std: $1, and CI=true requires it" >&2
+    exit 1
+  fi
+  echo "check-no-std: $1; going on without it (CI=true would fail here)"
+}
+
 installed() {
   [ -n "$(ls "$(rustc --print target-libdir --target "$1" 2>/dev/null)"/libcore-* 2>/dev/null)" ]
 }
@@ -39,8 +48,7 @@ for target in thumbv7em-none-eabihf thumbv8m.main-none-eabihf; do
     echo "pm-core: cross-built for $target"
     if [ "$target" = thumbv7em-none-eabihf ]; then firmware_target=yes; fi
   else
-    echo "pm-core: the $target target could not be installed; not cross-built" \
-      "(the dependency-graph check above stands)"
+    unavailable "the $target target could not be installed (rustup target add $target); pm-core not cross-built for it"
   fi
 done
 
@@ -51,9 +59,6 @@ if [ -n "$firmware_target" ]; then
     cargo clippy --locked --quiet -- -D warnings
   )
   echo "firmware (crates/pm-core/embedded): fmt and clippy clean"
-else
-  echo "firmware (crates/pm-core/embedded): thumbv7em-none-eabihf missing, not linted;" \
-    "tests/embedded_qemu.rs will skip"
 fi
 
 if ! command -v qemu-system-arm > /dev/null; then
@@ -66,7 +71,7 @@ if ! command -v qemu-system-arm > /dev/null; then
     { $as_root apt-get install -y --no-install-recommends qemu-system-arm \
       || { $as_root apt-get update && $as_root apt-get install -y --no-install-recommends qemu-system-arm; }; } \
       > "$log" 2>&1 \
-      || echo "apt-get could not install qemu-system-arm (its output: $log)"
+      || { echo "apt-get could not install qemu-system-arm; its output ($log):"; tail -n 5 "$log"; }
   else
     echo "qemu-system-arm missing and no apt-get as root here: not installed"
   fi
@@ -74,5 +79,5 @@ fi
 if command -v qemu-system-arm > /dev/null; then
   echo "qemu-system-arm: $(qemu-system-arm --version | head -n 1)"
 else
-  echo "qemu-system-arm is missing: tests/embedded_qemu.rs will skip"
+  unavailable "qemu-system-arm is missing (tests/embedded_qemu.rs would not run the firmware)"
 fi

@@ -15,8 +15,12 @@ echo "== cargo clippy"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 echo "== pm-core on a microcontroller: no std/alloc, cross-builds, firmware lints, QEMU (before cargo test, which runs the firmware)"
 bash scripts/check-no-std.sh
+echo "== Debian tools the tests use (tshark)"
+bash scripts/tools.sh
 echo "== cargo test"
 cargo test --workspace --locked
+echo "== the allocation counter sees the loop thread (test-only feature alloc-probe)"
+cargo test -p pm-daemon --features alloc-probe --test alloc_counter --locked
 echo "== cargo doc (warnings are errors)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked --quiet
 echo "== Python package: pip install . (maturin builds crates/pm-py), stubtest, pytest"

@@ -16,8 +16,9 @@
 //! loop) and the implied step time on a named part are printed
 //! (`-- --nocapture`, or `bash crates/pm-core/embedded/run.sh`).
 //!
-//! Skips, saying why, when `qemu-system-arm` or the target is not installed
-//! (`scripts/check-no-std.sh` installs both where it can).
+//! Without `qemu-system-arm` or the target (`scripts/check-no-std.sh`
+//! installs both where it can) it skips, saying why; under `CI=true` it
+//! fails instead, so CI cannot pass with the firmware never run.
 
 use pm_core::control::hybrid::Fault;
 use pm_core::{JointVector, Real};
@@ -342,6 +343,10 @@ fn a_single_flipped_bit_fails_the_comparison() {
 #[test]
 fn firmware_commands_equal_the_hosts_bit_for_bit() {
     if let Some(reason) = missing_tool() {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "embedded_qemu: {reason}, and CI=true requires the firmware to run"
+        );
         // Straight to stderr, past libtest's capture: a skip is always seen.
         let _ = writeln!(
             std::io::stderr(),

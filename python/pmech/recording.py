@@ -17,15 +17,18 @@ a ``metrics`` metadata record
 ``{"json": <the metrics JSON>}``.
 ``read_mcap`` returns the arrays under the names of ``SimulationResult``.
 JSON round-trips float64 exactly, so a recording reads back bit for bit
-equal to the run (a non-finite value is written as ``null`` and reads back
-as NaN).
+equal to the run. A number without a value (a cycle without a command, a
+diverged run's NaN or infinity) is left out of its JSON message (the
+channel's JSON Schema requires every field but the numbers) and reads back
+as NaN, as does a ``null`` (older files).
 
 A recording in the compact encoding (``pm-sim paper --encoding protobuf``:
 MCAP message and schema encoding ``protobuf``, the schema a
 ``FileDescriptorSet``) holds the same fields as protobuf messages;
 ``read_mcap`` decodes each channel by its encoding (``google.protobuf``,
 through the descriptor in the file) into the same field names, so both
-read to the same arrays (protobuf keeps non-finite values as they are).
+read to the same arrays (protobuf keeps non-finite values as they are: NaN
+is "no value").
 """
 
 from __future__ import annotations
@@ -170,6 +173,35 @@ def _protobuf_decoder(schema: Any) -> Callable[[bytes], dict[str, Any]]:
     return lambda data: _protobuf_fields(cls.FromString(data))
 
 
+def _with_absent_numbers(value: Any, schema: Any) -> Any:
+    """``value`` with every number property of its JSON Schema that it leaves out set to None
+    (NaN when read: the writers leave out a number that has no value), nested objects included."""
+    if not isinstance(value, dict) or not isinstance(schema, dict):
+        return value
+    properties = schema.get("properties")
+    if not isinstance(properties, dict):
+        return value
+    out = dict(value)
+    for name, field in properties.items():
+        if not isinstance(field, dict):
+            continue
+        if name in out:
+            out[name] = _with_absent_numbers(out[name], field)
+        elif field.get("type") == "number":
+            out[name] = None
+    return out
+
+
+def _json_decoder(schema: Any) -> Callable[[bytes], Any]:
+    """The decoder of a ``json`` channel: ``json.loads``, the numbers its schema lets a message
+    leave out filled in as None (``_with_absent_numbers``)."""
+    try:
+        spec = json.loads(schema.data) if schema is not None and schema.encoding == "jsonschema" else None
+    except ValueError:
+        spec = None
+    return lambda data: _with_absent_numbers(json.loads(data), spec)
+
+
 def _decoder(schema: Any, channel: Any) -> Callable[[bytes], Any]:
     """How the channel's messages decode: JSON, or protobuf through its schema.
 
@@ -177,7 +209,7 @@ def _decoder(schema: Any, channel: Any) -> Callable[[bytes], Any]:
         ValueError: any other message encoding.
     """
     if channel.message_encoding == "json":
-        return json.loads
+        return _json_decoder(schema)
     if channel.message_encoding == "protobuf" and schema is not None and schema.encoding == "protobuf":
         return _protobuf_decoder(schema)
     raise ValueError(f"not a pm-sim recording: {channel.topic} has {channel.message_encoding!r} messages")

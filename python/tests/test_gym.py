@@ -9,7 +9,9 @@ import numpy as np
 import pmech
 import pytest
 
-gymnasium = pytest.importorskip("gymnasium")
+import needs
+
+gymnasium = needs.module("gymnasium")
 import pmech.gym  # noqa: E402  (registers the environment)
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 

@@ -2,7 +2,10 @@
 Python package (the daemon's version, 0.9.3) with the ``ctypes`` mirrors that
 docs/clients.md documents subscribes to a live daemon's cycle, status and command
 services; and the mirrors are checked field by field against the Rust layouts
-(``pmech._native.wire_layouts``: iceoryx2's type name, size, alignment, offsets)."""
+(``pmech._native.wire_layouts``: iceoryx2's type name, size, alignment, offsets).
+
+The layout check is pure ``ctypes`` and runs without the ``iceoryx2`` package; only
+the live client needs it (``needs.module``: skipped without it, failed under ``CI=true``)."""
 
 from __future__ import annotations
 
@@ -13,10 +16,10 @@ from pathlib import Path
 from typing import Any
 
 import pmech
-import pytest
 from test_live import Daemon
 
-iox = pytest.importorskip("iceoryx2")
+import needs
+
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "clients.md"
 
 
@@ -61,7 +64,7 @@ def test_the_documented_mirrors_match_the_rust_frames() -> None:
     assert any("size" in d for d in found) and any("type name" in d for d in found)
 
 
-def _subscriber(node: Any, prefix: str, leaf: str, payload: Any, history: int, buffer: int) -> Any:
+def _subscriber(iox: Any, node: Any, prefix: str, leaf: str, payload: Any, history: int, buffer: int) -> Any:
     """A subscriber of ``pm/<prefix>/<leaf>`` with the daemon's limits (docs/clients.md)."""
     return (
         node.service_builder(iox.ServiceName.new(f"pm/{prefix}/{leaf}"))
@@ -84,6 +87,7 @@ def _drain(sub: Any, into: list[Any]) -> None:
 
 
 def test_the_official_client_reads_a_live_daemon(daemon_exe: Path, tmp_path: Path) -> None:
+    iox = needs.module("iceoryx2")
     ns = mirrors()
     daemon = Daemon(daemon_exe, tmp_path, "iox-client", "[run]\nrate_hz = 500\n", "--duration", "3")
     try:
@@ -96,10 +100,10 @@ def test_the_official_client_reads_a_live_daemon(daemon_exe: Path, tmp_path: Pat
             assert time.monotonic() < until, f"services not up:\n{daemon.output()}"
             try:
                 subs = {
-                    "cycle": _subscriber(node, daemon.prefix, "cycle", ns["CycleFrame"], 0, 256),
-                    "status": _subscriber(node, daemon.prefix, "status", ns["DaemonStatus"], 1, 16),
+                    "cycle": _subscriber(iox, node, daemon.prefix, "cycle", ns["CycleFrame"], 0, 256),
+                    "status": _subscriber(iox, node, daemon.prefix, "status", ns["DaemonStatus"], 1, 16),
                     "command": _subscriber(
-                        node, daemon.prefix, "monitor/command", ns["DriveCommand"], 0, 16
+                        iox, node, daemon.prefix, "monitor/command", ns["DriveCommand"], 0, 16
                     ),
                 }
             except Exception:  # noqa: BLE001 - not created yet: the daemon is starting

@@ -5,7 +5,6 @@ regressor against pmech's own dynamics, a recorded excitation run of the
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import tomllib
 from pathlib import Path
@@ -13,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pmech
 import pytest
+
+import needs
 
 ROOT = Path(__file__).resolve().parents[2]
 MASS_SUM = "platform.m + 4.000000 upper.m"
@@ -63,8 +64,7 @@ def excitation(tmp_path_factory) -> Path:
     """A 20 s ideal excitation run with a +20 % payload, by ``pm-sim excite``
     (the plant integrated by Dormand-Prince 5, 4 steps per period: a
     reference recording for the 1e-6 bar)."""
-    if shutil.which("cargo") is None or not (ROOT / "crates" / "pm-sim").is_dir():
-        pytest.skip("needs cargo and the repository's crates/pm-sim")
+    needs.cargo_and_pm_sim()
     path = tmp_path_factory.mktemp("ident") / "excite.mcap"
     subprocess.run(
         ["cargo", "run", "--release", "--quiet", "-p", "pm-sim", "--", "excite", "--duration", "20",

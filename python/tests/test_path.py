@@ -12,7 +12,6 @@ import inspect
 import json
 import math
 import re
-import shutil
 import subprocess
 import threading
 import time
@@ -22,6 +21,8 @@ import numpy as np
 import pmech
 import pytest
 
+import needs
+
 ROOT = Path(__file__).resolve().parents[2]
 FLANK_WALL = ROOT / "examples" / "paths" / "flank_wall.cl"
 SAMPLES = ["t", "s", "speed", "acceleration", "jerk", "feed"]
@@ -30,8 +31,7 @@ GRID = ["grid_s", "speed_max", "feed_max", "feed_programmed", "limit", "limit_na
 
 def pm_sim(*args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
     """Runs the release build of the pm-sim command (cargo builds it if needed)."""
-    if shutil.which("cargo") is None or not (ROOT / "crates" / "pm-sim").is_dir():
-        pytest.skip("needs cargo and the repository's crates/pm-sim")
+    needs.cargo_and_pm_sim()
     return subprocess.run(
         ["cargo", "run", "--release", "--quiet", "-p", "pm-sim", "--", "path", *args],
         cwd=ROOT,

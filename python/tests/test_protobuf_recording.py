@@ -15,10 +15,12 @@ from typing import Any
 import numpy as np
 import pmech
 import pytest
+
+import needs
 from test_simulation import pm_sim
 
-mcap_reader = pytest.importorskip("mcap.reader")
-mcap_protobuf = pytest.importorskip("mcap_protobuf.decoder")
+mcap_reader = needs.module("mcap.reader")
+mcap_protobuf = needs.module("mcap_protobuf.decoder")
 
 # Foxglove's JSON spelling {sec, nsec} of google.protobuf's {seconds, nanos}.
 _TIME_TYPES = {"google.protobuf.Timestamp", "google.protobuf.Duration"}

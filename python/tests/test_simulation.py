@@ -5,7 +5,6 @@ back by ``read_mcap``), the error paths."""
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -13,14 +12,15 @@ import numpy as np
 import pmech
 import pytest
 
+import needs
+
 ROOT = Path(__file__).resolve().parents[2]
 ARRAYS = ["t", "task", "task_d", "lengths", "lengths_d", "command", "desired_forces", "measured_force"]
 
 
 def pm_sim(*args: str) -> None:
     """Runs the release build of the pm-sim command (cargo builds it if needed)."""
-    if shutil.which("cargo") is None or not (ROOT / "crates" / "pm-sim").is_dir():
-        pytest.skip("needs cargo and the repository's crates/pm-sim")
+    needs.cargo_and_pm_sim()
     subprocess.run(
         ["cargo", "run", "--release", "--quiet", "-p", "pm-sim", "--", *args],
         cwd=ROOT,

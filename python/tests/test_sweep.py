@@ -9,9 +9,11 @@ import math
 
 import pmech
 import pytest
+
+import needs
 from test_simulation import pm_sim
 
-pd = pytest.importorskip("pandas")
+pd = needs.module("pandas")
 
 # 8 short runs: both controllers, the paper's gains (unstable, they leave the
 # stroke within 0.19 s) and the defaults, two drawn sensor seeds on the
@@ -63,7 +65,7 @@ def test_a_sweep_across_the_stability_boundary_records_the_unstable_runs(serial)
 
 
 def test_dask_local_cluster_gives_the_same_rows_bit_for_bit(serial, tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
+    distributed = needs.module("dask.distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with distributed.Client(cluster) as client:
             df = pmech.sweep(SPEC, client=client)
@@ -159,7 +161,7 @@ def test_bad_specs_raise():
 
 
 def test_map_draws_the_stability_boundary(tmp_path):
-    pytest.importorskip("matplotlib")
+    needs.module("matplotlib")
     import matplotlib
 
     matplotlib.use("Agg")

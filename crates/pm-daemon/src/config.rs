@@ -27,6 +27,8 @@
 //! handshake_timeout_s = 10.0
 //! command_timeout_s = 0.05  # the emulator brakes after this long without a command (s; whole periods, at least one)
 //! lockstep = false          # emulator ticks wait for each command (simulation in the loop, not real time)
+//! release_timeout_s = 1.0   # once running, the longest wait for the drives to report their brakes open (s); the trajectory's time starts at the first released frame
+//! emulator_release_delay_s = 0.0  # the emulator's enable and brake release time (s; whole periods), as a real drive's
 //!
 //! [controller]
 //! kind = "bpnn"             # "bpnn" (BP-network PID, the paper's), "pid" (joint PID) or "adaptive"
@@ -285,6 +287,15 @@ pub struct Drives {
     /// Run the emulator in lock-step (each tick waits for the command of
     /// the previous frame): simulation in the loop, not real time.
     pub lockstep: bool,
+    /// Once Running, the longest wait for the drives to report every
+    /// brake open (s): meanwhile the daemon enables them with its hold
+    /// forces and its trajectory time stays at 0; it starts at the first
+    /// released frame (docs/daemon.md, "Hand-shake"). Past it, SafeStop
+    /// `drives-stopped`.
+    pub release_timeout_s: Real,
+    /// The emulator's enable and brake release time (s, whole periods;
+    /// 0: at the next tick), `pm-daemon emulator --release-delay-s`.
+    pub emulator_release_delay_s: Real,
 }
 
 impl Default for Drives {
@@ -296,6 +307,8 @@ impl Default for Drives {
             handshake_timeout_s: 10.0,
             command_timeout_s: 0.05,
             lockstep: false,
+            release_timeout_s: 1.0,
+            emulator_release_delay_s: 0.0,
         }
     }
 }
@@ -987,6 +1000,24 @@ impl Config {
                 "drives.command_timeout_s",
                 self.drives.command_timeout_s,
                 "must be finite, positive and at most 3600 s",
+            ));
+        }
+        if !positive(self.drives.release_timeout_s)
+            || self.drives.release_timeout_s > MAX_HANDSHAKE_S
+        {
+            return Err(bad(
+                "drives.release_timeout_s",
+                self.drives.release_timeout_s,
+                "must be finite, positive and at most 3600 s",
+            ));
+        }
+        if !(self.drives.emulator_release_delay_s.is_finite()
+            && (0.0..=MAX_HANDSHAKE_S).contains(&self.drives.emulator_release_delay_s))
+        {
+            return Err(bad(
+                "drives.emulator_release_delay_s",
+                self.drives.emulator_release_delay_s,
+                "must be finite, in 0–3600 s",
             ));
         }
         if !positive(self.controller.force_limit_n) {

@@ -147,6 +147,9 @@ pub struct Outcome {
     pub last_feedback: Option<DriveFeedback>,
     /// The last status published.
     pub status: DaemonStatus,
+    /// The drives' `period_ns`, if it differed from the daemon's period
+    /// (the hand-shake refused them; exit 5).
+    pub period_mismatch: Option<u64>,
 }
 
 /// The daemon: configuration, ports, controller and the loop's state.
@@ -183,7 +186,13 @@ pub struct Daemon<'a> {
     consecutive_rejected: u32,
     rejected: [u64; 5],
     start_sequence: u64,
-    released: bool,
+    /// The first frame on which the daemon enabled the drives (the wait
+    /// for the brakes to open counts from it).
+    release_from: Option<u64>,
+    /// `[drives] release_timeout_s` in whole periods.
+    release_timeout_periods: u64,
+    /// The drives' period, when it was not the daemon's.
+    period_mismatch: Option<u64>,
     last_task: TaskVector,
     reference: ReferenceInEffect,
     reference_accepted: u64,
@@ -283,7 +292,12 @@ impl<'a> Daemon<'a> {
             consecutive_rejected: 0,
             rejected: [0; 5],
             start_sequence: 0,
-            released: false,
+            release_from: None,
+            release_timeout_periods: u64::from(crate::clock::whole_periods(
+                config.drives.release_timeout_s,
+                config.run.rate_hz,
+            )),
+            period_mismatch: None,
             last_task: start,
             reference: ReferenceInEffect::hold(start),
             reference_accepted: 0,
@@ -323,14 +337,17 @@ impl<'a> Daemon<'a> {
             // With `allow_clear_fault` a stopped daemon waits for a clear
             // (or a signal) instead of exiting.
             let may_clear = self.config.remote.allow_clear_fault && !signalled;
-            if state.stopped() && self.stopped_cycles >= LINGER_CYCLES && !may_clear {
+            if (state.stopped() && self.stopped_cycles >= LINGER_CYCLES && !may_clear)
+                || self.period_mismatch.is_some()
+            {
                 break;
             }
             if !state.stopped() && self.link.failed() {
                 self.machine.stop(StopReason::Ipc);
             }
             if !state.stopped() && signalled {
-                if state == State::Running {
+                // Enabling drives get the safe command too.
+                if state == State::Running || self.release_from.is_some() {
                     self.machine.stop(StopReason::Signal);
                 } else {
                     break;
@@ -374,6 +391,7 @@ impl<'a> Daemon<'a> {
             last_feedback: self.last_feedback,
             status: self.status(),
             stats: self.stats.clone(),
+            period_mismatch: self.period_mismatch,
         };
         (outcome, self.records.take())
     }
@@ -486,11 +504,22 @@ impl<'a> Daemon<'a> {
     }
 
     fn on_handshake_frame(&mut self, f: &DriveFeedback, wake_ns: u64) {
+        if f.period_ns != self.period_ns {
+            // Drives on another cycle: nothing the controller computes
+            // would be for their period (the loop ends; exit 5).
+            self.period_mismatch = Some(f.period_ns);
+            return;
+        }
         self.machine.drives_seen();
         let echoed = self
             .first_ready_command
             .is_some_and(|first| f.command_sequence >= first);
         if echoed && !f.any_status(STATUS_FAULT) && !self.waiting_for_enable() {
+            if f.any_status(STATUS_BRAKED) {
+                self.await_release(f, wake_ns);
+                return;
+            }
+            // The first released frame: the trajectory's time starts.
             self.machine.handshake_done();
             // From the first Running cycle of the process on (a clear does
             // not restart the count).
@@ -695,7 +724,7 @@ impl<'a> Daemon<'a> {
         self.trip = None;
         self.supervisor = Supervisor::default();
         self.first_ready_command = None;
-        self.released = false;
+        self.release_from = None;
         self.stopped_cycles = 0;
         self.missed = 0;
         self.consecutive_rejected = 0;
@@ -714,7 +743,33 @@ impl<'a> Daemon<'a> {
         }
     }
 
+    /// A hand-shake frame after the echo, with a brake still closed:
+    /// enable the drives with the hold forces, for at most
+    /// `release_timeout_s` from the first such frame (then SafeStop
+    /// `drives-stopped`).
+    fn await_release(&mut self, f: &DriveFeedback, wake_ns: u64) {
+        let from = *self.release_from.get_or_insert(f.sequence);
+        if f.sequence - from > self.release_timeout_periods {
+            self.machine.stop(StopReason::DrivesStopped);
+            let command = self.stopped_command(f.sequence);
+            self.finish_cycle(0.0, Some(f), None, command, None, wake_ns, None);
+            return;
+        }
+        self.command_sequence += 1;
+        let command = DriveCommand {
+            version: WIRE_VERSION,
+            enable: ENABLE_ALL,
+            sequence: self.command_sequence,
+            reply_to: f.sequence,
+            timestamp_ns: 0,
+            force: self.hold_forces().into(),
+            mode: [DriveMode::Force as u32; 4],
+        };
+        self.finish_cycle(0.0, Some(f), None, Some(command), None, wake_ns, None);
+    }
+
     fn on_running_frame(&mut self, f: &DriveFeedback, wake_ns: u64) {
+        let braked = f.any_status(STATUS_BRAKED);
         let k = f.sequence - self.start_sequence;
         let t = self.time_of(f.sequence);
         self.last_t = t;
@@ -727,10 +782,7 @@ impl<'a> Daemon<'a> {
         if f.any_status(STATUS_FAULT) {
             self.machine.stop(StopReason::DriveFault);
         }
-        let braked = f.any_status(STATUS_BRAKED);
-        self.released |= !braked;
-        let limit = u64::from(self.config.watchdog.feedback_timeout_periods) + 2;
-        if (self.released && braked) || (!self.released && k > limit) {
+        if braked {
             self.machine.stop(StopReason::DrivesStopped);
         }
         self.check_force_sensor(f, braked);
@@ -843,17 +895,9 @@ impl<'a> Daemon<'a> {
     /// The safe command: enable cleared, hold (static forces of the last
     /// estimated pose, limited) or zero force.
     fn safe_command(&mut self, reply_to: u64) -> DriveCommand {
-        let w = &self.config.watchdog;
-        let (force, mode) = match w.safe_command {
+        let (force, mode) = match self.config.watchdog.safe_command {
             SafeCommand::ZeroForce => (JointVector::zeros(), DriveMode::ZeroForce),
-            SafeCommand::Hold => {
-                let limit = w.hold_force_limit_n;
-                let f = static_forces(&self.params, &self.last_task)
-                    .ok()
-                    .unwrap_or_else(JointVector::zeros)
-                    .map(|v| v.clamp(-limit, limit));
-                (f, DriveMode::Hold)
-            }
+            SafeCommand::Hold => (self.hold_forces(), DriveMode::Hold),
         };
         self.command_sequence += 1;
         DriveCommand {
@@ -865,6 +909,16 @@ impl<'a> Daemon<'a> {
             force: force.into(),
             mode: [mode as u32; 4],
         }
+    }
+
+    /// The static forces that hold the last estimated pose, limited to
+    /// `watchdog.hold_force_limit_n` (zero where they cannot be computed).
+    fn hold_forces(&self) -> JointVector {
+        let limit = self.config.watchdog.hold_force_limit_n;
+        static_forces(&self.params, &self.last_task)
+            .ok()
+            .unwrap_or_else(JointVector::zeros)
+            .map(|v| v.clamp(-limit, limit))
     }
 
     /// The safe command if stopped, else none (hold the last command).

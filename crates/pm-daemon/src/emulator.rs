@@ -27,7 +27,13 @@
 //! [`EmulatorConfig::start`]: `X_d(0)` of the daemon's reference (the
 //! simulator's start; the paper trajectory's unless told otherwise). They
 //! release on the first command that enables all four limbs in force
-//! mode, and brake again when
+//! mode, after [`EmulatorConfig::release_delay_s`] (a real drive's enable
+//! and brake release, in whole ticks; 0 by default) during which they
+//! still report [`STATUS_BRAKED`]. The brake opens at a tick and torque
+//! acts from the next one: the first released frame reads the platform
+//! still at rest where it was, so the daemon, which starts its
+//! trajectory time at that frame (docs/daemon.md, "Hand-shake"), steps
+//! first on the simulator's first measurement. They brake again when
 //! a command clears the enable (the daemon's safe stop), when no command has
 //! arrived for `command_timeout_s` (in whole ticks; the drives' own watchdog:
 //! the daemon died or hangs), or when the plant fails. Braked, the limbs are
@@ -287,12 +293,17 @@ pub struct EmulatorConfig {
     /// `pm_sim::scenario::run` whatever the scheduling. So that it does
     /// with sensor noise too, braked frames read the sensors of a copy of
     /// the plant (each the plant's next reading, the noise not drawn; the
-    /// rates as read, not zero) and the release draws the last one's: the
-    /// run's noise sequence starts at the frame the controller first steps
-    /// on, as the simulator's.
+    /// rates as read, not zero) and the first released frame, the one the
+    /// controller first steps on, is the first real reading: the run's
+    /// noise sequence starts there, as the simulator's.
     pub lockstep: bool,
     /// The pose the drives start braked at, at rest.
     pub start: TaskVector,
+    /// Time from the first enabling command until the brakes are open
+    /// (s), in whole ticks ([`whole_periods`] of at least one tick when
+    /// positive; 0: at the next tick); every enabling command meanwhile
+    /// continues it, a disabling one cancels it.
+    pub release_delay_s: Real,
 }
 
 /// What an emulator run did.
@@ -340,6 +351,10 @@ struct Drives {
     silent: u64,
     summary: EmulatorSummary,
     released_at: u64,
+    /// Ticks an enabling command has been waiting for the brakes to open.
+    releasing: u64,
+    /// [`EmulatorConfig::release_delay_s`] in ticks.
+    release_ticks: u64,
     /// [`EmulatorConfig::lockstep`].
     lockstep: bool,
     /// The console, on a thread of its own: a stdout nobody reads must not
@@ -370,10 +385,6 @@ impl Drives {
         self.braked = false;
         self.released_at = sequence;
         self.pending = self.plant.drive_forces();
-        if self.lockstep {
-            // The draws of the last braked frame (EmulatorConfig::lockstep).
-            let _ = self.plant.measure();
-        }
         pm_sim::say_to!(self.console, "emulator: event=release seq={sequence}");
     }
 
@@ -407,11 +418,14 @@ impl Drives {
         self.silent = if fresh { 0 } else { self.silent + 1 };
         let command = self.command;
         if self.braked {
-            if fresh && !self.faulted && command.is_some_and(|c| c.runs()) {
+            let enabling = fresh && !self.faulted && command.is_some_and(|c| c.runs());
+            self.releasing = if enabling { self.releasing + 1 } else { 0 };
+            if self.releasing > self.release_ticks {
+                // The brakes open now; torque acts from the next tick.
+                self.releasing = 0;
                 self.release(sequence);
-            } else {
-                return;
             }
+            return;
         } else if self.silent > timeout {
             self.brake("command-timeout", sequence);
             return;
@@ -704,6 +718,12 @@ pub fn run_emulator(
         silent: 0,
         summary: EmulatorSummary::default(),
         released_at: 0,
+        releasing: 0,
+        release_ticks: if config.release_delay_s > 0.0 {
+            u64::from(whole_periods(config.release_delay_s, config.rate_hz))
+        } else {
+            0
+        },
         lockstep: config.lockstep,
         console: Console::spawn(CONSOLE_LINES).map_err(EmulatorError::Console)?,
     };

@@ -149,6 +149,11 @@ struct EmulatorArgs {
     /// least one).
     #[arg(long, default_value_t = 0.05)]
     command_timeout_s: f64,
+    /// Time from the first enabling command until the brakes are open
+    /// (s; whole periods; 0: at the next tick), as a real drive's enable
+    /// and brake release.
+    #[arg(long, default_value_t = 0.0)]
+    release_delay_s: f64,
     /// Exit when this process is no longer the parent.
     #[arg(long)]
     parent_pid: Option<u32>,
@@ -250,6 +255,15 @@ fn emulator(args: &EmulatorArgs) -> ExitCode {
         );
         return ExitCode::from(EXIT_CONFIG);
     }
+    if !(args.release_delay_s.is_finite()
+        && (0.0..=pm_daemon::config::MAX_HANDSHAKE_S).contains(&args.release_delay_s))
+    {
+        say_err!(
+            "pm-daemon emulator: --release-delay-s {} must be finite, in 0–3600 s",
+            args.release_delay_s
+        );
+        return ExitCode::from(EXIT_CONFIG);
+    }
     let faults = match fault_plan(args) {
         Ok(p) => p,
         Err(e) => {
@@ -288,6 +302,7 @@ fn emulator(args: &EmulatorArgs) -> ExitCode {
         lockstep: args.lockstep,
         faults,
         start,
+        release_delay_s: args.release_delay_s,
     };
     match run_emulator(&config, &stop) {
         Ok(_) => ExitCode::SUCCESS,
@@ -423,6 +438,8 @@ fn emulator_args(c: &Config, start: &TaskVector) -> Vec<String> {
         c.drives.seed.to_string(),
         "--command-timeout-s".into(),
         c.drives.command_timeout_s.to_string(),
+        "--release-delay-s".into(),
+        c.drives.emulator_release_delay_s.to_string(),
         "--parent-pid".into(),
         std::process::id().to_string(),
         "--max-duration".into(),
@@ -677,6 +694,14 @@ fn report(config: &Config, o: &Outcome, written: &pm_daemon::record::WriterResul
         o.cycles,
         o.steps
     );
+    if let Some(drives) = o.period_mismatch {
+        say!(
+            "pm-daemon: the drives' period is {drives} ns, the daemon's {} ns ([run] rate_hz = {}): \
+             refused",
+            config.period_ns(),
+            config.run.rate_hz
+        );
+    }
     if let Some(trip) = &o.trip {
         say!("supervision: {trip}");
     }
@@ -722,6 +747,8 @@ fn print_tracking(m: &Metrics) {
 }
 
 fn main() -> ExitCode {
+    #[cfg(feature = "alloc-probe")]
+    pm_daemon::alloc_count::probe::arm_from_env();
     let cli = Cli::parse();
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     match &cli.command {

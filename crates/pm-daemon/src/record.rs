@@ -156,8 +156,12 @@ pub struct RecordSender {
 
 impl RecordSender {
     /// Queues `record` without blocking; counts it as dropped if the queue
-    /// is full or the writer has gone.
+    /// is full or the writer has gone. (With the test-only feature
+    /// `alloc-probe`, an armed `alloc_count::probe` allocates here,
+    /// on the loop thread.)
     pub fn try_send(&mut self, record: &Record) {
+        #[cfg(feature = "alloc-probe")]
+        crate::alloc_count::probe::allocate();
         if self.sender.try_send(Message::Cycle(*record)).is_err() {
             self.dropped += 1;
         }

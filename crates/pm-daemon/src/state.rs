@@ -118,7 +118,8 @@ pub enum StopReason {
     FeedbackTimeout = 3,
     /// Too many rejected feedback frames in a row (SafeStop).
     RejectedFrames = 4,
-    /// The drives braked or never released while Running (SafeStop).
+    /// The drives braked while Running, or did not open their brakes
+    /// within `[drives] release_timeout_s` of being enabled (SafeStop).
     DrivesStopped = 5,
     /// The controller returned a fault (Fault).
     Controller = 6,

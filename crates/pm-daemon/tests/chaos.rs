@@ -75,9 +75,14 @@
 //!    per cycle with no cycle missing, no record dropped.
 //! 4. `loop_allocations = 0`.
 //!
-//! The suite runs [`SUITE_SEEDS`]; `bash scripts/chaos.sh [PLANS]
-//! [FIRST_SEED]` runs many (the `#[ignore]`d test, `CHAOS_PLANS`,
-//! `CHAOS_SEED`), with the summary in docs/robustness.md.
+//! The suite runs [`SUITE_SEEDS`] (every outcome but one, always the same
+//! plans) and a fresh sample of [`SAMPLE_PLANS`] plans: consecutive seeds
+//! from one derived from the commit (`git rev-parse HEAD`; the clock
+//! where there is no git), so each commit's CI run meets plans no earlier
+//! run met, in about 40 s. It prints the seeds and the command that
+//! replays them. `bash scripts/chaos.sh [PLANS] [FIRST_SEED]` runs many
+//! (the `#[ignore]`d test, `CHAOS_PLANS`, `CHAOS_SEED`), with the summary
+//! in docs/robustness.md.
 
 mod common;
 
@@ -85,6 +90,7 @@ use common::{daemon, daemon_metadata, dir_with_config, emulator_with_faults, uni
 use core::fmt::Write as _;
 use pm_sim::recording::Recording;
 use std::collections::BTreeMap;
+use std::io::Write as _;
 
 const RATE: u32 = 200;
 const TS: f64 = 1.0 / RATE as f64;
@@ -100,6 +106,8 @@ const MARGIN: u64 = 10;
 /// ones, a stale delay, a stop of publishing after a duplicate, a stuck
 /// sensor after a drop: every outcome but a frozen drive.
 const SUITE_SEEDS: [u64; 5] = [7, 12, 19, 21, 25];
+/// Plans of the suite's fresh sample (about 3 s each).
+const SAMPLE_PLANS: u64 = 12;
 
 /// splitmix64: a small, seedable, well-mixed generator.
 struct Rng(u64);
@@ -861,9 +869,53 @@ fn the_checker_catches_a_wrong_prediction_and_a_bad_recording() {
     assert!(why.contains("loop_allocations = 1"), "{why}");
 }
 
+/// The first seed of the fresh sample: the commit's hash (`git rev-parse
+/// HEAD`) mixed by splitmix64, or the clock's nanoseconds without git, into
+/// `2^20..2^40` (beyond the seeds `scripts/chaos.sh` runs by default); and
+/// where it came from.
+fn sample_first_seed() -> (u64, String) {
+    let head = std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_owned());
+    let (source, what) = match head {
+        Some(commit) => (
+            u64::from_str_radix(commit.get(..16).unwrap_or("0"), 16).unwrap_or(0),
+            format!("commit {commit}"),
+        ),
+        None => {
+            let ns = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos() as u64);
+            (ns, "the clock (no git here)".into())
+        }
+    };
+    (
+        (1 << 20) + Rng(source).next() % ((1 << 40) - (1 << 20)),
+        what,
+    )
+}
+
+/// A fresh sample of [`SAMPLE_PLANS`] plans each run (module docs).
+#[test]
+fn a_fresh_sample_of_plans_holds_every_invariant() {
+    let (first, source) = sample_first_seed();
+    // Straight to stderr, past libtest's capture: the seeds are always seen.
+    let _ = writeln!(
+        std::io::stderr(),
+        "chaos sample: seeds {first}..={} from {source}; replay with CHAOS_SEED={first} \
+         CHAOS_PLANS={SAMPLE_PLANS} cargo test -p pm-daemon --test chaos -- --ignored --nocapture \
+         many_plans_hold_every_invariant",
+        first + SAMPLE_PLANS - 1
+    );
+    run_plans(first, SAMPLE_PLANS);
+}
+
 /// `CHAOS_PLANS` plans (default 200) from seed `CHAOS_SEED` (default 1)
-/// on: one line each, then the summary; fails if any plan violated an
-/// invariant. `bash scripts/chaos.sh` runs it.
+/// on ([`run_plans`]). `bash scripts/chaos.sh` runs it.
 #[test]
 #[ignore = "long: scripts/chaos.sh"]
 fn many_plans_hold_every_invariant() {
@@ -872,8 +924,13 @@ fn many_plans_hold_every_invariant() {
             .ok()
             .map_or(default, |v| v.parse().unwrap_or_else(|_| panic!("{k}={v}")))
     };
-    let plans = env("CHAOS_PLANS", 200);
-    let first = env("CHAOS_SEED", 1);
+    run_plans(env("CHAOS_SEED", 1), env("CHAOS_PLANS", 200));
+}
+
+/// Runs `plans` plans from seed `first` on: one line each, then the
+/// summary (faults by kind, outcomes, reactions, failed seeds with their
+/// plans); fails if any plan violated an invariant.
+fn run_plans(first: u64, plans: u64) {
     let mut kinds: BTreeMap<&str, (u64, u64)> = BTreeMap::new();
     let mut reasons: BTreeMap<String, u64> = BTreeMap::new();
     // Runs, periods lowest and highest, documented lowest and highest.

@@ -17,13 +17,15 @@
 //! controller corrects), and one scheduling stall of the daemon costs far
 //! more than a factor two: a 9 ms stall (measured under load, with
 //! SCHED_FIFO) holds a stale command for 9 periods and leaves a 40 µm
-//! error peak that alone makes the RMS five times the simulator's. So,
-//! like `end_to_end.rs`, the bound is asserted for runs the machine did
-//! not stall (no period longer than [`MAX_STALL_NS`], at most
-//! [`MAX_MISSED`] commands missed); a stalled run prints its figures and
-//! says that the bound was not asserted. Measured (debug build, other
-//! builds running, load average 4–5): undisturbed runs 1.5× the
-//! simulator; stalled ones 4.5–6.5×.
+//! error peak that alone makes the RMS five times the simulator's. So the
+//! bound is asserted on a run the machine did not stall (no period longer
+//! than [`MAX_STALL_NS`], at most [`MAX_MISSED`] commands missed): a
+//! stalled run is reported (its misses, longest period and factor) and
+//! run again, up to [`ATTEMPTS`] runs in all, and the test fails if none
+//! was clean — a regression that makes the loop stall fails it rather
+//! than switching the check off. Measured (debug build, other builds
+//! running, load average 4–5): undisturbed runs 1.5× the simulator;
+//! stalled ones 4.5–6.5×.
 
 mod common;
 
@@ -47,6 +49,8 @@ const FACTOR: f64 = 2.0;
 const MAX_MISSED: u64 = 20;
 /// Longest loop period (jitter max, ns) up to which [`FACTOR`] is asserted.
 const MAX_STALL_NS: u64 = 3_000_000;
+/// Real-time runs at most, until one is not stalled.
+const ATTEMPTS: usize = 3;
 /// SCHED_FIFO where allowed, watchdogs that tolerate this VM's stalls;
 /// `[drives]` comes last so that a test can append to it.
 const CONFIG: &str = "[realtime]\nfifo_priority = 10\n\
@@ -195,29 +199,40 @@ fn the_compensated_daemon_tracks_like_the_simulator() {
         }
     }
 
-    let real = run_daemon("comp-real-time", "", &file, &config);
-    let real_worst = worst(&real.metrics);
-    println!(
-        "real-time daemon {real_worst:.4e} m ({:.2}× the simulator), {} commands missed, \
-         {} frames skipped, jitter p99 {} ns",
-        real_worst / sim_worst,
-        real.missed,
-        real.meta["skipped_frames"],
-        real.meta["jitter_p99_ns"]
-    );
-    assert!(real.metrics.stable, "{:?}", real.metrics);
-    let stall: u64 = real.meta["jitter_max_ns"].parse().unwrap();
-    if real.missed <= MAX_MISSED && stall <= MAX_STALL_NS {
-        assert!(
-            real_worst <= FACTOR * sim_worst,
-            "daemon {real_worst} vs simulator {sim_worst} ({} missed)",
-            real.missed
+    let mut stalls = Vec::new();
+    for attempt in 1..=ATTEMPTS {
+        let real = run_daemon("comp-real-time", "", &file, &config);
+        let real_worst = worst(&real.metrics);
+        let stall: u64 = real.meta["jitter_max_ns"].parse().unwrap();
+        let report = format!(
+            "real-time daemon, run {attempt} of at most {ATTEMPTS}: {real_worst:.4e} m \
+             ({:.2}× the simulator), {} commands missed, {} frames skipped, jitter p99 {} ns, \
+             longest period deviation {stall} ns",
+            real_worst / sim_worst,
+            real.missed,
+            real.meta["skipped_frames"],
+            real.meta["jitter_p99_ns"]
         );
-    } else {
+        println!("{report}");
+        assert!(real.metrics.stable, "{:?}", real.metrics);
+        if real.missed <= MAX_MISSED && stall <= MAX_STALL_NS {
+            assert!(
+                real_worst <= FACTOR * sim_worst,
+                "daemon {real_worst} vs simulator {sim_worst} ({} missed)",
+                real.missed
+            );
+            println!("stalled runs before this clean one: {}", stalls.len());
+            return;
+        }
         println!(
-            "{} commands missed, a {stall} ns period: the machine stalled the run; the bound \
-             is not asserted",
-            real.missed
+            "the run stalled (more than {MAX_MISSED} commands missed or a period off by more \
+             than {MAX_STALL_NS} ns): run again"
         );
+        stalls.push(report);
     }
+    panic!(
+        "none of {ATTEMPTS} real-time runs was free of stalls, so the bound could not be \
+         asserted:\n{}",
+        stalls.join("\n")
+    );
 }

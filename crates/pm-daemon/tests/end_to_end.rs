@@ -46,6 +46,7 @@ const CONFIG: &str = "[realtime]\nfifo_priority = 10\n\
 struct Run {
     recording: Recording,
     meta: std::collections::BTreeMap<String, String>,
+    output: String,
 }
 
 fn run_daemon(name: &str, extra: &str) -> Run {
@@ -74,7 +75,11 @@ fn run_config(name: &str, text: &str) -> Run {
     );
     assert_eq!(meta["dropped_records"], "0");
     assert!(!recording.loop_stats.is_empty() && !recording.tf.is_empty());
-    Run { recording, meta }
+    Run {
+        recording,
+        meta,
+        output,
+    }
 }
 
 fn simulator() -> pm_sim::scenario::RunResult {
@@ -181,6 +186,39 @@ fn lockstep_run_across_processes_equals_the_simulator() {
     assert_equal_samples(&running, &sim);
     assert_recorded_metrics(&run.recording, &rms);
     assert_scene(&run.recording);
+}
+
+/// Drives that take 50 periods to release their brakes (the emulator's
+/// `--release-delay-s`, as real CiA 402 drives): the daemon enables them
+/// with its hold forces and starts the trajectory at the first released
+/// frame, so the run itself is unchanged: in lock-step it is still the
+/// simulator's, sample by sample.
+#[test]
+fn a_slow_brake_release_delays_the_start_not_the_run() {
+    let run = run_daemon(
+        "e2e-release",
+        "lockstep = true\nemulator_release_delay_s = 0.05\n",
+    );
+    let sim = simulator();
+    let (running, rms) = joint_errors(&run.recording);
+    assert_equal_samples(&running, &sim);
+    assert_recorded_metrics(&run.recording, &rms);
+    // Ready at the first frame, Running 50 + 1 frames after the echo.
+    let cycle = |state: &str| {
+        run.output
+            .lines()
+            .find(|l| l.starts_with(state))
+            .and_then(|l| l.split("at cycle ").nth(1))
+            .and_then(|r| r.split_whitespace().next())
+            .and_then(|n| n.parse::<u64>().ok())
+            .unwrap_or_else(|| panic!("no {state:?} line: {}", run.output))
+    };
+    let waited = cycle("state: running") - cycle("state: ready");
+    assert!(
+        (51..=60).contains(&waited),
+        "{waited} cycles: {}",
+        run.output
+    );
 }
 
 /// `[realtime] wait = "spin"`: the busy-polling loop, in lock-step, is the

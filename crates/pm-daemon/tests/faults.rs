@@ -313,3 +313,21 @@ fn stale_services_of_killed_processes_are_cleaned_up_at_the_next_start() {
         next.output()
     );
 }
+
+/// Drives on another cycle (an emulator at 100 Hz for a daemon at 200 Hz)
+/// are refused before anything is enabled: exit 5, both periods named.
+#[test]
+fn drives_on_another_period_are_refused_naming_both() {
+    let (dir, cfg) = config("external", "");
+    let names = unique("period");
+    let out = dir.path().join("run.mcap");
+    let _emu = emulator(&names, dir.path(), RATE / 2, FIFO, &[]);
+    let mut d = daemon(&cfg, &names, &out, &[]);
+    assert_eq!(d.exit_code(), 5, "{}", d.output());
+    let output = d.output();
+    assert!(
+        output.contains("the drives' period is 10000000 ns, the daemon's 5000000 ns"),
+        "{output}"
+    );
+    assert!(!output.contains("state: running"), "{output}");
+}

@@ -7,11 +7,13 @@ Usage: python foxglove_client.py ws://127.0.0.1:PORT N SCENEUPDATE.json
 Connects requesting the SDK's subprotocol `foxglove.sdk.v1` (inline schemas), reads
 `serverInfo` and the `advertise` messages until /joints, /task, /forces, /controller and
 /scene are advertised, checks their encodings and schema names against the recording's,
-subscribes to /joints, /controller and /scene; every /scene message must validate against
+subscribes to every advertised channel; every message of every channel, in every kind of
+cycle (running, without a command, stopped), must validate against the schema its channel
+advertised (a number without a value is left out, never null: "validated" counts them per
+topic, "absent" the numbers left out); every /scene message must also validate against
 Foxglove's published SceneUpdate JSON schema (the file given) and draw the whole
 mechanism; at least CONTROLLERS /controller messages of the running BP-PID must carry
-every value (no null) and validate against the advertised schema, with gains >= 0; it
-decodes N
+every value, with gains >= 0; it decodes N
 /joints binary `messageData` frames (opcode 0x01, u32 subscription id,
 u64 log time, little-endian, then the JSON payload): each is validated against the
 advertised JSON schema, its limb lengths lie within the stroke (0.45–1.05 m), and its
@@ -69,50 +71,57 @@ async def run(url: str, count: int, published: dict) -> dict:
             got = (c["encoding"], c["schemaEncoding"], c["schemaName"])
             if got != ("json", "jsonschema", schema_name):
                 fail(f"{topic} advertised as {got}")
-        joints = channels["/joints"]
-        schema = json.loads(joints["schema"])
-        jsonschema.Draft7Validator.check_schema(schema)
-        validator = jsonschema.Draft7Validator(schema)
-        # /scene against the schema Foxglove publishes for foxglove.SceneUpdate.
+        # Every advertised channel, by subscription id (its index), with its own schema's validator.
+        subscribed = sorted(channels)
+        validators = {}
+        for i, topic in enumerate(subscribed):
+            schema = json.loads(channels[topic]["schema"])
+            jsonschema.Draft7Validator.check_schema(schema)
+            validators[i] = (topic, jsonschema.Draft7Validator(schema))
+        sub_id, scene_id, controller_id = (subscribed.index(t) for t in ("/joints", "/scene", "/controller"))
+        # /scene against the schema Foxglove publishes for foxglove.SceneUpdate too.
         scene_validator = jsonschema.Draft7Validator(published)
-        controller_validator = jsonschema.Draft7Validator(json.loads(channels["/controller"]["schema"]))
-        sub_id, scene_id, controller_id = 7, 8, 9
-        subscriptions = [
-            {"id": sub_id, "channelId": joints["id"]},
-            {"id": scene_id, "channelId": channels["/scene"]["id"]},
-            {"id": controller_id, "channelId": channels["/controller"]["id"]},
-        ]
+        subscriptions = [{"id": i, "channelId": channels[t]["id"]} for i, t in enumerate(subscribed)]
         await ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
         received = []
         scenes = 0
         controllers = 0
+        validated: dict[str, int] = {}
+        absent = 0
         while len(received) < count or scenes < SCENES or controllers < CONTROLLERS:
             msg = await asyncio.wait_for(ws.recv(), TIMEOUT)
             if isinstance(msg, str) or msg[0] != 0x01:
                 continue
             sid, log_time = struct.unpack_from("<IQ", msg, 1)
+            if sid not in validators:
+                fail(f"subscription id {sid}, subscribed {sorted(validators)}")
+            topic, validator = validators[sid]
+            data = json.loads(msg[13:])
+            errors = [e.message for e in validator.iter_errors(data)]
+            if errors:
+                fail(f"{topic} message fails its advertised schema: {errors[:3]} in {data}")
+            validated[topic] = validated.get(topic, 0) + 1
+            properties = validator.schema["properties"]
+            absent += sum(1 for k, f in properties.items() if f.get("type") == "number" and k not in data)
             if sid == scene_id:
-                scene = json.loads(msg[13:])
+                scene = data
                 scene_validator.validate(scene)
                 if len(scene["entities"]) < 6:
                     fail(f"a scene of {len(scene['entities'])} entities")
                 scenes += 1
                 continue
             if sid == controller_id:
-                c = json.loads(msg[13:])
+                c = data
                 if c["controller"] != "bpnn":
                     fail(f"/controller of {c['controller']!r}")
-                # The hand-shake's and a stop's cycles carry no step: null (NaN) values.
-                if c["state"] == "running" and all(v is not None for v in c.values()):
-                    controller_validator.validate(c)
+                # The hand-shake's and a stop's cycles carry no step: their numbers are left out.
+                if c["state"] == "running" and all(k in c for k in properties):
                     if not all(c[g] >= 0.0 for g in GAINS):
                         fail(f"negative gains {c}")
                     controllers += 1
                 continue
             if sid != sub_id:
-                fail(f"subscription id {sid}, expected {sub_id}")
-            data = json.loads(msg[13:])
-            validator.validate(data)
+                continue
             for i in range(1, 5):
                 d = data[f"d{i}"]
                 if not STROKE[0] <= d <= STROKE[1]:
@@ -127,6 +136,8 @@ async def run(url: str, count: int, published: dict) -> dict:
             "joints": len(received),
             "scenes": scenes,
             "controllers": controllers,
+            "validated": validated,
+            "absent": absent,
             "t": [received[0][1], received[-1][1]],
         }
 

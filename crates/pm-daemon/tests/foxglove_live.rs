@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::{Proc, WAIT, daemon, dir_with_config, unique};
+use common::{Proc, WAIT, daemon, dir_with_config, python, unique};
 use pm_core::control::hybrid::Status;
 use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::regressor::{STRUCTURED, StructuredVector};
@@ -23,7 +23,6 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Command;
-use std::sync::OnceLock;
 
 /// The served channels are the recording's: each topic's name, schema name,
 /// schema encoding, JSON schema and message encoding come from [`Topic`]
@@ -207,7 +206,7 @@ fn recorded(record: &Record, dir: &Path) -> Recording {
     Recording::read(&path).unwrap()
 }
 
-/// A cycle frame converts to the very messages (as JSON, `null` for NaN)
+/// A cycle frame converts to the very messages (as JSON, NaN left out)
 /// the recorder writes for the same cycle: a second, independent path
 /// (the recording thread, through an MCAP file) to the same values.
 #[test]
@@ -232,20 +231,19 @@ fn a_cycle_frame_converts_to_the_recorders_messages() {
     assert_eq!(json(&m.looped), json(&r.loop_stats[0]));
     assert_eq!(r.scene.len(), 1);
     assert_eq!(json(m.scene.as_ref().unwrap()), json(&r.scene[0]));
-    // Every value is there (none `null`): the frame carries them all.
-    for message in [
-        json(m.task.as_ref().unwrap()),
-        json(&m.forces),
-        json(&m.controller),
+    // Every value is there (none left out): the frame carries them all.
+    for (topic, message) in [
+        (Topic::Task, json(m.task.as_ref().unwrap())),
+        (Topic::Forces, json(&m.forces)),
+        (Topic::Controller, json(&m.controller)),
     ] {
-        let nulls: Vec<_> = message
-            .as_object()
-            .unwrap()
-            .iter()
-            .filter(|(_, v)| v.is_null())
-            .map(|(k, _)| k.clone())
+        let schema = topic.json_schema();
+        let properties = schema["properties"].as_object().unwrap();
+        let missing: Vec<_> = properties
+            .keys()
+            .filter(|k| message.get(k.as_str()).is_none())
             .collect();
-        assert!(nulls.is_empty(), "null fields {nulls:?}");
+        assert!(missing.is_empty(), "{topic:?}: fields left out {missing:?}");
     }
     assert_eq!(json(&m.controller)["kd_beta"], 3.3);
     assert_eq!(json(&m.task.unwrap())["alpha_dot"], 0.19);
@@ -274,7 +272,10 @@ fn a_cycle_frame_converts_to_the_recorders_messages() {
     assert_eq!(json(&m.controller), json(&r.controller[0]));
     assert_eq!(json(&m.forces), json(&r.forces[0]));
     assert_eq!(m.controller.state, "safe-stop (completed)");
-    assert!(json(&m.controller)["kp_z"].is_null());
+    assert!(
+        json(&m.controller).get("kp_z").is_none(),
+        "a NaN gain is left out"
+    );
 }
 
 /// What the recorder leaves out, the live view leaves out: the hand-shake
@@ -303,34 +304,14 @@ fn cycles_the_recorder_skips_are_skipped() {
     let m = cycle_messages(&watchdog, &params, &tool, &labels, 1_000_000, 0).unwrap();
     assert!(m.joints.is_none() && m.task.is_none() && m.tf.is_none() && m.tcp.is_none());
     assert!(m.estimates.is_none() && m.scene.is_none());
-    // No command: null forces, as the recorder writes them (the frame says 0).
-    assert!(json(&m.forces)["f1"].is_null());
+    // No command: the forces left out, as the recorder writes them (the frame says 0).
+    assert!(json(&m.forces).get("f1").is_none());
     let stopped = CycleFrame {
         state: State::SafeStop as u32,
         ..frame
     };
     let m = cycle_messages(&stopped, &params, &tool, &labels, 1_000_000, 0).unwrap();
     assert!(m.joints.is_some() && m.task.is_none());
-}
-
-/// The project's Python interpreter (`scripts/venv.sh`, as pm-sim's tests).
-fn python() -> &'static Path {
-    static PYTHON: OnceLock<std::path::PathBuf> = OnceLock::new();
-    PYTHON.get_or_init(|| {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-        let out = Command::new("bash")
-            .arg("scripts/venv.sh")
-            .current_dir(&root)
-            .output()
-            .expect("run scripts/venv.sh");
-        assert!(
-            out.status.success(),
-            "scripts/venv.sh failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        std::path::PathBuf::from(stdout.lines().last().expect("interpreter path").trim())
-    })
 }
 
 /// The bar: a daemon (emulator child, 500 Hz) and the monitor on a free
@@ -393,6 +374,15 @@ fn a_foxglove_client_receives_joints_live() {
     assert!(report["joints"].as_u64().unwrap() >= 100, "{report}");
     assert!(report["scenes"].as_u64().unwrap() >= 5, "{report}");
     assert!(report["controllers"].as_u64().unwrap() >= 20, "{report}");
+    // Every message of every served channel validated against its
+    // advertised schema, the cycles without a command's included.
+    println!("live view: {report}");
+    for topic in ["/joints", "/forces", "/controller", "/loop", "/scene"] {
+        assert!(
+            report["validated"][topic].as_u64().is_some_and(|n| n > 0),
+            "{topic}: {report}"
+        );
+    }
     assert_eq!(daemon.wait_exit().code(), Some(0), "{}", daemon.output());
     let ended = monitor.wait_exit_timeout(WAIT);
     assert_eq!(

@@ -193,6 +193,106 @@ impl PowerStateMachine {
     }
 }
 
+/// The state a statusword shows (IEC 61800-7-201 Table 32: bits 0–3,
+/// 5 and 6 under the masks `0x4F` and `0x6F`); `None` for a pattern the
+/// table does not define. The master's half of [`PowerStateMachine::statusword`].
+#[must_use]
+pub const fn state_of(statusword: u16) -> Option<State> {
+    Some(match (statusword & 0x4F, statusword & 0x6F) {
+        (0x00, _) => State::NotReadyToSwitchOn,
+        (0x40, _) => State::SwitchOnDisabled,
+        (_, 0x21) => State::ReadyToSwitchOn,
+        (_, 0x23) => State::SwitchedOn,
+        (_, 0x27) => State::OperationEnabled,
+        (_, 0x07) => State::QuickStopActive,
+        (0x0F, _) => State::FaultReactionActive,
+        (0x08, _) => State::Fault,
+        _ => return None,
+    })
+}
+
+/// What a master wants of a drive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Goal {
+    /// Power off, brake closed ("disable voltage": transitions 7, 9, 10, 12).
+    Disabled,
+    /// Operation enabled (transitions 2, 3, 4 in turn; from quick stop
+    /// active through switch on disabled).
+    Enabled,
+    /// Leave operation enabled to switched on ("disable operation",
+    /// transition 5): the drive holds its last torque until its brake has
+    /// closed.
+    SwitchedOn,
+    /// Quick stop (transition 11; 0x605A says how the drive stops).
+    QuickStop,
+}
+
+/// Controlword "disable voltage".
+pub const CONTROL_DISABLE_VOLTAGE: u16 = 0x00;
+/// Controlword "quick stop".
+pub const CONTROL_QUICK_STOP: u16 = 0x02;
+/// Controlword "shutdown".
+pub const CONTROL_SHUTDOWN: u16 = 0x06;
+/// Controlword "switch on" (also "disable operation").
+pub const CONTROL_SWITCH_ON: u16 = 0x07;
+/// Controlword "enable operation".
+pub const CONTROL_ENABLE_OPERATION: u16 = 0x0F;
+
+/// The controlword that moves a drive in `state` one transition towards
+/// `goal` (a master sends it every cycle; the drive takes one transition
+/// per cycle). A drive in fault stays there ("disable voltage"): a fault
+/// reset is an operator's decision, never automatic.
+#[must_use]
+pub const fn controlword_towards(state: State, goal: Goal) -> u16 {
+    match (goal, state) {
+        (_, State::Fault | State::FaultReactionActive | State::NotReadyToSwitchOn)
+        | (Goal::Disabled, _) => CONTROL_DISABLE_VOLTAGE,
+        (Goal::QuickStop, State::OperationEnabled | State::QuickStopActive) => CONTROL_QUICK_STOP,
+        (Goal::QuickStop, _) => CONTROL_DISABLE_VOLTAGE,
+        (Goal::Enabled | Goal::SwitchedOn, State::SwitchOnDisabled) => CONTROL_SHUTDOWN,
+        (Goal::Enabled | Goal::SwitchedOn, State::QuickStopActive) => CONTROL_DISABLE_VOLTAGE,
+        (Goal::SwitchedOn, _) => CONTROL_SWITCH_ON,
+        (Goal::Enabled, State::ReadyToSwitchOn) => CONTROL_SWITCH_ON,
+        (Goal::Enabled, State::SwitchedOn | State::OperationEnabled) => CONTROL_ENABLE_OPERATION,
+    }
+}
+
+/// The name of a CiA 402 / CiA 301 error code (0x603F), for the
+/// operator: the codes this ring and common servo drives report, else the
+/// code's class (its high byte, CiA 301 Table 21).
+#[must_use]
+pub const fn error_name(code: u16) -> &'static str {
+    match code {
+        0x0000 => "no error",
+        0x2310 => "continuous over-current",
+        0x2320 => "short circuit at the motor side",
+        0x3210 => "DC link over-voltage",
+        0x3220 => "DC link under-voltage",
+        0x4210 => "excess temperature, device",
+        0x4310 => "excess temperature, drive",
+        0x5000 => "device hardware (the plant failed)",
+        0x5530 => "data storage (EEPROM)",
+        0x7121 => "motor blocked",
+        0x7305 => "incremental sensor 1 fault",
+        0x8130 => "life guard or heartbeat error (process data lost: SyncManager watchdog)",
+        0x8400 => "velocity speed controller",
+        0x8611 => "following error",
+        0xFF00..=0xFFFF => "device specific",
+        _ => match code >> 8 {
+            0x10 => "generic error",
+            0x20..=0x23 => "current",
+            0x30..=0x33 => "voltage",
+            0x40..=0x43 => "temperature",
+            0x50 => "device hardware",
+            0x60..=0x63 => "device software",
+            0x70..=0x73 => "additional modules",
+            0x80..=0x86 => "monitoring",
+            0x90 => "external error",
+            _ => "unknown",
+        },
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -223,6 +323,82 @@ mod tests {
             state,
             last_controlword: 0,
         }
+    }
+
+    #[test]
+    fn the_master_reads_every_state_from_its_statusword() {
+        use State::*;
+        let all = [
+            NotReadyToSwitchOn,
+            SwitchOnDisabled,
+            ReadyToSwitchOn,
+            SwitchedOn,
+            OperationEnabled,
+            QuickStopActive,
+            FaultReactionActive,
+            Fault,
+        ];
+        for state in all {
+            let (mask, value) = pattern(state);
+            // With every bit outside the mask set or clear.
+            for extra in [0u16, !mask] {
+                let sw = value | extra & !mask;
+                assert_eq!(state_of(sw), Some(state), "{sw:#06x}");
+            }
+            assert_eq!(state_of(at(state).statusword()), Some(state));
+        }
+        assert_eq!(state_of(0x01), None);
+    }
+
+    #[test]
+    fn the_master_drives_the_drive_side_state_machine_to_each_goal() {
+        use State::*;
+        let starts = [
+            SwitchOnDisabled,
+            ReadyToSwitchOn,
+            SwitchedOn,
+            OperationEnabled,
+            QuickStopActive,
+        ];
+        // (goal, where it ends, most cycles)
+        let goals = [
+            (Goal::Enabled, OperationEnabled, 4),
+            (Goal::SwitchedOn, SwitchedOn, 3),
+            (Goal::Disabled, SwitchOnDisabled, 1),
+        ];
+        let mut checked = 0;
+        for start in starts {
+            for (goal, end, most) in goals {
+                // Quick stop option 6: stay in quick stop active.
+                let mut drive = at(start);
+                let mut cycles = 0;
+                while state_of(drive.statusword()) != Some(end) {
+                    let cw = controlword_towards(state_of(drive.statusword()).unwrap(), goal);
+                    drive.step(cw, 6);
+                    cycles += 1;
+                    assert!(cycles <= most, "{start:?} → {goal:?}: {:?}", drive.state());
+                }
+                checked += 1;
+            }
+            let mut drive = at(start);
+            let cw = controlword_towards(start, Goal::QuickStop);
+            drive.step(cw, 6);
+            let expect = if matches!(start, OperationEnabled | QuickStopActive) {
+                QuickStopActive
+            } else {
+                SwitchOnDisabled
+            };
+            assert_eq!(drive.state(), expect, "{start:?} → quick stop");
+        }
+        assert_eq!(checked, 15);
+        // A fault is never reset by the master.
+        for goal in [Goal::Enabled, Goal::SwitchedOn, Goal::QuickStop] {
+            let mut drive = at(Fault);
+            drive.step(controlword_towards(Fault, goal), 6);
+            assert_eq!(drive.state(), Fault);
+        }
+        assert_eq!(error_name(0x8130).split(' ').next(), Some("life"));
+        assert_eq!(error_name(0x2311), "current");
     }
 
     #[test]

@@ -15,7 +15,7 @@
 //! | 0x1C32, 0x1C33 | 1 | UINT | rw (PRE-OP) | | sync mode (0 free run, 2 SYNC0) |
 //! | 0x1C32, 0x1C33 | 2 | UDINT | ro | | cycle time (ns, from 0x09A0) |
 //! | 0x2000 | 0 | DINT | ro | Tx | **limb force** (the limb's load cell, mN) |
-//! | 0x603F | 0 | UINT | ro | | error code (0x8130: process data lost) |
+//! | 0x603F | 0 | UINT | ro | Tx | error code (0x8130: process data lost) |
 //! | 0x6040 | 0 | UINT | rw | Rx | controlword |
 //! | 0x6041 | 0 | UINT | ro | Tx | statusword |
 //! | 0x605A | 0 | INT | rw | | quick stop option code (0–8) |
@@ -280,7 +280,7 @@ impl Dictionary {
             push(e(index, 2, UINT32, Ro, No, 0));
         }
         push(e(LIMB_FORCE, 0, INT32, Ro, Tx, 0));
-        push(e(0x603F, 0, UINT16, Ro, No, 0));
+        push(e(0x603F, 0, UINT16, Ro, Tx, 0));
         push(e(0x6040, 0, UINT16, Rw, Rx, 0));
         push(e(0x6041, 0, UINT16, Ro, Tx, 0));
         push(e(0x605A, 0, INT16, Rw, No, 6));

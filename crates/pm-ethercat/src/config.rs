@@ -1,5 +1,6 @@
 //! The ring's configuration (TOML, `pm-ethercat ring --config FILE`):
-//! the drive datasheet, the SubDevices' identity and the timing. Every
+//! the drive datasheet, the SubDevices' identity, the timing and the
+//! scripted bus faults. Every
 //! key is optional, an unknown key is refused, and every value is checked
 //! with an error naming its key (as the daemon's configuration,
 //! `pm_daemon::config`); `pm-ethercat` exits 2 on either.
@@ -13,6 +14,7 @@
 //! efficiency = 0.9
 //! encoder_increments_per_rev = 1048576
 //! zero_offset_m = 0.5
+//! polarity = 1                     # or -1: torque, position and velocity against the limb's sign
 //! brake_release_delay_ms = 20
 //! brake_engage_delay_ms = 10
 //!
@@ -27,8 +29,19 @@
 //! [timing]
 //! cycle_us = 1000                  # the ring's cycle while no SYNC0 is active
 //! sm_watchdog_ms = 100             # the SyncManager watchdog's start value
+//!
+//! [[fault]]                        # none by default; any number up to 64 (crate::bus_fault)
+//! kind = "lose-frame"              # lose-frame, unanswered, corrupt, duplicate,
+//!                                  # drive-fault, silent-drive, link-down, slow
+//! start_ms = 1500                  # after the first SYNC0 with all four drives enabled; default 0
+//! count = 3                        # frames, replies or ms; 0: for good; default 1
+//!                                  # (not for drive-fault, silent-drive)
+//! # limb = 2                       # 1–4: unanswered, drive-fault, silent-drive (required there)
+//! # code = 0x2310                  # drive-fault: 0x603F; default 0x5000
+//! # delay_us = 600                 # slow (required there): 1–100000 µs
 //! ```
 
+use crate::bus_fault::FaultSpec;
 use crate::datasheet::{DatasheetError, DriveDatasheet};
 use std::path::Path;
 
@@ -96,6 +109,9 @@ pub struct RingConfig {
     pub identity: Identity,
     /// Timing.
     pub timing: Timing,
+    /// The scripted bus faults (`[[fault]]`; [`crate::bus_fault`]), in
+    /// file order.
+    pub fault: Vec<FaultSpec>,
 }
 
 /// Why a configuration is unusable.
@@ -180,6 +196,7 @@ impl RingConfig {
                 "must be ≤ 6000 ms (16-bit register)",
             );
         }
+        crate::bus_fault::plan(&self.fault).map_err(|e| ConfigError::Invalid(e.to_string()))?;
         Ok(())
     }
 }
@@ -227,5 +244,47 @@ mod tests {
             e.as_deref().is_some_and(|m| m.contains("vendor_id")),
             "{e:?}"
         );
+    }
+
+    #[test]
+    fn faults_parse_and_their_keys_are_named() {
+        let text = r#"
+[[fault]]
+kind = "lose-frame"
+start_ms = 1500
+count = 3
+
+[[fault]]
+kind = "drive-fault"
+start_ms = 2000
+limb = 2
+code = 0x2310
+
+[[fault]]
+kind = "slow"
+count = 100
+delay_us = 600
+"#;
+        let config = parse(text).expect("valid");
+        assert_eq!(config.fault.len(), 3);
+        let plan = crate::bus_fault::plan(&config.fault).expect("plan");
+        assert_eq!(
+            (plan[0].start_ms, plan[0].count, plan[1].code, plan[1].limb),
+            (1500, 3, 0x2310, Some(2))
+        );
+        assert_eq!((plan[2].start_ms, plan[2].delay_us), (0, 600));
+        let bad = |text: &str| parse(text).err().map(|e| e.to_string()).unwrap_or_default();
+        let e = bad(&format!(
+            "{text}\n[[fault]]\nkind = \"unanswered\"\nlimb = 7\n"
+        ));
+        assert_eq!(e, "fault[3].limb: must be 1–4");
+        let e = bad("[[fault]]\nkind = \"pull-plug\"\n");
+        assert!(e.contains("pull-plug") && e.contains("kind"), "{e}");
+        let e = bad("[[fault]]\nkind = \"corrupt\"\nbyte = 3\n");
+        assert!(e.contains("byte"), "{e}");
+        let e = bad("[[fault]]\nstart_ms = 3\n");
+        assert!(e.contains("kind"), "{e}");
+        let e = bad("[[fault]]\nkind = \"slow\"\ndelay_us = 600\ncount = -1\n");
+        assert_eq!(e, "fault[0].count: must be 0–86400000");
     }
 }

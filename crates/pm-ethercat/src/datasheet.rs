@@ -16,9 +16,11 @@
 //! `F = 2π η i T / p` (N). The encoder sits on the motor with `n`
 //! increments per motor revolution, so the limb length is
 //! `d = d_0 + inc · p / (i n)` with `d_0` the length at increment 0 (the
-//! zero offset). Positive torque pushes the limb out (SPEC §2: positive
-//! force pushes the platform away from the base), and the length grows
-//! with the increments. The efficiency is applied in both directions (a
+//! zero offset). With [`DriveDatasheet::polarity`] `+1`, positive torque
+//! pushes the limb out (SPEC §2: positive force pushes the platform away
+//! from the base) and the length grows with the increments; `−1` is a
+//! motor mounted the other way round (a belt or a folded drive): both
+//! signs flip, torque, position and velocity alike. The efficiency is applied in both directions (a
 //! back-driven screw is not modelled differently).
 //!
 //! ## Quantisation
@@ -47,8 +49,12 @@ pub struct DriveDatasheet {
     pub efficiency: Real,
     /// Encoder increments per motor revolution `n`.
     pub encoder_increments_per_rev: u32,
-    /// Limb length `d_0` at encoder increment 0 (m).
+    /// Limb length `d_0` at encoder increment 0 (m): the zero offset of
+    /// the absolute encoder, from a reference position.
     pub zero_offset_m: Real,
+    /// `+1` or `−1`: the sign between the drive's torque, position and
+    /// velocity and the limb's force, length and rate (module docs).
+    pub polarity: i8,
     /// Time from "operation enabled" until the holding brake is open and
     /// torque acts (ms).
     pub brake_release_delay_ms: u32,
@@ -70,6 +76,7 @@ impl Default for DriveDatasheet {
             efficiency: 0.9,
             encoder_increments_per_rev: 1 << 20,
             zero_offset_m: 0.5,
+            polarity: 1,
             brake_release_delay_ms: 20,
             brake_engage_delay_ms: 10,
         }
@@ -115,6 +122,9 @@ impl DriveDatasheet {
         if !(self.zero_offset_m.is_finite() && self.zero_offset_m.abs() <= 10.0) {
             return bad("zero_offset_m", "must be finite, |d_0| ≤ 10 m");
         }
+        if !matches!(self.polarity, -1 | 1) {
+            return bad("polarity", "must be 1 or -1");
+        }
         if self.brake_release_delay_ms > 10_000 {
             return bad("brake_release_delay_ms", "must be ≤ 10000 ms");
         }
@@ -141,7 +151,12 @@ impl DriveDatasheet {
     /// torque (0x6071, 0x6077).
     #[must_use]
     pub fn force_from_permille(&self, permille: i16) -> Real {
-        Real::from(permille) * self.force_per_permille()
+        self.sign() * Real::from(permille) * self.force_per_permille()
+    }
+
+    /// The polarity as a factor.
+    fn sign(&self) -> Real {
+        Real::from(self.polarity.signum())
     }
 
     /// The torque (per-mille of rated, rounded to the nearest step and
@@ -149,7 +164,7 @@ impl DriveDatasheet {
     /// non-finite force.
     #[must_use]
     pub fn permille_from_force(&self, force: Real) -> i16 {
-        let p = (force / self.force_per_permille()).round();
+        let p = (self.sign() * force / self.force_per_permille()).round();
         if p.is_finite() {
             // Saturating: `as` clamps to the i16 range.
             p.clamp(Real::from(i16::MIN), Real::from(i16::MAX)) as i16
@@ -167,27 +182,27 @@ impl DriveDatasheet {
     /// The limb length (m) at encoder position `increments` (0x6064).
     #[must_use]
     pub fn length_from_increments(&self, increments: i32) -> Real {
-        self.zero_offset_m + Real::from(increments) * self.length_per_increment()
+        self.zero_offset_m + self.sign() * Real::from(increments) * self.length_per_increment()
     }
 
     /// The encoder position (increments, rounded, saturated to `i32`; 0
     /// for a non-finite length) of the limb length `length` (m).
     #[must_use]
     pub fn increments_from_length(&self, length: Real) -> i32 {
-        saturate_i32((length - self.zero_offset_m) / self.length_per_increment())
+        saturate_i32(self.sign() * (length - self.zero_offset_m) / self.length_per_increment())
     }
 
     /// The limb rate (m/s) of a velocity of `increments_per_s` (0x606C).
     #[must_use]
     pub fn rate_from_velocity(&self, increments_per_s: i32) -> Real {
-        Real::from(increments_per_s) * self.length_per_increment()
+        self.sign() * Real::from(increments_per_s) * self.length_per_increment()
     }
 
     /// The velocity (increments/s, rounded, saturated; 0 for a non-finite
     /// rate) of the limb rate `rate` (m/s).
     #[must_use]
     pub fn velocity_from_rate(&self, rate: Real) -> i32 {
-        saturate_i32(rate / self.length_per_increment())
+        saturate_i32(self.sign() * rate / self.length_per_increment())
     }
 
     /// The rated torque as object 0x6076 reports it (mN·m).
@@ -248,6 +263,36 @@ mod tests {
         assert_eq!(d.increments_from_length(d.zero_offset_m), 0);
         let v = d.velocity_from_rate(0.01);
         assert!((d.rate_from_velocity(v) - 0.01).abs() <= d.length_per_increment());
+    }
+
+    #[test]
+    fn reversed_polarity_flips_every_sign_and_still_round_trips() {
+        let plus = DriveDatasheet::default();
+        let minus = DriveDatasheet {
+            polarity: -1,
+            ..plus
+        };
+        assert_eq!(
+            minus.permille_from_force(100.0),
+            -plus.permille_from_force(100.0)
+        );
+        assert_eq!(minus.force_from_permille(7), -plus.force_from_permille(7));
+        let length = 0.713_667_289_428;
+        assert_eq!(
+            minus.increments_from_length(length),
+            -plus.increments_from_length(length)
+        );
+        let inc = minus.increments_from_length(length);
+        assert!((minus.length_from_increments(inc) - length).abs() <= minus.length_per_increment());
+        assert_eq!(
+            minus.velocity_from_rate(0.01),
+            -plus.velocity_from_rate(0.01)
+        );
+        let bad = DriveDatasheet {
+            polarity: 0,
+            ..plus
+        };
+        assert_eq!(bad.validate().map_err(|e| e.key), Err("polarity"));
     }
 
     #[test]

@@ -78,36 +78,99 @@ fn datagrams(frame: &[u8], out: &mut [Datagram; 64]) -> Option<usize> {
     }
 }
 
+/// What a well-formed EtherCAT request asks, before any SubDevice sees
+/// it ([`inspect`]; for [`crate::bus_fault`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Request {
+    /// It carries process data: an LRD, LWR or LRW datagram.
+    pub process_data: bool,
+}
+
+/// `frame` is EtherType 0x88A4 and not one of our own replies.
+fn is_request(frame: &[u8]) -> bool {
+    // Our own replies (a packet socket also sees what it sent) have bit 1
+    // of the first source-MAC byte set.
+    frame
+        .get(12..14)
+        .is_some_and(|et| u16::from_be_bytes([et[0], et[1]]) == ETHERTYPE)
+        && frame.get(6).is_some_and(|b| b & 0x02 == 0)
+}
+
+/// The request `frame` is, if [`process`] would answer it.
+#[must_use]
+pub fn inspect(frame: &[u8]) -> Option<Request> {
+    if !is_request(frame) {
+        return None;
+    }
+    let mut list = [Datagram { at: 0, len: 0 }; 64];
+    let n = datagrams(frame, &mut list)?;
+    let process_data = list[..n]
+        .iter()
+        .any(|d| frame.get(d.at).is_some_and(|c| (10..=12).contains(c)));
+    Some(Request { process_data })
+}
+
 /// Processes one received Ethernet frame `frame` (its first `len` bytes
 /// valid) through `devices` in ring order at local time `now` (ns),
 /// in place.
 pub fn process(frame: &mut [u8], len: usize, devices: &mut [SubDevice], now: u64) -> Outcome {
+    process_skipping(frame, len, devices, 0, now)
+}
+
+/// As [`process`], but the SubDevices of the bits of `skip` (bit `i`:
+/// `devices[i]`) process no datagram: they read, write and count
+/// nothing, and only pass on the incremented address of auto-increment
+/// and broadcast datagrams (a drive that stopped answering,
+/// [`crate::bus_fault`]).
+pub fn process_skipping(
+    frame: &mut [u8],
+    len: usize,
+    devices: &mut [SubDevice],
+    skip: u8,
+    now: u64,
+) -> Outcome {
     let Some(frame) = frame.get_mut(..len) else {
         return Outcome::Malformed;
     };
-    let Some(et) = frame.get(12..14) else {
-        return Outcome::Ignored;
-    };
-    if u16::from_be_bytes([et[0], et[1]]) != ETHERTYPE {
-        return Outcome::Ignored;
-    }
-    // Our own replies (a packet socket also sees what it sent).
-    if frame.get(6).is_some_and(|b| b & 0x02 != 0) {
+    if !is_request(frame) {
         return Outcome::Ignored;
     }
     let mut list = [Datagram { at: 0, len: 0 }; 64];
     let Some(n) = datagrams(frame, &mut list) else {
         return Outcome::Malformed;
     };
-    for device in devices.iter_mut() {
+    for (i, device) in devices.iter_mut().enumerate() {
+        let silent = u32::try_from(i)
+            .ok()
+            .and_then(|i| 1u8.checked_shl(i))
+            .is_some_and(|bit| skip & bit != 0);
         for d in &list[..n] {
-            execute(frame, *d, device, now);
+            if silent {
+                pass(frame, *d);
+            } else {
+                execute(frame, *d, device, now);
+            }
         }
     }
     if let Some(b) = frame.get_mut(6) {
         *b |= 0x02;
     }
     Outcome::Reply(len)
+}
+
+/// A silent SubDevice passes datagram `d` on: only the address of an
+/// auto-increment or broadcast command (and ARMW) is incremented.
+fn pass(frame: &mut [u8], d: Datagram) {
+    let Some(header) = frame.get_mut(d.at..d.at + DATAGRAM_HEADER) else {
+        return;
+    };
+    if matches!(header[0], 1..=3 | 7..=9 | 13) {
+        let next = u16::from_le_bytes([header[2], header[3]])
+            .wrapping_add(1)
+            .to_le_bytes();
+        header[2] = next[0];
+        header[3] = next[1];
+    }
 }
 
 fn execute(frame: &mut [u8], d: Datagram, device: &mut SubDevice, now: u64) {

@@ -1,4 +1,11 @@
-//! # pm-ethercat: a software EtherCAT ring of four CiA 402 servo drives
+//! # pm-ethercat: EtherCAT for the head
+//!
+//! Two programs in one binary. `pm-ethercat gateway --interface IF
+//! --prefix P` is the controller PC's EtherCAT MainDevice (ethercrab):
+//! it brings four CiA 402 drives to OP and speaks the daemon's drive
+//! services, so `pm-daemon --drives external --prefix P` commands real
+//! drives ([`gateway`], [`gateway_run`], [`master`], [`gateway_config`],
+//! [`capture`]); `pm-ethercat scan` shows what is on the ring. And:
 //!
 //! `pm-ethercat ring --interface IF` puts four emulated EtherCAT
 //! SubDevices (limbs 1–4 in ring order) behind one raw socket, each a
@@ -16,10 +23,15 @@
 //! [`drive`] (the drive behind a SubDevice), [`frame`] (datagrams and
 //! working counters over the ring), [`ring`] (the four drives, the plant
 //! and the SYNC0 clock); [`socket`] is the thin raw-socket adapter and
-//! [`run`] the loop over it. [`datasheet`] is the drive's scaling that
-//! the gateway reuses; [`config`] the TOML configuration.
+//! [`run`] the loop over it. [`bus_fault`] scripts faults on the wire
+//! (lost, short, corrupt, duplicated and late replies, a faulting or
+//! silent drive, a pulled cable) to test a master's supervision.
+//! [`datasheet`] is the drive's scaling that the gateway reuses;
+//! [`config`] the TOML configuration.
 #![deny(missing_docs)]
 
+pub mod bus_fault;
+pub mod capture;
 pub mod cia402;
 pub mod coe;
 pub mod config;
@@ -27,6 +39,10 @@ pub mod datasheet;
 pub mod drive;
 pub mod esc;
 pub mod frame;
+pub mod gateway;
+pub mod gateway_config;
+pub mod gateway_run;
+pub mod master;
 pub mod registers;
 pub mod ring;
 pub mod run;

@@ -1,9 +1,13 @@
-//! `pm-ethercat`: the software EtherCAT ring (`pm-ethercat ring`).
+//! `pm-ethercat`: the EtherCAT gateway (`pm-ethercat gateway`), the
+//! ring's scan (`pm-ethercat scan`) and the software EtherCAT ring
+//! (`pm-ethercat ring`).
 //!
 //! Exit codes: 0 stopped by SIGINT/SIGTERM or `--max-duration`; 2 bad
-//! arguments or configuration (the message names the key); 5 start-up
-//! failure (no such interface, no permission for a raw socket, a start
-//! pose that cannot be held).
+//! arguments or configuration (the message names the key); 3 the
+//! gateway stopped the drives (a bus fault: its reason on the exit line);
+//! 5 start-up failure (no such interface, no permission for a raw
+//! socket, a ring that is not the configured one, a refused state, a
+//! start pose that cannot be held).
 
 use clap::{Parser, Subcommand, ValueEnum};
 use core::sync::atomic::{AtomicBool, Ordering};
@@ -11,6 +15,8 @@ use pm_core::TaskVector;
 use pm_daemon::alloc_count::CountingAllocator;
 use pm_daemon::realtime::{RealtimeRequest, apply};
 use pm_ethercat::config::RingConfig;
+use pm_ethercat::gateway_config::GatewayConfig;
+use pm_ethercat::gateway_run::GatewayOptions;
 use pm_ethercat::ring::Ring;
 use pm_ethercat::socket::RawSocket;
 use pm_sim::scenario::Preset;
@@ -22,6 +28,7 @@ use std::sync::Arc;
 static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 const EXIT_CONFIG: u8 = 2;
+const EXIT_BUS_STOP: u8 = 3;
 const EXIT_STARTUP: u8 = 5;
 
 #[derive(Parser)]
@@ -38,6 +45,142 @@ struct Cli {
 enum Command {
     /// Four emulated CiA 402 drives with the pm-sim plant behind one raw socket.
     Ring(RingArgs),
+    /// The daemon's drives over EtherCAT: brings the ring to OP and speaks
+    /// the daemon's drive services under `--prefix`.
+    Gateway(GatewayArgs),
+    /// Scans the ring: drives, identities, names, states, mappings.
+    Scan(ScanArgs),
+}
+
+#[derive(clap::Args)]
+struct GatewayArgs {
+    /// The network interface of the ring (raw socket; needs CAP_NET_RAW).
+    #[arg(long)]
+    interface: String,
+    /// The daemon's service prefix (`pm/<prefix>/…`).
+    #[arg(long, default_value = "default")]
+    prefix: String,
+    /// iceoryx2 domain.
+    #[arg(long)]
+    domain: Option<String>,
+    /// Configuration (TOML: [bus], [drive] scale table, [identity], [encoder]).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Write the bus traffic as pcapng.
+    #[arg(long, value_name = "FILE")]
+    capture: Option<PathBuf>,
+    /// Stop after this long (s).
+    #[arg(long)]
+    max_duration: Option<f64>,
+    /// SCHED_FIFO priority (1–99) of the bus thread; a refusal is a warning.
+    #[arg(long)]
+    fifo_priority: Option<i32>,
+    /// Pin the bus thread to this CPU; a refusal is a warning.
+    #[arg(long)]
+    cpu: Option<usize>,
+    /// Lock the gateway's memory (mlockall); a refusal is a warning.
+    #[arg(long)]
+    lock_memory: bool,
+}
+
+#[derive(clap::Args)]
+struct ScanArgs {
+    /// The network interface of the ring.
+    #[arg(long)]
+    interface: String,
+    /// The configuration whose identity and scale the scan checks.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+}
+
+fn gateway_config(path: Option<&PathBuf>) -> Result<GatewayConfig, ExitCode> {
+    match path {
+        Some(p) => GatewayConfig::load(p).map_err(|e| {
+            eprintln!("pm-ethercat: {e}");
+            ExitCode::from(EXIT_CONFIG)
+        }),
+        None => Ok(GatewayConfig::default()),
+    }
+}
+
+fn max_duration(seconds: Option<f64>) -> Result<Option<u64>, ExitCode> {
+    match seconds {
+        None => Ok(None),
+        Some(s) if s.is_finite() && s > 0.0 => Ok(Some((s * 1e9) as u64)),
+        Some(s) => {
+            eprintln!("pm-ethercat: --max-duration {s} must be positive");
+            Err(ExitCode::from(EXIT_CONFIG))
+        }
+    }
+}
+
+fn signal_flag() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)) {
+        eprintln!("pm-ethercat: warning: no SIGINT/SIGTERM handler: {e}");
+    }
+    stop
+}
+
+fn gateway(args: &GatewayArgs) -> ExitCode {
+    let config = match gateway_config(args.config.as_ref()) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    let max_duration_ns = match max_duration(args.max_duration) {
+        Ok(d) => d,
+        Err(code) => return code,
+    };
+    let options = GatewayOptions {
+        interface: args.interface.clone(),
+        prefix: args.prefix.clone(),
+        domain: args.domain.clone(),
+        max_duration_ns,
+        capture: args.capture.clone(),
+        realtime: RealtimeRequest {
+            lock_memory: args.lock_memory,
+            cpu: args.cpu,
+            fifo_priority: args.fifo_priority,
+        },
+    };
+    let stop = signal_flag();
+    let mut say = |line: &str| pm_sim::say!("{line}");
+    match pm_ethercat::gateway_run::run(&config, &options, &stop, &mut say) {
+        Ok(summary) => {
+            pm_sim::say!("{}", summary.line());
+            if summary.stop.is_some() {
+                ExitCode::from(EXIT_BUS_STOP)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("pm-ethercat gateway: {e}");
+            ExitCode::from(EXIT_STARTUP)
+        }
+    }
+}
+
+fn scan(args: &ScanArgs) -> ExitCode {
+    let config = match gateway_config(args.config.as_ref()) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    match pm_ethercat::gateway_run::scan(&config, &args.interface) {
+        Ok(report) => {
+            pm_sim::say!("{report}");
+            if report.lines().any(|l| l.starts_with("check: four drives")) {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(EXIT_STARTUP)
+            }
+        }
+        Err(e) => {
+            eprintln!("pm-ethercat scan: {e}");
+            ExitCode::from(EXIT_STARTUP)
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -102,13 +245,9 @@ fn ring(args: &RingArgs) -> ExitCode {
             return ExitCode::from(EXIT_CONFIG);
         }
     };
-    let max_duration_ns = match args.max_duration {
-        None => None,
-        Some(s) if s.is_finite() && s > 0.0 => Some((s * 1e9) as u64),
-        Some(s) => {
-            eprintln!("pm-ethercat ring: --max-duration {s} must be positive");
-            return ExitCode::from(EXIT_CONFIG);
-        }
+    let max_duration_ns = match max_duration(args.max_duration) {
+        Ok(d) => d,
+        Err(code) => return code,
     };
     let preset = match args.preset {
         PresetArg::Ideal => Preset::Ideal,
@@ -128,11 +267,7 @@ fn ring(args: &RingArgs) -> ExitCode {
             return ExitCode::from(EXIT_STARTUP);
         }
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&stop);
-    if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)) {
-        eprintln!("pm-ethercat ring: warning: no SIGINT/SIGTERM handler: {e}");
-    }
+    let stop = signal_flag();
     for warning in apply(&RealtimeRequest {
         lock_memory: args.lock_memory,
         cpu: args.cpu,
@@ -153,6 +288,8 @@ fn ring(args: &RingArgs) -> ExitCode {
 }
 
 fn main() -> ExitCode {
+    // iceoryx2 warns on every notification a departed daemon misses.
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
@@ -163,5 +300,7 @@ fn main() -> ExitCode {
     };
     match &cli.command {
         Command::Ring(args) => ring(args),
+        Command::Gateway(args) => gateway(args),
+        Command::Scan(args) => scan(args),
     }
 }

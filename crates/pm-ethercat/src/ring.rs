@@ -18,7 +18,8 @@
 //! does, a free-running cycle of `[timing] cycle_us` from the start. The
 //! ring sleeps to each SYNC0's absolute deadline (its local time) and
 //! then, for every drive at once:
-//! 1. checks the SyncManager watchdogs (an expiry faults the drive);
+//! 1. checks the SyncManager watchdogs (an expiry faults the drive) and
+//!    applies the scripted drive faults that are due ([`crate::bus_fault`]);
 //! 2. advances the plant over the period that just ended with the forces
 //!    latched at the previous SYNC0 (or keeps it frozen if any drive was
 //!    braked);
@@ -28,10 +29,21 @@
 //!    statusword into each SubDevice's SM3 buffer.
 //!
 //! Frames in between only read and write ESC memory ([`crate::frame`]);
-//! no frame moves the plant. A deadline missed by more than a cycle is
-//! counted (`overruns`) and the missed SYNC0s are skipped (the plant
-//! advances one cycle per SYNC0 that happened).
+//! no frame moves the plant. After step 4 the first SYNC0 at which all
+//! four drives are in operation enabled anchors the scripted bus faults
+//! (`[[fault]]`, [`crate::bus_fault`]), which [`Ring::exchange`] applies
+//! to the frames. A deadline missed by more than a cycle is counted
+//! (`overruns`) and the missed SYNC0s are not run; but time does not stop
+//! for a late thread: the plant advances over every period since the
+//! last SYNC0 it ran (at most [`MAX_CATCH_UP`]), with the torques then
+//! latched, so the plant's time stays the bus's (DC) time, which the
+//! gateway's feedback carries to the daemon (a first version advanced
+//! one period per SYNC0 run: each overrun put the plant behind the
+//! daemon's trajectory by a period, 0.3 mm of joint error on a loaded
+//! machine).
 
+use crate::bus_fault::{self, Before, BusFaults, Delivery, FaultError, FaultEvent};
+use crate::cia402::State;
 use crate::config::RingConfig;
 use crate::drive::{Actuation, Drive, ERROR_PLANT, ERROR_WATCHDOG, Sensors};
 use crate::esc::{Identity, SubDevice};
@@ -39,6 +51,10 @@ use crate::frame::{self, Outcome};
 use pm_core::{JointVector, Params, Real, TaskVector};
 use pm_sim::plant::{Plant, PlantConfig};
 use pm_sim::scenario::{Preset, plant_preset, static_forces};
+
+/// Periods a late SYNC0 catches up at most (module docs): a stall longer
+/// than this (a stopped process) loses the rest.
+pub const MAX_CATCH_UP: u64 = 1000;
 
 /// Number of SubDevices (one per limb).
 pub const LIMBS: usize = 4;
@@ -60,6 +76,10 @@ pub struct RingStats {
     pub brakes: u64,
     /// SyncManager watchdog expiries.
     pub watchdog_expiries: u64,
+    /// Scripted bus faults applied ([`crate::bus_fault`]).
+    pub faults: u64,
+    /// EtherCAT frames a bus fault left unanswered (lost, link down).
+    pub lost: u64,
 }
 
 /// Why a ring cannot be built.
@@ -69,6 +89,9 @@ pub enum RingError {
     /// The plant could not be built at the start pose.
     #[error("plant: {0}")]
     Plant(#[from] pm_sim::plant::PlantError),
+    /// A `[[fault]]` entry is invalid.
+    #[error("{0}")]
+    Fault(#[from] FaultError),
 }
 
 /// The ring (module docs).
@@ -84,8 +107,10 @@ pub struct Ring {
     faulted: bool,
     free_cycle_ns: u64,
     free_next: u64,
-    last_sync0: u64,
+    /// The deadline of the last SYNC0 run (local ns).
+    last_deadline: Option<u64>,
     stats: RingStats,
+    faults: BusFaults,
 }
 
 impl Ring {
@@ -94,13 +119,14 @@ impl Ring {
     ///
     /// # Errors
     /// [`RingError::Plant`] if the start pose is not a valid pose or
-    /// cannot be held.
+    /// cannot be held; [`RingError::Fault`] for a bad `[[fault]]`.
     pub fn new(
         config: &RingConfig,
         preset: Preset,
         seed: u64,
         start: &TaskVector,
     ) -> Result<Self, RingError> {
+        let faults = BusFaults::new(&bus_fault::plan(&config.fault)?);
         let plant_config = plant_preset(preset, Params::paper(), seed);
         let hold = static_forces(&plant_config.params, start)?;
         let plant = Plant::new(plant_config, start, &hold)?;
@@ -136,8 +162,9 @@ impl Ring {
             faulted: false,
             free_cycle_ns,
             free_next: free_cycle_ns,
-            last_sync0: 0,
+            last_deadline: None,
             stats: RingStats::default(),
+            faults,
         };
         ring.sample();
         Ok(ring)
@@ -146,7 +173,22 @@ impl Ring {
     /// The counters.
     #[must_use]
     pub fn stats(&self) -> RingStats {
-        self.stats
+        RingStats {
+            faults: self.faults.applied(),
+            ..self.stats
+        }
+    }
+
+    /// The scripted faults' anchor (local time of the first SYNC0 with all
+    /// four drives in operation enabled), once there is one.
+    #[must_use]
+    pub fn fault_anchor(&self) -> Option<u64> {
+        self.faults.anchor()
+    }
+
+    /// The next scripted fault applied and not yet reported, to print.
+    pub fn next_fault_event(&mut self) -> Option<FaultEvent> {
+        self.faults.next_event()
     }
 
     /// The plant (for tests and logging).
@@ -167,7 +209,9 @@ impl Ring {
         self.frozen
     }
 
-    /// One received frame at local time `now` (ns), processed in place.
+    /// One received frame at local time `now` (ns), processed in place by
+    /// the four SubDevices; the scripted bus faults left out (see
+    /// [`Ring::exchange`]).
     pub fn handle_frame(&mut self, buffer: &mut [u8], len: usize, now: u64) -> Outcome {
         let outcome = frame::process(buffer, len, &mut self.devices, now);
         match outcome {
@@ -176,6 +220,45 @@ impl Ring {
             Outcome::Malformed => self.stats.malformed += 1,
         }
         outcome
+    }
+
+    /// One received frame (`buffer`, its first `len` bytes) at local time
+    /// `now` (ns) as the wire sees it: processed in place by the
+    /// SubDevices that a scripted fault does not silence, then corrupted,
+    /// doubled or delayed as the faults say; `None`: no reply (ignored,
+    /// malformed, or lost by a fault).
+    pub fn exchange(&mut self, buffer: &mut [u8], len: usize, now: u64) -> Option<Delivery> {
+        let frame = buffer.get(..len)?;
+        let request = frame::inspect(frame);
+        let skip = match self.faults.before(now, request) {
+            Before::Drop => {
+                if request.is_some() {
+                    self.stats.lost += 1;
+                }
+                return None;
+            }
+            Before::Process { skip } => skip,
+        };
+        let outcome = frame::process_skipping(buffer, len, &mut self.devices, skip, now);
+        match outcome {
+            Outcome::Reply(n) => {
+                self.stats.frames += 1;
+                Some(self.faults.after(now, buffer.get_mut(..n)?))
+            }
+            Outcome::Ignored => {
+                self.stats.ignored += 1;
+                None
+            }
+            Outcome::Malformed => {
+                self.stats.malformed += 1;
+                None
+            }
+        }
+    }
+
+    /// Counts a reply that a fault's delay queue had no room for as lost.
+    pub fn count_lost(&mut self) {
+        self.stats.lost += 1;
     }
 
     /// The SYNC0 source: its next SYNC0 (local time) and cycle (ns).
@@ -206,9 +289,21 @@ impl Ring {
                 drive.fault(ERROR_WATCHDOG);
             }
         }
-        // 2. The plant over the period that ended.
+        for (drive, code) in self.drives.iter_mut().zip(self.faults.drive_faults(now)) {
+            if let Some(code) = code {
+                drive.fault(code);
+            }
+        }
+        // 2. The plant over the periods that ended (module docs).
         let ts = cycle as Real * 1e-9;
-        self.advance(ts);
+        let periods = self
+            .last_deadline
+            .map_or(1, |last| deadline.saturating_sub(last) / cycle)
+            .clamp(1, MAX_CATCH_UP);
+        for _ in 0..periods {
+            self.advance(ts);
+        }
+        self.last_deadline = Some(deadline);
         // 3. Latch the outputs.
         for (i, (esc, drive)) in self
             .devices
@@ -223,11 +318,15 @@ impl Ring {
         for d in &mut self.devices {
             d.sync0_pulse(now);
         }
+        let all_enabled = self
+            .drives
+            .iter()
+            .all(|d| d.state() == State::OperationEnabled);
+        self.faults.after_sync0(now, all_enabled);
         if self.sync0().is_none() {
             let missed = now.saturating_sub(self.free_next) / self.free_cycle_ns.max(1);
             self.free_next += (missed + 1) * self.free_cycle_ns;
         }
-        self.last_sync0 = now;
     }
 
     fn advance(&mut self, ts: Real) {
@@ -339,6 +438,113 @@ mod drive_tests {
             out[4] = 10;
             assert!(d.write(0x1100, &out, now));
         }
+    }
+
+    /// An EtherCAT frame of an LRW of 4 bytes (if `process_data`) and a
+    /// BRD of the AL status, whose working counter counts the SubDevices
+    /// that processed it.
+    fn frame(process_data: bool) -> (Vec<u8>, usize) {
+        let mut f = vec![0xFF; 6];
+        f.extend_from_slice(&[0x10, 0, 0, 0, 0, 1, 0x88, 0xA4]);
+        let body = if process_data { 16 + 14 } else { 14 };
+        f.extend_from_slice(&(0x1000u16 | body).to_le_bytes());
+        if process_data {
+            f.extend_from_slice(&[12, 0, 0, 0, 1, 0, 4, 0x80, 0, 0, 0, 0, 0, 0, 0, 0]);
+        }
+        f.extend_from_slice(&[7, 1, 0, 0, 0x30, 0x01, 2, 0, 0, 0, 0, 0, 0, 0]);
+        let wkc_at = f.len() - 2;
+        (f, wkc_at)
+    }
+
+    /// The BRD's working counter of an exchange of `frame(process_data)`
+    /// at `t`, or `None` if lost; and the delivery.
+    fn brd_wkc(ring: &mut Ring, process_data: bool, t: u64) -> Option<(u16, Delivery)> {
+        let (mut f, at) = frame(process_data);
+        let n = f.len();
+        let d = ring.exchange(&mut f, n, t)?;
+        Some((u16::from_le_bytes([f[at], f[at + 1]]), d))
+    }
+
+    #[test]
+    fn scripted_faults_start_at_the_first_all_enabled_sync0() {
+        let text = r#"
+[[fault]]
+kind = "lose-frame"
+
+[[fault]]
+kind = "unanswered"
+start_ms = 5
+limb = 2
+
+[[fault]]
+kind = "drive-fault"
+start_ms = 10
+limb = 3
+code = 0x2310
+
+[[fault]]
+kind = "slow"
+start_ms = 20
+count = 5
+delay_us = 600
+"#;
+        let config = RingConfig::from_toml(text, std::path::Path::new("f.toml")).expect("config");
+        let start = pm_core::trajectory::paper_trajectory(0.0).position;
+        let mut ring = Ring::new(&config, Preset::Ideal, 0, &start).expect("ring");
+        to_op(&mut ring);
+        let ms = 1_000_000;
+        let mut t = 0;
+        for cw in [0x06, 0x07] {
+            for _ in 0..5 {
+                t += ms;
+                command(&mut ring, cw, [0; 4], t);
+                ring.tick(t);
+                // Not enabled yet: no fault acts.
+                assert_eq!(brd_wkc(&mut ring, true, t + 1).map(|r| r.0), Some(4));
+            }
+        }
+        assert_eq!(ring.fault_anchor(), None);
+        t += ms;
+        command(&mut ring, 0x0F, [0; 4], t);
+        ring.tick(t);
+        let anchor = t;
+        assert_eq!(ring.fault_anchor(), Some(anchor));
+        // fault[0]: the next process-data frame is lost, not a mailbox-like one.
+        assert_eq!(brd_wkc(&mut ring, false, anchor + 1).map(|r| r.0), Some(4));
+        assert_eq!(brd_wkc(&mut ring, true, anchor + 2), None);
+        assert_eq!(brd_wkc(&mut ring, true, anchor + 3).map(|r| r.0), Some(4));
+        // fault[1]: limb 2 leaves one process-data frame unanswered.
+        assert_eq!(
+            brd_wkc(&mut ring, true, anchor + 5 * ms).map(|r| r.0),
+            Some(3)
+        );
+        assert_eq!(
+            brd_wkc(&mut ring, true, anchor + 5 * ms).map(|r| r.0),
+            Some(4)
+        );
+        // fault[2]: drive 3 faults at the SYNC0 at 10 ms.
+        for _ in 0..10 {
+            t += ms;
+            command(&mut ring, 0x0F, [0; 4], t);
+            ring.tick(t);
+        }
+        let states: Vec<State> = ring.drives().iter().map(Drive::state).collect();
+        assert_eq!(states[2], State::Fault, "{states:?}");
+        assert_eq!(states[0], State::OperationEnabled);
+        assert_eq!(ring.devices[2].od.value(0x603F, 0), 0x2310);
+        // fault[3]: replies 600 µs late for 5 ms.
+        let late = |ring: &mut Ring, t| brd_wkc(ring, false, t).map(|r| r.1.delay_ns);
+        assert_eq!(late(&mut ring, anchor + 19 * ms), Some(0));
+        assert_eq!(late(&mut ring, anchor + 20 * ms), Some(600_000));
+        assert_eq!(late(&mut ring, anchor + 25 * ms), Some(0));
+        let stats = ring.stats();
+        assert_eq!((stats.faults, stats.lost), (4, 1));
+        let events: Vec<String> = core::iter::from_fn(|| ring.next_fault_event())
+            .map(|e| e.to_string())
+            .collect();
+        assert_eq!(events.len(), 4, "{events:?}");
+        assert!(events[2].contains("kind=drive-fault fault=2 start_ms=10 at_ms=10.000"));
+        assert!(events[1].contains("kind=unanswered") && events[1].contains("limb=2"));
     }
 
     #[test]

@@ -884,8 +884,8 @@ fn python_with_toppra() -> Option<std::path::PathBuf> {
         return Some(python);
     }
     assert!(
-        std::env::var_os("CI").is_none(),
-        "{} has no toppra (scripts/venv.sh installs it)",
+        std::env::var("CI").as_deref() != Ok("true"),
+        "{} has no toppra (scripts/venv.sh installs it), and CI=true requires this test to run",
         python.display()
     );
     eprintln!("skipped: {} has no toppra", python.display());

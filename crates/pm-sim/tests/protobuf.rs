@@ -98,10 +98,11 @@ fn payload_bytes(path: &Path) -> u64 {
 /// too) on the realistic plant, recorded in both encodings at once, with
 /// zstd chunks (the default) and without.
 ///
-/// Every channel reads back equal. The messages themselves are 3.0×
+/// Every channel reads back equal. The messages themselves are 2.9×
 /// smaller in protobuf (a double is 9 bytes, not its name and up to 17
-/// digits; but this law's NaN gains cost 9 bytes against JSON's `null`);
-/// the uncompressed file 2.6× (MCAP's record headers and message indexes
+/// digits; but this law's NaN gains cost 9 bytes each, where JSON leaves
+/// them out);
+/// the uncompressed file 2.5× (MCAP's record headers and message indexes
 /// are the same in both); with zstd 1.3×: both files then carry the same
 /// information, the doubles' mantissas, which no lossless encoding
 /// shrinks much further (docs/foxglove.md, *Compact encoding*, has the
@@ -160,7 +161,7 @@ fn one_run_in_both_encodings_reads_back_equal_and_protobuf_is_smaller() {
         payloads[0], payloads[1]
     );
     assert!(
-        payload >= 2.9,
+        payload >= 2.8,
         "protobuf messages only {payload:.2}x smaller"
     );
     let zstd = sizes[0] as f64 / sizes[1] as f64;
@@ -170,7 +171,7 @@ fn one_run_in_both_encodings_reads_back_equal_and_protobuf_is_smaller() {
         sizes[0], sizes[1], sizes[2], sizes[3]
     );
     assert!(
-        uncompressed >= 2.5,
+        uncompressed >= 2.4,
         "uncompressed protobuf only {uncompressed:.2}x smaller"
     );
     assert!(zstd >= 1.25, "zstd protobuf only {zstd:.2}x smaller");

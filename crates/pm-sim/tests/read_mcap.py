@@ -18,7 +18,8 @@ EXPECT.json:
                satisfy, beside the schema its channel registers
 
 Prints a JSON report: counts per topic, messages validated against their
-channel's JSON Schema and against a published schema, fields that were null,
+channel's JSON Schema (as it is: a number without a value is left out, never
+null) and against a published schema, number fields left out ("absent"),
 and the error that ended a truncated file. Exits non-zero on the first failed check.
 """
 
@@ -53,20 +54,25 @@ def check_foxglove_schema(schema, where):
                 check_foxglove_schema(items, f"{path}[]")
             else:
                 assert items.get("type") in SCALAR_TYPES, f"{path}[]: type {items.get('type')!r}"
-    assert sorted(schema["required"]) == sorted(schema["properties"]), f"{where}: optional fields"
+    # Every field is required but the numbers, which a message leaves out when they have no value.
+    numbers = {name for name, field in schema["properties"].items() if field.get("type") == "number"}
+    assert sorted(schema["required"]) == sorted(set(schema["properties"]) - numbers), f"{where}: required"
 
 
-def nulls_to_zero(value, counter):
-    """A copy with every null replaced by 0.0 (non-finite numbers are written
-    as null, which the number schema does not admit), counting them."""
-    if value is None:
-        counter[0] += 1
-        return 0.0
-    if isinstance(value, dict):
-        return {k: nulls_to_zero(v, counter) for k, v in value.items()}
+def absent_numbers(value, schema):
+    """How many number properties of the (object) schema the value leaves out, nested objects and
+    arrays of objects included."""
     if isinstance(value, list):
-        return [nulls_to_zero(v, counter) for v in value]
-    return value
+        return sum(absent_numbers(v, schema.get("items", {})) for v in value)
+    if not isinstance(value, dict):
+        return 0
+    n = 0
+    for name, field in schema.get("properties", {}).items():
+        if name in value:
+            n += absent_numbers(value[name], field)
+        elif field.get("type") == "number":
+            n += 1
+    return n
 
 
 def check_pose(task, tf):
@@ -117,7 +123,7 @@ def main():
     with open(expect_path, encoding="utf-8") as f:
         expect = json.load(f)
     topics = expect["topics"]
-    report = {"counts": {}, "validated": 0, "published_validated": 0, "nulls": 0, "error": None}
+    report = {"counts": {}, "validated": 0, "published_validated": 0, "absent": 0, "error": None}
     seen = {topic: [] for topic in topics}
     validators = {}
     published = {}
@@ -164,13 +170,12 @@ def main():
                     assert schema_json["title"] == schema.name
                     validators[channel.topic] = jsonschema.Draft7Validator(schema_json)
                 data = json.loads(message.data)
-                counter = [0]
-                validators[channel.topic].validate(nulls_to_zero(data, counter))
+                validators[channel.topic].validate(data)
                 report["validated"] += 1
                 if channel.topic in published:
                     published[channel.topic].validate(data)
                     report["published_validated"] += 1
-                report["nulls"] += counter[0]
+                report["absent"] += absent_numbers(data, validators[channel.topic].schema)
                 seen[channel.topic].append((message.log_time, message.sequence, data))
         except Exception as e:  # noqa: BLE001
             if expect["complete"] or isinstance(e, AssertionError):

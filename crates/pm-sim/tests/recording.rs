@@ -374,14 +374,15 @@ fn python_mcap_reads_and_validates_the_file() {
     let report = read_with_python(&path, &written, |_, n| n, &expect);
     assert_eq!(report["validated"], json!(1500 * 7 + 2 * 150 + 75));
     assert_eq!(report["published_validated"], json!(75));
-    assert_eq!(report["nulls"], json!(0));
+    assert_eq!(report["absent"], json!(0));
     assert_eq!(report["counts"]["/controller"], json!(150));
 }
 
-/// JSON has no NaN: non-finite values are written as null, read back as NaN
-/// by the Rust reader and as None by Python.
+/// JSON has no NaN: non-finite values are left out of the message (the
+/// schema requires every field but the numbers), read back as NaN by the
+/// Rust reader; Python's `jsonschema` validates the message as written.
 #[test]
-fn non_finite_values_are_null_in_json_and_nan_when_read() {
+fn non_finite_values_are_left_out_of_json_and_nan_when_read() {
     let dir = tempfile::tempdir().expect("temp dir");
     let path = dir.path().join("nan.mcap");
     let mut recorder = Recorder::create(&path).expect("create");
@@ -401,7 +402,19 @@ fn non_finite_values_are_null_in_json_and_nan_when_read() {
     assert_eq!(back.t, 0.25);
     assert_eq!(back.e_z, 0.0);
     let raw = serde_json::to_value(&diverged).expect("json");
-    assert_eq!(raw["z"], Value::Null);
+    for absent in ["z", "alpha", "beta"] {
+        assert!(raw.get(absent).is_none(), "{absent} in {raw}");
+    }
+    assert_eq!(raw["e_z"], json!(0.0));
+    // A `null` (files written before the rule) reads as NaN too; a field
+    // that is not a number may not be left out.
+    let old: TaskSample = serde_json::from_value(json!({"t": 0.5, "z": null})).expect("null");
+    assert!(old.z.is_nan() && old.alpha.is_nan() && old.t == 0.5);
+    let no_name = serde_json::from_value::<pm_sim::recording::ControllerSample>(json!({"t": 0.5}));
+    assert!(
+        no_name.is_err_and(|e| e.to_string().contains("missing field `controller`")),
+        "a missing string field"
+    );
     // A pose that is no pose has no tool tip: every `/tcp` value but t is NaN.
     let home = TaskVector::new(0.7, 0.0, 0.0);
     let lost = TcpSample::new(
@@ -437,7 +450,7 @@ fn non_finite_values_are_null_in_json_and_nan_when_read() {
         check_pose: false,
     };
     let report = read_with_python(&path, &written, |_, n| n, &expect);
-    assert_eq!(report["nulls"], json!(3));
+    assert_eq!(report["absent"], json!(3));
 }
 
 /// The child half of `killed_writer_leaves_a_file_readable_to_its_last_chunk`:
@@ -836,10 +849,20 @@ fn signal_schemas_are_named_documented_scalars() {
             );
             assert!(field["description"].as_str().is_some_and(|d| !d.is_empty()));
         }
-        assert_eq!(
-            schema["required"].as_array().expect("required").len(),
-            fields.len()
-        );
+        // Every field required but the numbers (left out without a value).
+        let required: Vec<&str> = schema["required"]
+            .as_array()
+            .expect("required")
+            .iter()
+            .map(|r| r.as_str().expect("a name"))
+            .collect();
+        let not_numbers: Vec<&str> = properties
+            .iter()
+            .filter(|(_, f)| f["type"] != "number")
+            .map(|(name, _)| name.as_str())
+            .collect();
+        assert_eq!(required, not_numbers, "{topic:?}");
+        assert_eq!(schema["additionalProperties"], json!(false), "{topic:?}");
     }
     for topic in Topic::ALL {
         assert_eq!(Topic::from_name(topic.name()), Some(topic));

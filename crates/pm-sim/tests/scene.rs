@@ -280,7 +280,10 @@ fn kind(node: &Value) -> String {
 
 /// Walks `ours` and Foxglove's `theirs` together: the same properties in
 /// the same order, of the same types, everything Foxglove requires
-/// required, the same content encodings.
+/// required but the numbers (which the recordings' one rule lets a message
+/// leave out when not finite; a scene never does: a diverged sample has
+/// none, and every scene written validates against Foxglove's schema in
+/// the tests), the same content encodings.
 fn compare(ours: &Value, theirs: &Value, path: &str, fields: &mut usize) {
     assert_eq!(kind(ours), kind(theirs), "{path}");
     assert_eq!(ours["contentEncoding"], theirs["contentEncoding"], "{path}");
@@ -302,7 +305,10 @@ fn compare(ours: &Value, theirs: &Value, path: &str, fields: &mut usize) {
                 .filter_map(Value::as_str)
                 .collect();
             for r in theirs["required"].as_array().into_iter().flatten() {
-                assert!(required.contains(r.as_str().expect("name")), "{path}.{r}");
+                let name = r.as_str().expect("name");
+                if ours["properties"][name]["type"] != "number" {
+                    assert!(required.contains(name), "{path}.{r}");
+                }
             }
             for name in names(theirs) {
                 compare(

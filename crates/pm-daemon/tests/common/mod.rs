@@ -377,3 +377,23 @@ pub fn lift(lift: f64, duration: f64, t: f64) -> pm_core::trajectory::Reference 
     r.acceleration[0] = moving * lift * 0.5 * w * w * (PI * s).cos();
     r
 }
+
+/// The project's Python interpreter (`scripts/venv.sh`, as pm-sim's tests).
+pub fn python() -> &'static Path {
+    static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    PYTHON.get_or_init(|| {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let out = Command::new("bash")
+            .arg("scripts/venv.sh")
+            .current_dir(&root)
+            .output()
+            .expect("run scripts/venv.sh");
+        assert!(
+            out.status.success(),
+            "scripts/venv.sh failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        PathBuf::from(stdout.lines().last().expect("interpreter path").trim())
+    })
+}

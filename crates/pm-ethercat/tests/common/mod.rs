@@ -210,3 +210,122 @@ pub fn field(line: &str, key: &str) -> Option<f64> {
         .find_map(|kv| kv.strip_prefix(key)?.strip_prefix('='))
         .and_then(|v| v.parse().ok())
 }
+
+/// A `pm-ethercat` process (the gateway) in the test's namespace, read
+/// line by line; SIGTERM and wait on drop.
+pub struct Process {
+    child: Child,
+    stdout: BufReader<ChildStdout>,
+    /// What it printed so far.
+    pub lines: Vec<String>,
+}
+
+impl Process {
+    /// Starts `command` and waits up to 60 s for a line starting with
+    /// `ready` (panics with what it printed if none comes).
+    pub fn start(mut command: Command, ready: &str) -> Self {
+        let mut child = command
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("start the process");
+        let stdout = child.stdout.take().expect("stdout");
+        let mut p = Self {
+            child,
+            stdout: BufReader::new(stdout),
+            lines: Vec::new(),
+        };
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let mut line = String::new();
+        while Instant::now() < deadline {
+            line.clear();
+            match p.stdout.read_line(&mut line) {
+                Ok(0) | Err(_) => break,
+                Ok(_) => {
+                    p.lines.push(line.trim().to_owned());
+                    if line.starts_with(ready) {
+                        return p;
+                    }
+                }
+            }
+        }
+        let _ = p.child.kill();
+        panic!("no {ready:?} line: {:?}", p.lines);
+    }
+
+    /// Waits for the process to end by itself (up to `timeout`, then
+    /// SIGTERM); returns its exit code and every line it printed.
+    pub fn finish(mut self, timeout: Duration) -> (Option<i32>, Vec<String>) {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline && matches!(self.child.try_wait(), Ok(None)) {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        let mut line = String::new();
+        loop {
+            line.clear();
+            match self.stdout.read_line(&mut line) {
+                Ok(0) | Err(_) => break,
+                Ok(_) => self.lines.push(line.trim().to_owned()),
+            }
+        }
+        let code = self.child.wait().ok().and_then(|s| s.code());
+        (code, core::mem::take(&mut self.lines))
+    }
+}
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// The `pm-daemon` binary of this build profile, built on first use
+/// (`cargo build -p pm-daemon --bin pm-daemon`, in the directory of
+/// `pm-ethercat`'s own binary).
+pub fn daemon_binary() -> std::path::PathBuf {
+    static BUILT: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
+    BUILT
+        .get_or_init(|| {
+            let own = std::path::PathBuf::from(env!("CARGO_BIN_EXE_pm-ethercat"));
+            let dir = own.parent().expect("the profile directory").to_path_buf();
+            let profile = dir
+                .file_name()
+                .and_then(|n| n.to_str())
+                .expect("profile name")
+                .to_owned();
+            let target = dir.parent().expect("the target directory").to_path_buf();
+            let profile = if profile == "debug" {
+                "dev".to_owned()
+            } else {
+                profile
+            };
+            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+            let out = Command::new(cargo)
+                .args([
+                    "build",
+                    "-p",
+                    "pm-daemon",
+                    "--bin",
+                    "pm-daemon",
+                    "--profile",
+                ])
+                .arg(&profile)
+                .arg("--target-dir")
+                .arg(&target)
+                .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+                .output()
+                .expect("cargo build pm-daemon");
+            assert!(
+                out.status.success(),
+                "cargo build -p pm-daemon: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            dir.join("pm-daemon")
+        })
+        .clone()
+}

@@ -9,11 +9,25 @@
 //! are arrays by Foxglove's definition: it is for the 3D panel, not for
 //! plots.
 //!
-//! ## Non-finite values
-//! JSON has no NaN or infinity. A non-finite `f64` (a diverged run, a NaN in a
-//! feedback frame) is written as `null`, which the schema (`"type": "number"`)
-//! does not admit, and read back as NaN (an infinity's sign is lost).
-//! Foxglove shows `null` as a gap in a plot.
+//! ## Missing and non-finite values
+//! One rule, here, for both encodings and every writer (pm-sim's and the
+//! daemon's recorder, the daemon's live view): a number (`f64`) that is
+//! not finite — no value in this cycle (no command, no controller step, a
+//! stopped or faulted loop), or a diverged run's NaN or infinity — is
+//! *absent*.
+//! * **JSON** has no NaN or infinity: an absent number is left out of the
+//!   message, and the JSON Schema requires every field but the numbers
+//!   ([`json_schema`]; their `"type"` stays `"number"`: Foxglove's schema
+//!   parser refuses a list of types such as `["number", "null"]`, and
+//!   plots a missing field as a gap). A number left out reads back as NaN
+//!   (an infinity's sign is lost); so does a `null`, which files written
+//!   before this rule hold.
+//! * **Protobuf** (proto3) has NaN: an absent number is written as the
+//!   double it is (NaN, ±∞), and NaN means "no value"; every value reads
+//!   back bit for bit.
+//!
+//! So every message validates against the schema its channel registers,
+//! in every kind of cycle.
 
 use crate::metrics::ContourPoint;
 use crate::path::run::PathPoint;
@@ -199,8 +213,10 @@ pub trait Message: Serialize + DeserializeOwned + JsonSchema {
 
 /// The JSON Schema (draft 7) of message type `M`, as registered in MCAP files:
 /// derived from the Rust struct, field docs as `description`s, every field
-/// required, nested objects inlined (no `$ref`: Foxglove's JSON Schema parser
-/// resolves none), `title` set to the schema name.
+/// required but the numbers, which a message leaves out when they are
+/// absent (module docs, *Missing and non-finite values*), no other field
+/// allowed (`additionalProperties: false`), nested objects inlined (no `$ref`: Foxglove's JSON Schema parser resolves none), `title`
+/// set to the schema name.
 #[must_use]
 pub fn json_schema<M: Message>() -> serde_json::Value {
     let generator = SchemaSettings::draft07()
@@ -208,18 +224,76 @@ pub fn json_schema<M: Message>() -> serde_json::Value {
         .into_generator();
     let mut schema = generator.into_root_schema_for::<M>();
     schema.insert("title".into(), M::TOPIC.schema_name().into());
-    schema.to_value()
+    let mut value = schema.to_value();
+    numbers_not_required(&mut value);
+    value
 }
 
-/// How one field is read back from JSON: like `Deserialize`, except that an
-/// `f64` also accepts `null` (a non-finite value, see the module docs).
+/// Removes every `"type": "number"` property from its object's
+/// `required`, and allows no property besides those listed, in `schema`
+/// and the object schemas nested in it (properties and array items):
+/// [`ReadField`]'s rule and the reader's, in the schema.
+fn numbers_not_required(schema: &mut serde_json::Value) {
+    let Some(object) = schema.as_object_mut() else {
+        return;
+    };
+    if let Some(items) = object.get_mut("items") {
+        numbers_not_required(items);
+    }
+    let Some(properties) = object.get_mut("properties").and_then(|p| p.as_object_mut()) else {
+        return;
+    };
+    let numbers: Vec<String> = properties
+        .iter()
+        .filter(|(_, p)| p.get("type").and_then(|t| t.as_str()) == Some("number"))
+        .map(|(name, _)| name.clone())
+        .collect();
+    for property in properties.values_mut() {
+        numbers_not_required(property);
+    }
+    if let Some(required) = object.get_mut("required").and_then(|r| r.as_array_mut()) {
+        required.retain(|name| {
+            name.as_str()
+                .is_none_or(|n| !numbers.iter().any(|m| m == n))
+        });
+    }
+    object.insert("additionalProperties".into(), false.into());
+}
+
+/// How one field is written and read back: like `Serialize` and
+/// `Deserialize`, plus the rule for a value that is missing (the module
+/// docs, *Missing and non-finite values*): an `f64` that is not finite is
+/// *absent* ([`ReadField::is_absent`]), left out of a JSON message, and a
+/// field left out reads as [`ReadField::absent`], NaN for an `f64`; every
+/// other field must be present.
 pub(crate) trait ReadField: Sized {
+    /// Reads the field's value.
     fn read<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error>;
+
+    /// Whether this value is one a JSON message leaves out.
+    fn is_absent(&self) -> bool {
+        false
+    }
+
+    /// The value of a field a message left out, if it may be left out.
+    fn absent() -> Option<Self> {
+        None
+    }
 }
 
 impl ReadField for f64 {
+    /// A number, or `null` (older recordings wrote a non-finite value so)
+    /// as NaN.
     fn read<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
         Ok(Option::<Self>::deserialize(deserializer)?.unwrap_or(Self::NAN))
+    }
+
+    fn is_absent(&self) -> bool {
+        !self.is_finite()
+    }
+
+    fn absent() -> Option<Self> {
+        Some(Self::NAN)
     }
 }
 
@@ -243,15 +317,65 @@ impl<T: DeserializeOwned> ReadField for Vec<T> {
     }
 }
 
-/// The `deserialize_with` of every message field.
-pub(crate) fn read_field<'de, D: Deserializer<'de>, T: ReadField>(
-    deserializer: D,
-) -> Result<T, D::Error> {
-    T::read(deserializer)
+/// The serialized name of a field: its Rust name without a raw
+/// identifier's `r#` (`r#type` is `type`), as serde's derive spells it.
+pub(crate) const fn field_name(rust: &'static str) -> &'static str {
+    match rust.as_bytes() {
+        [b'r', b'#', rest @ ..] => match core::str::from_utf8(rest) {
+            Ok(name) => name,
+            Err(_) => rust,
+        },
+        _ => rust,
+    }
 }
 
-/// A message struct: serde and schemars derives, every field read with
-/// [`ReadField`], and the struct itself a [`ReadField`] so it can nest.
+/// A message key, as the one of `fields` it names (`None`: a key the
+/// struct does not have, an error).
+pub(crate) struct FieldKey(pub(crate) &'static [&'static str]);
+
+impl<'de> serde::de::DeserializeSeed<'de> for FieldKey {
+    type Value = Option<&'static str>;
+
+    fn deserialize<D: Deserializer<'de>>(self, deserializer: D) -> Result<Self::Value, D::Error> {
+        deserializer.deserialize_identifier(self)
+    }
+}
+
+impl serde::de::Visitor<'_> for FieldKey {
+    type Value = Option<&'static str>;
+
+    fn expecting(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("a field name")
+    }
+
+    fn visit_str<E: serde::de::Error>(self, key: &str) -> Result<Self::Value, E> {
+        Ok(self.0.iter().copied().find(|name| *name == key))
+    }
+
+    fn visit_bytes<E: serde::de::Error>(self, key: &[u8]) -> Result<Self::Value, E> {
+        Ok(self.0.iter().copied().find(|name| name.as_bytes() == key))
+    }
+}
+
+/// A field's value read with [`ReadField::read`].
+pub(crate) struct FieldValue<T>(pub(crate) core::marker::PhantomData<T>);
+
+impl<'de, T: ReadField> serde::de::DeserializeSeed<'de> for FieldValue<T> {
+    type Value = T;
+
+    fn deserialize<D: Deserializer<'de>>(self, deserializer: D) -> Result<T, D::Error> {
+        T::read(deserializer)
+    }
+}
+
+/// A message struct: the schemars derive, and serde's `Serialize` and
+/// `Deserialize` written out so that every field follows [`ReadField`]'s
+/// rule for absent values: a human-readable format (JSON) leaves an absent
+/// value out, a compact one (protobuf) writes it as it is; a field left
+/// out reads as [`ReadField::absent`] or is an error (`missing field`), and
+/// so is a field the struct does not have (the schema's
+/// `additionalProperties: false`).
+/// The struct itself is a [`ReadField`] so it can nest.
 macro_rules! json_struct {
     (
         $(#[$meta:meta])*
@@ -260,18 +384,88 @@ macro_rules! json_struct {
         }
     ) => {
         $(#[$meta])*
-        #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+        #[derive(Debug, Clone, Default, PartialEq, ::schemars::JsonSchema)]
         pub struct $name {
             $(
                 $(#[$field_meta])*
-                #[serde(deserialize_with = "read_field")]
                 pub $field: $ty,
             )*
         }
 
-        impl ReadField for $name {
-            fn read<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-                <Self as Deserialize>::deserialize(deserializer)
+        impl $name {
+            /// The serialized field names, in order.
+            const FIELD_NAMES: &'static [&'static str] =
+                &[$($crate::recording::messages::field_name(stringify!($field))),*];
+        }
+
+        impl ::serde::Serialize for $name {
+            fn serialize<S: ::serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+                use ::serde::ser::SerializeStruct as _;
+                use $crate::recording::messages::{ReadField as _, field_name};
+                let leave_out = serializer.is_human_readable();
+                let mut s = serializer.serialize_struct(stringify!($name), Self::FIELD_NAMES.len())?;
+                $(
+                    let name = field_name(stringify!($field));
+                    if leave_out && self.$field.is_absent() {
+                        s.skip_field(name)?;
+                    } else {
+                        s.serialize_field(name, &self.$field)?;
+                    }
+                )*
+                s.end()
+            }
+        }
+
+        impl<'de> ::serde::Deserialize<'de> for $name {
+            fn deserialize<D: ::serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+                struct Fields;
+
+                impl<'de> ::serde::de::Visitor<'de> for Fields {
+                    type Value = $name;
+
+                    fn expecting(&self, f: &mut ::core::fmt::Formatter<'_>) -> ::core::fmt::Result {
+                        f.write_str(concat!("a ", stringify!($name), " object"))
+                    }
+
+                    fn visit_map<A: ::serde::de::MapAccess<'de>>(
+                        self,
+                        mut map: A,
+                    ) -> Result<$name, A::Error> {
+                        use $crate::recording::messages::{FieldKey, FieldValue, ReadField, field_name};
+                        $( let mut $field: Option<$ty> = None; )*
+                        while let Some(key) = map.next_key_seed(FieldKey($name::FIELD_NAMES))? {
+                            $(
+                                if key == Some(field_name(stringify!($field))) {
+                                    $field = Some(map.next_value_seed(FieldValue(::core::marker::PhantomData))?);
+                                    continue;
+                                }
+                            )*
+                            return Err(<A::Error as ::serde::de::Error>::custom(concat!(
+                                "a field that ", stringify!($name), " does not have"
+                            )));
+                        }
+                        Ok($name {
+                            $(
+                                $field: match $field.or_else(<$ty as ReadField>::absent) {
+                                    Some(value) => value,
+                                    None => {
+                                        return Err(<A::Error as ::serde::de::Error>::missing_field(
+                                            field_name(stringify!($field)),
+                                        ))
+                                    }
+                                },
+                            )*
+                        })
+                    }
+                }
+
+                deserializer.deserialize_struct(stringify!($name), $name::FIELD_NAMES, Fields)
+            }
+        }
+
+        impl $crate::recording::messages::ReadField for $name {
+            fn read<'de, D: ::serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+                <Self as ::serde::Deserialize>::deserialize(deserializer)
             }
         }
     };
@@ -481,12 +675,12 @@ impl Message for ForceSample {
 json_struct! {
     /// `/controller` (`pm.Controller`): which controller runs, in which state,
     /// and the BP network's current PID gains over (z, α, β) (paper eq 36),
-    /// as the controller reports them; `null` (NaN) for a controller without
+    /// as the controller reports them; absent (NaN) for a controller without
     /// adaptive gains. Then the machine-tool compensations' terms of the
     /// controller's status (pm-core `control::hybrid::Status`): the friction
     /// feed-forward and the drive lead per limb (added to `Γ`), and the
     /// disturbance observer's task-force estimate (added to `u_p`); 0 when a
-    /// compensation is off, `null` (NaN) in a cycle without a controller
+    /// compensation is off, absent (NaN) in a cycle without a controller
     /// step.
     pub struct ControllerSample {
         /// Time since the start of the run (s).
@@ -543,7 +737,7 @@ json_struct! {
 impl ControllerSample {
     /// A sample with the BP-network gains `[Kp, Ki, Kd]` per coordinate
     /// (z, α, β) of `controller` `"bpnn"` ([`ControllerKind::BpNetwork`]),
-    /// NaN (`null` in JSON) without them or for another controller (whose
+    /// NaN (absent, left out of JSON) without them or for another controller (whose
     /// status carries zeros); the compensations' terms NaN until
     /// [`Self::with_compensation`].
     ///
@@ -663,9 +857,9 @@ json_struct! {
         pub reason: String,
         /// The limb (1–4), coordinate (0–2) or value the reason is about.
         pub index: u32,
-        /// The offending value (SI), `null` where it does not apply.
+        /// The offending value (SI), absent (NaN) where it does not apply.
         pub value: f64,
-        /// The limit it broke, `null` where it does not apply.
+        /// The limit it broke, absent (NaN) where it does not apply.
         pub limit: f64,
     }
 }
@@ -757,7 +951,7 @@ json_struct! {
         pub force_limit_3: f64,
         /// Command saturation of limb 4 (N).
         pub force_limit_4: f64,
-        /// The friction feed-forward on (1) or off (0; its values `null`).
+        /// The friction feed-forward on (1) or off (0; its values absent).
         pub friction_enabled: u32,
         /// Viscous friction `c_v` of limb 1 (N·s/m).
         pub friction_viscous_1: f64,
@@ -823,7 +1017,7 @@ json_struct! {
 impl TcpSample {
     /// The sample at time `t` (s) of the tip of `tool` at the pose `x` and
     /// at the reference `x_d` ([`tool_tracking`]); every value but `t` NaN
-    /// (`null` in JSON) if either is no pose (a diverged run).
+    /// (absent) if either is no pose (a diverged run).
     #[must_use]
     pub fn new(t: f64, tool: &Tool, x: &TaskVector, x_d: &TaskVector) -> Self {
         let nan = Vec3::repeat(f64::NAN);

@@ -45,8 +45,11 @@
 //!   every 20th sample at 1 kHz), every other channel once per sample.
 //! * Run-level facts (parameters, final metrics) go into MCAP metadata
 //!   records ([`Recorder::write_metadata`]).
-//! * Non-finite numbers are recorded as JSON `null` and read back as NaN (see
-//!   [`messages`]); protobuf keeps them as they are.
+//! * A number without a value in a cycle, or not finite, is *absent*: left
+//!   out of a JSON message (the schema requires every field but the
+//!   numbers), NaN in protobuf, NaN when read back — one rule for every
+//!   writer and both encodings ([`messages`], *Missing and non-finite
+//!   values*).
 //!
 //! [`Recorder`] writes (chunked, flushed regularly, finished on drop);
 //! [`Recording`] reads a file back into per-channel vectors, and

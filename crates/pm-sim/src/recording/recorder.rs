@@ -25,8 +25,8 @@ pub const SCHEMA_ENCODING: &str = "jsonschema";
 #[non_exhaustive]
 pub enum Encoding {
     /// JSON messages (`json`) with JSON Schemas (`jsonschema`,
-    /// [`Topic::json_schema`]): readable as text; a non-finite value is
-    /// written as `null`.
+    /// [`Topic::json_schema`]): readable as text; an absent (non-finite)
+    /// number is left out of its message.
     #[default]
     Json,
     /// Protobuf messages (`protobuf`) with `FileDescriptorSet` schemas

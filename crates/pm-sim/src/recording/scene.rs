@@ -13,12 +13,7 @@
 //! [`LinePrimitive`] and [`SceneEntityDeletion`] is `r#type` here, and
 //! [`ModelPrimitive::data`] is the base64 string JSON carries.
 
-use schemars::JsonSchema;
-use serde::{Deserialize, Deserializer, Serialize};
-
-use super::messages::{
-    Message, Quaternion, ReadField, Time, Topic, Vector3, json_struct, read_field,
-};
+use super::messages::{Message, Quaternion, Time, Topic, Vector3, json_struct};
 
 json_struct! {
     /// `/scene` (`foxglove.SceneUpdate`, Foxglove's well-known schema): an

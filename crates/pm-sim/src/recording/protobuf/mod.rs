@@ -11,8 +11,9 @@
 //! * Messages: MCAP message encoding `protobuf`, proto3 wire format. A
 //!   field at its default (`+0.0`, 0, `false`, `""`, empty) is left out as
 //!   proto3 does; `-0.0`, NaN and the infinities are written as they are
-//!   (8 bytes), so every value reads back bit for bit — unlike JSON, where
-//!   a non-finite value becomes `null`.
+//!   (8 bytes), so every value reads back bit for bit; NaN means "no
+//!   value" (JSON leaves such a number out: `messages`, *Missing and
+//!   non-finite values*).
 //! * Mapping from the Rust (JSON) shape: a field by its name; Foxglove's
 //!   time `{sec, nsec}` is `google.protobuf.Timestamp` / `Duration`
 //!   `{seconds, nanos}`; a base64 string is a `bytes` field; an integer is

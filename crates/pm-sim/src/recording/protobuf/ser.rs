@@ -139,6 +139,13 @@ impl<'a> ser::Serializer for MessageSerializer<'a> {
     type SerializeSeq = Impossible<(), ProtobufError>;
     type SerializeStruct = StructWriter<'a>;
 
+    /// Protobuf is a compact format: an absent number is written as it is
+    /// (NaN), not left out as JSON leaves it (`messages`, *Missing and
+    /// non-finite values*).
+    fn is_human_readable(&self) -> bool {
+        false
+    }
+
     refuse_compounds!(not_a_struct);
     refuse! { not_a_struct;
         serialize_bool(v: bool) serialize_i8(v: i8) serialize_i16(v: i16) serialize_i32(v: i32)
@@ -346,6 +353,11 @@ impl<'a> ser::Serializer for FieldSerializer<'a> {
     type Error = ProtobufError;
     type SerializeSeq = SeqWriter<'a>;
     type SerializeStruct = StructWriter<'a>;
+
+    /// As [`MessageSerializer`]'s: compact.
+    fn is_human_readable(&self) -> bool {
+        false
+    }
 
     refuse_compounds!(unsupported);
     refuse! { unsupported;
