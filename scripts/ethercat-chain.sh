@@ -10,8 +10,9 @@
 #               max 30000 ‰: 0.144 N per step instead of 1.44 N), the same
 #               force range: the run without the torque quantisation
 # Prints the daemon's tracking on both, the gateway's and the ring's exit
-# lines. A run whose loop stalled (more than 20 feedback periods skipped)
-# is reported and run again, at most 3 times; never silently passed.
+# lines. A run whose loop stalled (more than 4 feedback periods skipped
+# per second of trajectory, at least 20) is reported and run again, at
+# most 3 times; never silently passed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 duration="${1:-5}"
@@ -65,6 +66,7 @@ printf "$common" "" "" > "$work/emulator.toml"
 printf "$common" 'source = "external"' '[controller]
 drive_delay_periods = 2' > "$work/chain.toml"
 
+max_skipped=$(( duration * 4 > 20 ? duration * 4 : 20 ))
 skipped() { sed -n 's/.*skipped feedback frames \([0-9]*\).*/\1/p' "$1"; }
 tracking() { grep -A3 '^tracking' "$1" | sed -n '2,4p'; grep '^tool tip' "$1" || true; }
 
@@ -72,7 +74,7 @@ for attempt in 1 2 3; do
     (cd "$work" && "$bin/pm-daemon" --config emulator.toml --prefix "emu$$" \
         --duration "$duration" --no-record > emulator.out 2>&1) || true
     s="$(skipped "$work/emulator.out")"
-    if [ "${s:-999}" -le 20 ]; then break; fi
+    if [ "${s:-999}" -le "$max_skipped" ]; then break; fi
     echo "emulator run $attempt stalled ($s periods skipped): again"
 done
 echo "== the daemon on its drive emulator (realistic preset)"
@@ -95,7 +97,7 @@ for attempt in 1 2 3; do
     kill -TERM "$gateway" "$ring" 2>/dev/null || true
     wait "$gateway" "$ring" 2>/dev/null || true
     s="$(skipped "$work/chain.out")"
-    if [ "${s:-999}" -le 20 ]; then break; fi
+    if [ "${s:-999}" -le "$max_skipped" ]; then break; fi
     echo "chain run $attempt stalled ($s periods skipped): again"
 done
 echo "== the daemon over the gateway and the ring (drive_delay_periods = 2${fine:+, fine torque step})"

@@ -86,7 +86,16 @@ pub enum BusStop {
     LeftOperation(usize, State),
     /// A SubDevice left OP.
     LeftOp,
+    /// A drive asked to enable kept showing another mode of operation than
+    /// cyclic synchronous torque (0x6061) for [`MODE_CHECK_CYCLES`]: the
+    /// limb and the mode.
+    Mode(usize, i8),
 }
+
+/// Cycles a drive asked to enable may show another mode than CST (0x6061)
+/// before the gateway stops (the mode is written in every RxPDO, so a
+/// drive follows within a few cycles or not at all).
+pub const MODE_CHECK_CYCLES: u32 = 10;
 
 impl BusStop {
     /// The short form of the exit line's `stop=` field (no spaces).
@@ -97,6 +106,7 @@ impl BusStop {
             Self::DriveFault(limb, code) => format!("drive-fault/limb{limb}/{code:#06x}"),
             Self::LeftOperation(limb, _) => format!("left-operation-enabled/limb{limb}"),
             Self::LeftOp => "subdevice-left-op".into(),
+            Self::Mode(limb, mode) => format!("wrong-mode/limb{limb}/{mode}"),
         }
     }
 }
@@ -114,6 +124,10 @@ impl core::fmt::Display for BusStop {
                 write!(f, "left-operation-enabled limb={limb} state={state:?}")
             }
             Self::LeftOp => f.write_str("subdevice-left-op"),
+            Self::Mode(limb, mode) => write!(
+                f,
+                "wrong-mode limb={limb} mode={mode} (0x6061; cyclic synchronous torque is {MODE_CST})"
+            ),
         }
     }
 }
@@ -127,6 +141,8 @@ struct Limb {
     enabled_at: Option<u64>,
     /// Cycles of `hold` while it was still in operation enabled.
     holding: u32,
+    /// Cycles it was asked to enable while showing another mode than CST.
+    wrong_mode: u32,
 }
 
 /// What a run did (the exit line and the status).
@@ -368,6 +384,14 @@ impl Gateway {
                 limb.enabled_at = None;
             }
             limb.state = state;
+            limb.wrong_mode = if running && x.mode != MODE_CST {
+                limb.wrong_mode + 1
+            } else {
+                0
+            };
+            if limb.wrong_mode > MODE_CHECK_CYCLES && self.stop.is_none() {
+                self.stop = Some(BusStop::Mode(i + 1, x.mode));
+            }
             if matches!(state, Some(State::Fault | State::FaultReactionActive))
                 && !matches!(self.stop, Some(BusStop::DriveFault(..)))
             {
@@ -638,6 +662,24 @@ mod tests {
             )
             .unwrap();
         assert_eq!(later.sequence, f.sequence + 3, "the daemon sees the gap");
+    }
+
+    #[test]
+    fn a_drive_that_does_not_show_cst_is_stopped_after_the_mode_check() {
+        let mut b = Bench::new();
+        b.cycle(Some(command(1, 0, DriveMode::Force, 0.0)));
+        let inputs = [Inputs {
+            mode: 8,
+            ..Inputs::default()
+        }; DRIVES];
+        for k in 0..=MODE_CHECK_CYCLES {
+            assert_eq!(b.gateway.stopped(), None, "cycle {k}");
+            b.bus_cycle += 1;
+            b.gateway
+                .feedback(Some(inputs), EXPECTED_WORKING_COUNTER, true, b.bus_cycle, 0);
+        }
+        assert_eq!(b.gateway.stopped(), Some(BusStop::Mode(1, 8)));
+        assert!(BusStop::Mode(1, 8).to_string().contains("0x6061"));
     }
 
     #[test]

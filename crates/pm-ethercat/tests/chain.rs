@@ -11,9 +11,17 @@
 //! controller runs with `drive_delay_periods = 2` here, and 1 (the
 //! realistic preset's) on the emulator.
 //!
-//! A run whose loop stalled (more than [`MAX_SKIPPED`] feedback periods
-//! the daemon never saw, a loaded machine) is reported and run again, at
-//! most [`ATTEMPTS`] times; the test fails if no run was clean.
+//! A run that stalled is reported and run again, at most [`ATTEMPTS`]
+//! times; the test fails if no run was clean, and the first clean run
+//! must meet the bar. Stalled: the daemon never saw more than
+//! [`MAX_SKIPPED`] feedback periods, or the ring's thread missed a SYNC0
+//! (`overruns` on its exit line). On the 2-core development VM the
+//! hypervisor stalls every process for up to 10 ms at times (the
+//! gateway's jitter maximum); the ring's plant, unlike the emulator's,
+//! goes on in real time through such a stall with the torque last
+//! latched, and one stall costs up to 10× the run's error (docs/gateway.md,
+//! "Figures"); a run without an overrun has been within 1.1× of the
+//! emulator in every one seen.
 
 mod common;
 
@@ -22,11 +30,11 @@ use core::time::Duration;
 use std::process::Command;
 
 /// Trajectory length (s): the RMS is over [1, T].
-const DURATION: &str = "3";
+const DURATION: &str = "2";
 /// Feedback periods a clean run may miss.
-const MAX_SKIPPED: u64 = 20;
+const MAX_SKIPPED: u64 = 10;
 /// Runs of the chain at most.
-const ATTEMPTS: usize = 3;
+const ATTEMPTS: usize = 8;
 
 /// What a daemon run printed that the test checks.
 #[derive(Debug)]
@@ -141,15 +149,15 @@ fn the_daemon_runs_the_paper_trajectory_over_the_gateway_within_twice_the_emulat
             chain.worst_rms / emulator.worst_rms,
             chain.skipped
         );
-        let clean = chain.skipped <= MAX_SKIPPED;
-        attempts.push((chain, exit, gateway_code));
+        let clean = chain.skipped <= MAX_SKIPPED && field(&ring_exit, "overruns") == Some(0.0);
+        attempts.push((chain, exit, gateway_code, clean));
         if clean {
             break;
         }
     }
-    let (chain, exit, gateway_code) = attempts
+    let (chain, exit, gateway_code, _) = attempts
         .into_iter()
-        .find(|(r, _, _)| r.skipped <= MAX_SKIPPED)
+        .find(|(_, _, _, clean)| *clean)
         .expect("no clean run of the chain in the attempts above");
     assert_eq!(chain.code, Some(0), "{}", chain.output);
     assert!(
@@ -165,7 +173,7 @@ fn the_daemon_runs_the_paper_trajectory_over_the_gateway_within_twice_the_emulat
     );
     assert_eq!(field(&exit, "cyclic_allocations"), Some(0.0), "{exit}");
     assert!(
-        field(&exit, "commanded_cycles").is_some_and(|n| n >= 3000.0),
+        field(&exit, "commanded_cycles").is_some_and(|n| n >= 2000.0),
         "{exit}"
     );
     assert_eq!(field(&exit, "commands_rejected"), Some(0.0), "{exit}");
