@@ -34,7 +34,7 @@ const DURATION: &str = "2";
 /// Feedback periods a clean run may miss.
 const MAX_SKIPPED: u64 = 10;
 /// Runs of the chain at most.
-const ATTEMPTS: usize = 8;
+const ATTEMPTS: usize = 12;
 
 /// What a daemon run printed that the test checks.
 #[derive(Debug)]

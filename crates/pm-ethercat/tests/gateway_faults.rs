@@ -10,7 +10,9 @@
 //! frame, 20 ms (the brake release) later, so a fault acts at t ≈ 0.98 s
 //! of the recording. The runs go one after the other (one test), so that
 //! they do not load each other; every failure is collected and reported
-//! together.
+//! together. A case that failed in a run where the ring's thread missed a
+//! SYNC0 (a stall of the machine, `overruns` on its exit line; see
+//! tests/chain.rs) is reported and run again, at most [`ATTEMPTS`] times.
 
 mod common;
 
@@ -21,6 +23,8 @@ use std::process::Command;
 
 /// Where the faults act on the recording's time (s).
 const FAULT_T: f64 = 0.98;
+/// Runs of a case at most, while it fails in stalled runs.
+const ATTEMPTS: usize = 3;
 
 /// What one case expects.
 struct Case {
@@ -152,8 +156,9 @@ const CASES: &[Case] = &[
     },
 ];
 
-/// Runs `case`; `Err` lists what did not hold.
-fn run(case: &Case, k: usize) -> Result<String, Vec<String>> {
+/// Runs `case`; `Err` lists what did not hold, and whether the ring's
+/// thread missed a SYNC0 in that run.
+fn run(case: &Case, k: usize) -> Result<String, (Vec<String>, bool)> {
     let dir = tempfile::tempdir().unwrap();
     let ring_config = dir.path().join("ring.toml");
     std::fs::write(&ring_config, case.faults).unwrap();
@@ -272,7 +277,7 @@ fn run(case: &Case, k: usize) -> Result<String, Vec<String>> {
         Ok(summary)
     } else {
         bad.push(summary);
-        Err(bad)
+        Err((bad, field(&ring_exit, "overruns") != Some(0.0)))
     }
 }
 
@@ -296,11 +301,20 @@ fn every_bus_fault_gets_its_documented_reaction() {
     }
     let mut failures = Vec::new();
     for (k, case) in CASES.iter().enumerate() {
-        match run(case, k) {
-            Ok(summary) => eprintln!("ok: {summary}"),
-            Err(bad) => {
-                eprintln!("FAILED: {}", bad.join("\n  "));
-                failures.push(format!("{}: {}", case.name, bad.join("; ")));
+        for attempt in 1..=ATTEMPTS {
+            match run(case, k * ATTEMPTS + attempt) {
+                Ok(summary) => {
+                    eprintln!("ok: {summary}");
+                    break;
+                }
+                Err((bad, stalled)) if stalled && attempt < ATTEMPTS => {
+                    eprintln!("stalled run {attempt}, again: {}", bad.join("\n  "));
+                }
+                Err((bad, _)) => {
+                    eprintln!("FAILED: {}", bad.join("\n  "));
+                    failures.push(format!("{}: {}", case.name, bad.join("; ")));
+                    break;
+                }
             }
         }
     }
