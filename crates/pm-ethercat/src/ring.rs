@@ -72,6 +72,9 @@ pub struct RingStats {
     pub sync0: u64,
     /// SYNC0 deadlines missed by more than a cycle.
     pub overruns: u64,
+    /// Periods the plant advanced (or was held braked) over: the SYNC0s
+    /// run plus those a late thread missed (module docs).
+    pub plant_periods: u64,
     /// Times the plant was frozen by a brake.
     pub brakes: u64,
     /// SyncManager watchdog expiries.
@@ -107,7 +110,7 @@ pub struct Ring {
     faulted: bool,
     free_cycle_ns: u64,
     free_next: u64,
-    /// The deadline of the last SYNC0 run (local ns).
+    /// The last SYNC0 due when the plant last advanced (local ns).
     last_deadline: Option<u64>,
     stats: RingStats,
     faults: BusFaults,
@@ -296,14 +299,17 @@ impl Ring {
         }
         // 2. The plant over the periods that ended (module docs).
         let ts = cycle as Real * 1e-9;
+        // The last SYNC0 due by now, on this tick's grid.
+        let latest = deadline + now.saturating_sub(deadline) / cycle * cycle;
         let periods = self
             .last_deadline
-            .map_or(1, |last| deadline.saturating_sub(last) / cycle)
+            .map_or(1, |last| (latest.saturating_sub(last) + cycle / 2) / cycle)
             .clamp(1, MAX_CATCH_UP);
         for _ in 0..periods {
             self.advance(ts);
         }
-        self.last_deadline = Some(deadline);
+        self.stats.plant_periods += periods;
+        self.last_deadline = Some(latest);
         // 3. Latch the outputs.
         for (i, (esc, drive)) in self
             .devices
@@ -383,6 +389,24 @@ impl Ring {
 mod tests {
     use super::*;
     use pm_core::inverse_kinematics::inverse_kinematics;
+
+    #[test]
+    fn a_late_sync0_advances_the_plant_over_every_period_it_missed() {
+        let config = RingConfig::default();
+        let start = pm_core::trajectory::paper_trajectory(0.0).position;
+        let mut ring = Ring::new(&config, Preset::Ideal, 0, &start).expect("ring");
+        let cycle = u64::from(config.timing.cycle_us) * 1000;
+        let mut periods = Vec::new();
+        // On time, on time, 4.3 cycles late, on time again.
+        for late in [0, 0, 4 * cycle + cycle * 3 / 10, 0] {
+            let due = ring.next_deadline();
+            ring.tick(due + late + 1000);
+            periods.push(ring.stats().plant_periods);
+        }
+        assert_eq!(periods, [1, 2, 7, 8]);
+        assert_eq!(ring.stats().sync0, 4);
+        assert!(ring.stats().overruns >= 4);
+    }
 
     #[test]
     fn sync0_samples_the_encoders_of_the_inverse_kinematics() {
