@@ -45,6 +45,7 @@
 //!   appended after `request_rejection`.
 //! * `pm::DaemonStatus::v4` (issue 22, the relay): [`DaemonStatus::relay_dropped`]
 //!   and [`DaemonStatus::steering_dropped`] appended after `reference_lost`.
+//! * `pm::BusStatus::v1` (issue 34): new, the EtherCAT gateway's status.
 //!
 //! ## Sign conventions
 //! Forces are along each limb's unit direction `s_i`, positive pushing the
@@ -206,6 +207,57 @@ pub struct ReferenceInput {
     pub velocity: [f64; 3],
     /// `Ẍ_d` (per s²).
     pub acceleration: [f64; 3],
+}
+
+/// `pm/<prefix>/bus/status`: the EtherCAT gateway's (`pm-ethercat
+/// gateway`) bus statistics, published about every 100 bus cycles and
+/// once more on exit (history 1). The daemon's relay keeps the latest and
+/// the recording's metadata carries it (`bus_*`). All times in ns.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("pm::BusStatus::v1")]
+pub struct BusStatus {
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// Why the gateway stopped the drives: 0 not, 1 working counter, 2 a
+    /// drive fault, 3 a drive left operation enabled, 4 a SubDevice left
+    /// OP, 5 a drive not in cyclic synchronous torque
+    /// (`pm_ethercat::gateway::BusStop::wire`).
+    pub stop: u32,
+    /// Frame number, +1 per status.
+    pub sequence: u64,
+    /// When the status was made (`CLOCK_MONOTONIC`, ns).
+    pub timestamp_ns: u64,
+    /// The stop's limb (1–4; 0: none or all).
+    pub stop_limb: u32,
+    /// The stop's code: the drive's 0x603F, or the mode it showed.
+    pub stop_code: u32,
+    /// Bus cycles.
+    pub cycles: u64,
+    /// Feedback frames published.
+    pub published: u64,
+    /// Exchanges with a short working counter (or that failed).
+    pub working_counter_short: u64,
+    /// Exchanges in a bus cycle that had one already.
+    pub same_cycle: u64,
+    /// Commands accepted, rejected.
+    pub commands: [u64; 2],
+    /// Released cycles without a command computed from the previous
+    /// feedback; command timeouts.
+    pub commands_missed: [u64; 2],
+    /// Frames sent, received (matched), unmatched.
+    pub frames: [u64; 3],
+    /// Feedback on the bus to its command on the bus: p50, p99, max (ns).
+    pub latency_ns: [u64; 3],
+    /// `|Δt − T|` of consecutive exchanges: p50, p99, max (ns).
+    pub jitter_ns: [u64; 3],
+    /// Heap allocations in the cyclic path: in cycles the daemon
+    /// answered, in every cycle.
+    pub allocations: [u64; 2],
+    /// Each drive's last statusword (0x6041), limbs 1–4.
+    pub statusword: [u32; 4],
+    /// Each drive's last error code (0x603F).
+    pub error_code: [u32; 4],
 }
 
 /// `pm/<prefix>/status`: the daemon's state and loop statistics, published

@@ -557,6 +557,24 @@ fn metadata(
     put("relay_statuses", relayed.statuses.to_string());
     put("relay_steering", relayed.steering.to_string());
     put("steering_dropped", relayed.steering_dropped.to_string());
+    // The EtherCAT gateway's bus, when one ran the drives (docs/gateway.md).
+    if let Some(b) = &relayed.bus {
+        let triple = |v: [u64; 3]| format!("{} {} {}", v[0], v[1], v[2]);
+        put("bus_cycles", b.cycles.to_string());
+        put(
+            "bus_working_counter_short",
+            b.working_counter_short.to_string(),
+        );
+        put("bus_same_cycle", b.same_cycle.to_string());
+        put("bus_frames_sent_received_unmatched", triple(b.frames));
+        put("bus_latency_ns_p50_p99_max", triple(b.latency_ns));
+        put("bus_jitter_ns_p50_p99_max", triple(b.jitter_ns));
+        put(
+            "bus_stop",
+            format!("{} {} {:#06x}", b.stop, b.stop_limb, b.stop_code),
+        );
+        put("bus_cyclic_allocations", b.allocations[0].to_string());
+    }
     put("reference_accepted", st.reference_accepted.to_string());
     put("reference_rejected", st.reference_rejected.to_string());
     for (name, count) in REJECTION_NAMES.iter().zip(o.rejected) {

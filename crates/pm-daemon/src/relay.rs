@@ -45,7 +45,8 @@
 //!   for its own ports; a failed send to monitors is lost, as before.
 
 use crate::frames::{
-    CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, ParameterUpdate, ReferenceInput, Request,
+    BusStatus, CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, ParameterUpdate,
+    ReferenceInput, Request,
 };
 use crate::services::{RelayPorts, ServiceError, Sub, create_node, send};
 use core::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -160,6 +161,9 @@ impl LoopLink {
 /// What the relay did over its life.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct RelaySummary {
+    /// The EtherCAT gateway's latest status, if one ran the drives
+    /// (`pm/<prefix>/bus/status`).
+    pub bus: Option<BusStatus>,
     /// Cycle frames published.
     pub cycles: u64,
     /// Statuses published.
@@ -334,6 +338,9 @@ fn relay(ports: &RelayPorts, mut ends: RelayEnds, shared: &Shared) -> RelaySumma
         match moved {
             Ok(n) => summary.steering += n,
             Err(()) => shared.failed.store(true, Ordering::Relaxed),
+        }
+        while let Ok(Some(sample)) = ports.bus.receive() {
+            summary.bus = Some(*sample);
         }
         if stopping {
             break;

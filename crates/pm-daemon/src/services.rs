@@ -17,6 +17,7 @@
 //! | `pm/<prefix>/cycle` | publish-subscribe | [`CycleFrame`] | the daemon's relay (one), every cycle | monitors (buffer [`CYCLE_BUFFER`]) |
 //! | `pm/<prefix>/monitor/feedback` | publish-subscribe | [`DriveFeedback`] | the daemon's relay: each frame the loop used | monitors |
 //! | `pm/<prefix>/monitor/command` | publish-subscribe | [`DriveCommand`] | the daemon's relay: each command the loop sent, as sent | monitors |
+//! | `pm/<prefix>/bus/status` | publish-subscribe | [`BusStatus`] | the EtherCAT gateway (one), every 100 bus cycles, history 1 | the daemon's relay (the recording's `bus_*` metadata), monitors |
 //!
 //! The command service admits one publisher (`max_publishers(1)`): while a
 //! daemon runs, a second daemon, or any other process, fails to create a
@@ -45,8 +46,8 @@
 //! killed daemon held.
 
 use crate::frames::{
-    CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, ParameterUpdate, PoseFeedback,
-    ReferenceInput, Request,
+    BusStatus, CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, ParameterUpdate,
+    PoseFeedback, ReferenceInput, Request,
 };
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -365,6 +366,8 @@ pub struct RelayPorts {
     pub parameters: Sub<ParameterUpdate>,
     /// Requests from a steering client.
     pub request: Sub<Request>,
+    /// The EtherCAT gateway's status, if a gateway runs the drives.
+    pub bus: Sub<BusStatus>,
 }
 
 impl RelayPorts {
@@ -382,6 +385,7 @@ impl RelayPorts {
         let reference = pubsub!(node, prefix, "reference", ReferenceInput, 0);
         let parameters = pubsub!(node, prefix, "parameters", ParameterUpdate, 0);
         let request = pubsub!(node, prefix, "request", Request, 0);
+        let bus = pubsub!(node, prefix, BUS_STATUS, BusStatus, 1);
         Ok(Self {
             status: publisher(&status, prefix, "status")?,
             cycle: publisher(&cycle, prefix, "cycle")?,
@@ -390,6 +394,30 @@ impl RelayPorts {
             reference: subscriber(&reference, prefix, "reference")?,
             parameters: subscriber(&parameters, prefix, "parameters")?,
             request: subscriber(&request, prefix, "request")?,
+            bus: subscriber(&bus, prefix, BUS_STATUS)?,
+        })
+    }
+}
+
+/// The leaf of the EtherCAT gateway's status ([`BusStatus`]).
+pub const BUS_STATUS: &str = "bus/status";
+
+/// The EtherCAT gateway's port (`pm-ethercat gateway`): its status.
+#[derive(Debug)]
+pub struct BusPorts {
+    /// The bus status (the one publisher, history 1).
+    pub status: Pub<BusStatus>,
+}
+
+impl BusPorts {
+    /// Opens (or creates) the bus status service of `prefix` and publishes.
+    ///
+    /// # Errors
+    /// [`ServiceError`] (another gateway holds the publisher, say).
+    pub fn open(node: &Node<Ipc>, prefix: &str) -> Result<Self, ServiceError> {
+        let status = pubsub!(node, prefix, BUS_STATUS, BusStatus, 1);
+        Ok(Self {
+            status: publisher(&status, prefix, BUS_STATUS)?,
         })
     }
 }

@@ -18,8 +18,12 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// Lenient watchdogs: missed cycles are what this test wants, not a stop.
+/// Watchdogs that let a 10 kHz run on a loaded machine go on: the
+/// supervision's trips (following error, saturation) have their own tests
+/// (fault_plan.rs); this one is about the messages of missed cycles.
 const WATCHDOG: &str = "[watchdog]\nfeedback_timeout_periods = 1000\n\
-    max_frame_age_periods = 1000\n";
+    max_frame_age_periods = 1000\nfollowing_error_m = 0.0\nfollowing_error_tool_m = 0.0\n\
+    saturation_s = 0.0\n";
 
 /// Validates `files` with `validate_recording.py`; its reports.
 fn validate(files: &[PathBuf]) -> Vec<Value> {

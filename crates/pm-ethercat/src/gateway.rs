@@ -64,7 +64,7 @@ use crate::cia402::{Goal, State, controlword_towards, error_name, state_of, stat
 use crate::gateway_config::GatewayConfig;
 use crate::master::{DRIVES, Inputs, MODE_CST, Outputs};
 use pm_daemon::frames::{
-    DriveCommand, DriveFeedback, DriveMode, STATUS_BRAKED, STATUS_ENABLED, STATUS_FAULT,
+    BusStatus, DriveCommand, DriveFeedback, DriveMode, STATUS_BRAKED, STATUS_ENABLED, STATUS_FAULT,
     STATUS_LIMITED, WIRE_VERSION, check_sequence,
 };
 use pm_daemon::stats::Histogram;
@@ -98,6 +98,20 @@ pub enum BusStop {
 pub const MODE_CHECK_CYCLES: u32 = 10;
 
 impl BusStop {
+    /// The stop as `pm_daemon::frames::BusStatus` carries it: (kind, limb,
+    /// code).
+    #[must_use]
+    pub fn wire(&self) -> (u32, u32, u32) {
+        let limb = |l: usize| u32::try_from(l).unwrap_or(0);
+        match *self {
+            Self::WorkingCounter => (1, 0, 0),
+            Self::DriveFault(l, code) => (2, limb(l), u32::from(code)),
+            Self::LeftOperation(l, _) => (3, limb(l), 0),
+            Self::LeftOp => (4, 0, 0),
+            Self::Mode(l, mode) => (5, limb(l), u32::from(mode as u8)),
+        }
+    }
+
     /// The short form of the exit line's `stop=` field (no spaces).
     #[must_use]
     pub fn label(&self) -> String {
@@ -199,6 +213,8 @@ pub struct Gateway {
     cycle: u64,
     /// The sequence of the last published feedback.
     last_published: Option<u64>,
+    /// The last inputs with a good working counter.
+    last_inputs: [Inputs; DRIVES],
     /// The stats.
     pub stats: GatewayStats,
 }
@@ -225,6 +241,7 @@ impl Gateway {
             engage_cycles,
             cycle: 0,
             last_published: None,
+            last_inputs: [Inputs::default(); DRIVES],
             stats: GatewayStats::default(),
         }
     }
@@ -354,6 +371,7 @@ impl Gateway {
             return None;
         };
         self.short_run = 0;
+        self.last_inputs = inputs;
         if !all_op && self.stop.is_none() {
             self.stop = Some(BusStop::LeftOp);
         }
@@ -444,6 +462,34 @@ impl Gateway {
         self.last_published = Some(f.sequence);
         self.stats.published += 1;
         Some(f)
+    }
+
+    /// The status for `pm/<prefix>/bus/status`, numbered `sequence`, with
+    /// the frame loop's counters `io`.
+    #[must_use]
+    pub fn status(&self, sequence: u64, io: &crate::master::IoCounters) -> BusStatus {
+        let s = &self.stats;
+        let (stop, stop_limb, stop_code) = self.stop.map_or((0, 0, 0), |b| b.wire());
+        BusStatus {
+            version: WIRE_VERSION,
+            stop,
+            sequence,
+            timestamp_ns: pm_daemon::clock::monotonic_ns(),
+            stop_limb,
+            stop_code,
+            cycles: s.cycles,
+            published: s.published,
+            working_counter_short: s.working_counter_short,
+            same_cycle: s.same_cycle,
+            commands: [s.commands, s.commands_rejected],
+            commands_missed: [s.commands_missed, s.command_timeouts],
+            frames: [io.sent, io.received, io.unmatched],
+            latency_ns: s.latency.summary(),
+            jitter_ns: s.jitter.summary(),
+            allocations: [s.cyclic_allocations, s.allocations],
+            statusword: self.last_inputs.map(|x| u32::from(x.statusword)),
+            error_code: self.last_inputs.map(|x| u32::from(x.error_code)),
+        }
     }
 
     /// The bus cycle (ns).

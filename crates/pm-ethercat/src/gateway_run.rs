@@ -17,6 +17,13 @@
 //! exchanges in 3 s were dropped as a period's second and the daemon's
 //! time jittered by a period: worst joint RMS 7.7·10⁻⁴ m.)
 //!
+//! ## Status
+//! Every [`STATUS_EVERY`] cycles and once on exit the gateway publishes
+//! `pm/<prefix>/bus/status` (`pm_daemon::frames::BusStatus`, outside the
+//! counted part): its counters, the latency and the jitter, the stop, each
+//! drive's statusword and error code. The daemon's relay keeps the latest
+//! and the recording's metadata carries it (`bus_*` keys).
+//!
 //! ## Allocation
 //! After OP, the cyclic part of each cycle (commands in, outputs, the
 //! exchange, the feedback out) is counted with the loop thread's
@@ -42,7 +49,7 @@ use pm_daemon::alloc_count::thread_allocations;
 use pm_daemon::clock::{monotonic_ns, sleep_until};
 use pm_daemon::frames::DriveCommand;
 use pm_daemon::realtime::{RealtimeRequest, apply};
-use pm_daemon::services::{DrivePorts, create_node, send};
+use pm_daemon::services::{BusPorts, DrivePorts, create_node, send};
 use std::path::PathBuf;
 
 /// Frames in flight at most.
@@ -203,6 +210,7 @@ pub fn run(
     })?;
     let (node, _) = create_node("pm-ethercat-gateway", options.domain.as_deref())?;
     let ports = DrivePorts::open(&node, &options.prefix)?;
+    let bus = BusPorts::open(&node, &options.prefix)?;
     for w in apply(&options.realtime) {
         say(&format!("gateway: warning: {w}"));
     }
@@ -218,16 +226,18 @@ pub fn run(
         std::process::id()
     ));
     let mut gateway = Gateway::new(config.clone());
-    cycle_loop(
+    let statuses = cycle_loop(
         &md,
         &group,
         &mut io,
         &ports,
+        &bus,
         &mut gateway,
         options,
         stop,
         say,
     );
+    let _ = send(&bus.status, gateway.status(statuses + 1, &io.counters));
     let capture = io.capture.take();
     let capture_dropped = capture.as_ref().map_or(0, crate::capture::Capture::dropped);
     let captured = capture.map(|c| c.finish().unwrap_or(0));
@@ -273,16 +283,19 @@ fn receive_commands(ports: &DrivePorts, gateway: &mut Gateway) -> bool {
     clippy::too_many_arguments,
     reason = "the loop's parts, each owned by the caller"
 )]
+/// The cyclic loop (module docs); returns the statuses it published.
 fn cycle_loop(
     md: &MainDevice<'static>,
     group: &OpGroup,
     io: &mut BusIo<'static>,
     ports: &DrivePorts,
+    bus: &BusPorts,
     gateway: &mut Gateway,
     options: &GatewayOptions,
     stop: &AtomicBool,
     say: &mut dyn FnMut(&str),
-) {
+) -> u64 {
+    let mut statuses = 0;
     let start = monotonic_ns();
     let end = options.max_duration_ns.map(|d| start.saturating_add(d));
     let period = gateway.period_ns();
@@ -378,6 +391,14 @@ fn cycle_loop(
                 ));
             }
         }
+        if gateway.stats.cycles.is_multiple_of(STATUS_EVERY) {
+            statuses += 1;
+            let _ = send(&bus.status, gateway.status(statuses, &io.counters));
+        }
         next = exchange_start + wait.min(2 * period);
     }
+    statuses
 }
+
+/// Bus cycles between two statuses (`pm/<prefix>/bus/status`).
+pub const STATUS_EVERY: u64 = 100;

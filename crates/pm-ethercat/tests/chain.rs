@@ -44,6 +44,8 @@ struct DaemonRun {
     skipped: u64,
     allocations: u64,
     output: String,
+    /// The recording's `daemon` metadata.
+    meta: std::collections::BTreeMap<String, String>,
 }
 
 fn number_after(text: &str, key: &str) -> Option<u64> {
@@ -62,10 +64,22 @@ fn daemon_run(config: &str, prefix: &str) -> DaemonRun {
     let out = Command::new(daemon_binary())
         .arg("--config")
         .arg(&path)
-        .args(["--prefix", prefix, "--duration", DURATION, "--no-record"])
+        .args([
+            "--prefix",
+            prefix,
+            "--duration",
+            DURATION,
+            "--out",
+            "run.mcap",
+        ])
         .current_dir(&dir)
         .output()
         .expect("run pm-daemon");
+    let meta = pm_sim::recording::Recording::read(dir.join("run.mcap"))
+        .ok()
+        .and_then(|r| r.metadata.into_iter().find(|m| m.name == "daemon"))
+        .map(|m| m.entries)
+        .unwrap_or_default();
     let _ = std::fs::remove_dir_all(&dir);
     let output =
         String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
@@ -83,6 +97,7 @@ fn daemon_run(config: &str, prefix: &str) -> DaemonRun {
         skipped: number_after(&output, "skipped feedback frames ").unwrap_or(u64::MAX),
         allocations: number_after(&output, "allocations in the loop thread: ").unwrap_or(u64::MAX),
         output,
+        meta,
     }
 }
 
@@ -188,6 +203,29 @@ fn the_daemon_runs_the_paper_trajectory_over_the_gateway_within_twice_the_emulat
     assert!(
         (500.0..=1000.0).contains(&p50),
         "latency p50 {p50} µs: {exit}"
+    );
+    // The gateway's bus status, in the daemon's recording.
+    let bus = |key: &str| {
+        chain
+            .meta
+            .get(key)
+            .unwrap_or_else(|| panic!("no {key} in the metadata: {:?}", chain.meta))
+            .clone()
+    };
+    let latency: Vec<f64> = bus("bus_latency_ns_p50_p99_max")
+        .split(' ')
+        .filter_map(|v| v.parse().ok())
+        .collect();
+    assert!(
+        latency.len() == 3 && (500e3..=1000e3).contains(&latency[0]),
+        "{latency:?}"
+    );
+    assert_eq!(bus("bus_cyclic_allocations"), "0");
+    assert_eq!(bus("bus_stop"), "0 0 0x0000");
+    assert!(bus("bus_cycles").parse::<u64>().is_ok_and(|c| c >= 2000));
+    assert!(
+        !emulator.meta.contains_key("bus_cycles"),
+        "no gateway, no bus status"
     );
     let ratio = chain.worst_rms / emulator.worst_rms;
     assert!(
