@@ -43,7 +43,7 @@ fn gateway_cycle(c: &mut Criterion) {
             b[12] = MODE_CST as u8;
         }
         cycle += 1;
-        let inputs = decode_inputs(|k| Inputs::decode(image_in.get(k * TX_BYTES..)?));
+        let inputs = decode_inputs(image_in.chunks(TX_BYTES).map(Inputs::decode));
         gateway.feedback(inputs, EXPECTED_WORKING_COUNTER, true, cycle, cycle)
     };
     // Enable and release (the CiA 402 sequence and the brake's 20 ms).

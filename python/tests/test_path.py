@@ -22,6 +22,7 @@ import pmech
 import pytest
 
 import needs
+from params_file import paper_params
 
 ROOT = Path(__file__).resolve().parents[2]
 FLANK_WALL = ROOT / "examples" / "paths" / "flank_wall.cl"
@@ -245,27 +246,7 @@ def test_bad_settings(option, value, cli, why):
         assert run.returncode == 1 and run.stderr.strip() == f"error: {info.value}"
 
 
-PARAMS_WITH_FRICTION = """[geometry]
-base_radius = 0.2
-platform_radius = 0.339
-stroke_min = 0.45
-stroke_max = 1.05
-gravity = [0.0, 0.0, -9.807]
-
-[platform]
-mass = 12.75
-inertia = [[0.077, 0.0, 0.0], [0.0, 0.107, 0.0], [0.0, 0.0, 0.183]]
-
-[lower]
-mass = 0.95
-com = 0.23
-inertia = [[0.0288, 0.0, 0.0], [0.0, 0.0289, 0.0], [0.0, 0.0, 0.0005]]
-
-[upper]
-mass = 1.1
-com = 0.22
-inertia = [[0.0265, 0.0, 0.0], [0.0, 0.0267, 0.0], [0.0, 0.0, 0.0003]]
-""" + "".join(f"\n[[friction]]\nviscous = 400.0\ncoulomb = 120.0\noffset = {5.0 * i}\n" for i in range(1, 5))
+PARAMS_WITH_FRICTION = paper_params(400.0, 120.0, [5.0 * i for i in range(1, 5)])
 
 
 def test_params_file_friction_as_the_cli(tmp_path):

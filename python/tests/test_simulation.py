@@ -13,6 +13,7 @@ import pmech
 import pytest
 
 import needs
+from params_file import paper_params
 
 ROOT = Path(__file__).resolve().parents[2]
 ARRAYS = ["t", "task", "task_d", "lengths", "lengths_d", "command", "desired_forces", "measured_force"]
@@ -80,28 +81,7 @@ def test_metrics_equal_the_cli(tmp_path, options):
 
 
 # The paper's model (SPEC §5) with the realistic preset's nominal friction, as a params file.
-PARAMS_TOML = """
-[geometry]
-base_radius = 0.2
-platform_radius = 0.339
-stroke_min = 0.45
-stroke_max = 1.05
-gravity = [0.0, 0.0, -9.807]
-
-[platform]
-mass = 12.75
-inertia = [[0.077, 0.0, 0.0], [0.0, 0.107, 0.0], [0.0, 0.0, 0.183]]
-
-[lower]
-mass = 0.95
-com = 0.23
-inertia = [[0.0288, 0.0, 0.0], [0.0, 0.0289, 0.0], [0.0, 0.0, 0.0005]]
-
-[upper]
-mass = 1.1
-com = 0.22
-inertia = [[0.0265, 0.0, 0.0], [0.0, 0.0267, 0.0], [0.0, 0.0, 0.0003]]
-""" + 4 * "\n[[friction]]\nviscous = 40.0\ncoulomb = 15.0\noffset = 0.0\n"
+PARAMS_TOML = paper_params(40.0, 15.0, [0.0] * 4)
 
 COMPENSATED = {"compensate": "all", "friction_scale": 1.2, "bandwidth": 70.0, "observer_bandwidth": 120.0}
 

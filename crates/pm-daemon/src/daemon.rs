@@ -755,16 +755,7 @@ impl<'a> Daemon<'a> {
             self.finish_cycle(0.0, Some(f), None, command, None, wake_ns, None);
             return;
         }
-        self.command_sequence += 1;
-        let command = DriveCommand {
-            version: WIRE_VERSION,
-            enable: ENABLE_ALL,
-            sequence: self.command_sequence,
-            reply_to: f.sequence,
-            timestamp_ns: 0,
-            force: self.hold_forces().into(),
-            mode: [DriveMode::Force as u32; 4],
-        };
+        let command = self.command(f.sequence, ENABLE_ALL, self.hold_forces(), DriveMode::Force);
         self.finish_cycle(0.0, Some(f), None, Some(command), None, wake_ns, None);
     }
 
@@ -834,16 +825,7 @@ impl<'a> Daemon<'a> {
                     );
                     return;
                 }
-                self.command_sequence += 1;
-                let command = DriveCommand {
-                    version: WIRE_VERSION,
-                    enable: ENABLE_ALL,
-                    sequence: self.command_sequence,
-                    reply_to: f.sequence,
-                    timestamp_ns: 0,
-                    force: c.forces.into(),
-                    mode: [DriveMode::Force as u32; 4],
-                };
+                let command = self.command(f.sequence, ENABLE_ALL, c.forces, DriveMode::Force);
                 self.finish_cycle(
                     t,
                     Some(f),
@@ -899,10 +881,23 @@ impl<'a> Daemon<'a> {
             SafeCommand::ZeroForce => (JointVector::zeros(), DriveMode::ZeroForce),
             SafeCommand::Hold => (self.hold_forces(), DriveMode::Hold),
         };
+        self.command(reply_to, 0, force, mode)
+    }
+
+    /// The next command (its sequence counted up), computed from feedback
+    /// `reply_to`, with the `enable` mask, `force` and one `mode` for all
+    /// four drives; stamped when sent ([`Self::publish`]).
+    fn command(
+        &mut self,
+        reply_to: u64,
+        enable: u32,
+        force: JointVector,
+        mode: DriveMode,
+    ) -> DriveCommand {
         self.command_sequence += 1;
         DriveCommand {
             version: WIRE_VERSION,
-            enable: 0,
+            enable,
             sequence: self.command_sequence,
             reply_to,
             timestamp_ns: 0,

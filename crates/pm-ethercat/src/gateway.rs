@@ -505,15 +505,16 @@ impl Gateway {
     }
 }
 
-/// Decodes the four drives' inputs, `input(k)` decoding drive k's slice
-/// of the process image; `None` if one is short.
+/// The four drives' inputs, each decoded from its slice of the process
+/// image in ring order ([`Inputs::decode`]); `None` if one is short or
+/// there are not four.
 #[must_use]
-pub fn decode_inputs(mut input: impl FnMut(usize) -> Option<Inputs>) -> Option<[Inputs; DRIVES]> {
+pub fn decode_inputs(mut inputs: impl Iterator<Item = Option<Inputs>>) -> Option<[Inputs; DRIVES]> {
     let mut out = [Inputs::default(); DRIVES];
-    for (k, x) in out.iter_mut().enumerate() {
-        *x = input(k)?;
+    for x in &mut out {
+        *x = inputs.next()??;
     }
-    Some(out)
+    inputs.next().is_none().then_some(out)
 }
 
 #[cfg(test)]
@@ -726,6 +727,20 @@ mod tests {
         }
         assert_eq!(b.gateway.stopped(), Some(BusStop::Mode(1, 8)));
         assert!(BusStop::Mode(1, 8).to_string().contains("0x6061"));
+    }
+
+    #[test]
+    fn the_inputs_decode_from_four_slices_and_nothing_else() {
+        let image = [7u8; 4 * crate::master::TX_BYTES];
+        let slices = || image.chunks(crate::master::TX_BYTES).map(Inputs::decode);
+        let four = decode_inputs(slices()).unwrap();
+        assert_eq!(four[3].statusword, 0x0707);
+        assert!(decode_inputs(slices().take(3)).is_none());
+        assert!(decode_inputs(slices().chain(core::iter::once(Some(four[0])))).is_none());
+        assert!(
+            decode_inputs(image.chunks(10).map(Inputs::decode)).is_none(),
+            "short"
+        );
     }
 
     #[test]

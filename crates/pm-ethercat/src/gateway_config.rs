@@ -38,7 +38,7 @@
 //! kind = "absolute"              # "incremental" (needs homing) is refused
 //! ```
 
-use crate::config::{ConfigError, Identity};
+use crate::config::{ConfigError, Identity, parse, read};
 use crate::datasheet::DriveDatasheet;
 use std::path::Path;
 
@@ -134,11 +134,7 @@ impl GatewayConfig {
     /// [`ConfigError::Parse`] or [`ConfigError::Invalid`] naming the key
     /// (a missing scale key included).
     pub fn from_toml(text: &str, path: &Path) -> Result<Self, ConfigError> {
-        let parse = |message: String| ConfigError::Parse {
-            path: path.display().to_string(),
-            message,
-        };
-        let table: toml::Table = toml::from_str(text).map_err(|e| parse(e.to_string()))?;
+        let table: toml::Table = parse(text, path)?;
         let drive = table.get("drive").and_then(toml::Value::as_table);
         if let Some(missing) = SCALE_KEYS
             .iter()
@@ -148,7 +144,7 @@ impl GatewayConfig {
                 "drive.{missing}: missing (the scale table must be given in full)"
             )));
         }
-        let config: Self = toml::from_str(text).map_err(|e| parse(e.to_string()))?;
+        let config: Self = parse(text, path)?;
         config.validate()?;
         Ok(config)
     }
@@ -158,11 +154,7 @@ impl GatewayConfig {
     /// # Errors
     /// [`ConfigError`].
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::from_toml(&text, path)
+        Self::from_toml(&read(path)?, path)
     }
 
     /// Checks every value.

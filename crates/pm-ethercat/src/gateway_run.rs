@@ -339,12 +339,11 @@ fn cycle_loop(
                 // The SYNC0 whose inputs this exchange read (module docs).
                 bus_cycle = r.extra.dc_system_time.saturating_sub(sync0_phase) / period;
                 (
-                    decode_inputs(|k| {
+                    decode_inputs(
                         group
                             .iter(md)
-                            .nth(k)
-                            .and_then(|sd| Inputs::decode(sd.io_raw().inputs()))
-                    }),
+                            .map(|sd| Inputs::decode(sd.io_raw().inputs())),
+                    ),
                     r.working_counter,
                     r.all_op(),
                     r.extra.next_cycle_wait.as_nanos() as u64,

@@ -25,7 +25,7 @@
 
 mod common;
 
-use common::{Process, RingProcess, Veth, daemon_binary, field, privileged};
+use common::{RingProcess, Veth, daemon_binary, field, gateway, privileged};
 use core::time::Duration;
 use std::process::Command;
 
@@ -133,16 +133,7 @@ fn the_daemon_runs_the_paper_trajectory_over_the_gateway_within_twice_the_emulat
         let veth = Veth::new();
         let ring = RingProcess::start(&veth, &["--preset", "realistic"]);
         let prefix = format!("chain{tag}{k}");
-        let mut command = Command::new(env!("CARGO_BIN_EXE_pm-ethercat"));
-        command.args([
-            "gateway",
-            "--interface",
-            &veth.master_end,
-            "--prefix",
-            &prefix,
-        ]);
-        command.args(["--fifo-priority", "40", "--max-duration", "120"]);
-        let gateway = Process::start(command, "gateway: ready");
+        let gateway = gateway(&veth, &prefix);
         let chain = daemon_run(
             &config(
                 "source = \"external\"\n",

@@ -16,7 +16,7 @@
 
 mod common;
 
-use common::{Process, RingProcess, Veth, daemon_binary, field, privileged};
+use common::{RingProcess, Veth, daemon_binary, field, gateway, privileged};
 use core::time::Duration;
 use pm_sim::recording::Recording;
 use std::process::Command;
@@ -165,16 +165,7 @@ fn run(case: &Case, k: usize) -> Result<String, (Vec<String>, bool)> {
     let veth = Veth::new();
     let ring = RingProcess::start(&veth, &["--config", ring_config.to_str().unwrap()]);
     let prefix = format!("gwfault{}x{k}", std::process::id());
-    let mut command = Command::new(env!("CARGO_BIN_EXE_pm-ethercat"));
-    command.args([
-        "gateway",
-        "--interface",
-        &veth.master_end,
-        "--prefix",
-        &prefix,
-    ]);
-    command.args(["--fifo-priority", "40", "--max-duration", "120"]);
-    let gateway = Process::start(command, "gateway: ready");
+    let gateway = gateway(&veth, &prefix);
     let daemon_config = dir.path().join("daemon.toml");
     std::fs::write(
         &daemon_config,

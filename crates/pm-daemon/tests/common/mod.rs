@@ -378,22 +378,8 @@ pub fn lift(lift: f64, duration: f64, t: f64) -> pm_core::trajectory::Reference 
     r
 }
 
-/// The project's Python interpreter (`scripts/venv.sh`, as pm-sim's tests).
-pub fn python() -> &'static Path {
-    static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    PYTHON.get_or_init(|| {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-        let out = Command::new("bash")
-            .arg("scripts/venv.sh")
-            .current_dir(&root)
-            .output()
-            .expect("run scripts/venv.sh");
-        assert!(
-            out.status.success(),
-            "scripts/venv.sh failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        PathBuf::from(stdout.lines().last().expect("interpreter path").trim())
-    })
-}
+/// The project's Python interpreter: pm-sim's tests' one helper.
+#[path = "../../../pm-sim/tests/common/venv.rs"]
+mod venv;
+#[allow(unused_imports, reason = "each test binary uses part of this module")]
+pub use venv::python;

@@ -122,8 +122,7 @@ impl Drop for Veth {
 /// The ring (`pm-ethercat ring`) running in a namespace; SIGTERM and
 /// wait on drop.
 pub struct RingProcess {
-    child: Child,
-    stdout: BufReader<ChildStdout>,
+    process: Process,
     /// The ready line.
     pub ready: String,
 }
@@ -132,7 +131,8 @@ impl RingProcess {
     /// Starts the ring on `veth.ring_end` with `extra` arguments and waits
     /// for its ready line.
     pub fn start(veth: &Veth, extra: &[&str]) -> Self {
-        let mut child = Command::new("ip")
+        let mut command = Command::new("ip");
+        command
             .args([
                 "netns",
                 "exec",
@@ -149,58 +149,19 @@ impl RingProcess {
             // SCHED_FIFO (a refusal is only a warning): the machine running
             // the suite is busy with builds.
             .args(["--fifo-priority", "30"])
-            .args(extra)
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("start pm-ethercat ring");
-        let stdout = child.stdout.take().expect("ring stdout");
-        let mut ring = Self {
-            child,
-            stdout: BufReader::new(stdout),
-            ready: String::new(),
-        };
-        let mut line = String::new();
-        let deadline = Instant::now() + Duration::from_secs(30);
-        while Instant::now() < deadline {
-            line.clear();
-            match ring.stdout.read_line(&mut line) {
-                Ok(0) | Err(_) => break,
-                Ok(_) if line.starts_with("ring: ready") => {
-                    ring.ready = line.trim().to_owned();
-                    return ring;
-                }
-                Ok(_) => {}
-            }
-        }
-        panic!("the ring did not start: {line}");
+            .args(extra);
+        let process = Process::start(command, "ring: ready");
+        let ready = process.lines.last().cloned().unwrap_or_default();
+        Self { process, ready }
     }
 
     /// Stops the ring (SIGTERM) and returns its exit line.
-    pub fn stop(mut self) -> String {
-        let _ = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
-            .status();
-        let mut exit = String::new();
-        let mut line = String::new();
-        loop {
-            line.clear();
-            match self.stdout.read_line(&mut line) {
-                Ok(0) | Err(_) => break,
-                Ok(_) if line.starts_with("ring: exit") => exit = line.trim().to_owned(),
-                Ok(_) => {}
-            }
-        }
-        let _ = self.child.wait();
-        exit
-    }
-}
-
-impl Drop for RingProcess {
-    fn drop(&mut self) {
-        if matches!(self.child.try_wait(), Ok(None)) {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
+    pub fn stop(self) -> String {
+        let (_, lines) = self.process.finish(Duration::ZERO);
+        lines
+            .into_iter()
+            .rfind(|l| l.starts_with("ring: exit"))
+            .unwrap_or_default()
     }
 }
 
@@ -282,6 +243,22 @@ impl Drop for Process {
             let _ = self.child.wait();
         }
     }
+}
+
+/// `pm-ethercat gateway` on `veth`'s master end for the daemon's
+/// `prefix` (SCHED_FIFO 40, above the ring's: up to 120 s), once it is in
+/// OP.
+pub fn gateway(veth: &Veth, prefix: &str) -> Process {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_pm-ethercat"));
+    command.args([
+        "gateway",
+        "--interface",
+        &veth.master_end,
+        "--prefix",
+        prefix,
+    ]);
+    command.args(["--fifo-priority", "40", "--max-duration", "120"]);
+    Process::start(command, "gateway: ready")
 }
 
 /// The `pm-daemon` binary of this build profile, built on first use
