@@ -35,6 +35,7 @@ fn path_planning(c: &mut Criterion) {
         tip_acceleration: None,
         friction: None,
         stroke_margin: 0.005,
+        feed_scale: 1.0,
     };
     let problem = Problem::new(&path, &params, &limits, GRID).expect("problem");
     let mut ws = Workspace::default();

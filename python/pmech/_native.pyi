@@ -426,6 +426,7 @@ def simulate_paper(
     friction_scale: float = 1.0,
     bandwidth: float | None = None,
     observer_bandwidth: float | None = None,
+    entry: Literal["lead-in", "paper"] = "lead-in",
 ) -> SimulationResult: ...
 
 # ---------------------------------------------------------------- plant

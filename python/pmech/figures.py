@@ -10,8 +10,9 @@ the circularity plot of the machine-tool tests.
 
 Figures 6-14 come from the proposed controller's run, Figs 15-17 compare
 it with the conventional PID; the runs are simulated afresh
-(``pmech.simulate_paper``) unless recordings are given (``pmech.read_mcap``
-of ``pm-sim paper --out``). ``--capability`` draws the heat maps of
+(``pmech.simulate_paper``, with the paper's start: ``entry="paper"``)
+unless recordings are given (``pmech.read_mcap`` of ``pm-sim paper --out``;
+``--entry paper`` for the paper's start). ``--capability`` draws the heat maps of
 ``pm-sim capability --out MAP.csv`` beside the conditioning of J_0.
 ``--polar`` draws only ``circularity.png``: the contour deviation of each
 machine-tool test run given (``pm-sim paper --trajectory circle|cone``'s
@@ -341,11 +342,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.mcap is not None:
         proposed = pmech.read_mcap(str(args.mcap))
     else:
-        proposed = pmech.simulate_paper(controller="bpnn", preset=args.preset, duration=args.duration)
+        proposed = pmech.simulate_paper(controller="bpnn", preset=args.preset, duration=args.duration, entry="paper")
     if args.mcap_pid is not None:
         conventional = pmech.read_mcap(str(args.mcap_pid))
     else:
-        conventional = pmech.simulate_paper(controller="pid", preset=args.preset, duration=args.duration)
+        conventional = pmech.simulate_paper(controller="pid", preset=args.preset, duration=args.duration, entry="paper")
     written = paper_figures(proposed, conventional, args.out)
     if args.capability is not None:
         written += capability_figures(args.capability, args.out)

@@ -306,7 +306,7 @@ def test_python_loop_agrees_with_the_rust_simulator(params: pmech.Params, make) 
     config = make(params)
     duration = 0.3
     tasks, commands = python_closed_loop(config, duration)
-    run = pmech.simulate_paper(controller_config=config, duration=duration)
+    run = pmech.simulate_paper(controller_config=config, duration=duration, entry="paper")
     assert run.stopped is None
     assert run.task.shape == tasks.shape
     np.testing.assert_allclose(tasks, run.task, rtol=0, atol=1e-10)

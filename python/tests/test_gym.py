@@ -74,7 +74,7 @@ def test_a_zero_residual_is_the_built_in_controller() -> None:
         _, _, terminated, truncated, _ = env.step(np.zeros(4))
         assert not terminated
         steps += 1
-    run = pmech.simulate_paper(preset="realistic", seed=env.plant.seed, duration=(steps + 1) * 1e-3)
+    run = pmech.simulate_paper(preset="realistic", seed=env.plant.seed, duration=(steps + 1) * 1e-3, entry="paper")
     np.testing.assert_array_equal(env.plant.task, run.task[steps])
 
 

@@ -84,12 +84,12 @@ def test_the_cone_keeps_its_tilt_and_height():
 
 
 def test_the_paper_trajectory_has_tip_metrics_but_no_contour():
-    r = pmech.simulate_paper(duration=1.2)
+    r = pmech.simulate_paper(duration=1.2, entry="paper")
     assert r.phase is None and r.contour is None and r.deviation is None and r.phase_d is None
     assert r.tip.shape == (1200, 3) and r.tip_error.shape == (1200,)
     assert "contour" not in r.metrics and r.metrics["tool_length"] == 0.2
     assert r.metrics["tcp_rms_1_5"] > 0.0
-    longer = pmech.simulate_paper(duration=1.2, tool_length=0.3)
+    longer = pmech.simulate_paper(duration=1.2, tool_length=0.3, entry="paper")
     assert longer.metrics["tool_length"] == 0.3
     tip, _ = tip_and_axis(longer.task, 0.3)
     np.testing.assert_allclose(longer.tip, tip, atol=1e-14)

@@ -89,7 +89,7 @@ def metrics_of(run: dict[str, np.ndarray]) -> dict[str, object]:
 def test_a_python_loop_is_simulate_paper_bit_for_bit(preset: str) -> None:
     duration, seed = 1.5, 11
     mine = python_loop(preset, seed, duration)
-    run = pmech.simulate_paper(preset=preset, seed=seed, duration=duration)
+    run = pmech.simulate_paper(preset=preset, seed=seed, duration=duration, entry="paper")
     assert run.stopped is None
     for name, theirs in [
         ("t", run.t),
@@ -110,7 +110,7 @@ def test_the_cross_check_can_fail() -> None:
     """Another seed (realistic: noise) or a controller without the compensations gives
     another run: the bit-for-bit comparison compares something."""
     duration = 0.2
-    run = pmech.simulate_paper(preset="realistic", seed=11, duration=duration)
+    run = pmech.simulate_paper(preset="realistic", seed=11, duration=duration, entry="paper")
     other = python_loop("realistic", 12, duration)
     assert not np.array_equal(other["command"], run.command)
     assert not np.array_equal(other["force"], run.measured_force)

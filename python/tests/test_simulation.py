@@ -32,7 +32,7 @@ def pm_sim(*args: str) -> None:
 
 @pytest.fixture(scope="module")
 def short_run() -> pmech.SimulationResult:
-    return pmech.simulate_paper(duration=0.2)
+    return pmech.simulate_paper(duration=0.2, entry="paper")
 
 
 def test_shapes_and_reference(short_run):

@@ -47,7 +47,9 @@
 //! # friction_smoothing_m_s = 0.001  # its Coulomb smoothing velocity v_s (m/s); unset: 1 mm/s
 //!
 //! [reference]
-//! source = "paper"          # "paper" (eq 44), "circle" or "cone" (SPEC §7, [reference.test]), or "external" (pm/<prefix>/reference)
+//! source = "paper"          # "paper" (eq 44), "circle" or "cone" (SPEC §7, [reference.test]), "path" (a part program, [reference.path]) or "external" (pm/<prefix>/reference)
+//! # file = "part.cl"        # source = "path": the program, CSV CL points or APT CLDATA (SPEC §8), relative to the working directory
+//! entry = "lead-in"         # "lead-in": a jerk-limited lead-in from rest before t = 0 into a reference that moves at 0 (eq 44); "paper": straight in, the paper's force step
 //! # Checks of every external sample (crate::steering); a refused one is
 //! # reported on the status and the last accepted position is held.
 //! max_velocity = [0.08, 2.1, 2.1]      # |Ẋ_d| per coordinate (m/s, rad/s, rad/s)
@@ -63,6 +65,17 @@
 //! height_m = 0.9            # the tip height: the circle's centre, the cone's tip plane
 //! feed_m_min = 2.0          # the tip feed after the ramp
 //! ramp_s = 0.5              # from rest to the feed (a quintic ramp of the tip speed)
+//!
+//! [reference.path]          # source = "path": `pm-sim path`'s planner options (pm_sim::path::PlanOptions); the plan's duration is the run's
+//! tolerance_um = 5.0        # smoothing tolerance ε (µm)
+//! tip_jerk = 50.0           # tip jerk limit (m/s³)
+//! tip_acceleration = 3.0    # tip acceleration along the path (m/s²)
+//! joint_speed = 0.5         # limb speed limit (m/s)
+//! force_bound = 1800.0      # the planner's force bound per limb (N)
+//! rapid_m_min = 12.0        # rapid feed (m/min)
+//! # grid = 2000             # grid points (default: by the smoothing)
+//! feed_acceleration = 1.0   # tip acceleration of a feed override change or hold at the top speed (m/s²)
+//! feed_override = 100.0     # the feed override at the start (%, 0–150); a client changes it live
 //!
 //! [tool]
 //! length_m = 0.2            # the tool whose tip the metrics and the recording's /tcp follow (SPEC §7)
@@ -126,6 +139,7 @@ use pm_core::trajectory::{
     Reference, paper_trajectory,
 };
 use pm_core::{Real, TaskVector, TrajectoryError};
+use pm_sim::lead_in::LeadIn;
 use pm_sim::machine_test::{MachineTest, TestKind, TestSettings};
 use pm_sim::params_file::ParamsFile;
 use pm_sim::recording::Encoding;
@@ -186,6 +200,10 @@ pub enum ConfigError {
         #[source]
         source: TrajectoryError,
     },
+    /// A part program (`[reference] source = "path"`) the planner refuses:
+    /// the message names the program's file, the line and the reason.
+    #[error("configuration key `reference.file`: {0}")]
+    Program(#[source] pm_sim::path::ReadError),
 }
 
 /// `[run]`.
@@ -462,6 +480,11 @@ pub enum ReferenceSource {
     /// The freshest frame on `pm/<prefix>/reference` (hold the start pose
     /// until one arrives).
     External,
+    /// A part program (`[reference] file`, CSV CL points or APT CLDATA,
+    /// SPEC §8), planned with `[reference.path]` before the drives are
+    /// enabled; its feed override and hold are the operator's
+    /// (`pm_sim::path::feed`).
+    Path,
 }
 
 /// `[reference]`: the source, and the limits every external sample is
@@ -492,6 +515,73 @@ pub struct ReferenceConfig {
     pub max_age_ms: Option<Real>,
     /// `[reference.test]`: the settings of the circle and the cone.
     pub test: TestConfig,
+    /// The part program of `source = "path"`, relative to the working
+    /// directory.
+    pub file: Option<PathBuf>,
+    /// How the run enters a reference that moves at its start (eq 44):
+    /// a jerk-limited lead-in from rest before t = 0, or as the paper does
+    /// (`pm_sim::lead_in`).
+    pub entry: EntryName,
+    /// `[reference.path]`: `pm-sim path`'s planner options, and the feed
+    /// override the program starts with.
+    pub path: PathConfig,
+}
+
+/// `[reference] entry`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EntryName {
+    /// A jerk-limited lead-in from rest before t = 0 (the default).
+    LeadIn,
+    /// At rest at `X_d(0)`, straight into the reference (the paper's force
+    /// step).
+    Paper,
+}
+
+impl EntryName {
+    /// pm-sim's entry, with the lead-in's default limits.
+    #[must_use]
+    pub fn entry(self) -> pm_sim::lead_in::Entry {
+        match self {
+            Self::LeadIn => pm_sim::lead_in::Entry::default(),
+            Self::Paper => pm_sim::lead_in::Entry::Paper,
+        }
+    }
+}
+
+/// `[reference.path]`: the planner's options as `pm-sim path` takes them
+/// (`pm_sim::path::PlanOptions`: `tolerance_um`, `tip_jerk`,
+/// `tip_acceleration`, `joint_speed`, `force_bound`, `rapid_m_min`, `grid`,
+/// `feed_acceleration`), and `feed_override` (%, 0–150) at the start.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PathConfig {
+    /// The planner's options.
+    #[serde(flatten)]
+    pub options: pm_sim::path::PlanOptions,
+    /// The feed override at the start (%).
+    pub feed_override: Real,
+}
+
+impl Default for PathConfig {
+    fn default() -> Self {
+        Self {
+            options: pm_sim::path::PlanOptions::default(),
+            feed_override: 100.0,
+        }
+    }
+}
+
+/// A planned part program (`[reference] source = "path"`): the plan, what
+/// a feed override may do along it, and the override it starts with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Program {
+    /// The plan.
+    pub plan: pm_sim::path::Plan,
+    /// The feed override's limits along it.
+    pub feed: pm_sim::path::feed::FeedPlan,
+    /// The override at the start (1: 100 %).
+    pub feed_override: Real,
 }
 
 /// A machine-tool test's sense of travel.
@@ -573,25 +663,30 @@ fn test_key(e: &TrajectoryError) -> &'static str {
 
 /// Where the daemon's reference comes from, resolved from `[reference]`
 /// ([`Config::trajectory`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum TrajectorySource {
-    /// The paper's trajectory (eq 44).
-    Paper,
+    /// The paper's trajectory (eq 44), entered through this lead-in
+    /// (`pm_sim::lead_in`; empty with `entry = "paper"`).
+    Paper(LeadIn),
     /// A machine-tool test, validated for the controller's model.
     Test(MachineTest),
     /// `pm/<prefix>/reference`.
     External,
+    /// A planned part program; its reference follows the feed override
+    /// and hold, the daemon's state ([`crate::daemon`]).
+    Path(std::sync::Arc<Program>),
 }
 
 impl TrajectorySource {
     /// The reference at trajectory time `t` (s); `None` for an external
-    /// source, whose samples the daemon receives.
+    /// source, whose samples the daemon receives, and a part program,
+    /// whose reference is the feed's.
     #[must_use]
     pub fn reference(&self, t: Real) -> Option<Reference> {
         match self {
-            Self::Paper => Some(paper_trajectory(t)),
+            Self::Paper(lead_in) => Some(lead_in.reference(&paper_trajectory, t)),
             Self::Test(test) => Some(test.reference(t)),
-            Self::External => None,
+            Self::External | Self::Path(_) => None,
         }
     }
 
@@ -601,7 +696,19 @@ impl TrajectorySource {
     pub fn start(&self) -> TaskVector {
         match self {
             Self::Test(test) => test.reference(0.0).position,
-            Self::Paper | Self::External => paper_trajectory(0.0).position,
+            Self::Path(p) => p.plan.motion.reference(&p.plan.path, 0.0).position,
+            Self::Paper(lead_in) => lead_in.start(&paper_trajectory),
+            Self::External => paper_trajectory(0.0).position,
+        }
+    }
+
+    /// The lead-in's samples before t = 0 at the period `ts` (s): the
+    /// first sample is at `−k ts`, as in pm-sim's runs.
+    #[must_use]
+    pub fn lead_in_samples(&self, ts: Real) -> u64 {
+        match self {
+            Self::Paper(lead_in) => (lead_in.duration() / ts).ceil() as u64,
+            _ => 0,
         }
     }
 }
@@ -632,6 +739,9 @@ impl Default for ReferenceConfig {
             continuity_tolerance: [1e-4, 1e-3, 1e-3],
             max_age_ms: None,
             test: TestConfig::default(),
+            file: None,
+            entry: EntryName::LeadIn,
+            path: PathConfig::default(),
         }
     }
 }
@@ -908,8 +1018,23 @@ impl Config {
     /// those of [`Self::tool`] and [`Self::controller_params`].
     pub fn trajectory(&self) -> Result<TrajectorySource, ConfigError> {
         let kind = match self.reference.source {
-            ReferenceSource::Paper => return Ok(TrajectorySource::Paper),
+            ReferenceSource::Paper => {
+                let lead_in = match self.reference.entry.entry() {
+                    pm_sim::lead_in::Entry::LeadIn(limits) => {
+                        LeadIn::for_reference(&paper_trajectory, &self.tool()?, &limits).map_err(
+                            |_| ConfigError::Invalid {
+                                key: "reference.entry",
+                                value: "\"lead-in\"".into(),
+                                why: "gives no lead-in for the tool of [tool]",
+                            },
+                        )?
+                    }
+                    pm_sim::lead_in::Entry::Paper => LeadIn::none(),
+                };
+                return Ok(TrajectorySource::Paper(lead_in));
+            }
             ReferenceSource::External => return Ok(TrajectorySource::External),
+            ReferenceSource::Path => return self.program().map(TrajectorySource::Path),
             ReferenceSource::Circle => TestKind::Circle,
             ReferenceSource::Cone => TestKind::Cone,
         };
@@ -924,6 +1049,48 @@ impl Config {
             key: test_key(&source),
             source,
         })
+    }
+
+    /// Reads and plans the part program of `[reference] file` with
+    /// `[reference.path]` for the controller's params file (its model and
+    /// friction) at the daemon's period, then what a feed override may do
+    /// along it (`pm_sim::path::feed::FeedPlan`).
+    ///
+    /// # Errors
+    /// [`ConfigError::Program`] naming the program's file, line and
+    /// reason; [`ConfigError::Invalid`] for `reference.file` unset or
+    /// `reference.path.feed_override` out of range; [`ConfigError::File`]
+    /// naming `controller.params`.
+    pub fn program(&self) -> Result<std::sync::Arc<Program>, ConfigError> {
+        let r = &self.reference;
+        let Some(file) = &r.file else {
+            return Err(ConfigError::Invalid {
+                key: "reference.file",
+                value: "(unset)".into(),
+                why: "must name the part program with source = \"path\"",
+            });
+        };
+        let fraction = r.path.feed_override / 100.0;
+        if !(0.0..=pm_sim::path::feed::MAX_OVERRIDE).contains(&fraction) {
+            return Err(ConfigError::Invalid {
+                key: "reference.path.feed_override",
+                value: r.path.feed_override.to_string(),
+                why: "must be 0–150 (%)",
+            });
+        }
+        let params_file = self.controller_file()?;
+        let ts = 1.0 / Real::from(self.run.rate_hz.max(1));
+        let (params, settings, feed) = r.path.options.settings(params_file.as_ref(), ts);
+        let program = pm_sim::path::read_program(file).map_err(ConfigError::Program)?;
+        let plan =
+            pm_sim::path::plan_program(&program, &params, &settings).map_err(ConfigError::Program)?;
+        let feed = pm_sim::path::feed::FeedPlan::new(&plan, &params, &feed)
+            .map_err(ConfigError::Program)?;
+        Ok(std::sync::Arc::new(Program {
+            plan,
+            feed,
+            feed_override: fraction,
+        }))
     }
 
     /// The drive cycle period (ns).
@@ -1108,7 +1275,17 @@ impl Config {
                 why: "is refused by the controller's validation",
             }
         })?;
-        self.trajectory()?;
+        // A part program is planned once, by `trajectory()` when the
+        // daemon starts (a refusal exits as a configuration error).
+        if self.reference.source != ReferenceSource::Path {
+            self.trajectory()?;
+        } else if self.reference.file.is_none() {
+            return Err(bad(
+                "reference.file",
+                "(unset)",
+                "must name the part program with source = \"path\"",
+            ));
+        }
         Ok(())
     }
 }
@@ -1296,6 +1473,7 @@ impl Config {
         scenario.controller = controller;
         scenario.duration = self.run.duration_s;
         scenario.tool = self.tool()?;
+        scenario.entry = self.reference.entry.entry();
         Ok(scenario)
     }
 
@@ -1528,7 +1706,22 @@ mod tests {
             .amax()
                 < 1e-15
         );
-        assert_eq!(parse("").trajectory().unwrap(), TrajectorySource::Paper);
+        // The paper trajectory moves at 0: a lead-in by default, none with
+        // the paper's entry.
+        let TrajectorySource::Paper(lead_in) = parse("").trajectory().unwrap() else {
+            panic!("the paper trajectory by default");
+        };
+        assert!(lead_in.duration() > 0.1, "{}", lead_in.duration());
+        let TrajectorySource::Paper(none) =
+            parse("[reference]\nentry = \"paper\"\n").trajectory().unwrap()
+        else {
+            panic!("the paper trajectory");
+        };
+        assert!(none.is_empty());
+        assert_eq!(
+            parse("").trajectory().unwrap().start(),
+            lead_in.start(&paper_trajectory)
+        );
         for (text, key) in [
             (
                 "[reference]\nsource = \"circle\"\n[reference.test]\nradius_m = -1.0\n",

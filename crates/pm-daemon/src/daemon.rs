@@ -46,9 +46,9 @@ use crate::alloc_count::thread_allocations;
 use crate::clock::{monotonic_ns, wait_readable};
 use crate::config::{Config, SafeCommand, Start, TrajectorySource, Wait};
 use crate::frames::{
-    CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, DriveMode, ENABLE_ALL, FrameError,
-    Rejection, RejectionReason, STATUS_BRAKED, STATUS_FAULT, WIRE_VERSION, check_age,
-    check_sequence,
+    AxesSetpoint, CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, DriveMode, ENABLE_ALL,
+    FrameError, PARAM_FEED_OVERRIDE, ParameterUpdate, Rejection, RejectionReason, STATUS_BRAKED,
+    STATUS_FAULT, WIRE_VERSION, check_age, check_sequence,
 };
 use crate::record::{CycleTiming, Record, RecordSender, SteeringEvent};
 use crate::relay::{CycleOut, LoopLink};
@@ -67,6 +67,9 @@ use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::regressor::STRUCTURED;
 use pm_core::trajectory::Reference;
 use pm_core::{JointVector, Params, Real, TaskVector};
+use pm_sim::path::feed::{Feed, FeedSample};
+use pm_sim::path::motion::path_reference;
+use pm_sim::path::run::SETTLE_TIME;
 use pm_sim::scenario::static_forces;
 
 /// Cycles the daemon keeps sending the safe command after it stopped,
@@ -152,6 +155,36 @@ pub struct Outcome {
     pub period_mismatch: Option<u64>,
 }
 
+/// The X/Y axes' setpoint of a part program's feed sample `f` in the
+/// cycle `frame` answering `feedback` (SPEC §8: `g(s)`, `g' ṡ`,
+/// `g'' ṡ² + g' s̈`).
+fn axes_setpoint(
+    plan: &pm_sim::path::Plan,
+    f: &FeedSample,
+    frame: &CycleFrame,
+    feedback: Option<&DriveFeedback>,
+) -> AxesSetpoint {
+    let st = &f.state;
+    let p = plan.path.sample(st.s.clamp(0.0, plan.path.length()));
+    let [g1, g2] = p.axes_derivatives;
+    let velocity = g1 * st.speed;
+    let acceleration = g2 * (st.speed * st.speed) + g1 * st.acceleration;
+    AxesSetpoint {
+        version: WIRE_VERSION,
+        hold: f.hold,
+        sequence: feedback.map_or(0, |fb| fb.sequence),
+        timestamp_ns: frame.timestamp_ns,
+        t: frame.t,
+        s: st.s,
+        position: [p.axes.x, p.axes.y],
+        velocity: [velocity.x, velocity.y],
+        acceleration: [acceleration.x, acceleration.y],
+        feed: p.tip[1].norm() * st.speed,
+        feed_override: f.override_fraction * 100.0,
+        feed_rate: f.rate[0],
+    }
+}
+
 /// The daemon: configuration, ports, controller and the loop's state.
 pub struct Daemon<'a> {
     config: &'a Config,
@@ -160,6 +193,8 @@ pub struct Daemon<'a> {
     period_ns: u64,
     ts: Real,
     steps: u64,
+    /// The lead-in's samples before t = 0.
+    before: u64,
     ports: DaemonPorts,
     link: LoopLink,
     listener_fd: i32,
@@ -224,6 +259,13 @@ pub struct Daemon<'a> {
     request_rejection: Rejection,
     /// A `REQUEST_ENABLE` was accepted (`[remote] start = "on-request"`).
     enable_requested: bool,
+    /// A part program's feed: override, hold and plan time (allocated
+    /// here, advanced without allocation).
+    feed: Option<Feed>,
+    /// Control steps the feed has been advanced over since the start.
+    feed_steps: u64,
+    /// The feed sample of this cycle's step, for the axes and the record.
+    feed_now: Option<FeedSample>,
 }
 
 impl core::fmt::Debug for Daemon<'_> {
@@ -258,13 +300,30 @@ impl<'a> Daemon<'a> {
         let start = trajectory.start();
         let listener_fd = listener_fd(&ports);
         let limits = supervision_limits(config, controller.model);
+        let feed = match &trajectory {
+            TrajectorySource::Path(p) => Some(
+                Feed::new(&p.feed, p.feed_override)
+                    .map_err(|_| pm_core::control::ControlError::InvalidConfig { name: "feed" })?,
+            ),
+            _ => None,
+        };
+        // A part program ends when its plan time does (then SETTLE_TIME at
+        // rest), however the operator's override and holds stretch it.
+        // A lead-in's samples come before t = 0 (pm-sim's clock).
+        let before = trajectory.lead_in_samples(ts);
+        let steps = if feed.is_some() {
+            u64::MAX
+        } else {
+            before + (config.run.duration_s / ts).round() as u64
+        };
         Ok(Self {
             config,
             trajectory,
             params: controller.params,
             period_ns,
             ts,
-            steps: (config.run.duration_s / ts).round() as u64,
+            steps,
+            before,
             ports,
             link,
             listener_fd,
@@ -308,7 +367,7 @@ impl<'a> Daemon<'a> {
             cycle_events: false,
             status_now: false,
             stopped_cycles: 0,
-            last_t: 0.0,
+            last_t: -(before as Real) * ts,
             allocations_at_start: 0,
             force_repeats: (0, 0),
             parameter_sequence: 0,
@@ -319,6 +378,9 @@ impl<'a> Daemon<'a> {
             request_sequence: 0,
             request_rejection: Rejection::default(),
             enable_requested: false,
+            feed,
+            feed_steps: 0,
+            feed_now: None,
         })
     }
 
@@ -532,11 +594,17 @@ impl<'a> Daemon<'a> {
         }
         let command = self.safe_command(f.sequence);
         self.first_ready_command.get_or_insert(command.sequence);
-        self.finish_cycle(0.0, Some(f), None, Some(command), None, wake_ns, None);
+        self.finish_cycle(self.t_start(), Some(f), None, Some(command), None, wake_ns, None);
+    }
+
+    /// The run's first trajectory time: `−t_L` with a lead-in, else 0
+    /// (the time the cycles before the run carry).
+    fn t_start(&self) -> Real {
+        -(self.before as Real) * self.ts
     }
 
     fn time_of(&self, sequence: u64) -> Real {
-        sequence.saturating_sub(self.start_sequence) as Real * self.ts
+        (sequence.saturating_sub(self.start_sequence) as Real - self.before as Real) * self.ts
     }
 
     /// The reference a cycle without a control step (hand-shake, watchdog
@@ -546,8 +614,32 @@ impl<'a> Daemon<'a> {
     /// which has no time outside a step, the last pose held.
     fn reference_without_step(&self) -> Reference {
         match self.trajectory {
-            TrajectorySource::Paper | TrajectorySource::Test(_) => Reference::hold(self.last_task),
+            TrajectorySource::Paper(_) | TrajectorySource::Test(_) | TrajectorySource::Path(_) => {
+                Reference::hold(self.last_task)
+            }
             TrajectorySource::External => self.reference.reference,
+        }
+    }
+
+    /// A part program's feed at control step `k` (the feedback sequence
+    /// since the start): advanced over every step since the last (a
+    /// missed frame included), so that plan time follows the drives'
+    /// clock; once plan time reaches the plan's end, the run ends
+    /// [`SETTLE_TIME`] later.
+    fn advance_feed(&mut self, k: u64) {
+        let TrajectorySource::Path(program) = &self.trajectory else {
+            return;
+        };
+        let Some(feed) = self.feed.as_mut() else {
+            return;
+        };
+        let motion = &program.plan.motion;
+        while self.feed_steps < k && !feed.finished(motion) {
+            feed.advance(&program.feed);
+            self.feed_steps += 1;
+        }
+        if feed.finished(motion) && self.steps == u64::MAX {
+            self.steps = k + (SETTLE_TIME / self.ts).round() as u64;
         }
     }
 
@@ -557,6 +649,12 @@ impl<'a> Daemon<'a> {
     /// before the relay, so the relay's queue never fills with samples
     /// nobody will read.
     fn reference_at(&mut self, t: Real) -> Reference {
+        if let (TrajectorySource::Path(program), Some(feed)) = (&self.trajectory, &self.feed) {
+            while self.link.reference().is_some() {}
+            let sample = feed.sample(&program.plan.motion, t);
+            self.feed_now = Some(sample);
+            return path_reference(&program.plan.path, &sample.state);
+        }
         match self.trajectory.reference(t) {
             Some(reference) => {
                 while self.link.reference().is_some() {}
@@ -642,9 +740,15 @@ impl<'a> Daemon<'a> {
                         Real::NAN,
                     ));
                 }
+                let feed = self.feed_override_of(&update)?;
                 self.controller
                     .retune(&tuning)
-                    .map_err(|e| retune_rejection(&update, &e))
+                    .map_err(|e| retune_rejection(&update, &e))?;
+                if let (Some(fraction), Some(f)) = (feed, self.feed.as_mut()) {
+                    // Checked by feed_override_of.
+                    let _ = f.set_override(fraction);
+                }
+                Ok(())
             });
             match outcome {
                 Ok(()) => {
@@ -660,10 +764,44 @@ impl<'a> Daemon<'a> {
             self.steering_event(SteeringEvent::Parameters {
                 sequence: update.sequence,
                 refused: outcome.err(),
-                in_effect: parameters_in_effect(self.controller.next_config(), update.sequence),
+                in_effect: parameters_in_effect(
+                    self.controller.next_config(),
+                    update.sequence,
+                    self.feed.as_ref().map(|f| f.override_fraction() * 100.0),
+                ),
             });
             self.status_now = true;
         }
+    }
+
+    /// The feed override of an update's [`PARAM_FEED_OVERRIDE`] group (1:
+    /// 100 %), `None` without the group.
+    ///
+    /// # Errors
+    /// [`RejectionReason::NoPath`] without a part program,
+    /// [`RejectionReason::InvalidParameter`] (index the group bit, value
+    /// the override, limit 150) outside 0–150 %.
+    fn feed_override_of(&self, update: &ParameterUpdate) -> Result<Option<Real>, Rejection> {
+        if update.groups & PARAM_FEED_OVERRIDE == 0 {
+            return Ok(None);
+        }
+        let refuse = |reason| {
+            rejection(
+                update.sequence,
+                reason,
+                PARAM_FEED_OVERRIDE,
+                update.feed_override,
+                pm_sim::path::feed::MAX_OVERRIDE * 100.0,
+            )
+        };
+        if self.feed.is_none() {
+            return Err(refuse(RejectionReason::NoPath));
+        }
+        let fraction = update.feed_override / 100.0;
+        if !(0.0..=pm_sim::path::feed::MAX_OVERRIDE).contains(&fraction) {
+            return Err(refuse(RejectionReason::InvalidParameter));
+        }
+        Ok(Some(fraction))
     }
 
     /// Drains `pm/<prefix>/request` at the start of a cycle with feedback
@@ -684,6 +822,19 @@ impl<'a> Daemon<'a> {
                 !f.any_status(STATUS_FAULT),
             );
             self.request_sequence = request.sequence;
+            // Feed hold and resume need a part program.
+            let outcome = outcome.and_then(|action| match action {
+                RequestAction::FeedHold | RequestAction::FeedResume if self.feed.is_none() => {
+                    Err(rejection(
+                        request.sequence,
+                        RejectionReason::NoPath,
+                        request.kind,
+                        Real::NAN,
+                        Real::NAN,
+                    ))
+                }
+                _ => Ok(action),
+            });
             match outcome {
                 Ok(action) => {
                     self.request_last = Some(request.sequence);
@@ -693,6 +844,16 @@ impl<'a> Daemon<'a> {
                         }
                         RequestAction::Enable => self.enable_requested = true,
                         RequestAction::ClearFault => self.clear(),
+                        RequestAction::FeedHold => {
+                            if let Some(feed) = self.feed.as_mut() {
+                                feed.hold();
+                            }
+                        }
+                        RequestAction::FeedResume => {
+                            if let Some(feed) = self.feed.as_mut() {
+                                feed.resume();
+                            }
+                        }
                     }
                 }
                 Err(rejection) => self.request_rejection = rejection,
@@ -734,6 +895,12 @@ impl<'a> Daemon<'a> {
         let sequence = self.reference.sequence;
         self.reference = ReferenceInEffect::hold(self.last_task);
         self.reference.sequence = sequence;
+        // The program restarts from its beginning, as the trajectory does.
+        if let (TrajectorySource::Path(p), Some(feed)) = (&self.trajectory, self.feed.as_mut()) {
+            feed.restart(p.feed_override);
+            self.feed_steps = 0;
+            self.steps = u64::MAX;
+        }
     }
 
     fn vision(&self, sequence: u64) -> Option<pm_core::control::hybrid::VisionPose> {
@@ -752,11 +919,11 @@ impl<'a> Daemon<'a> {
         if f.sequence - from > self.release_timeout_periods {
             self.machine.stop(StopReason::DrivesStopped);
             let command = self.stopped_command(f.sequence);
-            self.finish_cycle(0.0, Some(f), None, command, None, wake_ns, None);
+            self.finish_cycle(self.t_start(), Some(f), None, command, None, wake_ns, None);
             return;
         }
         let command = self.command(f.sequence, ENABLE_ALL, self.hold_forces(), DriveMode::Force);
-        self.finish_cycle(0.0, Some(f), None, Some(command), None, wake_ns, None);
+        self.finish_cycle(self.t_start(), Some(f), None, Some(command), None, wake_ns, None);
     }
 
     fn on_running_frame(&mut self, f: &DriveFeedback, wake_ns: u64) {
@@ -777,6 +944,7 @@ impl<'a> Daemon<'a> {
             self.machine.stop(StopReason::DrivesStopped);
         }
         self.check_force_sensor(f, braked);
+        self.advance_feed(k);
         let reference = self.reference_at(t);
         if self.machine.state().stopped() {
             let command = self.stopped_command(f.sequence);
@@ -983,10 +1151,12 @@ impl<'a> Daemon<'a> {
         self.cycle += 1;
         let reference = reference.unwrap_or_else(|| self.reference_without_step());
         self.publish_cycle(t, feedback, sent, status.as_ref(), &reference, &timing);
+        let path = self.feed_now.take();
         self.drain_notifications();
         let rejected = rejected.or(self.cycle_rejected);
         let mut record = self.record(t, feedback, rejected, command, status, timing);
         record.reference = reference;
+        record.path = path;
         let every = u64::from(self.config.recording.every);
         let events = core::mem::take(&mut self.cycle_events);
         let always = !running || rejected.is_some() || events;
@@ -1058,10 +1228,18 @@ impl<'a> Daemon<'a> {
             drive_lead: status.map_or(nan, |s| s.drive_lead.into()),
             disturbance: status.map_or([Real::NAN; 3], |s| s.disturbance.into()),
         };
+        // A part program's step: the X/Y axes' setpoint of its feed.
+        let axes = match (&self.trajectory, self.feed_now) {
+            (TrajectorySource::Path(p), Some(f)) => {
+                Some(axes_setpoint(&p.plan, &f, &frame, feedback))
+            }
+            _ => None,
+        };
         self.link.push_cycle(CycleOut {
             frame,
             feedback: feedback.copied(),
             command,
+            axes,
         });
         self.link.wake();
     }
@@ -1087,6 +1265,7 @@ impl<'a> Daemon<'a> {
             status,
             fault: self.fault,
             timing,
+            path: None,
         }
     }
 

@@ -370,11 +370,14 @@ pub enum RejectionReason {
     /// `[reference] max_age_ms` against the cycle's clock; value is its
     /// age (ms, negative: from the future), limit the configured age.
     Stale = 12,
+    /// A feed override, hold or resume with a reference that is not a
+    /// part program (`[reference] source = "path"`).
+    NoPath = 13,
 }
 
 impl RejectionReason {
     /// Every reason, in wire order.
-    pub const ALL: [Self; 12] = [
+    pub const ALL: [Self; 13] = [
         Self::Version,
         Self::Sequence,
         Self::NotFinite,
@@ -387,6 +390,7 @@ impl RejectionReason {
         Self::NotAllowed,
         Self::WrongState,
         Self::Stale,
+        Self::NoPath,
     ];
 
     /// The reason with this wire value.
@@ -411,6 +415,7 @@ impl RejectionReason {
             Self::NotAllowed => "not-allowed",
             Self::WrongState => "wrong-state",
             Self::Stale => "stale",
+            Self::NoPath => "no-path",
         }
     }
 }
@@ -456,8 +461,11 @@ pub const PARAM_FORCE_LIMIT: u32 = 1 << 4;
 /// [`ParameterUpdate::friction_smoothing`],
 /// [`ParameterUpdate::friction_measured_weight`].
 pub const PARAM_FRICTION: u32 = 1 << 5;
+/// Group bit: [`ParameterUpdate::feed_override`], the feed override of a
+/// part program (`[reference] source = "path"`, `pm_sim::path::feed`).
+pub const PARAM_FEED_OVERRIDE: u32 = 1 << 6;
 /// Every defined group bit.
-pub const PARAM_ALL: u32 = 0b11_1111;
+pub const PARAM_ALL: u32 = 0b111_1111;
 
 /// `pm/<prefix>/parameters`: a change of the controller's tunable
 /// parameters, from a client to the daemon. Only the groups whose bit is set
@@ -467,7 +475,7 @@ pub const PARAM_ALL: u32 = 0b11_1111;
 /// refuses all of it ([`DaemonStatus::parameter_rejection`]).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("pm::ParameterUpdate::v2")]
+#[type_name("pm::ParameterUpdate::v3")]
 pub struct ParameterUpdate {
     /// [`WIRE_VERSION`].
     pub version: u32,
@@ -507,6 +515,9 @@ pub struct ParameterUpdate {
     pub friction_smoothing: f64,
     /// Weight `w` of the measured limb rate against the desired one (0–1).
     pub friction_measured_weight: f64,
+    /// The feed override of a part program (%, 0–150), applied along the
+    /// path within the planner's limits (`pm_sim::path::feed`).
+    pub feed_override: f64,
 }
 
 impl ParameterUpdate {
@@ -532,6 +543,7 @@ impl ParameterUpdate {
             friction: [[0.0; 3]; 4],
             friction_smoothing: 0.0,
             friction_measured_weight: 0.0,
+            feed_override: 0.0,
         }
     }
 }
@@ -544,6 +556,13 @@ pub const REQUEST_ENABLE: u32 = 1;
 pub const REQUEST_CLEAR_FAULT: u32 = 2;
 /// [`Request::kind`]: stop (SafeStop), always allowed.
 pub const REQUEST_STOP: u32 = 3;
+/// [`Request::kind`]: feed hold: stop the part program's motion on the
+/// path, jerk-limited, and hold there (the drives stay enabled); always
+/// allowed with a part program.
+pub const REQUEST_FEED_HOLD: u32 = 4;
+/// [`Request::kind`]: resume the part program from a feed hold; always
+/// allowed with a part program.
+pub const REQUEST_FEED_RESUME: u32 = 5;
 
 /// `pm/<prefix>/request`: a client's request to change the daemon's state.
 /// Whether a client may enable or clear is the daemon's configuration's
@@ -562,6 +581,47 @@ pub struct Request {
     pub sequence: u64,
     /// When the request was made (`CLOCK_MONOTONIC`, ns).
     pub timestamp_ns: u64,
+}
+
+/// [`AxesSetpoint::hold`]'s values, pm-sim's: `HOLD_NONE` (moving),
+/// `HOLD_STOPPING` (a feed hold is stopping the motion), `HOLD_HELD`.
+pub use pm_sim::path::feed::{HOLD_HELD, HOLD_NONE, HOLD_STOPPING};
+
+/// `pm/<prefix>/axes`: the machine's X/Y axes' setpoint for the drive
+/// period the head's command of this cycle answers, while a part program
+/// runs (`[reference] source = "path"`, SPEC §8: the tip is
+/// `g + t_head(X)`, `g = [g_x, g_y, 0]` in the B frame). Published by the
+/// relay right after the cycle, one per cycle; the X/Y axes' controller
+/// takes `sequence` to line it up with the head's drives.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pm::AxesSetpoint::v1")]
+pub struct AxesSetpoint {
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// `HOLD_*`: the feed hold's state.
+    pub hold: u32,
+    /// `sequence` of the feedback frame the cycle answered: the drive
+    /// period this setpoint is for.
+    pub sequence: u64,
+    /// When the cycle's command was sent (`CLOCK_MONOTONIC`, ns).
+    pub timestamp_ns: u64,
+    /// Trajectory time t (s).
+    pub t: f64,
+    /// The path position `s` (m).
+    pub s: f64,
+    /// `[g_x, g_y]` (m, B frame).
+    pub position: [f64; 2],
+    /// `g' ṡ` (m/s).
+    pub velocity: [f64; 2],
+    /// `g'' ṡ² + g' s̈` (m/s²).
+    pub acceleration: [f64; 2],
+    /// The tip feed of the reference `|t'| ṡ` (m/s).
+    pub feed: f64,
+    /// The feed override asked for (%).
+    pub feed_override: f64,
+    /// The rate of plan time `r = dτ/dt` (1: the plan's timing).
+    pub feed_rate: f64,
 }
 
 /// `pm/<prefix>/cycle`: what the daemon saw and did in one loop cycle,
@@ -682,7 +742,7 @@ macro_rules! wire_layout {
     unsafe_code,
     reason = "ZeroCopySend::type_name is unsafe only to implement by hand; here it reads the derive's name"
 )]
-pub fn wire_layouts() -> [WireLayout; 4] {
+pub fn wire_layouts() -> [WireLayout; 5] {
     [
         wire_layout!(CycleFrame {
             version,
@@ -760,6 +820,20 @@ pub fn wire_layouts() -> [WireLayout; 4] {
             timestamp_ns,
             force,
             mode,
+        }),
+        wire_layout!(AxesSetpoint {
+            version,
+            hold,
+            sequence,
+            timestamp_ns,
+            t,
+            s,
+            position,
+            velocity,
+            acceleration,
+            feed,
+            feed_override,
+            feed_rate,
         }),
     ]
 }
@@ -1143,7 +1217,8 @@ mod tests {
         let header = 2 * size_of::<u32>() + 2 * size_of::<u64>();
         let values = (2 + 9 + 1 + 9 + 3 * 4) * size_of::<f64>();
         let friction = 2 * size_of::<u32>() + (12 + 2) * size_of::<f64>();
-        assert_eq!(size_of::<ParameterUpdate>(), header + values + friction);
+        let feed = size_of::<f64>();
+        assert_eq!(size_of::<ParameterUpdate>(), header + values + friction + feed);
     }
 
     #[test]

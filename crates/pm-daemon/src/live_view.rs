@@ -14,7 +14,8 @@
 //! ([`cycle_messages`]), in the same cycles (none in Init and Ready;
 //! `/joints` only with feedback; `/task`, `/tcp`, `/tf` only in Running
 //! cycles with feedback, where the controller stepped), with the same log
-//! time (the trajectory time `t` in ns) and the same values. Three come
+//! time (the trajectory time `t` in ns, counted from the run's first
+//! step when a lead-in starts it before `t = 0`) and the same values. Three come
 //! from elsewhere: `/controller`'s `controller` and `mode` names are the
 //! monitor's configuration's ([`MonitorConfig::labels`], the daemon's
 //! `[controller]`), and two `/loop` fields are derived: `period_ns` is the
@@ -207,13 +208,14 @@ pub fn cycle_messages(
     labels: &Labels,
     nominal_period_ns: u64,
     overruns: u64,
+    origin: Real,
 ) -> Option<CycleMessages> {
     let state = State::from_wire(frame.state)?;
     if matches!(state, State::Init | State::Ready) {
         return None;
     }
     let t = frame.t;
-    let ns = Time::from_secs_f64(t).as_nanos();
+    let ns = Time::since(t, origin).as_nanos();
     let has_feedback = frame.feedback_sequence != 0;
     let stepped = has_feedback && state == State::Running;
     let x = TaskVector::from(frame.task);
@@ -463,6 +465,7 @@ fn serve(
     }
     let send_period = 1.0 / config.send_rate_hz;
     let mut next_t = Real::NEG_INFINITY;
+    let mut origin: Option<Real> = None;
     let mut status = DaemonStatus::default();
     let mut nominal_period_ns = 0;
     let mut last_frame = Instant::now();
@@ -488,6 +491,10 @@ fn serve(
             if frame.t + 1e-6 < next_t {
                 continue;
             }
+            // The first recorded frame's time, if negative (a lead-in):
+            // log times count from it, as the recorder's do from the run's
+            // first step.
+            let origin = *origin.get_or_insert(frame.t.min(0.0));
             if let Some(m) = cycle_messages(
                 &frame,
                 &config.params,
@@ -495,6 +502,7 @@ fn serve(
                 &config.labels,
                 nominal_period_ns,
                 status.overruns,
+                origin,
             ) {
                 channels.send(&m)?;
                 outcome.sent += 1;

@@ -21,7 +21,9 @@ use core::time::Duration;
 use pm_core::TaskVector;
 use pm_core::control::hybrid::HybridConfig;
 use pm_daemon::alloc_count::CountingAllocator;
-use pm_daemon::config::{Config, ConfigError, DriveSource, PresetName, Wait};
+use pm_daemon::config::{
+    Config, ConfigError, DriveSource, PresetName, TrajectorySource, Wait,
+};
 use pm_daemon::daemon::{Daemon, Outcome};
 use pm_daemon::emulator::{
     EmulatorConfig, FaultKind, FaultPlan, FaultSpec, InjectKind, run_emulator,
@@ -180,9 +182,15 @@ struct EmulatorArgs {
     #[arg(long, default_value_t = 1)]
     inject_count: u64,
     /// The pose the drives start braked at, `z,alpha,beta` (m, rad, rad):
-    /// the reference's first point (default: the paper trajectory's).
+    /// the reference's first point (default: that of `--config`'s
+    /// reference, else the default configuration's, the start of the paper
+    /// trajectory's lead-in).
     #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     start: Option<Vec<f64>>,
+    /// The daemon's configuration whose reference's first pose the drives
+    /// start braked at (a part program is planned for it).
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// Fault plan (TOML, see the emulator module docs): drop, delay,
     /// duplicate, reorder, corrupt, freeze a drive, stick the force
     /// sensor, jump an encoder, stop publishing.
@@ -272,7 +280,21 @@ fn emulator(args: &EmulatorArgs) -> ExitCode {
         }
     };
     let start = match args.start.as_deref() {
-        None => pm_core::trajectory::paper_trajectory(0.0).position,
+        // The default configuration's first pose: the paper trajectory's
+        // lead-in's.
+        None => match args
+            .config
+            .as_deref()
+            .map_or_else(|| Ok(Config::default()), Config::load)
+            .and_then(|c| c.validate().map(|()| c))
+            .and_then(|c| c.trajectory())
+        {
+            Ok(t) => t.start(),
+            Err(e) => {
+                say_err!("pm-daemon emulator: {e}");
+                return ExitCode::from(EXIT_CONFIG);
+            }
+        },
         Some(&[z, alpha, beta]) => TaskVector::new(z, alpha, beta),
         Some(other) => {
             say_err!(
@@ -605,7 +627,16 @@ fn daemon(args: &RunArgs) -> ExitCode {
             return ExitCode::from(EXIT_CONFIG);
         }
     };
-    match run_daemon(&config) {
+    // A part program is planned here, before anything starts: a refusal
+    // (file, line, reason) is a configuration error.
+    let trajectory = match config.trajectory() {
+        Ok(t) => t,
+        Err(e) => {
+            say_err!("pm-daemon: {e}");
+            return ExitCode::from(EXIT_CONFIG);
+        }
+    };
+    match run_daemon(&config, trajectory) {
         Ok(code) => code,
         Err(e) => {
             say_err!("pm-daemon: {e}");
@@ -614,7 +645,7 @@ fn daemon(args: &RunArgs) -> ExitCode {
     }
 }
 
-fn run_daemon(config: &Config) -> Result<ExitCode, String> {
+fn run_daemon(config: &Config, trajectory: TrajectorySource) -> Result<ExitCode, String> {
     let stop = install_signal_handler();
     let prefix = &config.services.prefix;
     let (node, cleanup) =
@@ -638,14 +669,31 @@ fn run_daemon(config: &Config) -> Result<ExitCode, String> {
         config.run.duration_s
     );
     let scenario = config.scenario().map_err(|e| e.to_string())?;
-    let trajectory = config.trajectory().map_err(|e| e.to_string())?;
+    if let TrajectorySource::Path(p) = &trajectory {
+        let plan = &p.plan;
+        say!(
+            "pm-daemon: part program {}: {} CL points, {:.1} mm, planned {:.3} s (time-optimal {:.3} s), feed override {:.0} %",
+            plan.path.file(),
+            plan.path.knots().len(),
+            plan.path.length() * 1e3,
+            plan.motion.duration(),
+            plan.motion.maximal.duration(),
+            p.feed_override * 100.0
+        );
+    }
     say!("pm-daemon: {}", describe_controller(&scenario.controller));
     let r = &config.recording;
+    let ts = scenario.controller.sample_time;
     let (records, writer) = spawn(WriterConfig {
         path: r.enabled.then(|| r.path.clone()),
         scenario,
         capacity: r.queue_capacity,
         encoding: r.encoding,
+        program: match &trajectory {
+            TrajectorySource::Path(p) => Some(p.clone()),
+            _ => None,
+        },
+        origin: -(trajectory.lead_in_samples(ts) as f64) * ts,
     })
     .map_err(|e| format!("recording: {e}"))?;
     let mut child = match config.drives.source {
@@ -749,6 +797,18 @@ fn report(config: &Config, o: &Outcome, written: &pm_daemon::record::WriterResul
         );
     }
     print_tracking(&written.metrics);
+    if let Some(p) = &written.path {
+        say!(
+            "part program: contour deviation at the tip RMS {:.2} µm, max {:.2} µm; tracking RMS {:.2} µm, max {:.2} µm \
+             (the controller's pose estimate, {} cycles, {} held)",
+            p.contour_rms * 1e6,
+            p.contour_max * 1e6,
+            p.tracking_rms * 1e6,
+            p.tracking_max * 1e6,
+            p.samples,
+            p.held
+        );
+    }
     match &written.file {
         Ok(s) => say!(
             "recording: {} ({} messages)",

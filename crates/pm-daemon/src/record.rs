@@ -97,6 +97,8 @@ pub struct Record {
     pub fault: Option<pm_core::control::hybrid::Fault>,
     /// Timing.
     pub timing: CycleTiming,
+    /// A part program's feed in this cycle's step.
+    pub path: Option<pm_sim::path::feed::FeedSample>,
 }
 
 /// One thing a steering client caused (issue 13). The loop queues each as
@@ -198,6 +200,8 @@ pub struct WriterResult {
     pub metrics: Metrics,
     /// Console lines left out because the console did not keep up.
     pub console_dropped: u64,
+    /// A part program's contour deviation.
+    pub path: Option<PathSummary>,
 }
 
 /// Where and what to record.
@@ -212,6 +216,72 @@ pub struct WriterConfig {
     pub capacity: usize,
     /// The recording's message and schema encoding.
     pub encoding: Encoding,
+    /// A part program's plan (`[reference] source = "path"`): `/path` per
+    /// cycle and the contour deviation at the tip.
+    pub program: Option<std::sync::Arc<crate::config::Program>>,
+    /// The run's first trajectory time (s): `−t_L` with a lead-in, else 0;
+    /// log times are counted from it (`pm_sim::recording::Time::since`),
+    /// as in pm-sim's recordings.
+    pub origin: Real,
+}
+
+/// A part program's run as the daemon saw it: the tip of the
+/// controller's pose estimate (forward kinematics of the measured
+/// lengths) against the planned tip path, over the Running cycles.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PathSummary {
+    /// Cycles with a step.
+    pub samples: u64,
+    /// Contour deviation at the tip, RMS (m).
+    pub contour_rms: Real,
+    /// Contour deviation at the tip, max (m).
+    pub contour_max: Real,
+    /// Tip tracking error, RMS (m).
+    pub tracking_rms: Real,
+    /// Tip tracking error, max (m).
+    pub tracking_max: Real,
+    /// Cycles the reference stood in a feed hold.
+    pub held: u64,
+}
+
+/// [`PathSummary`] as the cycles come.
+struct PathAccumulator {
+    program: std::sync::Arc<crate::config::Program>,
+    table: pm_sim::path::run::ContourTable,
+    sums: [Real; 2],
+    summary: PathSummary,
+}
+
+impl PathAccumulator {
+    fn new(program: std::sync::Arc<crate::config::Program>) -> Self {
+        let table = pm_sim::path::run::ContourTable::new(&program.plan);
+        Self {
+            program,
+            table,
+            sums: [0.0; 2],
+            summary: PathSummary::default(),
+        }
+    }
+
+    fn push(&mut self, r: &Record) -> Option<pm_sim::path::run::PathPoint> {
+        let (f, s) = (r.path.as_ref()?, r.status.as_ref()?);
+        let p = self.table.point(&self.program.plan, r.t, f, &s.task);
+        let m = &mut self.summary;
+        m.samples += 1;
+        m.held += u64::from(p.hold == pm_sim::path::feed::HOLD_HELD);
+        self.sums[0] += p.contour * p.contour;
+        self.sums[1] += p.tracking * p.tracking;
+        m.contour_max = m.contour_max.max(p.contour);
+        m.tracking_max = m.tracking_max.max(p.tracking);
+        Some(p)
+    }
+
+    fn finish(mut self) -> PathSummary {
+        let n = self.summary.samples.max(1) as Real;
+        self.summary.contour_rms = (self.sums[0] / n).sqrt();
+        self.summary.tracking_rms = (self.sums[1] / n).sqrt();
+        self.summary
+    }
 }
 
 /// Spawns the writer thread. The queue's buffer is allocated here, before
@@ -267,12 +337,13 @@ fn flush_events(
     console: &mut Console,
     recorder: &mut Option<Recorder>,
     error: &mut Option<RecordingError>,
+    origin: Real,
 ) {
     for e in pending.drain(..) {
         print_event(console, record, &e);
         if let Some(r) = recorder.as_mut()
             && error.is_none()
-            && let Err(e) = write_event(r, record, &e)
+            && let Err(e) = write_event(r, record, &e, origin)
         {
             *error = Some(e);
         }
@@ -294,6 +365,7 @@ fn write_all(
     let mut metadata = BTreeMap::new();
     let mut pending: Vec<SteeringEvent> = Vec::new();
     let mut last: Option<Record> = None;
+    let mut path = config.program.clone().map(PathAccumulator::new);
     for message in receiver {
         let record = match message {
             Message::Cycle(r) => r,
@@ -322,15 +394,22 @@ fn write_all(
             &mut console,
             &mut recorder,
             &mut error,
+            config.origin,
         );
         completed |= record.reason == Some(StopReason::Completed);
         if record.state != State::Init && record.state != State::Ready {
             if let (Some(f), Some(s)) = (&record.feedback, &record.status) {
                 metrics.push(&sample(&config.scenario, &record, f, s));
             }
+            let point = path.as_mut().and_then(|p| p.push(&record));
             if let Some(r) = recorder.as_mut()
                 && error.is_none()
-                && let Err(e) = write(r, &record, &config.scenario)
+                && let Err(e) = write(r, &record, &config.scenario, config.origin).and_then(|()| {
+                    point.map_or(Ok(()), |p| {
+                        let ns = Time::since(record.t, config.origin).as_nanos();
+                        r.write(ns, &pm_sim::recording::PathSample::from(&p))
+                    })
+                })
             {
                 error = Some(e);
             }
@@ -346,9 +425,23 @@ fn write_all(
             &mut console,
             &mut recorder,
             &mut error,
+            config.origin,
         );
     }
     let metrics = metrics.finish(completed);
+    let path = path.map(PathAccumulator::finish);
+    if let Some(p) = &path {
+        for (key, value) in [
+            ("path_contour_rms_m", p.contour_rms),
+            ("path_contour_max_m", p.contour_max),
+            ("path_tracking_rms_m", p.tracking_rms),
+            ("path_tracking_max_m", p.tracking_max),
+        ] {
+            metadata.insert(key.to_owned(), value.to_string());
+        }
+        metadata.insert("path_samples".to_owned(), p.samples.to_string());
+        metadata.insert("path_held_cycles".to_owned(), p.held.to_string());
+    }
     let console_dropped = console.dropped();
     metadata.insert(
         "console_lines_dropped".to_owned(),
@@ -376,6 +469,7 @@ fn write_all(
         file,
         metrics,
         console_dropped,
+        path,
     }
 }
 
@@ -429,8 +523,13 @@ fn print_event(console: &mut Console, r: &Record, e: &SteeringEvent) {
 
 /// Records one steering event with the cycle and time of `r` (a request
 /// is printed only).
-fn write_event(rec: &mut Recorder, r: &Record, e: &SteeringEvent) -> Result<(), RecordingError> {
-    let ns = Time::from_secs_f64(r.t).as_nanos();
+fn write_event(
+    rec: &mut Recorder,
+    r: &Record,
+    e: &SteeringEvent,
+    origin: Real,
+) -> Result<(), RecordingError> {
+    let ns = Time::since(r.t, origin).as_nanos();
     match e {
         SteeringEvent::ReferenceRefused(e) => rec.write(
             ns,
@@ -552,8 +651,13 @@ fn sample(scenario: &Scenario, r: &Record, f: &DriveFeedback, s: &Status) -> Sam
     }
 }
 
-fn write(rec: &mut Recorder, r: &Record, scenario: &Scenario) -> Result<(), RecordingError> {
-    let ns = Time::from_secs_f64(r.t).as_nanos();
+fn write(
+    rec: &mut Recorder,
+    r: &Record,
+    scenario: &Scenario,
+    origin: Real,
+) -> Result<(), RecordingError> {
+    let ns = Time::since(r.t, origin).as_nanos();
     let nan = JointVector::repeat(Real::NAN);
     if let Some(s) = &r.status {
         rec.write(

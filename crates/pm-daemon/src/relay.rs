@@ -18,7 +18,7 @@
 //!   │ requests                                │  used and the command sent),
 //!   │                                         ▼  statuses
 //! ┌─┴───────────────────────────────────────────┐
-//! │ relay thread: status, cycle, monitor/feedback, monitor/command,
+//! │ relay thread: status, cycle, monitor/feedback, monitor/command, axes,
 //! │ reference, parameters, request              │◀── monitors, steering clients
 //! └─────────────────────────────────────────────┘
 //! ```
@@ -45,7 +45,7 @@
 //!   for its own ports; a failed send to monitors is lost, as before.
 
 use crate::frames::{
-    BusStatus, CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, ParameterUpdate,
+    AxesSetpoint, BusStatus, CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, ParameterUpdate,
     ReferenceInput, Request,
 };
 use crate::services::{RelayPorts, ServiceError, Sub, create_node, send};
@@ -76,6 +76,8 @@ pub struct CycleOut {
     pub feedback: Option<DriveFeedback>,
     /// `pm/<prefix>/monitor/command`.
     pub command: Option<DriveCommand>,
+    /// `pm/<prefix>/axes` (a part program's cycles).
+    pub axes: Option<AxesSetpoint>,
 }
 
 /// What the relay and the loop share besides the queues.
@@ -325,6 +327,9 @@ fn relay(ports: &RelayPorts, mut ends: RelayEnds, shared: &Shared) -> RelaySumma
             }
             if let Some(command) = c.command {
                 let _ = send(&ports.command, command);
+            }
+            if let Some(axes) = c.axes {
+                let _ = send(&ports.axes, axes);
             }
             summary.cycles += 1;
         }

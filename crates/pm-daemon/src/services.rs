@@ -46,7 +46,7 @@
 //! killed daemon held.
 
 use crate::frames::{
-    BusStatus, CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, ParameterUpdate,
+    AxesSetpoint, BusStatus, CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, ParameterUpdate,
     PoseFeedback, ReferenceInput, Request,
 };
 use iceoryx2::port::listener::Listener;
@@ -360,6 +360,8 @@ pub struct RelayPorts {
     pub feedback: Pub<DriveFeedback>,
     /// Copies of the commands the loop sent.
     pub command: Pub<DriveCommand>,
+    /// The X/Y axes' setpoints of a part program.
+    pub axes: Pub<AxesSetpoint>,
     /// External reference stream.
     pub reference: Sub<ReferenceInput>,
     /// Parameter updates from a steering client.
@@ -382,6 +384,7 @@ impl RelayPorts {
         let cycle = pubsub!(node, prefix, "cycle", CycleFrame, 0, CYCLE_BUFFER);
         let feedback = pubsub!(node, prefix, MONITOR_FEEDBACK, DriveFeedback, 0);
         let command = pubsub!(node, prefix, MONITOR_COMMAND, DriveCommand, 0);
+        let axes = pubsub!(node, prefix, AXES, AxesSetpoint, 0);
         let reference = pubsub!(node, prefix, "reference", ReferenceInput, 0);
         let parameters = pubsub!(node, prefix, "parameters", ParameterUpdate, 0);
         let request = pubsub!(node, prefix, "request", Request, 0);
@@ -391,6 +394,7 @@ impl RelayPorts {
             cycle: publisher(&cycle, prefix, "cycle")?,
             feedback: publisher(&feedback, prefix, MONITOR_FEEDBACK)?,
             command: publisher(&command, prefix, MONITOR_COMMAND)?,
+            axes: publisher(&axes, prefix, AXES)?,
             reference: subscriber(&reference, prefix, "reference")?,
             parameters: subscriber(&parameters, prefix, "parameters")?,
             request: subscriber(&request, prefix, "request")?,
@@ -398,6 +402,9 @@ impl RelayPorts {
         })
     }
 }
+
+/// The leaf of the X/Y axes' setpoints ([`AxesSetpoint`]).
+pub const AXES: &str = "axes";
 
 /// The leaf of the EtherCAT gateway's status ([`BusStatus`]).
 pub const BUS_STATUS: &str = "bus/status";

@@ -46,7 +46,17 @@
 //! ## Requests ([`decide_request`])
 //! Enable, clear and stop, as the state machine's docs describe
 //! ([`crate::state`], *Steering requests*), with `[remote]` deciding what a
-//! client may do.
+//! client may do. Feed hold and resume (issue 36) are always allowed, as a
+//! CNC's buttons are; the daemon refuses them with
+//! [`RejectionReason::NoPath`] when the reference is not a part program.
+//!
+//! ## The feed override ([`PARAM_FEED_OVERRIDE`])
+//! A group of its own in the parameter update, 0–150 % (else
+//! [`RejectionReason::InvalidParameter`] with the group bit as index and
+//! the value), refused with [`RejectionReason::NoPath`] without a part
+//! program; all or nothing with the controller's groups of the same update
+//! (the controller's validation runs first). It takes effect along the path
+//! from the next cycle (`pm_sim::path::feed`).
 //!
 //! **After a refusal** of a reference sample the daemon holds the position of the reference in
 //! effect with zero velocity and acceleration ([`Reference::hold`]): a
@@ -58,8 +68,8 @@
 use crate::config::{ReferenceConfig, Remote};
 use crate::frames::{
     PARAM_ALL, PARAM_BP_NETWORK, PARAM_DISTRIBUTION, PARAM_FORCE_LAW, PARAM_FORCE_LIMIT,
-    PARAM_FRICTION, PARAM_PID_GAINS, ParameterUpdate, REQUEST_CLEAR_FAULT, REQUEST_ENABLE,
-    REQUEST_STOP, ReferenceInput, Rejection, RejectionReason, Request, WIRE_VERSION,
+    PARAM_FEED_OVERRIDE, PARAM_FRICTION, PARAM_PID_GAINS, ParameterUpdate, REQUEST_CLEAR_FAULT,
+    REQUEST_ENABLE, REQUEST_FEED_HOLD, REQUEST_FEED_RESUME, REQUEST_STOP, ReferenceInput, Rejection, RejectionReason, Request, WIRE_VERSION,
 };
 use crate::state::State;
 use nalgebra::Vector3;
@@ -362,10 +372,16 @@ pub fn retune_rejection(update: &ParameterUpdate, e: &RetuneError) -> Rejection 
     )
 }
 
-/// Every tunable value of `config` as a [`ParameterUpdate`] (`groups`:
-/// the groups that apply to its position law), for the recording.
+/// Every tunable value of `config` and the feed override `feed_override`
+/// (%, `None` without a part program: NaN and not in `groups`) as a
+/// [`ParameterUpdate`] (`groups`: the groups that apply), for the
+/// recording.
 #[must_use]
-pub fn parameters_in_effect(config: &HybridConfig, sequence: u64) -> ParameterUpdate {
+pub fn parameters_in_effect(
+    config: &HybridConfig,
+    sequence: u64,
+    feed_override: Option<Real>,
+) -> ParameterUpdate {
     let nan3 = [[Real::NAN; 3]; 3];
     let (law_bit, pid_gains, learning_rate, amplification) = match &config.position {
         PositionLaw::JointPid(p) => (
@@ -402,7 +418,9 @@ pub fn parameters_in_effect(config: &HybridConfig, sequence: u64) -> ParameterUp
         };
     ParameterUpdate {
         version: WIRE_VERSION,
-        groups: PARAM_ALL & !(PARAM_PID_GAINS | PARAM_BP_NETWORK) | law_bit,
+        groups: PARAM_ALL & !(PARAM_PID_GAINS | PARAM_BP_NETWORK | PARAM_FEED_OVERRIDE)
+            | law_bit
+            | feed_override.map_or(0, |_| PARAM_FEED_OVERRIDE),
         sequence,
         timestamp_ns: 0,
         force_kv: config.force_law.kv,
@@ -418,6 +436,7 @@ pub fn parameters_in_effect(config: &HybridConfig, sequence: u64) -> ParameterUp
         friction,
         friction_smoothing,
         friction_measured_weight,
+        feed_override: feed_override.unwrap_or(Real::NAN),
     }
 }
 
@@ -430,6 +449,10 @@ pub enum RequestAction {
     ClearFault,
     /// SafeStop.
     Stop,
+    /// Feed hold (a part program).
+    FeedHold,
+    /// Resume from a feed hold.
+    FeedResume,
 }
 
 /// Decides a request (the state machine's docs, *Steering requests*):
@@ -464,6 +487,8 @@ pub fn decide_request(
         REQUEST_ENABLE => RequestAction::Enable,
         REQUEST_CLEAR_FAULT => RequestAction::ClearFault,
         REQUEST_STOP => RequestAction::Stop,
+        REQUEST_FEED_HOLD => RequestAction::FeedHold,
+        REQUEST_FEED_RESUME => RequestAction::FeedResume,
         kind => return refuse(RejectionReason::Version, kind, Real::NAN, Real::NAN),
     };
     if let Some(last) = last
@@ -493,7 +518,7 @@ pub fn decide_request(
         )
     };
     match action {
-        RequestAction::Stop => Ok(action),
+        RequestAction::Stop | RequestAction::FeedHold | RequestAction::FeedResume => Ok(action),
         RequestAction::Enable if !remote.allow_enable => not_allowed(),
         RequestAction::Enable if !waiting => wrong_state(),
         RequestAction::ClearFault if !remote.allow_clear_fault => not_allowed(),
@@ -679,12 +704,12 @@ mod tests {
         };
         let mut config = HybridConfig::proposed(Params::paper()).unwrap();
         config.friction = Some(f);
-        let mut u = parameters_in_effect(&config, 4);
+        let mut u = parameters_in_effect(&config, 4, None);
         assert_ne!(u.groups & PARAM_FRICTION, 0);
         u.groups = PARAM_FRICTION;
         assert_eq!(parameter_tuning(&u, None).unwrap().friction, Some(Some(f)));
         config.friction = None;
-        let off = parameters_in_effect(&config, 5);
+        let off = parameters_in_effect(&config, 5, None);
         assert_eq!(off.friction_enabled, 0);
         assert!(off.friction_smoothing.is_nan() && off.friction[2][1].is_nan());
         let off = ParameterUpdate::new(5, 0, PARAM_FRICTION);

@@ -722,7 +722,14 @@ fn stop_period(
                 .iter()
                 .find(|c| stopped(&c.state))
                 .ok_or("no stop in /controller")?;
-            let t_fault = first as f64 * TS;
+            // The run's first step is at the lead-in's start (t < 0 for the
+            // paper trajectory, `pm_sim::lead_in`).
+            let t0 = rec
+                .controller
+                .iter()
+                .find(|c| c.state.starts_with("running"))
+                .map_or(0.0, |c| c.t);
+            let t_fault = t0 + first as f64 * TS;
             let periods = ((stop.t - t_fault) / TS).round() as i64;
             let used = rec
                 .joints

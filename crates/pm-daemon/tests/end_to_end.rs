@@ -146,10 +146,12 @@ fn assert_recorded_metrics(recording: &Recording, rms: &[f64; 4]) {
 /// draws the limbs of the controller's pose estimate: as long as the
 /// measured lengths of that cycle, to forward kinematics' convergence.
 fn assert_scene(recording: &Recording) {
+    // Log times count from the run's first step (a lead-in's, t < 0).
+    let origin = recording.task.first().map_or(0.0, |s| s.t.min(0.0));
     let slots: std::collections::BTreeSet<u64> = recording
         .task
         .iter()
-        .map(|s| Time::from_secs_f64(s.t).as_nanos() / SCENE_PERIOD_NS)
+        .map(|s| Time::since(s.t, origin).as_nanos() / SCENE_PERIOD_NS)
         .collect();
     assert_eq!(recording.scene.len(), slots.len());
     let mut worst: f64 = 0.0;
@@ -158,7 +160,7 @@ fn assert_scene(recording: &Recording) {
         let joints = recording
             .joints
             .iter()
-            .find(|j| Time::from_secs_f64(j.t) == *stamp)
+            .find(|j| Time::since(j.t, origin) == *stamp)
             .expect("the scene's cycle has /joints");
         let limbs = scene.entities.iter().filter(|e| e.id.starts_with("limb"));
         for (limb, d) in limbs.zip([joints.d1, joints.d2, joints.d3, joints.d4]) {

@@ -22,7 +22,9 @@
 
 mod common;
 
-use common::{Proc, daemon, daemon_metadata, dir_with_config, emulator_with_faults, unique};
+use common::{
+    Proc, daemon, daemon_metadata, dir_with_config, emulator_with_faults, running_time, unique,
+};
 use pm_sim::recording::Recording;
 use std::collections::BTreeMap;
 
@@ -89,7 +91,7 @@ fn run(name: &str, fault: &str, watchdog: &str) -> Run {
         rec,
         meta,
         out: output,
-        t_fault: (fault - start) as f64 * TS,
+        t_fault: running_time(&running) + (fault - start) as f64 * TS,
     };
     // The fault table of docs/robustness.md (`-- --nocapture`).
     let to_stop = r
@@ -318,8 +320,10 @@ fn a_jumped_encoder_is_a_fault_on_its_first_frame() {
         .find(|j| near(j.t, r.t_fault))
         .expect("the jumped frame is recorded");
     let at = |t: f64| r.rec.joints.iter().find(|j| near(j.t, t)).unwrap().d3;
-    // Against the extrapolation of the two frames before it.
-    let expected = 2.0 * at(r.t_fault - TS) - at(r.t_fault - 2.0 * TS);
+    // Against the quadratic extrapolation of the three frames before it
+    // (the lead-in accelerates there).
+    let expected =
+        3.0 * at(r.t_fault - TS) - 3.0 * at(r.t_fault - 2.0 * TS) + at(r.t_fault - 3.0 * TS);
     let step = jumped.d3 - expected;
     assert!((step - 0.002).abs() < 1e-5, "limb 3 stepped {step} m");
 }

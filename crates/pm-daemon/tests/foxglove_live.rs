@@ -152,6 +152,7 @@ fn one_cycle() -> (Record, CycleFrame) {
         status: Some(status),
         fault: None,
         timing,
+        path: None,
     };
     let frame = CycleFrame {
         version: WIRE_VERSION,
@@ -197,6 +198,8 @@ fn recorded(record: &Record, dir: &Path) -> Recording {
         scenario,
         capacity: 4,
         encoding: pm_sim::recording::Encoding::Json,
+        program: None,
+        origin: 0.0,
     })
     .unwrap();
     sender.try_send(record);
@@ -218,7 +221,8 @@ fn a_cycle_frame_converts_to_the_recorders_messages() {
     let scenario = Config::default().scenario().unwrap();
     let (params, labels) = (scenario.controller.params, scenario.labels);
     assert_eq!(labels.controller, "bpnn");
-    let m: CycleMessages = cycle_messages(&frame, &params, &tool, &labels, 1_000_000, 2).unwrap();
+    let m: CycleMessages =
+        cycle_messages(&frame, &params, &tool, &labels, 1_000_000, 2, 0.0).unwrap();
     assert_eq!(m.log_time_ns, 1_234_000_000);
     assert_eq!([r.task.len(), r.joints.len(), r.forces.len()], [1, 1, 1]);
     assert_eq!(json(m.task.as_ref().unwrap()), json(&r.task[0]));
@@ -268,7 +272,7 @@ fn a_cycle_frame_converts_to_the_recorders_messages() {
     };
     let dir = tempfile::tempdir().unwrap();
     let r = recorded(&stopped, dir.path());
-    let m = cycle_messages(&frame, &params, &tool, &labels, 1_000_000, 2).unwrap();
+    let m = cycle_messages(&frame, &params, &tool, &labels, 1_000_000, 2, 0.0).unwrap();
     assert_eq!(json(&m.controller), json(&r.controller[0]));
     assert_eq!(json(&m.forces), json(&r.forces[0]));
     assert_eq!(m.controller.state, "safe-stop (completed)");
@@ -292,7 +296,7 @@ fn cycles_the_recorder_skips_are_skipped() {
             state: state as u32,
             ..frame
         };
-        assert!(cycle_messages(&f, &params, &tool, &labels, 1_000_000, 0).is_none());
+        assert!(cycle_messages(&f, &params, &tool, &labels, 1_000_000, 0, 0.0).is_none());
     }
     let watchdog = CycleFrame {
         feedback_sequence: 0,
@@ -301,7 +305,7 @@ fn cycles_the_recorder_skips_are_skipped() {
         command_force: [0.0; 4],
         ..frame
     };
-    let m = cycle_messages(&watchdog, &params, &tool, &labels, 1_000_000, 0).unwrap();
+    let m = cycle_messages(&watchdog, &params, &tool, &labels, 1_000_000, 0, 0.0).unwrap();
     assert!(m.joints.is_none() && m.task.is_none() && m.tf.is_none() && m.tcp.is_none());
     assert!(m.estimates.is_none() && m.scene.is_none());
     // No command: the forces left out, as the recorder writes them (the frame says 0).
@@ -310,7 +314,7 @@ fn cycles_the_recorder_skips_are_skipped() {
         state: State::SafeStop as u32,
         ..frame
     };
-    let m = cycle_messages(&stopped, &params, &tool, &labels, 1_000_000, 0).unwrap();
+    let m = cycle_messages(&stopped, &params, &tool, &labels, 1_000_000, 0, 0.0).unwrap();
     assert!(m.joints.is_some() && m.task.is_none());
 }
 

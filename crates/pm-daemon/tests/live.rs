@@ -156,10 +156,10 @@ fn adaptive_estimates_reach_the_cycle_frames_and_the_recording() {
     let out = dir.path().join("run.mcap");
     let frames = monitored_run(&cfg, &names, &out).frames;
     let recording = Recording::read(&out).expect("recording");
-    let recorded: BTreeMap<u64, [f64; 34]> = recording
+    let recorded: BTreeMap<i64, [f64; 34]> = recording
         .estimates
         .iter()
-        .map(|e| ((e.t * 1e6).round() as u64, e.theta().into()))
+        .map(|e| ((e.t * 1e6).round() as i64, e.theta().into()))
         .collect();
     assert!(recorded.len() >= 150, "{} /estimates", recorded.len());
     let (mut stepped, mut matched) = (0, 0);
@@ -169,7 +169,7 @@ fn adaptive_estimates_reach_the_cycle_frames_and_the_recording() {
         }
         assert!(f.estimates.iter().all(|v| v.is_finite()), "{f:?}");
         stepped += 1;
-        if let Some(r) = recorded.get(&((f.t * 1e6).round() as u64)) {
+        if let Some(r) = recorded.get(&((f.t * 1e6).round() as i64)) {
             assert_eq!(r, &f.estimates, "t = {}", f.t);
             matched += 1;
         }
@@ -570,6 +570,8 @@ fn a_friction_update_adds_the_friction_law_from_the_next_cycle() {
 
     // The twin: the daemon's own controller configuration, without the update.
     let config = Config::load(&cfg).unwrap().scenario().unwrap().controller;
+    // The paper trajectory, through its lead-in (pm_sim::lead_in).
+    let trajectory = Config::load(&cfg).unwrap().trajectory().unwrap();
     assert!(config.friction.is_none());
     let mut twin = HybridController::new(config).unwrap();
     let mut with_friction: Vec<(f64, JointVector)> = Vec::new();
@@ -584,7 +586,7 @@ fn a_friction_update_adds_the_friction_law_from_the_next_cycle() {
             velocity: f.reference_velocity.into(),
             acceleration: f.reference_acceleration.into(),
         };
-        assert_eq!(reference, paper_trajectory(f.t), "cycle {}", f.sequence);
+        assert_eq!(reference, trajectory.reference(f.t).unwrap(), "cycle {}", f.sequence);
         let measurement = Measurement {
             lengths: f.lengths.into(),
             rates: f.rates.into(),

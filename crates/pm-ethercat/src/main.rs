@@ -204,7 +204,8 @@ struct RingArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// The pose the drives start braked at, `z,alpha,beta` (m, rad, rad;
-    /// default: the paper trajectory's start, as `pm-daemon emulator`).
+    /// default: the daemon's default first pose, the start of the paper
+    /// trajectory's lead-in, as `pm-daemon emulator`).
     #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     start: Option<Vec<f64>>,
     /// Stop after this long (s).
@@ -234,7 +235,14 @@ fn ring(args: &RingArgs) -> ExitCode {
         None => RingConfig::default(),
     };
     let start = match args.start.as_deref() {
-        None => pm_core::trajectory::paper_trajectory(0.0).position,
+        // The daemon's default first pose: the paper trajectory's lead-in's.
+        None => match pm_daemon::config::Config::default().trajectory() {
+            Ok(t) => t.start(),
+            Err(e) => {
+                eprintln!("pm-ethercat ring: {e}");
+                return ExitCode::from(EXIT_CONFIG);
+            }
+        },
         Some(&[z, alpha, beta]) if [z, alpha, beta].iter().all(|v| v.is_finite()) => {
             TaskVector::new(z, alpha, beta)
         }

@@ -8,6 +8,7 @@ use pm_core::control::hybrid::PositionLaw;
 use pm_core::tool::{Tool, tool_tracking};
 use pm_core::trajectory::Direction;
 use pm_core::{JointVector, Real, TaskVector, Vec3};
+use pm_sim::lead_in::Entry;
 use pm_sim::machine_test::{MachineTest, TestKind, TestSettings, run_test};
 use pm_sim::metrics::ContourPoint;
 use pm_sim::params_file::{ParamsFile, ParamsFileError};
@@ -27,7 +28,7 @@ use crate::errors::{ParamsError, PmechError, SimulationError, guarded, to_py_err
 /// the same names, by ``read_mcap``); not constructible from Python.
 #[pyclass(module = "pmech", name = "SimulationResult", frozen)]
 pub(crate) struct PySimulationResult {
-    /// Sample times (s): (N,).
+    /// Sample times (s): (N,); negative during a lead-in (``entry``).
     #[pyo3(get)]
     t: Py<PyAny>,
     /// True task coordinates X = [z, α, β] (m, rad, rad): (N, 3).
@@ -254,13 +255,21 @@ pub(crate) fn choose<T: Copy>(what: &str, name: &str, choices: &[(&str, T)]) -> 
 ///     bandwidth: closed-loop bandwidth ω of the default gain design
 ///         (rad/s).
 ///     observer_bandwidth: the disturbance observer's bandwidth (rad/s).
+///     entry: how the run enters the reference (pm_sim::lead_in):
+///         ``"lead-in"`` (the default) starts at rest before t = 0 on a
+///         jerk-limited lead-in (tool tip 2 m/s², 50 m/s³) that reaches
+///         X_d(0), Ẋ_d(0), Ẍ_d(0) at t = 0, its samples at negative t
+///         (0.538 s for eq 44; none for the tests, which start at rest);
+///         ``"paper"`` starts at rest at X_d(0) at t = 0 as the paper does
+///         (a force step on eq 44). ``pm-sim paper --entry``.
 ///
 /// Returns:
 ///     SimulationResult.
 ///
 /// Raises:
-///     ValueError: an unknown option name, or controller_config together
-///         with controller, mode or gains.
+///     ValueError: an unknown option name (entry not ``"lead-in"`` or
+///         ``"paper"`` among them), or controller_config together with
+///         controller, mode or gains.
 ///     ParamsError: a payload or tool length that gives invalid parameters.
 ///     SimulationError: the run cannot start (e.g. duration not positive, a
 ///         test setting out of range or out of the head's reach, a test's
@@ -299,6 +308,7 @@ pub(crate) fn choose<T: Copy>(what: &str, name: &str, choices: &[(&str, T)]) -> 
     friction_scale=1.0,
     bandwidth=None,
     observer_bandwidth=None,
+    entry="lead-in",
 ))]
 #[allow(clippy::too_many_arguments)]
 fn simulate_paper(
@@ -325,6 +335,7 @@ fn simulate_paper(
     friction_scale: f64,
     bandwidth: Option<f64>,
     observer_bandwidth: Option<f64>,
+    entry: &str,
 ) -> PyResult<PySimulationResult> {
     let controller_options = compensate.is_some()
         || params.is_some()
@@ -394,6 +405,11 @@ fn simulate_paper(
             .map_err(|e| setup_err(py, e))?,
     };
     scale_plant_friction(&mut scenario.plant, friction_scale).map_err(|e| setup_err(py, e))?;
+    scenario.entry = choose(
+        "entry",
+        entry,
+        &[("lead-in", Entry::default()), ("paper", Entry::Paper)],
+    )?;
     let kind = choose(
         "trajectory",
         trajectory,

@@ -9,6 +9,7 @@
 use crate::identification::{
     BaseParameters, MotionSample, stack, structured_map, structured_names,
 };
+use crate::lead_in::Entry;
 use crate::record::RunRecorder;
 use crate::recording::{FileSummary, RecorderOptions, RecordingError};
 use crate::scenario::{
@@ -167,6 +168,12 @@ pub fn design(params: &Params, seed: u64, candidates: u64) -> Option<(Excitation
 /// identification (the ±3σ coverage of `coverage_study_at_reduced_size`
 /// falls from 96 % to 83 % with the realistic preset's default controller).
 ///
+/// With the paper's entry ([`Entry::Paper`]): at rest at the excitation's
+/// first point at `t = 0`, no lead-in; identification trims the start
+/// transient anyway, and its coverage figures were established so (with
+/// the lead-in the coverage study's reduced run gives 94 % against its
+/// 95 % bar, a change of data, not of method).
+///
 /// # Errors
 /// As [`paper_scenario`].
 pub fn excitation_scenario(
@@ -185,6 +192,7 @@ pub fn excitation_scenario(
         seed,
     )?;
     s.duration = duration;
+    s.entry = Entry::Paper;
     s.controller = crate::scenario::configure_compensation(
         s.controller,
         preset.drive_model(),

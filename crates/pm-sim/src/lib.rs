@@ -13,7 +13,9 @@
 //!   drives, with seeded sensors and an optional cutting load.
 //! * [`scenario`]: the paper's 5 s run (eq 43–45) on the `ideal` or
 //!   `realistic` preset, either controller and hybrid mode; [`metrics`]: its
-//!   figures of merit, the tool tip's among them; [`setup`]: the
+//!   figures of merit, the tool tip's among them; [`lead_in`]: the
+//!   jerk-limited entry from rest into a reference that moves at 0 (eq 44
+//!   does); [`setup`]: the
 //!   `pm-sim paper` options (params file, bandwidths, compensations, plant
 //!   friction) that every front end shares.
 //! * [`machine_test`]: the machine-tool tests of SPEC §7 (the head's circle
@@ -41,6 +43,7 @@ pub mod coverage;
 pub mod excitation;
 pub mod identification;
 pub mod integrators;
+pub mod lead_in;
 pub mod machine_test;
 pub mod metrics;
 pub mod optimal;

@@ -16,6 +16,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use pm_core::Params;
 use pm_core::control::hybrid::{HybridMode, PoseSource, PositionLaw};
+use pm_sim::lead_in::Entry;
 use pm_sim::machine_test::run_test;
 use pm_sim::metrics::ContourPoint;
 use pm_sim::params_file::ParamsFile;
@@ -105,6 +106,9 @@ enum Command {
         /// for every run.
         #[arg(long)]
         params: Option<PathBuf>,
+        /// How every run enters eq 44 (as `paper --entry`).
+        #[arg(long, value_enum, default_value_t = EntryArg::LeadIn)]
+        entry: EntryArg,
     },
     /// The machine-tool accuracy study on the realistic preset: both
     /// controllers with every compensation, each one switched off in turn
@@ -225,6 +229,24 @@ enum Distribution {
     Qp,
 }
 
+/// How a run enters its reference (pm_sim::lead_in).
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum EntryArg {
+    /// From rest through a jerk-limited lead-in before t = 0 (2 m/s², 50 m/s³ at the tool tip).
+    LeadIn,
+    /// As the paper: at rest at X_d(0), the reference's velocity at t = 0 as a step.
+    Paper,
+}
+
+impl EntryArg {
+    fn entry(self) -> Entry {
+        match self {
+            Self::LeadIn => Entry::default(),
+            Self::Paper => Entry::Paper,
+        }
+    }
+}
+
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
 enum Gains {
     /// The documented pole-placement design and the stable force law.
@@ -321,6 +343,12 @@ struct PaperArgs {
     /// test (SPEC §7), reported with its contour error.
     #[arg(long, value_enum, default_value_t = TrajectoryArg::Paper)]
     trajectory: TrajectoryArg,
+    /// How the run enters the reference: `lead-in` starts at rest before
+    /// t = 0 and reaches X_d(0), Ẋ_d(0), Ẍ_d(0) at t = 0 (none needed for
+    /// the machine-tool tests, which start at rest); `paper` starts at rest
+    /// at X_d(0), as the paper does (a force step on eq 44).
+    #[arg(long, value_enum, default_value_t = EntryArg::LeadIn)]
+    entry: EntryArg,
     #[command(flatten)]
     test: MachineTestArgs,
 }
@@ -419,6 +447,7 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
         networks.iter_mut().for_each(|n| n.learning_rate = eta);
     }
     scenario.tool = args.test.tool()?;
+    scenario.entry = args.entry.entry();
     let test = args.test.test(args.trajectory, &scenario.plant.params)?;
     scenario.duration = args.test.duration(
         test.as_ref(),
@@ -1056,7 +1085,12 @@ fn calib_poses(args: &CalibPosesArgs) -> Result<(), String> {
     Ok(())
 }
 
-fn table(gains: Gains, seed: u64, params: Option<&std::path::Path>) -> Result<(), String> {
+fn table(
+    gains: Gains,
+    seed: u64,
+    params: Option<&std::path::Path>,
+    entry: Entry,
+) -> Result<(), String> {
     let gains = if gains == Gains::Paper {
         GainSet::Paper
     } else {
@@ -1105,6 +1139,7 @@ fn table(gains: Gains, seed: u64, params: Option<&std::path::Path>) -> Result<()
         }
     }
     for (scenario, frozen) in runs {
+        let scenario = Scenario { entry, ..scenario };
         let payload =
             scenario.plant.params.values().platform_mass / Params::paper().values().platform_mass;
         let result = run(&scenario, |_| {}).map_err(|e| e.to_string())?;
@@ -1232,7 +1267,8 @@ fn main() -> ExitCode {
             gains,
             seed,
             params,
-        } => table(*gains, *seed, params.as_deref()),
+            entry,
+        } => table(*gains, *seed, params.as_deref(), entry.entry()),
         Command::Accuracy { params, seed } => accuracy(params, *seed),
         Command::Sweep(args) => sweep(args),
         Command::Excite(args) => excite(args),

@@ -5,6 +5,14 @@
 //! run: `0_5` is the whole run `[0, T]`, `1_5` is `[1 s, T]` (after the
 //! start-up transient).
 //!
+//! Windows are on the reference's clock: a lead-in from rest before
+//! `t = 0` ([`crate::lead_in`]; its samples carry `t < 0`) is in no window
+//! and does not count towards the settling time, and the last second is
+//! that of `[0, T]`; it counts towards the totals of the run: `samples`,
+//! `peak_force`, `saturated_samples`, `distribution_infeasible_samples`
+//! and the finiteness that `stable` asks for. `duration` is `T`, where the
+//! run ended on that clock.
+//!
 //! The tool-tip figures (SPEC §7) compare the true pose with the reference
 //! at the tip of the scenario's tool ([`pm_core::tool::tool_tracking`]).
 //! A machine-tool test (circle, cone: [`crate::machine_test`]) adds a
@@ -32,9 +40,10 @@ pub struct Metrics {
     pub mode: String,
     /// Plant preset (`ideal`, `realistic`).
     pub preset: String,
-    /// Simulated time (s); shorter than requested if the run stopped.
+    /// The end `T` of the run on the reference's clock (s), a lead-in
+    /// before 0 not counted; shorter than requested if the run stopped.
     pub duration: f64,
-    /// Samples simulated.
+    /// Samples simulated, a lead-in's included.
     pub samples: usize,
     /// RMS joint error `d − d_d` over the whole run (m).
     pub joint_rms_0_5: [f64; 4],
@@ -51,7 +60,7 @@ pub struct Metrics {
     /// RMS of `Γ − τ_d` over `[1 s, T]` (N); limbs 1–3 are the position-
     /// controlled ones, limb 4's entry is its force-law correction.
     pub force_err_rms_1_5: [f64; 4],
-    /// Largest |Γ| over the run (N).
+    /// Largest |Γ| over the run, a lead-in's included (N).
     pub peak_force: [f64; 4],
     /// RMS of Γ over `[1 s, T]` (N).
     pub force_rms_1_5: [f64; 4],
@@ -71,12 +80,13 @@ pub struct Metrics {
     pub tool_axis_rms_1_5: f64,
     /// Largest tool-axis error over `[1 s, T]` (rad).
     pub tool_axis_max_1_5: f64,
-    /// Samples at which any limb's command was saturated.
+    /// Samples at which any limb's command was saturated (a lead-in's
+    /// included).
     pub saturated_samples: usize,
     /// Samples at which the bounded distribution was infeasible (minimum
     /// norm used instead).
     pub distribution_infeasible_samples: usize,
-    /// First time after which every joint error stays within
+    /// First time `t ≥ 0` after which every joint error stays within
     /// [`SETTLING_BAND`] (s); `None` if it never does.
     pub settling_time: Option<f64>,
     /// The run completed and its joint errors over the last second stayed
@@ -381,15 +391,22 @@ impl MetricsAccumulator {
         }
     }
 
-    /// Adds the next sample of the run.
+    /// Adds the next sample of the run (module docs: a lead-in's sample,
+    /// `t < 0`, counts only towards the run's totals).
     pub fn push(&mut self, s: &Sample) {
         let e = joint_error(s);
         let command: [f64; 4] = s.command.into();
         self.samples += 1;
-        self.first_t.get_or_insert(s.t);
         self.last_t = Some(s.t);
-        self.joint_0_5.push(e);
         fold_max_abs(&mut self.peak_force, &command);
+        self.saturated += usize::from(s.status.saturated.iter().any(|x| *x));
+        self.infeasible += usize::from(s.status.distribution_infeasible);
+        self.finite &= e.iter().all(|x| x.is_finite());
+        if !in_window(s.t, 0.0) {
+            return;
+        }
+        self.first_t.get_or_insert(s.t);
+        self.joint_0_5.push(e);
         if in_window(s.t, 1.0) {
             self.joint_1_5.push(e);
             fold_max_abs(&mut self.joint_max_1_5, &e);
@@ -405,9 +422,6 @@ impl MetricsAccumulator {
         if in_window(s.t, 3.0) {
             self.joint_3_5.push(e);
         }
-        self.saturated += usize::from(s.status.saturated.iter().any(|x| *x));
-        self.infeasible += usize::from(s.status.distribution_infeasible);
-        self.finite &= e.iter().all(|x| x.is_finite());
         if e.iter().any(|x| !(x.abs() <= SETTLING_BAND)) {
             self.any_outside = true;
             self.last_outside = true;

@@ -12,6 +12,11 @@
 //! machine-tool test, `/contour`
 //! ([`RunRecorder::record_contour`]); at the end a
 //! `metrics` metadata record holding the metrics JSON.
+//!
+//! Messages carry the sample's time `t` on the reference's clock, negative
+//! during a lead-in ([`crate::lead_in`]); MCAP log times are nanoseconds
+//! since the first sample recorded or `t = 0`, whichever is earlier, so
+//! that they never go below zero (a run without lead-in: `t` in ns).
 
 use crate::metrics::{ContourPoint, Metrics};
 use crate::recording::{
@@ -35,6 +40,9 @@ pub struct RunRecorder {
     /// The plant's geometry, drawn in `/scene` (the true pose's).
     params: Params,
     error: Option<RecordingError>,
+    /// The log times' origin (s on the samples' clock; module docs), set
+    /// by the first record.
+    origin: Option<f64>,
 }
 
 impl RunRecorder {
@@ -63,6 +71,7 @@ impl RunRecorder {
             tool: scenario.tool,
             params: scenario.plant.params,
             error: None,
+            origin: None,
         })
     }
 
@@ -77,8 +86,14 @@ impl RunRecorder {
         }
     }
 
+    /// The MCAP log time of a record at `t` (s; module docs).
+    fn log_time(&mut self, t: f64) -> u64 {
+        let origin = *self.origin.get_or_insert(t.min(0.0));
+        Time::since(t, origin).as_nanos()
+    }
+
     fn write(&mut self, s: &Sample) -> Result<(), RecordingError> {
-        let ns = Time::from_secs_f64(s.t).as_nanos();
+        let ns = self.log_time(s.t);
         let r = &mut self.recorder;
         r.write(
             ns,
@@ -133,7 +148,7 @@ impl RunRecorder {
         if self.error.is_some() {
             return;
         }
-        let ns = Time::from_secs_f64(p.t).as_nanos();
+        let ns = self.log_time(p.t);
         if let Err(e) = self.recorder.write(ns, &ContourSample::from(p)) {
             self.error = Some(e);
         }
@@ -145,7 +160,7 @@ impl RunRecorder {
         if self.error.is_some() {
             return;
         }
-        let ns = Time::from_secs_f64(p.t).as_nanos();
+        let ns = self.log_time(p.t);
         if let Err(e) = self.recorder.write(ns, &PathSample::from(p)) {
             self.error = Some(e);
         }

@@ -39,6 +39,7 @@
 
 use crate::identification::LimbFrictions;
 use crate::integrators::FixedStep;
+use crate::lead_in::{Entry, LeadIn, LeadInError};
 use crate::metrics::{Metrics, compute_metrics};
 use crate::plant::sampled::SampledPlant;
 use crate::plant::{
@@ -265,8 +266,13 @@ pub struct Scenario {
     pub plant: PlantConfig,
     /// One-sample computation delay.
     pub delay: bool,
-    /// Start at rest at this pose instead of at `X_d(0)`.
+    /// Start at rest at this pose instead of at the entry's first pose
+    /// (the lead-in's, or `X_d(0)`).
     pub initial: Option<TaskVector>,
+    /// How the run enters its reference: through a jerk-limited lead-in
+    /// from rest before `t = 0` (the default), or as the paper does
+    /// ([`crate::lead_in`]).
+    pub entry: Entry,
     /// Take `τ_d` from the clarabel QP instead of the controller's own
     /// distribution.
     pub qp: Option<crate::optimal::QpDistributor>,
@@ -408,6 +414,7 @@ pub fn paper_scenario(
         plant: plant_preset(preset, plant_params, seed),
         delay: preset.delay(),
         initial: None,
+        entry: Entry::default(),
         qp: None,
         labels: Labels {
             controller: kind.name(),
@@ -431,12 +438,15 @@ pub enum SimError {
     /// The duration is not finite and positive.
     #[error("duration {0} s is not finite and positive")]
     Duration(Real),
+    /// No lead-in into the reference could be built.
+    #[error("{0}")]
+    LeadIn(LeadInError),
 }
 
 /// One sample of a run: what the figures and the recording need.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
-    /// Time (s).
+    /// Time on the reference's clock (s): negative during a lead-in.
     pub t: Real,
     /// True task coordinates `X`.
     pub task: TaskVector,
@@ -465,7 +475,8 @@ pub struct Sample {
 /// A finished run.
 #[derive(Debug, Clone)]
 pub struct RunResult {
-    /// Every sample, one per controller period.
+    /// Every sample, one per controller period, the lead-in's (`t < 0`)
+    /// first.
     pub samples: Vec<Sample>,
     /// The metrics.
     pub metrics: Metrics,
@@ -543,11 +554,20 @@ pub fn run(scenario: &Scenario, observe: impl FnMut(&Sample)) -> Result<RunResul
 }
 
 /// [`run`] tracking `trajectory(t)` instead of the paper's trajectory (e.g.
-/// an identification excitation); the run starts at rest at
-/// `scenario.initial` or `trajectory(0)`.
+/// an identification excitation).
+///
+/// ## Entry
+/// With [`Entry::LeadIn`] the run starts at rest at the lead-in's first
+/// pose ([`LeadIn::start`], or `scenario.initial`) on the first sample at
+/// or before `−t_L` (`t = −k T_s`), follows the lead-in up to `t = 0`
+/// ([`LeadIn::reference`]; empty for a reference at rest at 0) and the
+/// reference from 0 for `scenario.duration`: samples before 0 carry
+/// negative `t`, the metrics' windows are on the reference's clock
+/// ([`crate::metrics`]). With [`Entry::Paper`] it starts at rest at
+/// `scenario.initial` or `trajectory(0)` at `t = 0`.
 ///
 /// # Errors
-/// As [`run`].
+/// As [`run`]; [`SimError::LeadIn`] if the lead-in cannot be built.
 pub fn run_with_reference(
     scenario: &Scenario,
     trajectory: impl Fn(Real) -> Reference,
@@ -558,22 +578,38 @@ pub fn run_with_reference(
     }
     let mut controller = HybridController::new(scenario.controller).map_err(SimError::Config)?;
     let ts = scenario.controller.sample_time;
-    let start = scenario.initial.unwrap_or(trajectory(0.0).position);
+    let lead_in = match scenario.entry {
+        Entry::LeadIn(limits) => {
+            LeadIn::for_reference(&trajectory, &scenario.tool, &limits).map_err(SimError::LeadIn)?
+        }
+        Entry::Paper => LeadIn::none(),
+    };
+    let start = scenario
+        .initial
+        .unwrap_or_else(|| lead_in.start(&trajectory));
+    // The lead-in's samples: the first at or before −t_L (0 without).
+    let before = (lead_in.duration() / ts).ceil() as usize;
+    // The plant's clock starts at the first sample: a payload step stays
+    // at its time on the reference's.
+    let mut plant_config = scenario.plant;
+    if let Some(step) = plant_config.payload_step.as_mut() {
+        step.time += before as Real * ts;
+    }
     let mut plant = SampledPlant::new(
-        scenario.plant,
+        plant_config,
         ts,
         scenario.delay,
         &start,
         &TaskVector::zeros(),
     )
     .map_err(SimError::Plant)?;
-    let steps = (scenario.duration / ts).round() as usize;
+    let steps = before + (scenario.duration / ts).round() as usize;
     let mut samples = Vec::with_capacity(steps);
     let mut qp = scenario.qp;
     let mut stopped = None;
     for k in 0..steps {
-        let t = k as Real * ts;
-        let reference = trajectory(t);
+        let t = (k as Real - before as Real) * ts;
+        let reference = lead_in.reference(&trajectory, t);
         // The sensors, and the true joints they were made from (logged).
         let (measurement, (lengths, rates, transmitted)) = match plant.measure_with_truth() {
             Ok(m) => m,

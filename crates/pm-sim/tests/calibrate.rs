@@ -134,10 +134,11 @@ fn a_pm_sim_recording_is_a_measurement_set() {
     let out = pm_sim(&["calibrate", "run.mcap", "--every", "20"], dir.path());
     let stdout = text(&out.stdout);
     assert!(out.status.success(), "{}", text(&out.stderr));
-    // 5 s at 1 kHz, every 20th pair, 4 in 5 used: the plant is the nominal
-    // machine, so the nominal geometry already fits.
+    // The lead-in's 538 samples and 5 s at 1 kHz, every 20th pair (278),
+    // 4 in 5 used: the plant is the nominal machine, so the nominal
+    // geometry already fits.
     assert!(
-        stdout.contains("200 measurements (50 held out)"),
+        stdout.contains("222 measurements (55 held out)"),
         "{stdout}"
     );
     assert!(stdout.contains("residual RMS 0.000e0"), "{stdout}");

@@ -41,10 +41,13 @@ fn close<const N: usize>(a: &[f64; N], b: &[f64; N], what: &str) {
 }
 
 /// The metrics written out directly from their definitions (module docs of
-/// `pm_sim::metrics`), for comparison.
-fn check_against_direct(samples: &[Sample], ts: f64, m: &Metrics) {
+/// `pm_sim::metrics`), for comparison: the windows on the reference's
+/// clock, the lead-in's samples (`t < 0`) only in the run's totals.
+fn check_against_direct(all: &[Sample], ts: f64, m: &Metrics) {
     let err = |s: &Sample| -> [f64; 4] { (s.lengths - s.lengths_d).into() };
-    let end = samples.last().unwrap().t + ts;
+    let end = all.last().unwrap().t + ts;
+    let lead = all.partition_point(|s| s.t < -1e-12);
+    let samples = &all[lead..];
     let after_1: Vec<&Sample> = samples.iter().filter(|s| s.t >= 1.0 - 1e-12).collect();
     let joint_all: Vec<[f64; 4]> = samples.iter().map(err).collect();
     let joint_1: Vec<[f64; 4]> = after_1.iter().map(|s| err(s)).collect();
@@ -56,7 +59,7 @@ fn check_against_direct(samples: &[Sample], ts: f64, m: &Metrics) {
         .map(|s| (s.command - s.desired_forces).into())
         .collect();
     close(&m.force_err_rms_1_5, &rms_direct(&f_err), "force err rms");
-    let cmd_all: Vec<[f64; 4]> = samples.iter().map(|s| s.command.into()).collect();
+    let cmd_all: Vec<[f64; 4]> = all.iter().map(|s| s.command.into()).collect();
     let cmd_1: Vec<[f64; 4]> = after_1.iter().map(|s| s.command.into()).collect();
     close(&m.peak_force, &max_direct(&cmd_all), "peak force");
     close(&m.force_rms_1_5, &rms_direct(&cmd_1), "force rms");
@@ -97,19 +100,17 @@ fn check_against_direct(samples: &[Sample], ts: f64, m: &Metrics) {
     near(m.tool_axis_rms_1_5, tool_rms[1], "axis rms");
     near(m.tool_axis_max_1_5, tool_max[1], "axis max");
     assert!(m.contour.is_none());
-    assert_eq!(m.samples, samples.len());
+    assert_eq!(m.samples, all.len());
     assert_eq!(m.duration, end);
     assert_eq!(
         m.saturated_samples,
-        samples
-            .iter()
+        all.iter()
             .filter(|s| s.status.saturated.contains(&true))
             .count()
     );
     assert_eq!(
         m.distribution_infeasible_samples,
-        samples
-            .iter()
+        all.iter()
             .filter(|s| s.status.distribution_infeasible)
             .count()
     );
@@ -137,7 +138,9 @@ fn streaming_metrics_match_a_direct_computation_from_the_samples() {
         for kind in [ControllerKind::BpNetwork, ControllerKind::Pid] {
             let s = scenario(kind, preset, 2.0);
             let r = run(&s, |_| {}).unwrap();
-            assert!(r.stopped.is_none() && r.samples.len() == 2000);
+            // eq 44 moves at 0: the default entry's lead-in runs before it.
+            let lead = r.samples.iter().filter(|x| x.t < 0.0).count();
+            assert!(r.stopped.is_none() && lead > 0 && r.samples.len() == lead + 2000);
             check_against_direct(&r.samples, s.controller.sample_time, &r.metrics);
             assert_eq!(compute_metrics(&r.samples, &s, true), r.metrics);
             settled += usize::from(r.metrics.settling_time.is_some());
@@ -150,7 +153,8 @@ fn streaming_metrics_match_a_direct_computation_from_the_samples() {
 #[test]
 fn the_accumulator_retains_one_second_however_long_the_run() {
     let s = scenario(ControllerKind::BpNetwork, Preset::Ideal, 1.0);
-    let r = run(&s, |_| {}).unwrap();
+    let mut r = run(&s, |_| {}).unwrap();
+    r.samples.retain(|x| x.t >= 0.0);
     let ts = s.controller.sample_time;
     let per_second = r.samples.len();
     assert_eq!(per_second, (1.0 / ts).round() as usize);

@@ -428,6 +428,7 @@ fn wide_limits() -> Limits {
         tip_acceleration: Some(1.0),
         friction: None,
         stroke_margin: 0.005,
+        feed_scale: 1.0,
     }
 }
 
@@ -918,6 +919,7 @@ fn stage_a_takes_the_time_toppra_takes_on_the_same_problem() {
         tip_acceleration: None,
         friction: None,
         stroke_margin: 0.005,
+        feed_scale: 1.0,
     };
     let started = std::time::Instant::now();
     let problem = Problem::new(&path, &params, &limits, 1000).expect("problem");
@@ -1038,7 +1040,7 @@ fn brute_contour(path: &SmoothPath, q: &Vec3, s: Real, window: Real, step: Real)
 #[test]
 fn the_cam_examples_run_on_the_realistic_plant_within_10_um_of_contour() {
     use pm_sim::params_file::ParamsFile;
-    use pm_sim::path::run::{CONTOUR_WINDOW, machine_limits, path_scenario, run_plan};
+    use pm_sim::path::run::{CONTOUR_WINDOW, FeedRun, machine_limits, path_scenario, run_plan};
     use pm_sim::sweep::{Controller, PresetName};
     // The controller's params file: the model and the realistic plant's
     // friction (the values `pm-sim identify` recovers to 1e-4).
@@ -1067,7 +1069,7 @@ fn the_cam_examples_run_on_the_realistic_plant_within_10_um_of_contour() {
             ..PlanSettings::default()
         };
         let plan = plan_program(&program, &params, &settings).expect("plans");
-        let run = run_plan(&scenario, &plan, |_, _| {}).expect("runs");
+        let run = run_plan(&scenario, &plan, &FeedRun::default(), |_, _| {}).expect("runs");
         let r = &run.report;
         eprintln!(
             "{name}: cycle {:.3} s (stage (a) {:.3} s), contour RMS {:.2} µm, max {:.2} µm, \

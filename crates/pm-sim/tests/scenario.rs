@@ -33,7 +33,10 @@ fn proposed_controller_on_the_ideal_plant_meets_the_bar() {
         GainSet::Default,
     );
     let m = &r.metrics;
-    assert!(r.stopped.is_none() && m.stable && m.samples == 5000);
+    // 5 s of eq 44 after the lead-in from rest (t < 0).
+    let on_eq_44 = r.samples.iter().filter(|s| s.t >= 0.0).count();
+    assert!(r.stopped.is_none() && m.stable && on_eq_44 == 5000);
+    assert_eq!(m.samples, r.samples.len());
     assert!(worst(&m.joint_rms_1_5) <= 1e-5, "{m:?}");
     assert!(worst(&m.peak_force) <= 2000.0);
     // Limbs 1–3 take exactly the distribution's forces when limb 4 follows its desired force.
@@ -194,8 +197,23 @@ fn cli_writes_metrics_json_csv_and_an_mcap_file_python_reads() {
     assert_eq!(metrics["mode"], "wrench-consistent");
     assert_eq!(metrics["preset"], "ideal");
     assert_eq!(metrics["stable"], true);
+    // 1.5 s of eq 44 after the default lead-in from rest (t < 0).
+    let lead_in = pm_sim::lead_in::LeadIn::new(
+        &pm_core::trajectory::paper_trajectory(0.0),
+        &pm_core::tool::Tool::default(),
+        &pm_sim::lead_in::LeadInLimits::default(),
+    )
+    .unwrap();
+    let lead = (lead_in.duration() / 1e-3).ceil() as usize;
     let csv_text = std::fs::read_to_string(&csv).unwrap();
-    assert_eq!(csv_text.lines().count(), 1 + 1500);
+    let times: Vec<f64> = csv_text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(times.iter().filter(|t| **t < 0.0).count(), lead);
+    assert_eq!(times.len(), lead + 1500);
+    assert_eq!(metrics["samples"], lead + 1500);
     let script = r#"
 import json, sys
 from mcap.reader import make_reader
@@ -224,7 +242,7 @@ print(json.dumps({"counts": counts, "metrics": metrics}))
     );
     let report: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
     for topic in ["/task", "/joints", "/forces", "/controller", "/tf"] {
-        assert_eq!(report["counts"][topic], 1500, "{topic}");
+        assert_eq!(report["counts"][topic], lead + 1500, "{topic}");
     }
     assert_eq!(report["metrics"], metrics);
 }

@@ -440,7 +440,10 @@ fn a_run_records_the_scene_at_50_hz_with_the_plant_limbs() {
         let stamp = &scene.entities[0].timestamp;
         assert_eq!(stamp.as_nanos(), k as u64 * SCENE_PERIOD_NS);
         let joints = &recording.joints[k * step];
-        assert_eq!(Time::from_secs_f64(joints.t), *stamp);
+        // Log time runs from the first sample, the lead-in's (t < 0).
+        let origin = recording.joints[0].t.min(0.0);
+        assert!(origin < 0.0);
+        assert_eq!(Time::from_secs_f64(joints.t - origin), *stamp);
         for (i, d) in [joints.d1, joints.d2, joints.d3, joints.d4]
             .iter()
             .enumerate()

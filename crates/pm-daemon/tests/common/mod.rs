@@ -251,6 +251,18 @@ pub fn wait_gone(pid: u32) {
     }
 }
 
+/// The trajectory time of the daemon's `state: running at cycle N (t = T
+/// s, …)` line: the first step's, `−t_L` with a lead-in into the paper
+/// trajectory (`pm_sim::lead_in`), 0 without.
+#[must_use]
+pub fn running_time(line: &str) -> f64 {
+    line.split("(t = ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no time in {line:?}"))
+}
+
 /// A temporary directory with a config file holding `toml`.
 pub fn dir_with_config(toml: &str) -> (tempfile::TempDir, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
@@ -273,7 +285,9 @@ pub fn daemon_metadata(
 }
 
 /// A standalone drive emulator on `names` at `rate` Hz (SCHED_FIFO
-/// `fifo`, up to 120 s), plus `extra` arguments, once it is ready.
+/// `fifo`, up to 120 s), starting at the first pose of the daemon
+/// configuration `dir/daemon.toml` if there is one, plus `extra`
+/// arguments, once it is ready.
 pub fn emulator(names: &Names, dir: &Path, rate: u32, fifo: &str, extra: &[&str]) -> Proc {
     let rate = rate.to_string();
     let mut args = vec![
@@ -289,6 +303,13 @@ pub fn emulator(names: &Names, dir: &Path, rate: u32, fifo: &str, extra: &[&str]
         "--fifo-priority",
         fifo,
     ];
+    // Start where the daemon's configuration in `dir` starts (the lead-in's
+    // first pose, or an external reference's start).
+    let config = dir.join("daemon.toml");
+    let config = config.to_str().unwrap().to_owned();
+    if dir.join("daemon.toml").exists() && !extra.contains(&"--start") {
+        args.extend_from_slice(&["--config", &config]);
+    }
     args.extend_from_slice(extra);
     let p = Proc::spawn(&args, dir);
     p.wait_line("emulator: ready");

@@ -3,13 +3,11 @@
 
 use clap::ValueEnum;
 use pm_sim::params_file::ParamsFile;
-use pm_sim::path::geometry::GeometrySettings;
-use pm_sim::path::motion::JerkSettings;
+use pm_sim::path::feed::FeedScript;
 use pm_sim::path::run::{
-    PathReport, machine_limits, path_scenario, run_plan, write_profile_csv, write_samples_csv,
+    FeedRun, PathReport, path_scenario, run_plan, write_profile_csv, write_samples_csv,
 };
-use pm_sim::path::topp::{DEFAULT_FEEDBACK_MARGIN, Limits};
-use pm_sim::path::{PlanSettings, plan_program, read_program};
+use pm_sim::path::{PlanOptions, plan_program, read_program};
 use pm_sim::record::RunRecorder;
 use pm_sim::recording::{Encoding, RecorderOptions};
 use pm_sim::say;
@@ -54,23 +52,23 @@ pub struct PathArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Smoothing tolerance ε (µm).
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = PlanOptions::default().tolerance_um)]
     pub tolerance_um: f64,
     /// Tip jerk limit (m/s³).
-    #[arg(long, default_value_t = pm_sim::path::motion::DEFAULT_TIP_JERK)]
+    #[arg(long, default_value_t = PlanOptions::default().tip_jerk)]
     pub tip_jerk: f64,
     /// Tip acceleration limit along the path (m/s²).
-    #[arg(long, default_value_t = pm_sim::path::topp::DEFAULT_TIP_ACCELERATION)]
+    #[arg(long, default_value_t = PlanOptions::default().tip_acceleration)]
     pub tip_acceleration: f64,
     /// Joint (limb) speed limit (m/s).
-    #[arg(long, default_value_t = pm_sim::path::topp::DEFAULT_JOINT_SPEED)]
+    #[arg(long, default_value_t = PlanOptions::default().joint_speed)]
     pub joint_speed: f64,
     /// The planner's force bound per limb (N): the drives' 2000 N less the
     /// feedback margin.
-    #[arg(long, default_value_t = pm_core::control::hybrid::DEFAULT_FORCE_LIMIT - DEFAULT_FEEDBACK_MARGIN)]
+    #[arg(long, default_value_t = PlanOptions::default().force_bound)]
     pub force_bound: f64,
     /// Machine rapid feed for RAPID moves (m/min).
-    #[arg(long, default_value_t = 12.0)]
+    #[arg(long, default_value_t = PlanOptions::default().rapid_m_min)]
     pub rapid_m_min: f64,
     /// Grid points of the parametrisation (default: by the smoothing).
     #[arg(long)]
@@ -90,6 +88,18 @@ pub struct PathArgs {
     /// Write stage (a)'s maximal feed against s with the active limit as CSV.
     #[arg(long)]
     pub profile_csv: Option<PathBuf>,
+    /// Feed override during the run: `T:PERCENT,...` (s, 0–150 %), e.g.
+    /// `1.0:50,2.5:150`; applied along the path within the planner's
+    /// limits (pm_sim::path::feed).
+    #[arg(long = "override", value_name = "T:PERCENT,...")]
+    pub feed_override: Option<String>,
+    /// Feed holds during the run: `T_HOLD:T_RESUME,...` (s).
+    #[arg(long, value_name = "T_HOLD:T_RESUME,...")]
+    pub hold: Option<String>,
+    /// The tangential tip acceleration of an override change or a hold
+    /// at the plan's top speed (m/s²).
+    #[arg(long, default_value_t = PlanOptions::default().feed_acceleration)]
+    pub feed_acceleration: f64,
 }
 
 fn write_file(
@@ -107,31 +117,43 @@ fn write_file(
 /// A message naming what failed: the program (file, line, reason), the
 /// params file, an output.
 pub fn path(args: &PathArgs) -> Result<(), String> {
+    let script = FeedScript {
+        overrides: args
+            .feed_override
+            .as_deref()
+            .map(FeedScript::parse_overrides)
+            .transpose()
+            .map_err(|e| format!("--override: {e}"))?
+            .unwrap_or_default(),
+        holds: args
+            .hold
+            .as_deref()
+            .map(FeedScript::parse_holds)
+            .transpose()
+            .map_err(|e| format!("--hold: {e}"))?
+            .unwrap_or_default(),
+    };
+    let options = PlanOptions {
+        tolerance_um: args.tolerance_um,
+        tip_jerk: args.tip_jerk,
+        tip_acceleration: args.tip_acceleration,
+        joint_speed: args.joint_speed,
+        force_bound: args.force_bound,
+        rapid_m_min: args.rapid_m_min,
+        grid: args.grid,
+        feed_acceleration: args.feed_acceleration,
+    };
     let program = read_program(&args.file).map_err(|e| e.to_string())?;
     let file = args
         .params
         .as_ref()
         .map(|p| ParamsFile::read(p).map_err(|e| format!("{}: {e}", p.display())))
         .transpose()?;
-    let limits = Limits {
-        force: pm_core::distribution::ForceBounds::symmetric(args.force_bound),
-        joint_speed: args.joint_speed,
-        tip_acceleration: Some(args.tip_acceleration),
-        ..Limits::default()
-    };
-    let (params, limits) = machine_limits(file.as_ref(), limits);
-    let settings = PlanSettings {
-        geometry: GeometrySettings {
-            tolerance: args.tolerance_um * 1e-6,
-            rapid_feed: args.rapid_m_min / 60.0,
-            ..GeometrySettings::default()
-        },
-        limits,
-        jerk: JerkSettings {
-            tip_jerk: args.tip_jerk,
-            ..JerkSettings::default()
-        },
-        grid: args.grid,
+    let (params, settings, feed_settings) =
+        options.settings(file.as_ref(), pm_core::control::hybrid::DEFAULT_SAMPLE_TIME);
+    let feed = FeedRun {
+        script,
+        settings: feed_settings,
     };
     let plan = plan_program(&program, &params, &settings).map_err(|e| e.to_string())?;
     if let Some(p) = &args.profile_csv {
@@ -178,7 +200,7 @@ pub fn path(args: &PathArgs) -> Result<(), String> {
         ),
         None => None,
     };
-    let run = run_plan(&scenario, &plan, |s, p| {
+    let run = run_plan(&scenario, &plan, &feed, |s, p| {
         if let Some(r) = recorder.as_mut() {
             r.record(s);
             r.record_path(p);

@@ -131,6 +131,8 @@ pub struct PathSample {
     pub task: [TaskVector; 3],
     /// The X/Y axes' translation `g = [g_x, g_y, 0]` (B frame, m).
     pub axes: Vec3,
+    /// Its derivatives along the path `[g', g'']` (1, 1/m).
+    pub axes_derivatives: [Vec3; 2],
 }
 
 /// A smoothed path (module docs).
@@ -382,9 +384,9 @@ impl SmoothPath {
     pub fn sample(&self, s: Real) -> PathSample {
         let w = self.half_width;
         let (lo, hi) = (s - w, s + w);
-        // Breakpoints: the knots, reflected beyond the ends, in the window.
-        let mut cuts: Vec<Real> = Vec::with_capacity(16);
-        cuts.push(lo);
+        // Breakpoints: the knots, reflected beyond the ends, in the window,
+        // in order: three sorted runs merged as they are read (no buffer:
+        // a sample allocates nothing, the daemon's loop takes them).
         let len = self.length;
         // The knots with `a < k.s < b`, by bisection (the knots are sorted).
         let within = |a: Real, b: Real| {
@@ -392,11 +394,14 @@ impl SmoothPath {
             let end = self.knots.partition_point(|k| k.s < b);
             self.knots[first..end.max(first)].iter().map(|k| k.s)
         };
-        cuts.extend(within(lo, hi));
-        cuts.extend(within(-hi, -lo).map(|s| -s));
-        cuts.extend(within(2.0 * len - hi, 2.0 * len - lo).map(|s| 2.0 * len - s));
-        cuts.push(hi);
-        cuts.sort_by(Real::total_cmp);
+        let inner = within(lo, hi);
+        let before = within(-hi, -lo).rev().map(|s| -s);
+        let after = within(2.0 * len - hi, 2.0 * len - lo)
+            .rev()
+            .map(|s| 2.0 * len - s);
+        let cuts = core::iter::once(lo)
+            .chain(Merge::new(Merge::new(inner, before), after))
+            .chain(core::iter::once(hi));
         // The derivatives integrate f − ℓ, ℓ(v) = f(s) + g (v − s) a line
         // through f(s) with the slope g of the move containing s: the
         // kernel's derivatives have no zeroth moment and K'', K''' no first,
@@ -413,8 +418,10 @@ impl SmoothPath {
         let slope: [Real; 5] = core::array::from_fn(|c| (fb[c] - fa[c]) / (kb - ka));
         let mut acc = [[0.0; 5]; 4];
         acc[1] = slope;
-        for pair in cuts.windows(2) {
-            let (a, b) = (pair[0], pair[1]);
+        let mut previous = lo;
+        for cut in cuts.skip(1) {
+            let (a, b) = (previous, cut);
+            previous = cut;
             if b - a <= 0.0 {
                 continue;
             }
@@ -458,7 +465,35 @@ impl SmoothPath {
         ];
         let n = Vec3::new(sb, -sa * cb, nz);
         let axes = Vec3::new(tip[0].x - l * n.x, tip[0].y + z * (sa / ca) - l * n.y, 0.0);
-        PathSample { s, tip, task, axes }
+        // g' and g'': n_x = sin β, n_y = −sin α cos β, and tan α.
+        let (nx1, ny1) = (cb * b[1], -ca * cb * a[1] + sa * sb * b[1]);
+        let nx2 = -sb * b[1] * b[1] + cb * b[2];
+        let ny2 = sa * cb * (a[1] * a[1] + b[1] * b[1]) + 2.0 * ca * sb * a[1] * b[1]
+            - ca * cb * a[2]
+            + sa * sb * b[2];
+        let tan = sa / ca;
+        let tan1 = a[1] / (ca * ca);
+        let tan2 = a[2] / (ca * ca) + 2.0 * sa * a[1] * a[1] / (ca * ca * ca);
+        let (z1, z2) = (task[1].x, task[2].x);
+        let axes_derivatives = [
+            Vec3::new(
+                tip[1].x - l * nx1,
+                tip[1].y + z1 * tan + z * tan1 - l * ny1,
+                0.0,
+            ),
+            Vec3::new(
+                tip[2].x - l * nx2,
+                tip[2].y + z2 * tan + 2.0 * z1 * tan1 + z * tan2 - l * ny2,
+                0.0,
+            ),
+        ];
+        PathSample {
+            s,
+            tip,
+            task,
+            axes,
+            axes_derivatives,
+        }
     }
 }
 
@@ -469,6 +504,33 @@ pub fn axis_of(x: &TaskVector) -> Vec3 {
     let (sa, ca) = libm::sincos(x.y);
     let (sb, cb) = libm::sincos(x.z);
     Vec3::new(sb, -sa * cb, ca * cb)
+}
+
+/// Two ascending runs of numbers merged in order, as they are read.
+struct Merge<A: Iterator<Item = Real>, B: Iterator<Item = Real>> {
+    a: core::iter::Peekable<A>,
+    b: core::iter::Peekable<B>,
+}
+
+impl<A: Iterator<Item = Real>, B: Iterator<Item = Real>> Merge<A, B> {
+    fn new(a: A, b: B) -> Self {
+        Self {
+            a: a.peekable(),
+            b: b.peekable(),
+        }
+    }
+}
+
+impl<A: Iterator<Item = Real>, B: Iterator<Item = Real>> Iterator for Merge<A, B> {
+    type Item = Real;
+
+    fn next(&mut self) -> Option<Real> {
+        match (self.a.peek(), self.b.peek()) {
+            (Some(x), Some(y)) if y.total_cmp(x).is_lt() => self.b.next(),
+            (Some(_), _) => self.a.next(),
+            (None, _) => self.b.next(),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -512,3 +574,4 @@ mod tests {
         }
     }
 }
+

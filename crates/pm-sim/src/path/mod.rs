@@ -14,10 +14,13 @@
 //! * [`motion`]: stage (b), the tip jerk limit that never breaks stage
 //!   (a)'s bounds, from rest to rest → [`Motion`], the samples the
 //!   controller follows;
+//! * [`feed`]: feed override and feed hold along a motion, in real time
+//!   without re-planning → [`feed::Feed`];
 //! * [`run`]: the planned program on a pm-sim scenario with the contour
 //!   deviation at the tip, cycle time, peak forces and where the feed
 //!   was limited.
 
+pub mod feed;
 pub mod geometry;
 pub mod motion;
 pub mod reader;
@@ -44,6 +47,87 @@ pub struct PlanSettings {
     /// of the smoothing's half-width, at least 200 and at most
     /// [`MAX_GRID`].
     pub grid: Option<usize>,
+}
+
+/// The planner's options as `pm-sim path` takes them and the daemon's
+/// `[reference.path]` table holds them, in the units a machine-tool user
+/// states them (one set of names and defaults for both).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlanOptions {
+    /// Smoothing tolerance ε (µm).
+    pub tolerance_um: Real,
+    /// Tip jerk limit (m/s³).
+    pub tip_jerk: Real,
+    /// Tip acceleration limit along the path (m/s²).
+    pub tip_acceleration: Real,
+    /// Joint (limb) speed limit (m/s).
+    pub joint_speed: Real,
+    /// The planner's force bound per limb (N): the drives' 2000 N less
+    /// the feedback margin.
+    pub force_bound: Real,
+    /// Machine rapid feed for RAPID moves (m/min).
+    pub rapid_m_min: Real,
+    /// Grid points (default: by the smoothing).
+    pub grid: Option<usize>,
+    /// The tangential tip acceleration of a feed override change or a
+    /// hold at the plan's top speed (m/s², [`feed`]).
+    pub feed_acceleration: Real,
+}
+
+impl Default for PlanOptions {
+    fn default() -> Self {
+        Self {
+            tolerance_um: geometry::DEFAULT_TOLERANCE * 1e6,
+            tip_jerk: motion::DEFAULT_TIP_JERK,
+            tip_acceleration: topp::DEFAULT_TIP_ACCELERATION,
+            joint_speed: topp::DEFAULT_JOINT_SPEED,
+            force_bound: pm_core::control::hybrid::DEFAULT_FORCE_LIMIT
+                - topp::DEFAULT_FEEDBACK_MARGIN,
+            rapid_m_min: geometry::DEFAULT_RAPID_FEED * 60.0,
+            grid: None,
+            feed_acceleration: feed::DEFAULT_FEED_ACCELERATION,
+        }
+    }
+}
+
+impl PlanOptions {
+    /// The planner's model, settings and the feed override's profile for
+    /// the controller's params file `file` (its model and friction table,
+    /// [`run::machine_limits`]) and the controller's period `sample_time`
+    /// (s). Ranges are checked by the planner.
+    #[must_use]
+    pub fn settings(
+        &self,
+        file: Option<&crate::params_file::ParamsFile>,
+        sample_time: Real,
+    ) -> (Params, PlanSettings, feed::FeedSettings) {
+        let limits = Limits {
+            force: pm_core::distribution::ForceBounds::symmetric(self.force_bound),
+            joint_speed: self.joint_speed,
+            tip_acceleration: Some(self.tip_acceleration),
+            ..Limits::default()
+        };
+        let (params, limits) = run::machine_limits(file, limits);
+        let settings = PlanSettings {
+            geometry: GeometrySettings {
+                tolerance: self.tolerance_um * 1e-6,
+                rapid_feed: self.rapid_m_min / 60.0,
+                ..GeometrySettings::default()
+            },
+            limits,
+            jerk: JerkSettings {
+                tip_jerk: self.tip_jerk,
+                sample_time,
+            },
+            grid: self.grid,
+        };
+        let feed = feed::FeedSettings {
+            acceleration: self.feed_acceleration,
+            ..feed::FeedSettings::default()
+        };
+        (params, settings, feed)
+    }
 }
 
 /// A planned program.

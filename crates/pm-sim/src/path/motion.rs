@@ -43,6 +43,7 @@ use pm_core::dynamics::{Model, Wrench, body_jacobians, task_force};
 use pm_core::inverse_kinematics::inverse_kinematics;
 use pm_core::trajectory::Reference;
 use pm_core::{Params, Real};
+use std::borrow::Cow;
 
 /// The default tip jerk limit (m/s³): a finishing machine tool's path
 /// jerk, 50 m/s³.
@@ -72,48 +73,78 @@ pub struct PathState {
     pub jerk: Real,
 }
 
-/// Stage (a)'s motion in time (piecewise constant `s̈`), for the filter.
-struct Timed<'a> {
-    profile: &'a Profile,
+/// Stage (a)'s motion in time (piecewise constant `s̈`), for the filter:
+/// grid positions `s` (m), times (s), `x = ṡ²` (m²/s²) and `u = s̈` on
+/// each interval (m/s², the last unused), borrowed from a [`Profile`] by
+/// the planner or owned by a [`crate::lead_in::LeadIn`].
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Timed<'a> {
+    s: Cow<'a, [Real]>,
+    time: Cow<'a, [Real]>,
+    x: Cow<'a, [Real]>,
+    u: Cow<'a, [Real]>,
     /// `∫₀^{t_i} s_a dt` at each grid time.
     integral: Vec<Real>,
 }
 
 impl<'a> Timed<'a> {
-    fn new(profile: &'a Profile) -> Self {
-        let n = profile.s.len();
-        let mut integral = vec![0.0; n];
-        for i in 0..n - 1 {
-            let h = profile.time[i + 1] - profile.time[i];
-            let v = profile.x[i].sqrt();
-            integral[i + 1] =
-                integral[i] + profile.s[i] * h + 0.5 * v * h * h + profile.u[i] * h * h * h / 6.0;
-        }
-        Self { profile, integral }
+    /// Stage (a)'s `profile`.
+    fn of(profile: &'a Profile) -> Self {
+        Self::new(
+            Cow::Borrowed(&profile.s),
+            Cow::Borrowed(&profile.time),
+            Cow::Borrowed(&profile.x),
+            Cow::Borrowed(&profile.u),
+        )
     }
 
-    /// `[∫s, s, ṡ, s̈]` at `t`.
-    fn at(&self, t: Real) -> [Real; 4] {
-        let p = self.profile;
-        let n = p.s.len();
-        let end = p.time[n - 1];
+    /// The motion through the grid `s`, `time`, `x = ṡ²`, `u = s̈` (at
+    /// least two points, the same length each, `time` increasing from 0:
+    /// the caller's to keep).
+    pub(crate) fn new(
+        s: Cow<'a, [Real]>,
+        time: Cow<'a, [Real]>,
+        x: Cow<'a, [Real]>,
+        u: Cow<'a, [Real]>,
+    ) -> Self {
+        let n = s.len();
+        let mut integral = vec![0.0; n];
+        for i in 0..n - 1 {
+            let h = time[i + 1] - time[i];
+            let v = x[i].sqrt();
+            integral[i + 1] = integral[i] + s[i] * h + 0.5 * v * h * h + u[i] * h * h * h / 6.0;
+        }
+        Self {
+            s,
+            time,
+            x,
+            u,
+            integral,
+        }
+    }
+
+    /// `[∫s, s, ṡ, s̈]` at `t`: at rest at `s = 0` before 0, at rest at
+    /// the last point after the last time.
+    pub(crate) fn at(&self, t: Real) -> [Real; 4] {
+        let (s, time, x, u) = (&*self.s, &*self.time, &*self.x, &*self.u);
+        let n = s.len();
+        let end = time[n - 1];
         if t <= 0.0 {
             return [0.0, 0.0, 0.0, 0.0];
         }
-        let last = p.s[n - 1];
+        let last = s[n - 1];
         if t >= end {
             return [self.integral[n - 1] + last * (t - end), last, 0.0, 0.0];
         }
-        let i = p
-            .time
+        let i = time
             .partition_point(|&ti| ti <= t)
             .saturating_sub(1)
             .min(n - 2);
-        let tau = t - p.time[i];
-        let (v, u) = (p.x[i].sqrt(), p.u[i]);
+        let tau = t - time[i];
+        let (v, u) = (x[i].sqrt(), u[i]);
         [
-            self.integral[i] + p.s[i] * tau + 0.5 * v * tau * tau + u * tau * tau * tau / 6.0,
-            p.s[i] + v * tau + 0.5 * u * tau * tau,
+            self.integral[i] + s[i] * tau + 0.5 * v * tau * tau + u * tau * tau * tau / 6.0,
+            s[i] + v * tau + 0.5 * u * tau * tau,
             v + u * tau,
             u,
         ]
@@ -158,7 +189,9 @@ impl Default for JerkSettings {
     }
 }
 
-fn filtered(timed: &Timed<'_>, window: Real, t: Real) -> PathState {
+/// The jerk filter (module docs): stage (a)'s motion `timed` averaged
+/// over `window` (s), at `t` (s).
+pub(crate) fn filtered(timed: &Timed<'_>, window: Real, t: Real) -> PathState {
     let [qa, sa, va, aa] = timed.at(t);
     let [qb, sb, vb, ab] = timed.at(t - window);
     PathState {
@@ -230,7 +263,10 @@ pub fn check(
     let bounds = bounds_at(problem, &q1, x_cap);
     let jerk = p.tip[1] * j + p.tip[2] * (3.0 * v * a) + p.tip[3] * (v * v * v);
     Ok(Check {
-        feed: (p.tip[1].norm() * v, path.feed_at(state.s)),
+        feed: (
+            p.tip[1].norm() * v,
+            path.feed_at(state.s) * problem.limits.feed_scale,
+        ),
         joint_speed: (q1 * v).amax(),
         tip_acceleration: p.tip[1].norm() * a.abs(),
         tip_jerk: jerk.norm(),
@@ -282,7 +318,7 @@ pub fn plan_motion(
     let top_feed = problem
         .points
         .iter()
-        .map(|p| path.feed_at(p.path.s))
+        .map(|p| path.feed_at(p.path.s) * problem.limits.feed_scale)
         .fold(0.0, Real::max);
     let ramp = (top_feed * settings.tip_jerk).sqrt();
     let mut acc = problem
@@ -334,7 +370,7 @@ fn filtered_motion(
     let mut last_failure = 0.0;
     for round in 0..MAX_ROUNDS {
         let capped = plan_capped(problem, path, Some(&caps), ws)?;
-        let timed = Timed::new(&capped);
+        let timed = Timed::of(&capped);
         let total = capped.duration() + window;
         if !(total.is_finite() && total / settings.sample_time < MAX_SAMPLES) {
             return Err(ReadError {
@@ -484,7 +520,7 @@ fn crossing(timed: &Timed<'_>, window: Real, samples: &[PathState], s: Real) -> 
 
 /// The largest `ṡ²` at `s` that the feed, the joint speeds and stage
 /// (a)'s maximal curve (linear between its grid points) allow.
-fn allowed_x(
+pub(crate) fn allowed_x(
     problem: &Problem,
     path: &SmoothPath,
     params: &Params,
@@ -495,7 +531,7 @@ fn allowed_x(
     let mut x = Real::INFINITY;
     let t1 = p.tip[1].norm();
     if t1 > 0.0 {
-        x = x.min((path.feed_at(s) / t1).powi(2));
+        x = x.min((path.feed_at(s) * problem.limits.feed_scale / t1).powi(2));
     }
     if let Ok(limbs) = inverse_kinematics(params, &p.task[0]) {
         let j0 = body_jacobians(params, &limbs, Model::Paper).inverse_jacobian;
@@ -570,12 +606,18 @@ impl Motion {
     /// `Ẍ_d = X'' ṡ² + X' s̈`.
     #[must_use]
     pub fn reference(&self, path: &SmoothPath, t: Real) -> Reference {
-        let st = self.state(t);
-        let [x, x1, x2] = path.sample(st.s.clamp(0.0, path.length())).task;
-        Reference {
-            position: x,
-            velocity: x1 * st.speed,
-            acceleration: x2 * (st.speed * st.speed) + x1 * st.acceleration,
-        }
+        path_reference(path, &self.state(t))
+    }
+}
+
+/// The head's reference at the path state `st`: `X_d = X(s)`,
+/// `Ẋ_d = X' ṡ`, `Ẍ_d = X'' ṡ² + X' s̈`.
+#[must_use]
+pub fn path_reference(path: &SmoothPath, st: &PathState) -> Reference {
+    let [x, x1, x2] = path.sample(st.s.clamp(0.0, path.length())).task;
+    Reference {
+        position: x,
+        velocity: x1 * st.speed,
+        acceleration: x2 * (st.speed * st.speed) + x1 * st.acceleration,
     }
 }

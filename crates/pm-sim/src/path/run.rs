@@ -16,9 +16,11 @@
 //! rest, then the hold).
 
 use super::Plan;
+use super::feed::{FeedPlan, FeedSample, FeedScript, FeedSettings, TraceError, trace};
+use super::motion::{PathState, path_reference};
 use crate::scenario::{RunResult, Sample, Scenario, SimError, run_with_reference};
 use pm_core::tool::tool_tip;
-use pm_core::{Real, Vec3};
+use pm_core::{Real, TaskVector, Vec3};
 
 /// The contour search's half-window along the path (m).
 pub const CONTOUR_WINDOW: Real = 2e-3;
@@ -48,6 +50,48 @@ pub struct PathPoint {
     pub tracking: Real,
     /// Contour deviation (m).
     pub contour: Real,
+    /// The feed override asked for (%).
+    pub feed_override: Real,
+    /// The rate of plan time `r` ([`super::feed`]; 1: the plan's timing).
+    pub feed_rate: Real,
+    /// Feed hold: 0 none, 1 stopping, 2 held.
+    pub hold: u32,
+}
+
+/// A feed hold of a scripted run, as it happened.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct HoldReport {
+    /// When the hold was asked for (s).
+    pub t: Real,
+    /// The tip speed then (m/s).
+    pub speed: Real,
+    /// The rate of plan time then.
+    pub rate: Real,
+    /// The tip's travel along the path until it stood (m).
+    pub distance: Real,
+    /// The jerk-limited stop's distance from that speed (m,
+    /// [`super::feed::FeedPlan::stop_distance`]).
+    pub stop_distance: Real,
+    /// When the reference stood (s).
+    pub t_held: Real,
+    /// The largest contour deviation of the actual tip while held, from
+    /// [`super::feed::FeedPlan::window`] after the stop on (m).
+    pub contour_held: Real,
+}
+
+/// The feed override's and hold's part of a run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FeedReport {
+    /// R, the rate limit (1/s).
+    pub rate: Real,
+    /// T, the rate's window (s).
+    pub window: Real,
+    /// The share of the plan's samples where a change waits.
+    pub blocked_share: Real,
+    /// The run's motion, rest to rest (s).
+    pub duration: Real,
+    /// The holds.
+    pub holds: Vec<HoldReport>,
 }
 
 /// The feed limit over a stretch of the path.
@@ -97,6 +141,8 @@ pub struct PathReport {
     pub tip_jerk: [Real; 2],
     /// Where the feed was limited (stage (a)'s maximal curve).
     pub limited: Vec<Stretch>,
+    /// The scripted feed override and holds, if any.
+    pub feed: Option<FeedReport>,
     /// Whether the run completed without a fault.
     pub completed: bool,
 }
@@ -113,13 +159,16 @@ pub struct PathRun {
 }
 
 /// The smoothed tip path on a table, for the contour (module docs).
-struct ContourTable {
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContourTable {
     step: Real,
     tips: Vec<Vec3>,
 }
 
 impl ContourTable {
-    fn new(plan: &Plan) -> Self {
+    /// The table of `plan`'s tip path.
+    #[must_use]
+    pub fn new(plan: &Plan) -> Self {
         let len = plan.path.length();
         let n = (len / CONTOUR_TABLE_STEP).ceil() as usize + 1;
         let step = len / (n - 1) as Real;
@@ -129,7 +178,10 @@ impl ContourTable {
         Self { step, tips }
     }
 
-    fn distance(&self, plan: &Plan, q: &Vec3, s_d: Real) -> Real {
+    /// The contour deviation of the tip `q` near the path position `s_d`
+    /// (module docs; NaN for a NaN tip).
+    #[must_use]
+    pub fn distance(&self, plan: &Plan, q: &Vec3, s_d: Real) -> Real {
         let n = self.tips.len();
         let lo = ((s_d - CONTOUR_WINDOW) / self.step).floor().max(0.0) as usize;
         let hi = (((s_d + CONTOUR_WINDOW) / self.step).ceil() as usize).min(n - 1);
@@ -160,6 +212,37 @@ impl ContourTable {
     }
 }
 
+impl ContourTable {
+    /// The path point at time `t` of the feed sample `f` with the head at
+    /// the pose `task` (the true pose in pm-sim, the controller's estimate
+    /// in the daemon): the axes, the tip `g(s_d) + t_head(X)` against the
+    /// reference's, tracking and contour (module docs).
+    #[must_use]
+    pub fn point(&self, plan: &Plan, t: Real, f: &FeedSample, task: &TaskVector) -> PathPoint {
+        let st = f.state;
+        let s = st.s.clamp(0.0, plan.path.length());
+        let p = plan.path.sample(s);
+        let tip = match pm_core::pose::pose(task) {
+            Ok(pose) => p.axes + tool_tip(&plan.path.tool(), &pose),
+            Err(_) => Vec3::repeat(Real::NAN),
+        };
+        let tip_d = p.tip[0];
+        PathPoint {
+            t,
+            s,
+            feed: p.tip[1].norm() * st.speed,
+            axes: [p.axes.x, p.axes.y],
+            tip: tip.into(),
+            tip_d: tip_d.into(),
+            tracking: (tip - tip_d).norm(),
+            contour: self.distance(plan, &tip, s),
+            feed_override: f.override_fraction * 100.0,
+            feed_rate: f.rate[0],
+            hold: f.hold,
+        }
+    }
+}
+
 fn rms(values: impl Iterator<Item = Real>) -> Real {
     let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1));
     if n == 0 {
@@ -169,48 +252,95 @@ fn rms(values: impl Iterator<Item = Real>) -> Real {
     }
 }
 
+/// A scripted feed for [`run_plan`]: what the operator does, and the
+/// override's profile.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FeedRun {
+    /// The overrides and holds.
+    pub script: FeedScript,
+    /// The override's acceleration and jerk.
+    pub settings: FeedSettings,
+}
+
+/// Why a plan could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The scenario's.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// The feed override's limits could not be planned.
+    #[error(transparent)]
+    Feed(#[from] super::ReadError),
+    /// The script never lets the motion end.
+    #[error(transparent)]
+    Trace(#[from] TraceError),
+}
+
 /// Runs `scenario` on the plan's reference (its tool replaced by the
-/// plan's; duration the motion plus [`SETTLE_TIME`]); `observe` sees
-/// every sample with its path point.
+/// plan's; duration the motion, slowed or held by `feed`'s script, plus
+/// [`SETTLE_TIME`]); `observe` sees every sample with its path point.
+/// Without a script the motion is the plan's own (a [`super::feed::Feed`]
+/// at 100 % gives it sample for sample).
 ///
 /// # Errors
-/// As [`crate::scenario::run`].
+/// As [`crate::scenario::run`]; the feed's.
 pub fn run_plan(
     scenario: &Scenario,
     plan: &Plan,
+    feed: &FeedRun,
     mut observe: impl FnMut(&Sample, &PathPoint),
-) -> Result<PathRun, SimError> {
+) -> Result<PathRun, RunError> {
     let ts = scenario.controller.sample_time;
+    let scripted = feed.script != FeedScript::default();
+    let (feed_plan, trace) = if scripted {
+        let fp = FeedPlan::new(plan, &scenario.controller.params, &feed.settings)?;
+        let tr = trace(&plan.motion, &fp, &feed.script)?;
+        (Some(fp), tr)
+    } else {
+        let n = (plan.motion.duration() / ts).round() as usize + 1;
+        let tr = (0..n)
+            .map(|k| FeedSample {
+                state: plan.motion.state(k as Real * ts),
+                rate: [1.0, 0.0, 0.0],
+                override_fraction: 1.0,
+                hold: 0,
+            })
+            .collect();
+        (None, tr)
+    };
+    let motion_time = (trace.len() - 1) as Real * ts;
     let scenario = Scenario {
         tool: plan.path.tool(),
-        duration: ((plan.motion.duration() + SETTLE_TIME) / ts).ceil() * ts,
+        duration: ((motion_time + SETTLE_TIME) / ts).ceil() * ts,
         initial: None,
         ..*scenario
+    };
+    let at = |t: Real| -> FeedSample {
+        let k = (t / ts).round().max(0.0) as usize;
+        match trace.get(k) {
+            Some(f) => f.to_owned(),
+            None => {
+                let last = trace[trace.len() - 1];
+                FeedSample {
+                    state: PathState {
+                        t,
+                        speed: 0.0,
+                        acceleration: 0.0,
+                        jerk: 0.0,
+                        ..last.state
+                    },
+                    ..last
+                }
+            }
+        }
     };
     let table = ContourTable::new(plan);
     let mut points = Vec::new();
     let result = run_with_reference(
         &scenario,
-        |t| plan.motion.reference(&plan.path, t),
+        |t| path_reference(&plan.path, &at(t).state),
         |sample| {
-            let st = plan.motion.state(sample.t);
-            let s = st.s.clamp(0.0, plan.path.length());
-            let p = plan.path.sample(s);
-            let tip = match pm_core::pose::pose(&sample.task) {
-                Ok(pose) => p.axes + tool_tip(&scenario.tool, &pose),
-                Err(_) => Vec3::repeat(Real::NAN),
-            };
-            let tip_d = p.tip[0];
-            let point = PathPoint {
-                t: sample.t,
-                s,
-                feed: p.tip[1].norm() * st.speed,
-                axes: [p.axes.x, p.axes.y],
-                tip: tip.into(),
-                tip_d: tip_d.into(),
-                tracking: (tip - tip_d).norm(),
-                contour: table.distance(plan, &tip, s),
-            };
+            let point = table.point(plan, sample.t, &at(sample.t), &sample.task);
             observe(sample, &point);
             points.push(point);
         },
@@ -256,6 +386,7 @@ pub fn run_plan(
         force_bound: core::array::from_fn(|i| bounds.min[i].abs().max(bounds.max[i].abs())),
         tip_jerk: [max_jerk, plan.motion.jerk_limit],
         limited,
+        feed: feed_plan.map(|fp| feed_report(plan, &fp, &feed.script, &points, motion_time)),
         completed: result.stopped.is_none(),
     };
     Ok(PathRun {
@@ -263,6 +394,51 @@ pub fn run_plan(
         points,
         report,
     })
+}
+
+fn feed_report(
+    plan: &Plan,
+    fp: &FeedPlan,
+    script: &FeedScript,
+    points: &[PathPoint],
+    duration: Real,
+) -> FeedReport {
+    let ts = plan.motion.sample_time;
+    let holds = script
+        .holds
+        .iter()
+        .filter_map(|&(t_hold, t_resume)| {
+            let first = points.iter().position(|p| p.t >= t_hold)?;
+            let start = points[first];
+            let held = points[first..]
+                .iter()
+                .position(|p| p.hold == 2)
+                .map_or(points.len() - 1, |k| first + k);
+            let distance: Real = points[first..held].iter().map(|p| p.feed * ts).sum();
+            let settled = points[held].t + fp.window();
+            let contour_held = points[held..]
+                .iter()
+                .filter(|p| p.t >= settled && p.t < t_resume && p.hold == 2)
+                .map(|p| p.contour)
+                .fold(0.0, Real::max);
+            Some(HoldReport {
+                t: t_hold,
+                speed: start.feed,
+                rate: start.feed_rate,
+                distance,
+                stop_distance: fp.stop_distance(start.feed, start.feed_rate),
+                t_held: points[held].t,
+                contour_held,
+            })
+        })
+        .collect();
+    FeedReport {
+        rate: fp.rate(),
+        window: fp.window(),
+        blocked_share: fp.blocked_share(),
+        duration,
+        holds,
+    }
 }
 
 impl PathReport {
@@ -359,6 +535,28 @@ impl core::fmt::Display for PathReport {
                 s.s_end * 1e3,
                 s.line
             )?;
+        }
+        if let Some(feed) = &self.feed {
+            writeln!(
+                f,
+                "feed override: rate limit {:.2} /s, window {:.3} s, a change waits on {:.1} % of the plan; motion {:.3} s",
+                feed.rate,
+                feed.window,
+                feed.blocked_share * 100.0,
+                feed.duration
+            )?;
+            for h in &feed.holds {
+                writeln!(
+                    f,
+                    "  hold at {:.3} s from {:.1} mm/s: stood at {:.3} s after {:.3} mm (jerk-limited stop {:.3} mm), contour while held {:.3} µm",
+                    h.t,
+                    h.speed * 1e3,
+                    h.t_held,
+                    h.distance * 1e3,
+                    h.stop_distance * 1e3,
+                    h.contour_held * 1e6
+                )?;
+            }
         }
         if !self.completed {
             writeln!(f, "the run stopped early")?;

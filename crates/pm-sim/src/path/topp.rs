@@ -77,10 +77,15 @@ pub struct Limits {
     pub friction: Option<([LimbFriction; 4], Real)>,
     /// Stroke margin (m).
     pub stroke_margin: Real,
+    /// The programmed feed's scale (1: as programmed): the largest feed
+    /// override ([`super::feed::MAX_OVERRIDE`]) plans the maximal curve
+    /// an override is held below.
+    pub feed_scale: Real,
 }
 
 impl Default for Limits {
-    /// ±(2000 − 200) N, 0.5 m/s, 3 m/s², no friction, 5 mm.
+    /// ±(2000 − 200) N, 0.5 m/s, 3 m/s², no friction, 5 mm, the feed as
+    /// programmed.
     fn default() -> Self {
         let limit = pm_core::control::hybrid::DEFAULT_FORCE_LIMIT - DEFAULT_FEEDBACK_MARGIN;
         Self {
@@ -89,6 +94,7 @@ impl Default for Limits {
             tip_acceleration: Some(DEFAULT_TIP_ACCELERATION),
             friction: None,
             stroke_margin: DEFAULT_STROKE_MARGIN,
+            feed_scale: 1.0,
         }
     }
 }
@@ -244,6 +250,9 @@ impl Problem {
         {
             return Err(bad("the tip acceleration limit must be finite and > 0"));
         }
+        if !(limits.feed_scale.is_finite() && limits.feed_scale > 0.0) {
+            return Err(bad("the feed scale must be finite and > 0"));
+        }
         if !(0..4).all(|i| {
             limits.force.min[i].is_finite()
                 && limits.force.max[i].is_finite()
@@ -326,7 +335,7 @@ fn grid_point(
     let mut rows = Vec::with_capacity(24);
     // Velocity rows.
     let t1 = p.tip[1].norm();
-    let feed = path.feed_at(s);
+    let feed = path.feed_at(s) * limits.feed_scale;
     rows.push(Row {
         a_u: 0.0,
         a_x: t1 * t1,

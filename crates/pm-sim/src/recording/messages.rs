@@ -1099,6 +1099,13 @@ json_struct! {
         /// Contour deviation: the tip's distance to the planned tip path
         /// near `s_d` (m).
         pub contour: f64,
+        /// The feed override asked for (%).
+        pub feed_override: f64,
+        /// The rate of plan time `r = dτ/dt` the override and the hold
+        /// move it at (1: the plan's timing).
+        pub feed_rate: f64,
+        /// Feed hold: 0 none, 1 stopping, 2 held.
+        pub hold: u32,
     }
 }
 
@@ -1112,6 +1119,9 @@ impl From<&PathPoint> for PathSample {
             axis_y: p.axes[1],
             tracking: p.tracking,
             contour: p.contour,
+            feed_override: p.feed_override,
+            feed_rate: p.feed_rate,
+            hold: p.hold,
         }
     }
 }
@@ -1329,6 +1339,15 @@ impl Time {
     pub fn from_secs_f64(seconds: f64) -> Self {
         // `as` saturates and maps NaN to 0.
         Self::from_nanos((seconds * 1e9).round() as u64)
+    }
+
+    /// The log time of a sample at `t` (s, on the reference's clock,
+    /// negative during a lead-in) in a run whose first sample is at
+    /// `origin` (s; `min(first t, 0)`): `t − origin`, so that log times
+    /// never go below zero (`t` itself for a run without lead-in).
+    #[must_use]
+    pub fn since(t: f64, origin: f64) -> Self {
+        Self::from_secs_f64(t - origin)
     }
 
     /// Nanoseconds since the origin (an MCAP log time).

@@ -26,7 +26,7 @@
 //! | `/contour` | `pm.Contour` | [`ContourSample`] | `t`, `phase_d`, `phase`, `contour`, `deviation` (pm-sim machine-tool tests only) |
 //! | `/estimates` | `pm.Estimates` | [`EstimatesSample`] | `t`, the adaptive law's θ̂ by structured parameter name (runs of that law only) |
 //! | `/scene` | `foxglove.SceneUpdate` | [`SceneUpdate`] | base, platform, tool and limbs for the 3D panel ([`mechanism`]), every [`SCENE_PERIOD_NS`] (50 Hz) |
-//! | `/path` | `pm.Path` | [`PathSample`] | `t`, `s`, `feed`, `axis_x`, `axis_y` (the machine's X/Y axes), `tracking`, `contour` (`pm-sim path` only) |
+//! | `/path` | `pm.Path` | [`PathSample`] | `t`, `s`, `feed`, `axis_x`, `axis_y` (the machine's X/Y axes), `tracking`, `contour`, `feed_override` (%), `feed_rate`, `hold` (`pm-sim path` only) |
 //!
 //! * Every message carries its time: `t` (s since the start of the run) or,
 //!   for `/tf`, Foxglove's `timestamp {sec, nsec}`. The MCAP log time of a
