@@ -1082,8 +1082,8 @@ impl Config {
         let ts = 1.0 / Real::from(self.run.rate_hz.max(1));
         let (params, settings, feed) = r.path.options.settings(params_file.as_ref(), ts);
         let program = pm_sim::path::read_program(file).map_err(ConfigError::Program)?;
-        let plan =
-            pm_sim::path::plan_program(&program, &params, &settings).map_err(ConfigError::Program)?;
+        let plan = pm_sim::path::plan_program(&program, &params, &settings)
+            .map_err(ConfigError::Program)?;
         let feed = pm_sim::path::feed::FeedPlan::new(&plan, &params, &feed)
             .map_err(ConfigError::Program)?;
         Ok(std::sync::Arc::new(Program {
@@ -1712,8 +1712,9 @@ mod tests {
             panic!("the paper trajectory by default");
         };
         assert!(lead_in.duration() > 0.1, "{}", lead_in.duration());
-        let TrajectorySource::Paper(none) =
-            parse("[reference]\nentry = \"paper\"\n").trajectory().unwrap()
+        let TrajectorySource::Paper(none) = parse("[reference]\nentry = \"paper\"\n")
+            .trajectory()
+            .unwrap()
         else {
             panic!("the paper trajectory");
         };

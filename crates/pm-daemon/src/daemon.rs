@@ -594,7 +594,15 @@ impl<'a> Daemon<'a> {
         }
         let command = self.safe_command(f.sequence);
         self.first_ready_command.get_or_insert(command.sequence);
-        self.finish_cycle(self.t_start(), Some(f), None, Some(command), None, wake_ns, None);
+        self.finish_cycle(
+            self.t_start(),
+            Some(f),
+            None,
+            Some(command),
+            None,
+            wake_ns,
+            None,
+        );
     }
 
     /// The run's first trajectory time: `−t_L` with a lead-in, else 0
@@ -923,7 +931,15 @@ impl<'a> Daemon<'a> {
             return;
         }
         let command = self.command(f.sequence, ENABLE_ALL, self.hold_forces(), DriveMode::Force);
-        self.finish_cycle(self.t_start(), Some(f), None, Some(command), None, wake_ns, None);
+        self.finish_cycle(
+            self.t_start(),
+            Some(f),
+            None,
+            Some(command),
+            None,
+            wake_ns,
+            None,
+        );
     }
 
     fn on_running_frame(&mut self, f: &DriveFeedback, wake_ns: u64) {

@@ -1218,7 +1218,10 @@ mod tests {
         let values = (2 + 9 + 1 + 9 + 3 * 4) * size_of::<f64>();
         let friction = 2 * size_of::<u32>() + (12 + 2) * size_of::<f64>();
         let feed = size_of::<f64>();
-        assert_eq!(size_of::<ParameterUpdate>(), header + values + friction + feed);
+        assert_eq!(
+            size_of::<ParameterUpdate>(),
+            header + values + friction + feed
+        );
     }
 
     #[test]

@@ -21,9 +21,7 @@ use core::time::Duration;
 use pm_core::TaskVector;
 use pm_core::control::hybrid::HybridConfig;
 use pm_daemon::alloc_count::CountingAllocator;
-use pm_daemon::config::{
-    Config, ConfigError, DriveSource, PresetName, TrajectorySource, Wait,
-};
+use pm_daemon::config::{Config, ConfigError, DriveSource, PresetName, TrajectorySource, Wait};
 use pm_daemon::daemon::{Daemon, Outcome};
 use pm_daemon::emulator::{
     EmulatorConfig, FaultKind, FaultPlan, FaultSpec, InjectKind, run_emulator,

@@ -619,6 +619,7 @@ fn parameter_sample(
         friction_offset_4: f[3][2],
         friction_smoothing: p.friction_smoothing,
         friction_measured_weight: p.friction_measured_weight,
+        feed_override: p.feed_override,
     }
 }
 

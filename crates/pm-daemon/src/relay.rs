@@ -45,8 +45,8 @@
 //!   for its own ports; a failed send to monitors is lost, as before.
 
 use crate::frames::{
-    AxesSetpoint, BusStatus, CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, ParameterUpdate,
-    ReferenceInput, Request,
+    AxesSetpoint, BusStatus, CycleFrame, DaemonStatus, DriveCommand, DriveFeedback,
+    ParameterUpdate, ReferenceInput, Request,
 };
 use crate::services::{RelayPorts, ServiceError, Sub, create_node, send};
 use core::sync::atomic::{AtomicBool, AtomicU64, Ordering};

@@ -46,8 +46,8 @@
 //! killed daemon held.
 
 use crate::frames::{
-    AxesSetpoint, BusStatus, CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, ParameterUpdate,
-    PoseFeedback, ReferenceInput, Request,
+    AxesSetpoint, BusStatus, CycleFrame, DaemonStatus, DriveCommand, DriveFeedback,
+    ParameterUpdate, PoseFeedback, ReferenceInput, Request,
 };
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -384,7 +384,7 @@ impl RelayPorts {
         let cycle = pubsub!(node, prefix, "cycle", CycleFrame, 0, CYCLE_BUFFER);
         let feedback = pubsub!(node, prefix, MONITOR_FEEDBACK, DriveFeedback, 0);
         let command = pubsub!(node, prefix, MONITOR_COMMAND, DriveCommand, 0);
-        let axes = pubsub!(node, prefix, AXES, AxesSetpoint, 0);
+        let axes = pubsub!(node, prefix, AXES, AxesSetpoint, 0, CYCLE_BUFFER);
         let reference = pubsub!(node, prefix, "reference", ReferenceInput, 0);
         let parameters = pubsub!(node, prefix, "parameters", ParameterUpdate, 0);
         let request = pubsub!(node, prefix, "request", Request, 0);
@@ -503,6 +503,8 @@ pub struct MonitorPorts {
     pub status: Sub<DaemonStatus>,
     /// The daemon's cycle frames.
     pub cycle: Sub<CycleFrame>,
+    /// A part program's X/Y axes' setpoints, one per cycle.
+    pub axes: Sub<AxesSetpoint>,
     /// The cycle service, to see whether its publisher (the daemon) is there.
     cycle_service:
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, CycleFrame, ()>,
@@ -518,11 +520,13 @@ impl MonitorPorts {
         let command = pubsub!(node, prefix, MONITOR_COMMAND, DriveCommand, 0);
         let status = pubsub!(node, prefix, "status", DaemonStatus, 1);
         let cycle = pubsub!(node, prefix, "cycle", CycleFrame, 0, CYCLE_BUFFER);
+        let axes = pubsub!(node, prefix, AXES, AxesSetpoint, 0, CYCLE_BUFFER);
         Ok(Self {
             feedback: subscriber(&feedback, prefix, MONITOR_FEEDBACK)?,
             command: subscriber(&command, prefix, MONITOR_COMMAND)?,
             status: subscriber(&status, prefix, "status")?,
             cycle: subscriber(&cycle, prefix, "cycle")?,
+            axes: subscriber(&axes, prefix, AXES)?,
             cycle_service: cycle,
         })
     }

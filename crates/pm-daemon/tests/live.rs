@@ -586,7 +586,12 @@ fn a_friction_update_adds_the_friction_law_from_the_next_cycle() {
             velocity: f.reference_velocity.into(),
             acceleration: f.reference_acceleration.into(),
         };
-        assert_eq!(reference, trajectory.reference(f.t).unwrap(), "cycle {}", f.sequence);
+        assert_eq!(
+            reference,
+            trajectory.reference(f.t).unwrap(),
+            "cycle {}",
+            f.sequence
+        );
         let measurement = Measurement {
             lengths: f.lengths.into(),
             rates: f.rates.into(),

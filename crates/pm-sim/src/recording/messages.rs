@@ -981,6 +981,8 @@ json_struct! {
         pub friction_smoothing: f64,
         /// Weight of the measured limb rate in the feed-forward (0–1).
         pub friction_measured_weight: f64,
+        /// A part program's feed override (%; NaN without one).
+        pub feed_override: f64,
     }
 }
 
