@@ -49,7 +49,7 @@ def differences(mirror: Any, layout: dict[str, Any]) -> list[str]:
 def test_the_documented_mirrors_match_the_rust_frames() -> None:
     ns = mirrors()
     layouts = pmech._native.wire_layouts()
-    assert {layout["name"] for layout in layouts} == {"CycleFrame", "DaemonStatus", "Rejection", "DriveCommand"}
+    assert {layout["name"] for layout in layouts} == {"CycleFrame", "DaemonStatus", "Rejection", "DriveCommand", "AxesSetpoint"}
     for layout in layouts:
         assert differences(ns[layout["name"]], layout) == [], layout["name"]
     # The check can fail: a mirror with two fields swapped, or one missing, is reported.

@@ -527,3 +527,47 @@ def test_plot_headless_draws_the_frames(start) -> None:
     rows = index[np.searchsorted(t, x[common])]
     expected = (frames["reference_lengths"][rows, 0] - frames["lengths"][rows, 0]) * 1e6
     np.testing.assert_allclose(np.asarray(y)[common], expected, rtol=1e-12, atol=1e-9)
+
+
+FLANK_WALL = Path(__file__).resolve().parents[2] / "examples" / "paths" / "flank_wall.cl"
+
+
+def test_feed_override_hold_and_resume_on_a_part_program(start) -> None:
+    d = start("program", f'[reference]\nsource = "path"\nfile = "{FLANK_WALL}"\n', "--rate", "500")
+    with d.connect() as conn:
+        wait_state(conn, "running")
+        time.sleep(1.0)
+        seq = conn.set_parameters(feed_override=50.0)
+        conn.wait_parameters(seq, timeout=10)
+        time.sleep(0.8)
+        conn.feed_hold()
+        time.sleep(0.8)
+        held = conn.latest(100)
+        # Standing on the path: the reference neither moves nor has a velocity.
+        assert np.ptp(held["reference_position"], axis=0).max() == 0.0
+        assert np.abs(held["reference_velocity"]).max() == 0.0
+        conn.feed_resume()
+        time.sleep(0.3)
+        moving = conn.latest(50)
+        assert np.abs(moving["reference_velocity"]).max() > 0.0
+        with pytest.raises(ValueError, match="feed_override"):
+            conn.set_parameters(feed_override=float("nan"))
+        bad = conn.set_parameters(feed_override=200.0)
+        with pytest.raises(live.ParameterRejected) as e:
+            conn.wait_parameters(bad, timeout=10)
+        assert e.value.reason == "invalid-parameter" and e.value.index == 64
+    assert d.wait_exit(60) == 0, d.output()
+    assert "part program: contour deviation at the tip" in d.output()
+
+
+def test_feed_requests_without_a_part_program_are_refused(start) -> None:
+    d = start("nopath", "", "--rate", "200", "--duration", "3")
+    with d.connect() as conn:
+        wait_state(conn, "running")
+        with pytest.raises(live.RequestRejected) as e:
+            conn.feed_hold()
+        assert e.value.reason == "no-path"
+        seq = conn.set_parameters(feed_override=50.0)
+        with pytest.raises(live.ParameterRejected) as e:
+            conn.wait_parameters(seq, timeout=10)
+        assert e.value.reason == "no-path"

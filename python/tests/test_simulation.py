@@ -194,7 +194,8 @@ def test_adaptive_estimates_are_recorded(tmp_path: Path) -> None:
     are the estimates of the same run stepped from Python (Plant + HybridController),
     sample by sample; a run of another law records none."""
     path = tmp_path / "adaptive.mcap"
-    pm_sim("paper", "--controller", "adaptive", "--payload", "1.5", "--duration", "0.3", "--out", str(path))
+    # The paper's entry: the Python loop below starts at rest at X_d(0).
+    pm_sim("paper", "--controller", "adaptive", "--payload", "1.5", "--duration", "0.3", "--entry", "paper", "--out", str(path))
     recording = pmech.read_mcap(path)
     assert recording.estimates is not None and recording.estimates.shape == (300, 34)
     params = pmech.Params.paper()

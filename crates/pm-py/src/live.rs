@@ -39,9 +39,10 @@ use pm_core::control::friction::FrictionCompensation;
 use pm_daemon::clock::{monotonic_ns, sleep_until};
 use pm_daemon::frames::{
     CycleFrame, DaemonStatus, DriveCommand, DriveFeedback, PARAM_BP_NETWORK, PARAM_DISTRIBUTION,
-    PARAM_FORCE_LAW, PARAM_FORCE_LIMIT, PARAM_FRICTION, PARAM_PID_GAINS, ParameterUpdate,
-    REJECTION_NAMES, REQUEST_CLEAR_FAULT, REQUEST_ENABLE, REQUEST_STOP, ReferenceInput, Rejection,
-    RejectionReason, Request, WIRE_VERSION,
+    PARAM_FEED_OVERRIDE, PARAM_FORCE_LAW, PARAM_FORCE_LIMIT, PARAM_FRICTION, PARAM_PID_GAINS,
+    ParameterUpdate, REJECTION_NAMES, REQUEST_CLEAR_FAULT, REQUEST_ENABLE, REQUEST_FEED_HOLD,
+    REQUEST_FEED_RESUME, REQUEST_STOP, ReferenceInput, Rejection, RejectionReason, Request,
+    WIRE_VERSION,
 };
 use pm_daemon::services::{MonitorPorts, SteeringPorts, Sub, create_node, send};
 use pm_daemon::state::{State, StopReason};
@@ -1505,7 +1506,10 @@ impl PyLive {
     /// a (4, 3) array, rows limbs 1–4, columns viscous c_v (N·s/m), Coulomb
     /// F_c (N), offset f_0 (N), with ``friction_smoothing`` v_s (m/s,
     /// default 1 mm/s) and ``friction_measured_weight`` w (0–1, default 0),
-    /// as ``HybridConfig.friction``; or None to switch it off). The daemon
+    /// as ``HybridConfig.friction``; or None to switch it off),
+    /// ``feed_override`` (%, 0–150: a part program's feed override, applied
+    /// along the path within the planner's limits; refused with 'no-path'
+    /// without one). The daemon
     /// validates the whole update with the controller's own checks and
     /// applies it at a cycle boundary or refuses all of it
     /// (``wait_parameters``).
@@ -1518,7 +1522,7 @@ impl PyLive {
     #[pyo3(signature = (*, force_kv=None, force_ki=None, pid_gains=None, learning_rate=None,
                         amplification=None, force_bounds=None, force_limit=None,
                         friction=FrictionArg::NotGiven, friction_smoothing=None,
-                        friction_measured_weight=None))]
+                        friction_measured_weight=None, feed_override=None))]
     #[allow(clippy::too_many_arguments, reason = "one keyword per parameter")]
     fn set_parameters(
         &self,
@@ -1533,6 +1537,7 @@ impl PyLive {
         friction: FrictionArg<'_>,
         friction_smoothing: Option<f64>,
         friction_measured_weight: Option<f64>,
+        feed_override: Option<f64>,
     ) -> PyResult<u64> {
         let mut update = ParameterUpdate::new(0, 0, 0);
         match (force_kv, force_ki) {
@@ -1613,6 +1618,10 @@ impl PyLive {
             }
             FrictionArg::Off => update.groups |= PARAM_FRICTION,
             FrictionArg::NotGiven => {}
+        }
+        if let Some(percent) = feed_override {
+            update.feed_override = finite("feed_override", percent)?;
+            update.groups |= PARAM_FEED_OVERRIDE;
         }
         if update.groups == 0 {
             return Err(PyValueError::new_err(
@@ -1715,6 +1724,29 @@ impl PyLive {
     #[pyo3(signature = (timeout=5.0))]
     fn stop(&self, py: Python<'_>, timeout: Option<f64>) -> PyResult<()> {
         self.request(py, REQUEST_STOP, timeout)
+    }
+
+    /// Feed hold: asks the daemon to stop a part program's motion on the
+    /// path (jerk-limited, the drives stay enabled) and hold there, and
+    /// waits for its answer.
+    ///
+    /// Raises:
+    ///     RequestRejected: 'no-path' (the reference is not a part
+    ///         program).
+    ///     LiveError: no answer within ``timeout``.
+    #[pyo3(signature = (timeout=5.0))]
+    fn feed_hold(&self, py: Python<'_>, timeout: Option<f64>) -> PyResult<()> {
+        self.request(py, REQUEST_FEED_HOLD, timeout)
+    }
+
+    /// Resumes a part program from a feed hold, and waits for the answer.
+    ///
+    /// Raises:
+    ///     RequestRejected: 'no-path'.
+    ///     LiveError: no answer within ``timeout``.
+    #[pyo3(signature = (timeout=5.0))]
+    fn feed_resume(&self, py: Python<'_>, timeout: Option<f64>) -> PyResult<()> {
+        self.request(py, REQUEST_FEED_RESUME, timeout)
     }
 
     /// The name of a state wire code (as in ``latest()["state"]``).

@@ -245,3 +245,40 @@ fn the_axes_derivatives_are_the_differences_of_the_axes() {
     assert!(worst1 < 1e-6, "{worst1}");
     assert!(worst2 < 1e-2 && tip_worst < 1e-2, "{worst2}, {tip_worst}");
 }
+
+#[test]
+fn pm_sim_path_scripts_the_operator_and_refuses_a_bad_script() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paths");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let json = dir.path().join("run.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pm-sim"))
+        .args(["path", root.join("flank_wall.cl").to_str().unwrap()])
+        .args(["--override", "1.0:50,2.0:150", "--hold", "3.0:3.6"])
+        .args(["--metrics-json", json.to_str().unwrap()])
+        .output()
+        .expect("runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    assert!(stdout.contains("hold at 3.000 s"), "{stdout}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let hold = &report["path"]["feed"]["holds"][0];
+    let (distance, stop) = (
+        hold["distance"].as_f64().unwrap(),
+        hold["stop_distance"].as_f64().unwrap(),
+    );
+    assert!(distance <= stop * 1.01 && distance > 0.9 * stop, "{distance} vs {stop}");
+    assert!(hold["contour_held"].as_f64().unwrap() <= 1e-6, "{hold}");
+    assert!(report["path"]["completed"].as_bool().unwrap());
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_pm-sim"))
+        .args(["path", root.join("flank_wall.cl").to_str().unwrap()])
+        .args(["--override", "1.0:170"])
+        .output()
+        .expect("runs");
+    assert!(!bad.status.success());
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        stderr.contains("--override: the feed override must be 0 to 150 %, got 170 %"),
+        "{stderr}"
+    );
+}
