@@ -267,7 +267,10 @@ fn pm_sim_path_scripts_the_operator_and_refuses_a_bad_script() {
         hold["distance"].as_f64().unwrap(),
         hold["stop_distance"].as_f64().unwrap(),
     );
-    assert!(distance <= stop * 1.01 && distance > 0.9 * stop, "{distance} vs {stop}");
+    assert!(
+        distance <= stop * 1.01 && distance > 0.9 * stop,
+        "{distance} vs {stop}"
+    );
     assert!(hold["contour_held"].as_f64().unwrap() <= 1e-6, "{hold}");
     assert!(report["path"]["completed"].as_bool().unwrap());
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_pm-sim"))
