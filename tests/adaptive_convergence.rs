@@ -97,6 +97,9 @@ fn track(preset: PresetName, gain_factor: Real, duration: Real) -> Track {
     }
     .scenario()
     .expect("scenario");
+    // As an identification excitation runs (pm_sim::excitation): at rest at
+    // its first point at t = 0, the paper's entry, no lead-in.
+    scenario.entry = pm_sim::lead_in::Entry::Paper;
     let friction = [scenario.plant.friction.limb(); LIMBS];
     let mut configured = 0;
     if let PositionLaw::Adaptive(a) = &mut scenario.controller.position {

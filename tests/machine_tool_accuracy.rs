@@ -115,10 +115,12 @@ fn identified_friction_and_the_compensations_meet_the_machine_tool_bars() {
         }
         .scenario()
         .expect("scenario");
+        // From t = 0: the samples before are the lead-in's (pm_sim::lead_in).
         run(&s, |_| {})
             .expect("run")
             .samples
             .iter()
+            .filter(|s| s.t >= -1e-12)
             .map(|s| s.status.friction_feed_forward)
             .collect::<Vec<_>>()
     };
