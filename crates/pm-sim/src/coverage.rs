@@ -9,12 +9,18 @@
 //! the `/joints` lengths and rates are replaced by what the preset's drive
 //! sensors deliver ([`apply_drive_sensors`]: the encoder's quantisation and
 //! the rate noise), as a recording of a real machine would hold them.
+//!
+//! Every run is identified on one base-parameter set, the nominal model's
+//! ([`study_base`]: structural, chosen from the model alone, not from a
+//! recording), and the per-parameter figures are over that set: a run
+//! whose identification reports another set is an error
+//! ([`CoverageError::BaseSet`]), not a row of mixed combinations.
 
 use crate::excitation::{Excitation, design, excitation_scenario, record_excitation};
 use crate::identification::consistent::{Comparison, compare};
 use crate::identification::{
-    DataOptions, Identification, IdentificationError, LimbFrictions, identify,
-    structured_parameters,
+    BaseParameters, DataOptions, Identification, IdentificationError, LimbFrictions, identify,
+    structured_map, structured_names, structured_parameters,
 };
 use crate::plant::SensorConfig;
 use crate::recording::{RecorderOptions, Recording};
@@ -104,6 +110,41 @@ pub enum CoverageError {
     /// An option is out of range.
     #[error("option `{0}` is out of range")]
     Option(&'static str),
+    /// A run was identified on another base-parameter set than the study's.
+    #[error("run with seed {seed}: identified on another base-parameter set than the study's")]
+    BaseSet {
+        /// Seed of the run.
+        seed: u64,
+    },
+}
+
+/// The base-parameter set of a study: the structured parameterisation's on
+/// the nominal model ([`BaseParameters::analyse`], what [`identify`] uses),
+/// the same for every run.
+///
+/// # Errors
+/// [`CoverageError::Identification`] (seed `options.first_seed`) if the
+/// analysis fails.
+pub fn study_base(options: &CoverageOptions) -> Result<BaseParameters, CoverageError> {
+    BaseParameters::analyse(
+        &Params::paper(),
+        Some(&structured_map()),
+        structured_names(),
+        options.smoothing_velocity,
+    )
+    .map_err(|source| CoverageError::Identification {
+        seed: options.first_seed,
+        source,
+    })
+}
+
+/// `Ok` if `id` was identified on `base`'s set.
+fn check_base(id: &Identification, base: &BaseParameters, seed: u64) -> Result<(), CoverageError> {
+    if id.base.independent == base.independent && id.base.dependent == base.dependent {
+        Ok(())
+    } else {
+        Err(CoverageError::BaseSet { seed })
+    }
 }
 
 /// One run's estimate against the truth.
@@ -137,8 +178,8 @@ impl SeedOutcome {
 /// The result of a study.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Coverage {
-    /// Each base parameter as a combination
-    /// ([`crate::identification::BaseParameters::describe`]).
+    /// Each base parameter of the study's set ([`study_base`]) as a
+    /// combination ([`BaseParameters::describe`]).
     pub names: Vec<String>,
     /// Per base parameter, the fraction of runs with `|est − true| ≤ kσ`.
     pub per_parameter: Vec<Real>,
@@ -237,8 +278,9 @@ pub fn run_seed(
 ///
 /// # Errors
 /// [`CoverageError::Option`] for no seeds or a non-positive width;
-/// [`CoverageError::Run`] if no excitation is feasible or a run fails; the
-/// first failing run's error otherwise.
+/// [`CoverageError::Run`] if no excitation is feasible or a run fails;
+/// [`CoverageError::BaseSet`] if a run was identified on another set than
+/// [`study_base`]; the first failing run's error otherwise.
 pub fn coverage(options: &CoverageOptions) -> Result<Coverage, CoverageError> {
     if options.seeds == 0 {
         return Err(CoverageError::Option("seeds"));
@@ -250,14 +292,17 @@ pub fn coverage(options: &CoverageOptions) -> Result<Coverage, CoverageError> {
         seed: options.first_seed,
         what: "no feasible excitation".into(),
     })?;
+    let base = study_base(options)?;
     let seeds: Vec<u64> = (options.first_seed..options.first_seed + options.seeds).collect();
     let results: Vec<_> = seeds
         .par_iter()
-        .map(|&seed| run_seed(&excitation, options, seed).map(|r| (seed, r)))
-        .collect::<Result<_, _>>()?;
-    let names = (0..results[0].1.0.base.rank)
-        .map(|j| results[0].1.0.base.describe(j))
-        .collect::<Vec<_>>();
+        .map(|&seed| {
+            let (id, truth) = run_seed(&excitation, options, seed)?;
+            check_base(&id, &base, seed)?;
+            Ok((seed, (id, truth)))
+        })
+        .collect::<Result<_, CoverageError>>()?;
+    let names = (0..base.rank).map(|j| base.describe(j)).collect::<Vec<_>>();
     let runs: Vec<SeedOutcome> = results
         .into_iter()
         .map(|(seed, (id, truth))| SeedOutcome {
@@ -320,6 +365,8 @@ impl ConsistencyRun {
 /// squares, its projected params-file model and the physically consistent
 /// estimate (issue 20). Returns the base parameters' names and the runs.
 ///
+/// The names are those of the study's base-parameter set ([`study_base`]).
+///
 /// # Errors
 /// As [`coverage`]; [`CoverageError::Identification`] also if the
 /// comparison fails.
@@ -333,25 +380,23 @@ pub fn consistency_study(
         seed: options.first_seed,
         what: "no feasible excitation".into(),
     })?;
+    let base = study_base(options)?;
     let seeds: Vec<u64> = (options.first_seed..options.first_seed + options.seeds).collect();
-    let runs: Vec<(Vec<String>, ConsistencyRun)> = seeds
+    let runs: Vec<ConsistencyRun> = seeds
         .par_iter()
         .map(|&seed| {
             let (id, truth) = run_seed(&excitation, options, seed)?;
+            check_base(&id, &base, seed)?;
             let comparison = compare(&id, &Params::paper())
                 .map_err(|source| CoverageError::Identification { seed, source })?;
-            let names = (0..id.base.rank).map(|j| id.base.describe(j)).collect();
-            Ok((
-                names,
-                ConsistencyRun {
-                    seed,
-                    truth,
-                    std_dev: id.estimate.std_dev,
-                    comparison,
-                },
-            ))
+            Ok(ConsistencyRun {
+                seed,
+                truth,
+                std_dev: id.estimate.std_dev,
+                comparison,
+            })
         })
         .collect::<Result<_, CoverageError>>()?;
-    let names = runs.first().map(|r| r.0.clone()).unwrap_or_default();
-    Ok((names, runs.into_iter().map(|r| r.1).collect()))
+    let names = (0..base.rank).map(|j| base.describe(j)).collect();
+    Ok((names, runs))
 }

@@ -1,5 +1,5 @@
 //! Dynamic identification (issue 10) with faer: base parameters by a
-//! column-pivoted QR of a stacked regressor, and their weighted
+//! column-pivoted QR of the model's stacked regressor, and their weighted
 //! least-squares estimate, with standard deviations, from a recording.
 //!
 //! ## Two parameterisations
@@ -14,10 +14,25 @@
 //!   regressor is `Y S`.
 //!
 //! ## Base parameters
-//! The regressor is stacked at random motions; its columns are scaled to
-//! unit norm and factored `W P = Q R` with column pivoting (faer). The
-//! numerical rank r is the number of `|R_jj| > RANK_TOLERANCE · |R_00|`.
-//! The first r pivoted columns are the independent set; the others are
+//! Chosen from the model alone, never from a recording (the numerical
+//! method of Gautier, *J. Robotic Systems* 8(4), 1991): the regressor is
+//! stacked at 400 random motions of the nominal model (poses, rates and
+//! accelerations from a fixed seed, [`random_motions`]); its columns are
+//! scaled to unit norm and factored `W P = Q R` by Householder QR with
+//! **tie-tolerant column pivoting**: at step k the remaining columns' norms
+//! below row k are computed afresh and, of those within
+//! [`PIVOT_TIE_TOLERANCE`] (relative) of the largest, the one with the
+//! lowest index is taken. Columns that the mechanism makes equal (every
+//! unit-norm column at the first step; `lower.ixx` and `upper.ixx`, which
+//! enter only as their sum) differ by rounding alone, about 1e-15, and
+//! plain pivoting would choose among them by their last bits, so by the
+//! rounding of inverse kinematics and the regressor; this choice is the
+//! same on every run, machine and build ([`BaseParameters::tie_spread`] and
+//! [`BaseParameters::tie_gap`] report the margins). The numerical rank r is
+//! the number of `|R_jj| > RANK_TOLERANCE · |R_00|`. The first r pivoted
+//! columns are the independent set P1, the others P2, both in index order
+//! (the pivot order within P1 follows the data, the set does not; R below
+//! is then the unpivoted QR factor of `[W_1 W_2]` in that order); P2 are
 //! combinations `W_2 = W_1 R_11⁻¹ R_12`, so each base parameter is
 //! `β_j = θ_{P1[j]} + Σ_k K_jk θ_{P2[k]}`, `K = D_1⁻¹ R_11⁻¹ R_12 D_2`
 //! (D the column norms), and `Y θ = Y_1 β` for every θ.
@@ -50,7 +65,8 @@ pub mod consistent;
 use crate::recording::Recording;
 use faer::Mat;
 use faer::linalg::solvers::SolveLstsqCore;
-use pm_core::forward_kinematics::{FkOptions, forward_kinematics};
+use pm_core::KinematicsError;
+use pm_core::forward_kinematics::{FkOptions, ForwardKinematics, forward_kinematics};
 use pm_core::inverse_kinematics::{LimbGeometry, inverse_kinematics};
 use pm_core::jacobian::inverse_jacobian;
 use pm_core::regressor::{
@@ -74,6 +90,10 @@ pub const PLATFORM_INERTIA_FLOOR: Real = 1e-6;
 
 /// Relative threshold on `|R_jj|` (unit-norm columns) for the numerical rank.
 pub const RANK_TOLERANCE: Real = 1e-8;
+/// Relative tolerance of the base parameters' pivoting (module docs, *Base
+/// parameters*): columns whose remaining norm is within this of the
+/// largest are tied, and the lowest index among them is taken.
+pub const PIVOT_TIE_TOLERANCE: Real = 1e-10;
 pub use pm_core::regressor::STRUCTURED;
 
 /// Why identification failed.
@@ -315,6 +335,13 @@ pub struct BaseParameters {
     pub combination: Mat<Real>,
     /// `|R_jj| / |R_00|` of the scaled factorisation, in pivot order.
     pub pivots: Vec<Real>,
+    /// Over the first `rank` pivot steps, the largest relative shortfall
+    /// `1 − |x_j|/max` of a column counted as tied (module docs: rounding,
+    /// about 1e-15, where the tie is structural).
+    pub tie_spread: Real,
+    /// Over the same steps, the smallest shortfall of a column not counted
+    /// as tied: how far the choice is from [`PIVOT_TIE_TOLERANCE`].
+    pub tie_gap: Real,
 }
 
 impl BaseParameters {
@@ -338,16 +365,29 @@ impl BaseParameters {
             .iter()
             .map(|&x| if x > 1e-14 * scale { x } else { 1.0 })
             .collect();
-        let scaled = Mat::<Real>::from_fn(n, p, |i, j| w[(i, j)] / d[j]);
-        let qr = scaled.col_piv_qr();
-        let r = qr.thin_R();
-        let perm = qr.P().arrays().0.to_vec();
+        let (r, perm, ties) = tie_tolerant_qr(Mat::<Real>::from_fn(n, p, |i, j| w[(i, j)] / d[j]));
         let r00 = r[(0, 0)].abs().max(Real::MIN_POSITIVE);
         let pivots: Vec<Real> = (0..p).map(|j| r[(j, j)].abs() / r00).collect();
         let rank = pivots.iter().take_while(|&&x| x > RANK_TOLERANCE).count();
-        let independent = perm[..rank].to_vec();
-        let dependent = perm[rank..].to_vec();
-        // K_s = R11⁻¹ R12 by back substitution, then unscale.
+        let (tie_spread, tie_gap) = ties[..rank]
+            .iter()
+            .fold((0.0, 1.0), |(s, g): (Real, Real), &(ts, tg)| {
+                (s.max(ts), g.min(tg))
+            });
+        // The sets in index order: the pivot order within the independent
+        // set follows the data (other motions order its columns otherwise),
+        // the set does not, and the combinations depend on the set alone.
+        let mut independent = perm[..rank].to_vec();
+        independent.sort_unstable();
+        let mut dependent = perm[rank..].to_vec();
+        dependent.sort_unstable();
+        // K_s = R11⁻¹ R12 from the unpivoted QR of [W_1 W_2] in that order,
+        // by back substitution, then unscale.
+        let order: Vec<usize> = independent.iter().chain(&dependent).copied().collect();
+        let r = Mat::<Real>::from_fn(n, p, |i, j| w[(i, order[j])] / d[order[j]])
+            .qr()
+            .thin_R()
+            .to_owned();
         let mut k = Mat::<Real>::zeros(rank, p - rank);
         for c in 0..p - rank {
             for i in (0..rank).rev() {
@@ -371,6 +411,8 @@ impl BaseParameters {
             dependent,
             combination: k,
             pivots,
+            tie_spread,
+            tie_gap,
         })
     }
 
@@ -462,6 +504,72 @@ impl BaseParameters {
         }
         theta
     }
+}
+
+/// Householder QR with tie-tolerant column pivoting (module docs, *Base
+/// parameters*) of `a` (n × p, n ≥ p, overwritten): at step k the
+/// remaining columns' norms below row k are computed afresh, and of those
+/// within [`PIVOT_TIE_TOLERANCE`] (relative) of the largest, the one with
+/// the lowest original index is taken. Returns R (p × p, upper
+/// triangular, in pivot order), the pivot order (original indices) and per
+/// step the largest relative shortfall `1 − |x_j|/max` among the tied
+/// columns and the smallest among the others.
+fn tie_tolerant_qr(mut a: Mat<Real>) -> (Mat<Real>, Vec<usize>, Vec<(Real, Real)>) {
+    let (n, p) = (a.nrows(), a.ncols());
+    let mut perm: Vec<usize> = (0..p).collect();
+    let mut v = vec![0.0; n];
+    let mut ties = Vec::with_capacity(p);
+    for k in 0..p {
+        let below = |a: &Mat<Real>, j: usize| -> Real {
+            (k..n).map(|i| a[(i, j)] * a[(i, j)]).sum::<Real>().sqrt()
+        };
+        let residual: Vec<Real> = (k..p).map(|j| below(&a, j)).collect();
+        let largest = residual.iter().copied().fold(0.0, Real::max);
+        let floor = (1.0 - PIVOT_TIE_TOLERANCE) * largest;
+        let pick = (k..p)
+            .filter(|&j| residual[j - k] >= floor)
+            .min_by_key(|&j| perm[j])
+            .unwrap_or(k);
+        let gaps = residual
+            .iter()
+            .map(|&x| 1.0 - x / largest.max(Real::MIN_POSITIVE));
+        let (spread, gap) = gaps.fold((0.0, 1.0), |(s, g), x| {
+            if x <= PIVOT_TIE_TOLERANCE {
+                (x.max(s), g)
+            } else {
+                (s, x.min(g))
+            }
+        });
+        ties.push((spread, gap));
+        if pick != k {
+            for i in 0..n {
+                let t = a[(i, k)];
+                a[(i, k)] = a[(i, pick)];
+                a[(i, pick)] = t;
+            }
+            perm.swap(k, pick);
+        }
+        // The reflection H = I − 2 v vᵀ/(vᵀv) with H x = α e_k, α = −sign(x_k) |x|.
+        let norm = residual[pick - k];
+        if norm == 0.0 {
+            continue;
+        }
+        let alpha = if a[(k, k)] < 0.0 { norm } else { -norm };
+        for i in k..n {
+            v[i] = a[(i, k)];
+        }
+        v[k] -= alpha;
+        let vv: Real = (k..n).map(|i| v[i] * v[i]).sum();
+        for j in k..p {
+            let dot: Real = (k..n).map(|i| v[i] * a[(i, j)]).sum();
+            let f = 2.0 * dot / vv;
+            for i in k..n {
+                a[(i, j)] -= f * v[i];
+            }
+        }
+    }
+    let r = Mat::<Real>::from_fn(p, p, |i, j| if i <= j { a[(i, j)] } else { 0.0 });
+    (r, perm, ties)
 }
 
 /// A weighted least-squares estimate of base parameters.
@@ -804,11 +912,22 @@ impl Measured {
     }
 }
 
-/// [`Measured`] from a recording's `/joints` and `/forces`.
+/// A forward-kinematics solver with the signature of pm-core's
+/// [`forward_kinematics`], which [`identify`] uses; [`identify_with`] takes
+/// another (the tests compare the identification on a reference solver).
+pub type ForwardKinematicsFn = fn(
+    &Params,
+    &JointVector,
+    &TaskVector,
+    &FkOptions,
+) -> Result<ForwardKinematics, KinematicsError>;
+
+/// [`Measured`] from a recording's `/joints` and `/forces`, the poses by `solve`.
 fn measured(
     recording: &Recording,
     params: &Params,
     options: &DataOptions,
+    solve: ForwardKinematicsFn,
 ) -> Result<Measured, IdentificationError> {
     let joints = &recording.joints;
     let forces = &recording.forces;
@@ -888,12 +1007,11 @@ fn measured(
     let mut guess = TaskVector::new(0.7, 0.0, 0.0);
     for k in 0..n {
         let d = JointVector::from_fn(|i, _| lengths[i][k]);
-        let fk = forward_kinematics(params, &d, &guess, &fk_options).map_err(|e| {
-            IdentificationError::Sample {
+        let fk =
+            solve(params, &d, &guess, &fk_options).map_err(|e| IdentificationError::Sample {
                 t: joints[k].t,
                 what: e.to_string(),
-            }
-        })?;
+            })?;
         guess = fk.task();
         task.push(guess);
         let jf =
@@ -944,7 +1062,17 @@ pub fn samples_from_recording(
     params: &Params,
     options: &DataOptions,
 ) -> Result<Vec<MotionSample>, IdentificationError> {
-    let m = measured(recording, params, options)?;
+    samples_with(recording, params, options, forward_kinematics)
+}
+
+/// [`samples_from_recording`] with the poses by `solve`.
+fn samples_with(
+    recording: &Recording,
+    params: &Params,
+    options: &DataOptions,
+    solve: ForwardKinematicsFn,
+) -> Result<Vec<MotionSample>, IdentificationError> {
+    let m = measured(recording, params, options, solve)?;
     let (n, h) = (m.t.len(), m.h);
     // The rate difference over [t_{k−1}, t_{k+1}] averages periods k−1 and
     // k, the one over [t_{k−2}, t_{k+2}] periods k−2..k+1; Richardson's
@@ -1020,8 +1148,27 @@ pub fn momentum_rows(
     smoothing_velocity: Real,
     map: Option<&Mat<Real>>,
 ) -> Result<StackedRows, IdentificationError> {
+    momentum_rows_with(
+        recording,
+        params,
+        options,
+        smoothing_velocity,
+        map,
+        forward_kinematics,
+    )
+}
+
+/// [`momentum_rows`] with the poses by `solve`.
+fn momentum_rows_with(
+    recording: &Recording,
+    params: &Params,
+    options: &DataOptions,
+    smoothing_velocity: Real,
+    map: Option<&Mat<Real>>,
+    solve: ForwardKinematicsFn,
+) -> Result<StackedRows, IdentificationError> {
     use rayon::prelude::*;
-    let m = measured(recording, params, options)?;
+    let m = measured(recording, params, options, solve)?;
     let periods: Vec<usize> = m.kept.clone().step_by(options.decimation).collect();
     let equations = periods
         .par_iter()
@@ -1213,6 +1360,27 @@ pub fn identify(
     options: &DataOptions,
     smoothing_velocity: Real,
 ) -> Result<Identification, IdentificationError> {
+    identify_with(
+        recording,
+        nominal,
+        options,
+        smoothing_velocity,
+        forward_kinematics,
+    )
+}
+
+/// [`identify`] with the poses of the recorded lengths by `solve` instead
+/// of pm-core's [`forward_kinematics`].
+///
+/// # Errors
+/// As [`identify`].
+pub fn identify_with(
+    recording: &Recording,
+    nominal: &Params,
+    options: &DataOptions,
+    smoothing_velocity: Real,
+    solve: ForwardKinematicsFn,
+) -> Result<Identification, IdentificationError> {
     let map = structured_map();
     let base =
         BaseParameters::analyse(nominal, Some(&map), structured_names(), smoothing_velocity)?;
@@ -1226,7 +1394,7 @@ pub fn identify(
     };
     let (w, b, times, slow) = match options.formulation {
         Formulation::Differentiated => {
-            let samples = samples_from_recording(recording, nominal, &every)?;
+            let samples = samples_with(recording, nominal, &every, solve)?;
             let (w, b) = stack(nominal, &samples, smoothing_velocity, Some(&map))?;
             let slow = match options.min_rate {
                 Some(band) => slow_samples(nominal, &samples, band)?,
@@ -1235,8 +1403,14 @@ pub fn identify(
             (w, b, samples.iter().map(|s| s.t).collect::<Vec<_>>(), slow)
         }
         Formulation::Momentum => {
-            let (w, b, times) =
-                momentum_rows(recording, nominal, &every, smoothing_velocity, Some(&map))?;
+            let (w, b, times) = momentum_rows_with(
+                recording,
+                nominal,
+                &every,
+                smoothing_velocity,
+                Some(&map),
+                solve,
+            )?;
             let n = times.len();
             (w, b, times, vec![false; n])
         }
@@ -1536,6 +1710,87 @@ mod tests {
                 "{}: {e} vs {t}",
                 base.describe(j)
             );
+        }
+    }
+
+    /// The base set does not follow rounding (module docs, *Base
+    /// parameters*): the stacked regressor perturbed at 1e-12 relative
+    /// (far beyond any change of rounding in the regressor) or its rows
+    /// reversed give the same independent and dependent parameters, for
+    /// both parameterisations, and other random motions too for the
+    /// structured one; where columns tie
+    /// structurally (`lower.ixx` and `upper.ixx` enter only as their sum),
+    /// the lower index is the independent one; and R is the QR factor of
+    /// the pivoted columns (its diagonal against faer's unpivoted QR of them).
+    #[test]
+    fn base_set_is_structural_and_rounding_cannot_move_it() {
+        let params = Params::paper();
+        let map = structured_map();
+        for (map, names) in [(Some(&map), structured_names()), (None, standard_names())] {
+            let (w, _) = stack(&params, &random_motions(400, 1), 1e-3, map).expect("stack");
+            let base = BaseParameters::from_stacked(&w, names.clone()).expect("base");
+            eprintln!(
+                "{} parameters: rank {}, tied within {:.1e}, the nearest untied {:.1e} below the largest",
+                names.len(),
+                base.rank,
+                base.tie_spread,
+                base.tie_gap
+            );
+            assert!(base.tie_spread < 1e-12, "{:e}", base.tie_spread);
+            assert!(
+                base.tie_gap > 1e3 * PIVOT_TIE_TOLERANCE,
+                "{:e}",
+                base.tie_gap
+            );
+            let mut rng = ChaCha8Rng::seed_from_u64(17);
+            let perturbed = Mat::<Real>::from_fn(w.nrows(), w.ncols(), |i, j| {
+                w[(i, j)] * (1.0 + 1e-12 * rng.random_range(-1.0..1.0))
+            });
+            let reversed =
+                Mat::<Real>::from_fn(w.nrows(), w.ncols(), |i, j| w[(w.nrows() - 1 - i, j)]);
+            let mut others = vec![perturbed, reversed];
+            // Other motions choose the same set for the structured
+            // parameterisation (what `identify` estimates); for the
+            // standard π (rank 51 of 102) seed 2 or 3 chooses another,
+            // equivalent one: there the fixed seed is what fixes the set.
+            let seeds: &[u64] = if map.is_some() { &[2, 3] } else { &[] };
+            for &seed in seeds {
+                others.push(
+                    stack(&params, &random_motions(400, seed), 1e-3, map)
+                        .expect("stack")
+                        .0,
+                );
+            }
+            for other in &others {
+                let b = BaseParameters::from_stacked(other, names.clone()).expect("base");
+                assert_eq!(b.independent, base.independent);
+                assert_eq!(b.dependent, base.dependent);
+                assert!((&b.combination - &base.combination).norm_max() < 1e-6);
+            }
+            // The pivoted factorisation against faer's unpivoted QR of the
+            // independent set: the volume the unit-norm columns span,
+            // Π |R_jj|, does not depend on their order (R_00 = 1: every
+            // column has unit norm, so the pivots are the |R_jj|).
+            let scaled = Mat::<Real>::from_fn(w.nrows(), base.rank, |i, j| {
+                let c = base.independent[j];
+                w[(i, c)] / w.col(c).norm_l2()
+            });
+            let faer_r = scaled.qr().thin_R().to_owned();
+            let theirs: Real = (0..base.rank).map(|j| faer_r[(j, j)].abs().ln()).sum();
+            let ours: Real = base.pivots[..base.rank].iter().map(|x| x.ln()).sum();
+            assert!(
+                (ours - theirs).abs() <= 1e-9,
+                "log-volume {ours} vs {theirs}"
+            );
+            let independent: Vec<&str> = base
+                .independent
+                .iter()
+                .map(|&j| names[j].as_str())
+                .collect();
+            if map.is_some() {
+                assert!(independent.contains(&"lower.ixx"), "{independent:?}");
+                assert!(!independent.contains(&"upper.ixx"), "{independent:?}");
+            }
         }
     }
 }

@@ -1,9 +1,13 @@
 //! Identification from real pm-sim MCAP recordings of an excitation run.
 
-use pm_core::{Params, Real};
+use pm_core::forward_kinematics::{FkOptions, ForwardKinematics, forward_kinematics};
+use pm_core::inverse_kinematics::inverse_kinematics;
+use pm_core::jacobian::inverse_jacobian;
+use pm_core::{JointVector, KinematicsError, Params, Real, TaskVector};
 use pm_sim::excitation::{design, excitation_scenario, record_excitation};
 use pm_sim::identification::{
-    DataOptions, Formulation, Identification, LimbFrictions, identify, structured_parameters,
+    DataOptions, Formulation, Identification, LimbFrictions, identify, identify_with,
+    structured_parameters,
 };
 use pm_sim::integrators::FixedStep;
 use pm_sim::plant::Integration;
@@ -223,4 +227,119 @@ fn consistent_estimate_is_physical_on_realistic_runs() {
     );
     assert!(runs.iter().all(|r| r.comparison.consistent_physical));
     assert!(cons <= 1.1 * ls, "{cons} vs {ls}");
+}
+
+/// The other forward kinematics of
+/// [`identification_does_not_follow_the_rounding_of_forward_kinematics`]:
+/// undamped Gauss–Newton with the normal equations solved by nalgebra's LU
+/// where pm-core's solver takes their Cholesky factor, `J_f` from the same
+/// LU: the same iterations, poses that differ in the last bits.
+fn forward_kinematics_on_lu(
+    params: &Params,
+    lengths: &JointVector,
+    initial: &TaskVector,
+    options: &FkOptions,
+) -> Result<ForwardKinematics, KinematicsError> {
+    let mut limbs = inverse_kinematics(params, initial)?;
+    for iteration in 1..=options.max_iterations {
+        let j0 = inverse_jacobian(&limbs);
+        let residual = limbs.lengths - lengths;
+        let factor = (j0.transpose() * j0).lu();
+        let step = -factor
+            .solve(&(j0.transpose() * residual))
+            .ok_or(KinematicsError::SingularJacobian { sigma_min: 0.0 })?;
+        if !(step.amax() > options.step_tolerance) {
+            let forward_jacobian = factor
+                .solve(&j0.transpose())
+                .ok_or(KinematicsError::SingularJacobian { sigma_min: 0.0 })?;
+            return Ok(ForwardKinematics {
+                limbs,
+                residual,
+                forward_jacobian,
+                iterations: iteration,
+            });
+        }
+        limbs = inverse_kinematics(params, &(limbs.pose.task + step))?;
+    }
+    Err(KinematicsError::NotConverged {
+        iterations: options.max_iterations,
+        residual: 0.0,
+    })
+}
+
+/// Issue 38's bar: a change of rounding in forward kinematics does not
+/// change what the identification reports. One realistic recording (10 s,
+/// the drive sensors' 1 µm lengths and noisy rates, the coverage study's
+/// data options) identified with pm-core's forward kinematics and with the
+/// one on LU above, whose poses differ from pm-core's in the last bits:
+/// the same base-parameter set and names, every determined estimate within
+/// 1e-9 relative, every estimate within 1e-7 of its σ, every σ within 1e-6.
+#[test]
+fn identification_does_not_follow_the_rounding_of_forward_kinematics() {
+    use pm_sim::coverage::{CoverageOptions, apply_drive_sensors};
+    let options = CoverageOptions::realistic(1, 10.0);
+    let plant = Params::paper();
+    let mut recording = recorded_run(Preset::Realistic, plant, 1, 10.0);
+    let sensors = pm_sim::scenario::plant_preset(Preset::Realistic, plant, 1).sensors;
+    apply_drive_sensors(&mut recording, &sensors);
+    // The two solvers' poses of the recorded lengths: different, by rounding.
+    let fk_options = FkOptions {
+        residual_tolerance: 1e-3,
+        ..FkOptions::default()
+    };
+    let (mut differ, mut worst) = (0usize, 0.0_f64);
+    let mut guess = TaskVector::new(0.7, 0.0, 0.0);
+    for j in &recording.joints {
+        let d = JointVector::new(j.d1, j.d2, j.d3, j.d4);
+        let a = forward_kinematics(&plant, &d, &guess, &fk_options).expect("fk");
+        let b = forward_kinematics_on_lu(&plant, &d, &guess, &fk_options).expect("fk");
+        let delta = (a.task() - b.task()).amax();
+        differ += usize::from(delta > 0.0);
+        worst = worst.max(delta);
+        guess = a.task();
+    }
+    let ours = identify(&recording, &Params::paper(), &options.data, 1e-3).expect("identify");
+    let reference = identify_with(
+        &recording,
+        &Params::paper(),
+        &options.data,
+        1e-3,
+        forward_kinematics_on_lu,
+    )
+    .expect("identify");
+    let names = |id: &Identification| -> Vec<String> {
+        (0..id.base.rank).map(|j| id.base.describe(j)).collect()
+    };
+    let (a, b) = (&ours.estimate, &reference.estimate);
+    let relative = |x: &[Real], y: &[Real], keep: &dyn Fn(usize) -> bool| {
+        (0..x.len())
+            .filter(|&j| keep(j))
+            .map(|j| (x[j] - y[j]).abs() / y[j].abs())
+            .fold(0.0_f64, Real::max)
+    };
+    // Relative to itself for every base parameter determined to better
+    // than a third of its value (|β| > 3σ); one near zero (|β| < σ) is
+    // compared with its σ instead: the rates and accelerations
+    // differentiate the poses twice (h⁻² = 1e6), so 1e-15 in a pose is
+    // 1e-9 in an acceleration, and relative to a value smaller than its σ
+    // that says nothing about the identification.
+    let determined = |j: usize| b.values[j].abs() > 3.0 * b.std_dev[j];
+    let values = relative(&a.values, &b.values, &determined);
+    let per_sigma = (0..a.values.len())
+        .map(|j| (a.values[j] - b.values[j]).abs() / b.std_dev[j])
+        .fold(0.0_f64, Real::max);
+    let sigmas = relative(&a.std_dev, &b.std_dev, &|_| true);
+    let count = (0..a.values.len()).filter(|&j| determined(j)).count();
+    eprintln!(
+        "poses differ at {differ} of {} samples (by ≤ {worst:.1e}); the {count} determined estimates \
+         within {values:.1e} relative, every estimate within {per_sigma:.1e} σ, σ within {sigmas:.1e} relative",
+        recording.joints.len()
+    );
+    assert!(differ > 0 && worst < 1e-13, "{differ} poses, {worst:e}");
+    assert_eq!(ours.base, reference.base);
+    assert_eq!(names(&ours), names(&reference));
+    assert!(count >= 10, "{count} determined base parameters");
+    assert!(values <= 1e-9, "estimates differ by {values:e}");
+    assert!(per_sigma <= 1e-7, "estimates differ by {per_sigma:e} σ");
+    assert!(sigmas <= 1e-6, "σ differ by {sigmas:e}");
 }
