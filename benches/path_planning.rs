@@ -6,6 +6,13 @@
 //! dynamics, the four forces' facets), the reachability sweep (`plan`),
 //! and both. That test prints toppra's `compute_parameterization` time on
 //! the same problem beside ours (`-- --nocapture`).
+//!
+//! `feed_cycle` (issue 36): what a part program costs the daemon's loop
+//! per cycle on `examples/paths/flank_wall.cl`, the feed advanced one
+//! sample (`Feed::advance`), its sample (`Feed::sample`), the head's
+//! reference (`path_reference`) and the X/Y axes' path sample, at an
+//! override of 150 % on the move; and what a plan's feed limits cost once
+//! (`FeedPlan::new`).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use pm_core::Params;
@@ -55,5 +62,40 @@ fn path_planning(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, path_planning);
+fn feed_cycle(c: &mut Criterion) {
+    use pm_sim::path::feed::{Feed, FeedPlan, FeedSettings};
+    use pm_sim::path::motion::path_reference;
+    let file =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/paths/flank_wall.cl");
+    let program = read_program(&file).expect("examples/paths/flank_wall.cl reads");
+    let params = Params::paper();
+    let plan = pm_sim::path::plan_program(&program, &params, &Default::default()).expect("plan");
+    let settings = FeedSettings::default();
+    let fp = FeedPlan::new(&plan, &params, &settings).expect("feed plan");
+    let mut feed = Feed::new(&fp, 1.5).expect("feed");
+    // Onto the move: 1 s of plan time.
+    for _ in 0..1000 {
+        feed.advance(&fp);
+    }
+    let mut g = c.benchmark_group("feed_cycle");
+    g.bench_function("one cycle: advance, sample, reference, axes", |b| {
+        b.iter(|| {
+            feed.advance(&fp);
+            if feed.finished(&plan.motion) {
+                feed.restart(1.5);
+            }
+            let f = feed.sample(&plan.motion, 0.0);
+            let r = path_reference(&plan.path, &f.state);
+            let axes = plan.path.sample(f.state.s).axes_derivatives;
+            black_box((r, axes))
+        })
+    });
+    g.sample_size(10);
+    g.bench_function("FeedPlan::new, flank_wall.cl (5.2 s at 1 kHz)", |b| {
+        b.iter(|| FeedPlan::new(black_box(&plan), &params, &settings))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, path_planning, feed_cycle);
 criterion_main!(benches);
