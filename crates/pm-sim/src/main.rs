@@ -322,6 +322,20 @@ struct PaperArgs {
     /// preset's (1.3: 30 % above what the controller's params file says).
     #[arg(long, default_value_t = 1.0)]
     friction_scale: f64,
+    /// The plant's friction drifts during the run: its scale goes linearly
+    /// from --friction-scale to this over --friction-drift-s (issue 37).
+    #[arg(long)]
+    friction_drift: Option<f64>,
+    /// The friction drift's ramp (s).
+    #[arg(long, default_value_t = pm_sim::sweep::DEFAULT_FRICTION_DRIFT_S)]
+    friction_drift_s: f64,
+    /// A Stribeck curve on the plant's Coulomb friction: the breakaway
+    /// force as a multiple of the Coulomb force (≥ 1).
+    #[arg(long)]
+    stribeck: Option<f64>,
+    /// The Stribeck velocity (m/s).
+    #[arg(long, default_value_t = pm_sim::sweep::DEFAULT_STRIBECK_VELOCITY)]
+    stribeck_velocity: f64,
     /// A tool change: this mass (kg) added to the plant's platform at
     /// --payload-step-time (the controller is not told).
     #[arg(long)]
@@ -429,6 +443,10 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
         payload: args.payload,
         bandwidth: args.bandwidth,
         friction_scale: (args.friction_scale != 1.0).then_some(args.friction_scale),
+        friction_drift: args.friction_drift,
+        friction_drift_s: args.friction_drift_s,
+        stribeck_ratio: args.stribeck,
+        stribeck_velocity: args.stribeck_velocity,
         compensate: args.compensate.map(Compensations::name),
         observer_bandwidth: args.observer_bandwidth,
         params: args

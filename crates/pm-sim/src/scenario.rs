@@ -316,6 +316,8 @@ pub fn plant_preset(preset: Preset, params: Params, seed: u64) -> PlantConfig {
                 viscous: 0.0,
                 coulomb: 0.0,
                 smoothing_velocity: 1e-3,
+                stribeck: None,
+                drift: None,
             },
             sensors: SensorConfig {
                 encoder_resolution: 0.0,
@@ -343,6 +345,8 @@ pub fn plant_preset(preset: Preset, params: Params, seed: u64) -> PlantConfig {
                 viscous: 40.0,
                 coulomb: 15.0,
                 smoothing_velocity: 1e-3,
+                stribeck: None,
+                drift: None,
             },
             sensors: SensorConfig {
                 encoder_resolution: 1e-6,

@@ -98,6 +98,13 @@ use std::sync::Mutex;
 /// (1600–1900 N RMS at `K_v` = 1.1–8).
 pub const FORCE_LOOP_BAND: Real = 500.0;
 
+/// The default ramp of a friction drift (s): a shift's worth of change in
+/// a minute (issue 37: ×0.7 → ×1.3 over 60 s).
+pub const DEFAULT_FRICTION_DRIFT_S: Real = 60.0;
+
+/// The default Stribeck velocity (m/s): 2 mm/s, a ball screw's.
+pub const DEFAULT_STRIBECK_VELOCITY: Real = 2e-3;
+
 /// Default time of a payload step (s): mid-run of the paper's 5 s.
 pub const DEFAULT_PAYLOAD_STEP_TIME: Real = 2.5;
 
@@ -188,6 +195,18 @@ pub struct RunParams {
     /// The plant's viscous and Coulomb friction as a multiple of the
     /// preset's (or of `viscous`, `coulomb`).
     pub friction_scale: Option<Real>,
+    /// The plant's friction drifting during the run (issue 37): its scale
+    /// goes linearly from `friction_scale` (1 unset) to this over
+    /// `friction_drift_s` (`plant::FrictionDrift`); `None`: constant.
+    pub friction_drift: Option<Real>,
+    /// The drift's ramp (s).
+    pub friction_drift_s: Real,
+    /// A Stribeck curve on the plant's Coulomb friction: the breakaway
+    /// force at rest as a multiple of the Coulomb force (≥ 1,
+    /// `plant::Stribeck`); `None`: none.
+    pub stribeck_ratio: Option<Real>,
+    /// Its Stribeck velocity (m/s).
+    pub stribeck_velocity: Real,
     /// The controller's compensations (`all`, `none`, or a list of
     /// friction, lag, delay, observer; `scenario::Compensations::parse`);
     /// default: the preset's.
@@ -224,6 +243,10 @@ impl Default for RunParams {
             viscous: None,
             coulomb: None,
             friction_scale: None,
+            friction_drift: None,
+            friction_drift_s: DEFAULT_FRICTION_DRIFT_S,
+            stribeck_ratio: None,
+            stribeck_velocity: DEFAULT_STRIBECK_VELOCITY,
             compensate: None,
             observer_bandwidth: None,
             params: None,
@@ -315,9 +338,28 @@ impl RunParams {
         if let Some(c) = self.coulomb {
             s.plant.friction.coulomb = c;
         }
-        if let Some(f) = self.friction_scale {
-            scale_plant_friction(&mut s.plant, f)?;
+        match self.friction_drift {
+            // The scale is the drift's start: the coefficients stay the
+            // preset's and the drift scales them in time.
+            Some(to) => {
+                s.plant.friction.drift = Some(crate::plant::FrictionDrift {
+                    from: self.friction_scale.unwrap_or(1.0),
+                    to,
+                    duration: self.friction_drift_s,
+                });
+            }
+            None => {
+                if let Some(f) = self.friction_scale {
+                    scale_plant_friction(&mut s.plant, f)?;
+                }
+            }
         }
+        s.plant.friction.stribeck =
+            self.stribeck_ratio
+                .map(|static_ratio| crate::plant::Stribeck {
+                    static_ratio,
+                    velocity: self.stribeck_velocity,
+                });
         s.plant.payload_step = self.payload_step_mass.map(|mass| PayloadStep {
             time: self.payload_step_time,
             mass,

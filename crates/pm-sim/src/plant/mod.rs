@@ -14,6 +14,13 @@
 //!   `v_s` so the right-hand side stays smooth for the integrators): the law
 //!   of [`pm_core::friction`], which the identification and the
 //!   controller's compensation use too.
+//! * A plant whose friction is not its table's (issue 37, the plant only:
+//!   the controller and the identification keep the law above): a Stribeck
+//!   curve on the Coulomb term, `F(ḋ) = F_c + (F_s − F_c) exp(−(ḋ/v_st)²)`
+//!   ([`Stribeck`]), and coefficients that drift during the run, scaled
+//!   linearly from `from` to `to` ([`FrictionDrift`]). Without either the
+//!   law is the shared one, bit for bit. (Pre-sliding, a bristle state, is
+//!   not modelled.)
 //! * The force that reaches the mechanism along `s_i` is `τ_i = f_a − f_fr`;
 //!   that is what limb 4's load cell measures.
 //!
@@ -73,9 +80,65 @@ pub struct FrictionConfig {
     pub coulomb: Real,
     /// Smoothing velocity `v_s` of the Coulomb term (m/s, > 0).
     pub smoothing_velocity: Real,
+    /// A Stribeck curve on the Coulomb term (`None`: `F_c` at every speed).
+    pub stribeck: Option<Stribeck>,
+    /// A drift of the coefficients during the run (`None`: constant).
+    pub drift: Option<FrictionDrift>,
+}
+
+/// A Stribeck curve (module docs): the breakaway force at rest is
+/// `F_s = static_ratio · F_c` and falls to `F_c` over the Stribeck velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stribeck {
+    /// `F_s / F_c` (≥ 1).
+    pub static_ratio: Real,
+    /// The Stribeck velocity `v_st` (m/s, > 0).
+    pub velocity: Real,
+}
+
+/// Friction that drifts during a run (module docs): the viscous and
+/// Coulomb coefficients times `from + (to − from) min(t / duration, 1)`,
+/// `t` the plant's time since its first sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrictionDrift {
+    /// The scale at t = 0 (≥ 0).
+    pub from: Real,
+    /// The scale from `duration` on (≥ 0).
+    pub to: Real,
+    /// The ramp's length (s, > 0).
+    pub duration: Real,
 }
 
 impl FrictionConfig {
+    /// The scale of the coefficients at the plant's time `t` (s): 1
+    /// without a drift.
+    #[must_use]
+    pub fn scale_at(&self, t: Real) -> Real {
+        self.drift.map_or(1.0, |d| {
+            d.from + (d.to - d.from) * (t / d.duration).clamp(0.0, 1.0)
+        })
+    }
+
+    /// The plant's friction force opposing the limb rate `rate` (m/s) at
+    /// its time `t` (s, module docs): the shared law of [`Self::limb`]
+    /// without a Stribeck curve or a drift.
+    #[must_use]
+    pub fn force(&self, rate: Real, t: Real) -> Real {
+        let law = self.limb();
+        let base = match self.stribeck {
+            None => law.force(rate, self.smoothing_velocity),
+            Some(st) => {
+                let breakaway = self.coulomb
+                    * (1.0 + (st.static_ratio - 1.0) * libm::exp(-(rate / st.velocity).powi(2)));
+                self.viscous * rate + breakaway * libm::tanh(rate / self.smoothing_velocity)
+            }
+        };
+        match self.drift {
+            None => base,
+            Some(_) => self.scale_at(t) * base,
+        }
+    }
+
     /// One limb's friction as the shared law's parameters (`f_0 = 0`).
     #[must_use]
     pub fn limb(&self) -> LimbFriction {
@@ -266,11 +329,16 @@ struct Dynamics<'a> {
     body: RefCell<BodyJacobians>,
 }
 
-/// Force transmitted to the mechanism per limb, `τ = f_a − f_fr(ḋ)`.
-fn transmitted(config: &PlantConfig, f_a: &JointVector, rates: &JointVector) -> JointVector {
+/// Force transmitted to the mechanism per limb at the plant's time `t`,
+/// `τ = f_a − f_fr(ḋ, t)`.
+fn transmitted(
+    config: &PlantConfig,
+    f_a: &JointVector,
+    rates: &JointVector,
+    t: Real,
+) -> JointVector {
     let fr = &config.friction;
-    let law = fr.limb();
-    JointVector::from_fn(|i, _| f_a[i] - law.force(rates[i], fr.smoothing_velocity))
+    JointVector::from_fn(|i, _| f_a[i] - fr.force(rates[i], t))
 }
 
 impl<'a> Dynamics<'a> {
@@ -302,7 +370,7 @@ impl System<STATE> for Dynamics<'_> {
         let mut bj = self.body.borrow_mut();
         bj.update(params, &limbs, Model::Exact);
         let rates = bj.inverse_jacobian * task_rate;
-        let tau = transmitted(self.config, &f_a, &rates);
+        let tau = transmitted(self.config, &f_a, &rates, t);
         let wrench = match &self.config.cutting {
             Some(c) => c.wrench(t, &limbs.pose.rotation),
             None => Wrench::zero(),
@@ -380,6 +448,19 @@ impl Plant {
         }
         if !(c.friction.smoothing_velocity.is_finite() && c.friction.smoothing_velocity > 0.0) {
             return Err(PlantError::InvalidConfig("friction.smoothing_velocity"));
+        }
+        if let Some(st) = c.friction.stribeck
+            && !(st.static_ratio.is_finite()
+                && st.static_ratio >= 1.0
+                && st.velocity.is_finite()
+                && st.velocity > 0.0)
+        {
+            return Err(PlantError::InvalidConfig("friction.stribeck"));
+        }
+        if let Some(d) = c.friction.drift
+            && !(nonneg(d.from) && nonneg(d.to) && d.duration.is_finite() && d.duration > 0.0)
+        {
+            return Err(PlantError::InvalidConfig("friction.drift"));
         }
         let s = &c.sensors;
         if ![
@@ -485,7 +566,7 @@ impl Plant {
         Ok((
             lengths,
             rates,
-            transmitted(&self.config, &self.drive_forces(), &rates),
+            transmitted(&self.config, &self.drive_forces(), &rates, self.time),
         ))
     }
 
