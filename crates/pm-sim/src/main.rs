@@ -447,6 +447,7 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
         friction_drift_s: args.friction_drift_s,
         stribeck_ratio: args.stribeck,
         stribeck_velocity: args.stribeck_velocity,
+        entry: args.entry.entry().name().to_owned(),
         compensate: args.compensate.map(Compensations::name),
         observer_bandwidth: args.observer_bandwidth,
         params: args
@@ -465,7 +466,6 @@ fn paper(args: &PaperArgs) -> Result<(), String> {
         networks.iter_mut().for_each(|n| n.learning_rate = eta);
     }
     scenario.tool = args.test.tool()?;
-    scenario.entry = args.entry.entry();
     let test = args.test.test(args.trajectory, &scenario.plant.params)?;
     scenario.duration = args.test.duration(
         test.as_ref(),

@@ -207,6 +207,10 @@ pub struct RunParams {
     pub stribeck_ratio: Option<Real>,
     /// Its Stribeck velocity (m/s).
     pub stribeck_velocity: Real,
+    /// How the run enters eq 44: `lead-in` (a jerk-limited lead-in from
+    /// rest before t = 0) or `paper` (the paper's force step;
+    /// `lead_in::Entry::parse`).
+    pub entry: String,
     /// The controller's compensations (`all`, `none`, or a list of
     /// friction, lag, delay, observer; `scenario::Compensations::parse`);
     /// default: the preset's.
@@ -247,6 +251,7 @@ impl Default for RunParams {
             friction_drift_s: DEFAULT_FRICTION_DRIFT_S,
             stribeck_ratio: None,
             stribeck_velocity: DEFAULT_STRIBECK_VELOCITY,
+            entry: crate::lead_in::Entry::default().name().to_owned(),
             compensate: None,
             observer_bandwidth: None,
             params: None,
@@ -273,6 +278,9 @@ pub enum BuildError {
     /// `compensate` does not parse.
     #[error("compensate: {0}")]
     Compensate(String),
+    /// `entry` does not parse.
+    #[error("entry: {0}")]
+    Entry(String),
     /// `params` cannot be read.
     #[error("params: {0}")]
     Params(String),
@@ -354,6 +362,7 @@ impl RunParams {
                 }
             }
         }
+        s.entry = crate::lead_in::Entry::parse(&self.entry).map_err(BuildError::Entry)?;
         s.plant.friction.stribeck =
             self.stribeck_ratio
                 .map(|static_ratio| crate::plant::Stribeck {

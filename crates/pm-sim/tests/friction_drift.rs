@@ -170,3 +170,27 @@ fn bad_curves_and_drifts_are_refused() {
         assert!(e.contains("friction"), "{e}");
     }
 }
+
+#[test]
+fn a_sweep_run_chooses_its_entry() {
+    let lead_in = RunParams::default().scenario().unwrap();
+    assert_eq!(lead_in.entry, pm_sim::lead_in::Entry::default());
+    let paper = RunParams {
+        entry: "paper".into(),
+        ..RunParams::default()
+    };
+    let s = paper.scenario().unwrap();
+    assert_eq!(s.entry, pm_sim::lead_in::Entry::Paper);
+    let (a, b) = (run(&lead_in, |_| {}).unwrap(), run(&s, |_| {}).unwrap());
+    assert!(a.samples[0].t < -0.5 && b.samples[0].t == 0.0);
+    assert_eq!(b.metrics.saturated_samples, 2);
+    assert_eq!(a.metrics.saturated_samples, 0);
+    let bad = RunParams {
+        entry: "sideways".into(),
+        ..RunParams::default()
+    };
+    assert_eq!(
+        bad.scenario().unwrap_err().to_string(),
+        "entry: unknown entry `sideways` (one of lead-in, paper)"
+    );
+}
