@@ -68,7 +68,8 @@ use pm_core::regressor::STRUCTURED;
 use pm_core::trajectory::Reference;
 use pm_core::{JointVector, Params, Real, TaskVector};
 use pm_sim::path::feed::{Feed, FeedSample};
-use pm_sim::path::motion::path_reference;
+use pm_sim::path::geometry::PathSample;
+use pm_sim::path::motion::sample_reference;
 use pm_sim::path::run::SETTLE_TIME;
 use pm_sim::scenario::static_forces;
 
@@ -155,17 +156,16 @@ pub struct Outcome {
     pub period_mismatch: Option<u64>,
 }
 
-/// The X/Y axes' setpoint of a part program's feed sample `f` in the
-/// cycle `frame` answering `feedback` (SPEC §8: `g(s)`, `g' ṡ`,
-/// `g'' ṡ² + g' s̈`).
+/// The X/Y axes' setpoint of a part program's feed sample `f`, the path
+/// sampled there `p`, in the cycle `frame` answering `feedback` (SPEC §8:
+/// `g(s)`, `g' ṡ`, `g'' ṡ² + g' s̈`).
 fn axes_setpoint(
-    plan: &pm_sim::path::Plan,
     f: &FeedSample,
+    p: &PathSample,
     frame: &CycleFrame,
     feedback: Option<&DriveFeedback>,
 ) -> AxesSetpoint {
     let st = &f.state;
-    let p = plan.path.sample(st.s.clamp(0.0, plan.path.length()));
     let [g1, g2] = p.axes_derivatives;
     let velocity = g1 * st.speed;
     let acceleration = g2 * (st.speed * st.speed) + g1 * st.acceleration;
@@ -264,8 +264,9 @@ pub struct Daemon<'a> {
     feed: Option<Feed>,
     /// Control steps the feed has been advanced over since the start.
     feed_steps: u64,
-    /// The feed sample of this cycle's step, for the axes and the record.
-    feed_now: Option<FeedSample>,
+    /// The feed sample of this cycle's step and the path sampled there,
+    /// for the reference, the axes and the record (sampled once).
+    feed_now: Option<(FeedSample, PathSample)>,
 }
 
 impl core::fmt::Debug for Daemon<'_> {
@@ -594,15 +595,7 @@ impl<'a> Daemon<'a> {
         }
         let command = self.safe_command(f.sequence);
         self.first_ready_command.get_or_insert(command.sequence);
-        self.finish_cycle(
-            self.t_start(),
-            Some(f),
-            None,
-            Some(command),
-            None,
-            wake_ns,
-            None,
-        );
+        self.finish_before_run(f, Some(command), wake_ns);
     }
 
     /// The run's first trajectory time: `−t_L` with a lead-in, else 0
@@ -660,8 +653,10 @@ impl<'a> Daemon<'a> {
         if let (TrajectorySource::Path(program), Some(feed)) = (&self.trajectory, &self.feed) {
             while self.link.reference().is_some() {}
             let sample = feed.sample(&program.plan.motion, t);
-            self.feed_now = Some(sample);
-            return path_reference(&program.plan.path, &sample.state);
+            let path = &program.plan.path;
+            let p = path.sample(sample.state.s.clamp(0.0, path.length()));
+            self.feed_now = Some((sample, p));
+            return sample_reference(&p, &sample.state);
         }
         match self.trajectory.reference(t) {
             Some(reference) => {
@@ -927,19 +922,22 @@ impl<'a> Daemon<'a> {
         if f.sequence - from > self.release_timeout_periods {
             self.machine.stop(StopReason::DrivesStopped);
             let command = self.stopped_command(f.sequence);
-            self.finish_cycle(self.t_start(), Some(f), None, command, None, wake_ns, None);
+            self.finish_before_run(f, command, wake_ns);
             return;
         }
         let command = self.command(f.sequence, ENABLE_ALL, self.hold_forces(), DriveMode::Force);
-        self.finish_cycle(
-            self.t_start(),
-            Some(f),
-            None,
-            Some(command),
-            None,
-            wake_ns,
-            None,
-        );
+        self.finish_before_run(f, Some(command), wake_ns);
+    }
+
+    /// A hand-shake cycle's end (no control step, no reference): at the
+    /// run's first time ([`Self::t_start`]).
+    fn finish_before_run(
+        &mut self,
+        f: &DriveFeedback,
+        command: Option<DriveCommand>,
+        wake_ns: u64,
+    ) {
+        self.finish_cycle(self.t_start(), Some(f), None, command, None, wake_ns, None);
     }
 
     fn on_running_frame(&mut self, f: &DriveFeedback, wake_ns: u64) {
@@ -1167,7 +1165,7 @@ impl<'a> Daemon<'a> {
         self.cycle += 1;
         let reference = reference.unwrap_or_else(|| self.reference_without_step());
         self.publish_cycle(t, feedback, sent, status.as_ref(), &reference, &timing);
-        let path = self.feed_now.take();
+        let path = self.feed_now.take().map(|(f, _)| f);
         self.drain_notifications();
         let rejected = rejected.or(self.cycle_rejected);
         let mut record = self.record(t, feedback, rejected, command, status, timing);
@@ -1245,12 +1243,9 @@ impl<'a> Daemon<'a> {
             disturbance: status.map_or([Real::NAN; 3], |s| s.disturbance.into()),
         };
         // A part program's step: the X/Y axes' setpoint of its feed.
-        let axes = match (&self.trajectory, self.feed_now) {
-            (TrajectorySource::Path(p), Some(f)) => {
-                Some(axes_setpoint(&p.plan, &f, &frame, feedback))
-            }
-            _ => None,
-        };
+        let axes = self
+            .feed_now
+            .map(|(f, p)| axes_setpoint(&f, &p, &frame, feedback));
         self.link.push_cycle(CycleOut {
             frame,
             feedback: feedback.copied(),

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{WAIT, daemon, dir_with_config, lift, unique};
+use common::{WAIT, daemon, dir_with_config, drain_all, lift, unique};
 use core::time::Duration;
 use pm_core::control::bp_network::Amplification;
 use pm_core::control::hybrid::{HybridConfig, HybridController, Measurement, PositionLaw};
@@ -19,7 +19,7 @@ use pm_daemon::frames::{
     PARAM_PID_GAINS, ParameterUpdate, REQUEST_CLEAR_FAULT, REQUEST_ENABLE, REQUEST_STOP,
     ReferenceInput, RejectionReason, Request, WIRE_VERSION,
 };
-use pm_daemon::services::{MonitorPorts, SteeringPorts, Sub, create_node, send};
+use pm_daemon::services::{MonitorPorts, SteeringPorts, create_node, send};
 use pm_daemon::state::{State, StopReason};
 use pm_sim::recording::Recording;
 use pm_sim::recording::messages::ControllerSample;
@@ -29,15 +29,6 @@ use std::time::Instant;
 /// 200 Hz: timing is not the point here; SCHED_FIFO where allowed.
 const BASE: &str = "[run]\nrate_hz = 200\n[realtime]\nfifo_priority = 10\n\
     [watchdog]\nfeedback_timeout_periods = 1000\nmax_frame_age_periods = 1000\n";
-
-fn drain_all<T: Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
-    sub: &Sub<T>,
-    into: &mut Vec<T>,
-) {
-    while let Some(s) = sub.receive().unwrap() {
-        into.push(*s);
-    }
-}
 
 /// What a monitor read during a run.
 struct Monitored {

@@ -9,7 +9,7 @@
 
 mod common;
 
-use common::{daemon, daemon_metadata, dir_with_config, unique};
+use common::{daemon, daemon_metadata, dir_with_config, drain_all, unique};
 use core::time::Duration;
 use pm_daemon::clock::monotonic_ns;
 use pm_daemon::config::{Config, TrajectorySource};
@@ -18,7 +18,7 @@ use pm_daemon::frames::{
     PARAM_FEED_OVERRIDE, ParameterUpdate, REQUEST_FEED_HOLD, REQUEST_FEED_RESUME, RejectionReason,
     Request, WIRE_VERSION,
 };
-use pm_daemon::services::{MonitorPorts, SteeringPorts, Sub, create_node, send};
+use pm_daemon::services::{MonitorPorts, SteeringPorts, create_node, send};
 use pm_sim::recording::Recording;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -31,15 +31,6 @@ fn program(name: &str) -> PathBuf {
 
 const BASE: &str = "[realtime]\nfifo_priority = 10\n\
     [watchdog]\nfeedback_timeout_periods = 1000\nmax_frame_age_periods = 1000\n";
-
-fn drain<T: Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
-    sub: &Sub<T>,
-    into: &mut Vec<T>,
-) {
-    while let Some(s) = sub.receive().unwrap() {
-        into.push(*s);
-    }
-}
 
 #[test]
 fn a_cldata_program_runs_end_to_end_on_the_realistic_emulator_beside_pm_sim() {
@@ -165,8 +156,8 @@ fn operated_run() -> (
     let deadline = Instant::now() + Duration::from_secs(60);
     while step < 4 {
         assert!(Instant::now() < deadline, "the operator's steps: {step}");
-        drain(&monitor.axes, &mut axes);
-        drain(&monitor.cycle, &mut frames);
+        drain_all(&monitor.axes, &mut axes);
+        drain_all(&monitor.cycle, &mut frames);
         let t = frames.last().map_or(f64::NEG_INFINITY, |f| f.t);
         match step {
             0 if t >= 1.0 => send(&steering.parameters, update(1, 50.0)).unwrap(),
@@ -195,9 +186,9 @@ fn operated_run() -> (
     // oldest).
     while d.wait_exit_timeout(Duration::from_millis(2)).is_none() {
         assert!(Instant::now() < deadline, "the run did not end");
-        drain(&monitor.axes, &mut axes);
+        drain_all(&monitor.axes, &mut axes);
     }
-    drain(&monitor.axes, &mut axes);
+    drain_all(&monitor.axes, &mut axes);
     let code = d.exit_code();
     let output = d.output();
     assert_eq!(code, 0, "{output}");
@@ -315,7 +306,7 @@ fn feed_override_and_hold_without_a_part_program_are_refused() {
     let deadline = Instant::now() + Duration::from_secs(20);
     let no_path = RejectionReason::NoPath as u32;
     loop {
-        drain(&monitor.status, &mut seen);
+        drain_all(&monitor.status, &mut seen);
         if seen.iter().any(|s| {
             s.parameter_rejection.reason == no_path && s.request_rejection.reason == no_path
         }) {

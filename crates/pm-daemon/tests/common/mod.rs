@@ -404,3 +404,13 @@ pub fn lift(lift: f64, duration: f64, t: f64) -> pm_core::trajectory::Reference 
 mod venv;
 #[allow(unused_imports, reason = "each test binary uses part of this module")]
 pub use venv::python;
+
+/// Every sample `sub` holds now, appended to `into`.
+pub fn drain_all<T: Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
+    sub: &pm_daemon::services::Sub<T>,
+    into: &mut Vec<T>,
+) {
+    while let Some(s) = sub.receive().unwrap() {
+        into.push(*s);
+    }
+}

@@ -614,7 +614,14 @@ impl Motion {
 /// `Ẋ_d = X' ṡ`, `Ẍ_d = X'' ṡ² + X' s̈`.
 #[must_use]
 pub fn path_reference(path: &SmoothPath, st: &PathState) -> Reference {
-    let [x, x1, x2] = path.sample(st.s.clamp(0.0, path.length())).task;
+    sample_reference(&path.sample(st.s.clamp(0.0, path.length())), st)
+}
+
+/// [`path_reference`] from the path's sample `p` at `st.s` (a caller that
+/// needs the sample for more, the X/Y axes say, samples the path once).
+#[must_use]
+pub fn sample_reference(p: &super::geometry::PathSample, st: &PathState) -> Reference {
+    let [x, x1, x2] = p.task;
     Reference {
         position: x,
         velocity: x1 * st.speed,
